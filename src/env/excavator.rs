@@ -1,0 +1,427 @@
+//! Point chasing (the paper's environment): the bucket tip chases a target point P̂.
+//!
+//! Training targets come from a random generator that covers what evaluation asks: static
+//! points re-sampled during the episode, and targets moving along random straight segments at
+//! random speeds (0 to `target_max_speed_m_s`), all inside the working region. Evaluation
+//! drives the target itself along a trajectory (`step_driven`).
+
+use super::{Env, Step};
+use crate::reward::{self, RewardParams, RewardTerms};
+use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS};
+use crate::traj::WorkRegion;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Fixed observation scale for positions, m (positions are divided by it).
+pub const POS_SCALE_M: f64 = 5.0;
+/// Fixed observation scale for angles, rad.
+pub const ANGLE_SCALE_RAD: f64 = PI;
+/// Fixed observation scale for target velocities, m/s.
+pub const VEL_SCALE_M_S: f64 = 0.5;
+/// Base observation size: P (3), P̂ (3), U (4), q (4), p^{bm·arm} (3) — Table I's 17 inputs.
+pub const BASE_OBS_DIM: usize = 17;
+
+/// The `[env]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvParams {
+    /// Control period, s (20 Hz).
+    pub control_dt_s: f64,
+    /// Steps per training episode before truncation (the paper's 2,048).
+    pub episode_steps: usize,
+    /// Where targets live.
+    pub region: WorkRegion,
+    /// Highest speed of a moving training target, m/s (the shipped paths move at 0.3 m/s).
+    pub target_max_speed_m_s: f64,
+    /// Probability that a new target segment is a static point (else a moving segment).
+    pub static_prob: f64,
+    /// A static point is held for a uniform time in this range, s.
+    pub static_hold_min_s: f64,
+    pub static_hold_max_s: f64,
+    /// Early termination when the tip goes this far below ground level, m.
+    pub terminate_below_z_m: f64,
+    /// Opt-in: append the target velocity (3 values) to the observation.
+    pub obs_target_velocity: bool,
+    /// Opt-in: append the tip error P̂ - P (3 values) to the observation.
+    pub obs_tip_error: bool,
+}
+
+impl Default for EnvParams {
+    fn default() -> Self {
+        Self {
+            control_dt_s: 0.05,
+            episode_steps: 2048,
+            region: WorkRegion::default(),
+            target_max_speed_m_s: 0.5,
+            static_prob: 0.5,
+            static_hold_min_s: 2.0,
+            static_hold_max_s: 8.0,
+            terminate_below_z_m: -2.0,
+            obs_target_velocity: false,
+            obs_tip_error: false,
+        }
+    }
+}
+
+impl EnvParams {
+    pub fn obs_dim(&self) -> usize {
+        BASE_OBS_DIM + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize)
+    }
+}
+
+/// Names of the logged reward components.
+pub const COMPONENTS: [&str; 4] = ["r_swg", "r_bmarm", "r_bkt", "d_tip_m"];
+
+pub struct ExcavatorEnv {
+    pub params: EnvParams,
+    pub reward: RewardParams,
+    machine: Excavator,
+    target: Vector3<f64>,
+    target_vel: Vector3<f64>,
+    /// Time left in the current target segment, s.
+    segment_left_s: f64,
+    rng: ChaCha8Rng,
+    steps: usize,
+    terms: RewardTerms,
+    comps: [f64; 4],
+}
+
+impl ExcavatorEnv {
+    pub fn new(
+        exc: ExcavatorParams,
+        act: ActuatorParams,
+        params: EnvParams,
+        reward: RewardParams,
+    ) -> Self {
+        let machine = Excavator::new(exc, act, params.control_dt_s);
+        let target = machine.pose().tip;
+        Self {
+            params,
+            reward,
+            machine,
+            target,
+            target_vel: Vector3::zeros(),
+            segment_left_s: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            steps: 0,
+            terms: RewardTerms::default(),
+            comps: [0.0; 4],
+        }
+    }
+
+    pub fn machine(&self) -> &Excavator {
+        &self.machine
+    }
+
+    pub fn target(&self) -> &Vector3<f64> {
+        &self.target
+    }
+
+    pub fn terms(&self) -> &RewardTerms {
+        &self.terms
+    }
+
+    /// Put the machine at rest at `q` with the target at `target` (evaluation start).
+    pub fn reset_to(&mut self, q: [f64; N_JOINTS], target: Vector3<f64>, obs: &mut [f32]) {
+        self.machine.reset(q);
+        self.target = target;
+        self.target_vel = Vector3::zeros();
+        self.steps = 0;
+        self.update_terms();
+        self.observe(obs);
+    }
+
+    /// One step with the target given by the caller (evaluation along a path).
+    pub fn step_driven(
+        &mut self,
+        action: &[f32],
+        target: Vector3<f64>,
+        target_vel: Vector3<f64>,
+        obs: &mut [f32],
+    ) -> Step {
+        self.apply(action);
+        self.target = target;
+        self.target_vel = target_vel;
+        self.finish(obs)
+    }
+
+    fn apply(&mut self, action: &[f32]) {
+        let u: [f64; N_JOINTS] = std::array::from_fn(|j| action[j] as f64);
+        self.machine.step(&u);
+        self.steps += 1;
+    }
+
+    fn finish(&mut self, obs: &mut [f32]) -> Step {
+        self.update_terms();
+        self.observe(obs);
+        let tip = self.machine.pose().tip;
+        let finite = tip.iter().all(|x| x.is_finite()) && self.terms.reward.is_finite();
+        Step {
+            reward: if finite { self.terms.reward } else { 0.0 },
+            terminated: !finite || tip.z < self.params.terminate_below_z_m,
+            truncated: self.steps >= self.params.episode_steps,
+        }
+    }
+
+    fn update_terms(&mut self) {
+        let m = &self.machine;
+        self.terms = reward::evaluate(
+            &self.reward,
+            m.q()[0],
+            m.pose(),
+            &self.target,
+            m.params.bucket_m,
+        );
+        let t = &self.terms;
+        self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.d_tip];
+    }
+
+    /// Write the scaled observation (layout in `BASE_OBS_DIM`, then the opt-in features).
+    pub fn observe(&self, obs: &mut [f32]) {
+        let m = &self.machine;
+        let pose = m.pose();
+        let pos = |v: &Vector3<f64>, o: &mut [f32]| {
+            for i in 0..3 {
+                o[i] = (v[i] / POS_SCALE_M) as f32;
+            }
+        };
+        pos(&pose.tip, &mut obs[0..3]);
+        pos(&self.target, &mut obs[3..6]);
+        for j in 0..N_JOINTS {
+            obs[6 + j] = m.u[j] as f32;
+            obs[10 + j] = (m.q()[j] / ANGLE_SCALE_RAD) as f32;
+        }
+        pos(&pose.arm_tip, &mut obs[14..17]);
+        let mut k = BASE_OBS_DIM;
+        if self.params.obs_target_velocity {
+            for i in 0..3 {
+                obs[k + i] = (self.target_vel[i] / VEL_SCALE_M_S) as f32;
+            }
+            k += 3;
+        }
+        if self.params.obs_tip_error {
+            pos(&(self.target - pose.tip), &mut obs[k..k + 3]);
+        }
+    }
+
+    /// Advance the random training target by one control period.
+    fn advance_target(&mut self) {
+        let dt = self.params.control_dt_s;
+        if self.segment_left_s <= 0.0 {
+            self.new_segment();
+        }
+        self.target += self.target_vel * dt;
+        self.segment_left_s -= dt;
+    }
+
+    fn new_segment(&mut self) {
+        let p = &self.params;
+        if self.rng.random_bool(p.static_prob) {
+            self.target = p.region.sample(&mut self.rng);
+            self.target_vel = Vector3::zeros();
+            self.segment_left_s = self
+                .rng
+                .random_range(p.static_hold_min_s..=p.static_hold_max_s);
+            return;
+        }
+        // a moving segment from the current target to a new point whose chord stays inside
+        let end = loop {
+            let e = p.region.sample(&mut self.rng);
+            if p.region.contains_segment(&self.target, &e) {
+                break e;
+            }
+        };
+        let speed = self.rng.random_range(0.0..=p.target_max_speed_m_s);
+        let len = (end - self.target).norm();
+        if speed < 0.01 || len < 1e-6 {
+            // too slow to matter: hold the current point instead
+            self.target_vel = Vector3::zeros();
+            self.segment_left_s = self
+                .rng
+                .random_range(p.static_hold_min_s..=p.static_hold_max_s);
+        } else {
+            self.target_vel = (end - self.target) * (speed / len);
+            // whole control periods, so the target stops on (not past) the end point
+            self.segment_left_s = ((len / speed) / p.control_dt_s).floor() * p.control_dt_s;
+        }
+    }
+}
+
+impl Env for ExcavatorEnv {
+    fn obs_dim(&self) -> usize {
+        self.params.obs_dim()
+    }
+
+    fn act_dim(&self) -> usize {
+        N_JOINTS
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        let start = self.params.region.sample(&mut self.rng);
+        let q = self
+            .machine
+            .params
+            .inverse_vertical(&start)
+            .expect("working region is reachable (validated)");
+        self.target = self.params.region.sample(&mut self.rng);
+        self.target_vel = Vector3::zeros();
+        self.segment_left_s = 0.0;
+        self.machine.reset(q);
+        self.steps = 0;
+        self.update_terms();
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        self.apply(action);
+        self.advance_target();
+        self.finish(obs)
+    }
+
+    fn component_names(&self) -> &'static [&'static str] {
+        &COMPONENTS
+    }
+
+    fn components(&self) -> &[f64] {
+        &self.comps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env(params: EnvParams) -> ExcavatorEnv {
+        ExcavatorEnv::new(
+            ExcavatorParams::default(),
+            ActuatorParams::default(),
+            params,
+            RewardParams::default(),
+        )
+    }
+
+    #[test]
+    fn observation_layout_and_scaling() {
+        let mut e = env(EnvParams {
+            obs_target_velocity: true,
+            obs_tip_error: true,
+            ..Default::default()
+        });
+        assert_eq!(e.obs_dim(), 23);
+        let mut obs = vec![0.0f32; 23];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        e.reset_to(q, tgt, &mut obs);
+        let pose = *e.machine().pose();
+        assert!((obs[0] as f64 - pose.tip.x / 5.0).abs() < 1e-6);
+        assert!((obs[5] as f64 - -0.1).abs() < 1e-7);
+        assert_eq!(&obs[6..10], &[0.0; 4]);
+        assert!((obs[12] as f64 - -1.7 / PI).abs() < 1e-6);
+        assert!((obs[16] as f64 - pose.arm_tip.z / 5.0).abs() < 1e-6);
+        assert!((obs[20] as f64 - (tgt.x - pose.tip.x) / 5.0).abs() < 1e-6);
+        e.step_driven(
+            &[0.5, 0.0, 0.0, -0.2],
+            tgt,
+            Vector3::new(0.25, 0.0, 0.0),
+            &mut obs,
+        );
+        assert_eq!(&obs[6..10], &[0.5, 0.0, 0.0, -0.2]);
+        assert_eq!(obs[17], 0.5);
+    }
+
+    #[test]
+    fn random_targets_stay_in_region_move_and_rest() {
+        let mut e = env(EnvParams::default());
+        let mut obs = vec![0.0f32; 17];
+        e.reset(3, &mut obs);
+        let (mut moving, mut still, mut jumps) = (0, 0, 0);
+        let mut last = *e.target();
+        let mut max_speed: f64 = 0.0;
+        for k in 0..20_000 {
+            let s = e.step(&[0.0; 4], &mut obs);
+            if s.truncated {
+                e.reset(k as u64, &mut obs);
+                last = *e.target();
+                continue;
+            }
+            let t = *e.target();
+            assert!(e.params.region.contains(&t), "{t:?}");
+            let v = (t - last).norm() / 0.05;
+            if v > 1.0 {
+                jumps += 1
+            } else if v > 1e-9 {
+                moving += 1;
+                max_speed = max_speed.max(v);
+            } else {
+                still += 1
+            }
+            last = t;
+        }
+        assert!(
+            moving > 5000 && still > 2000 && jumps > 10,
+            "{moving} {still} {jumps}"
+        );
+        assert!(max_speed > 0.4 && max_speed <= 0.5 + 1e-9, "{max_speed}");
+    }
+
+    #[test]
+    fn same_seed_same_episode() {
+        let run = |seed| {
+            let mut e = env(EnvParams::default());
+            let mut obs = vec![0.0f32; 17];
+            e.reset(seed, &mut obs);
+            let mut sum = 0.0;
+            for k in 0..500 {
+                let a = [(k as f32 * 0.1).sin(), 0.3, -0.2, 0.1];
+                sum += e.step(&a, &mut obs).reward;
+            }
+            (sum, obs)
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5).0, run(6).0);
+    }
+
+    #[test]
+    fn truncates_after_episode_steps_and_terminates_below_ground() {
+        let mut e = env(EnvParams {
+            episode_steps: 10,
+            ..Default::default()
+        });
+        let mut obs = vec![0.0f32; 17];
+        e.reset(1, &mut obs);
+        for k in 1..=10 {
+            let s = e.step(&[0.0; 4], &mut obs);
+            assert_eq!(s.truncated, k == 10);
+            assert!(!s.terminated);
+        }
+        let mut e = env(EnvParams {
+            terminate_below_z_m: -0.5,
+            ..Default::default()
+        });
+        let q = ExcavatorParams::default()
+            .inverse_vertical(&Vector3::new(7.0, 0.0, 0.0))
+            .unwrap();
+        e.reset_to(q, Vector3::new(7.0, 0.0, 0.0), &mut obs);
+        // lowering the boom drives the tip into the ground
+        let ended = (0..200).any(|_| e.step(&[0.0, -1.0, 0.0, 0.0], &mut obs).terminated);
+        assert!(ended);
+    }
+
+    #[test]
+    fn region_corners_are_reachable() {
+        let r = WorkRegion::default();
+        let exc = ExcavatorParams::default();
+        for reach in [r.reach_min_m, r.reach_max_m] {
+            for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
+                for z in [r.z_min_m, r.z_max_m] {
+                    let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
+                    assert!(exc.inverse_vertical(&p).is_ok(), "{p:?}");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,32 @@
+//! The interface the learner sees — vectors in, vectors out — and the environments behind it.
+
+pub mod excavator;
+pub mod pendulum;
+pub mod point;
+
+/// Outcome of one step. The observation is written into the caller's buffer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    pub reward: f64,
+    /// A true end (failure or goal): the value of the next state is not bootstrapped.
+    pub terminated: bool,
+    /// A time-out: the episode is cut but the next state still has a value.
+    pub truncated: bool,
+}
+
+/// A continuous-control environment with actions normalised to [-1, 1].
+pub trait Env {
+    fn obs_dim(&self) -> usize;
+    fn act_dim(&self) -> usize;
+    /// Start an episode; all randomness of the episode comes from `seed`.
+    fn reset(&mut self, seed: u64, obs: &mut [f32]);
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step;
+    /// Names of the reward components logged per step (may be empty).
+    fn component_names(&self) -> &'static [&'static str] {
+        &[]
+    }
+    /// Reward components of the last step, in the order of `component_names`.
+    fn components(&self) -> &[f64] {
+        &[]
+    }
+}

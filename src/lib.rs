@@ -1,0 +1,8 @@
+//! excavator-rl: TD3/DDPG controllers for a 4-DOF hydraulic excavator, with the per-joint
+//! independent reward of Yoo, Jung & Kim. The simulator (`sim`) knows nothing of learning;
+//! the learner (`nn`, `rl`) knows nothing of excavators — it sees the `env::Env` trait.
+
+pub mod env;
+pub mod reward;
+pub mod sim;
+pub mod traj;

@@ -1,0 +1,229 @@
+//! Rewards of the point-chasing task (paper eqs. 7-14, in the frame of design.md).
+
+use crate::sim::Pose;
+use crate::sim::kinematics::wrap_angle;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Which reward the environment gives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardKind {
+    /// Per-joint terms: swing angle, boom+arm point, bucket point (the paper's method).
+    Independent,
+    /// One term on the tip distance ||P̂ - P|| (the paper's "Euc." baseline).
+    Euclidean,
+}
+
+/// The `[reward]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardParams {
+    pub kind: RewardKind,
+    /// Weight c1 of the swing term r^swg (not given in the paper).
+    pub c1: f64,
+    /// Weight c2 of the boom+arm term r^{bm·arm} (not given in the paper).
+    pub c2: f64,
+}
+
+impl Default for RewardParams {
+    fn default() -> Self {
+        Self {
+            kind: RewardKind::Independent,
+            c1: 1.0,
+            c2: 1.0,
+        }
+    }
+}
+
+/// Shaping of one distance: r^k = -(d^k)² if d^k > 1, else 4(d^k - 1)² - 1 (eq. 13).
+/// +3 at d = 0, 0 at d = 0.5, -1 at d = 1 (continuous there).
+pub fn shaping(d: f64) -> f64 {
+    if d > 1.0 {
+        -d * d
+    } else {
+        4.0 * (d - 1.0) * (d - 1.0) - 1.0
+    }
+}
+
+/// Distances and partial rewards of one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RewardTerms {
+    /// d^swg, rad (on the circle).
+    pub d_swg: f64,
+    /// d^{bm·arm}, m.
+    pub d_bmarm: f64,
+    /// d^bkt, m.
+    pub d_bkt: f64,
+    pub r_swg: f64,
+    pub r_bmarm: f64,
+    pub r_bkt: f64,
+    /// ||P̂ - P||, m.
+    pub d_tip: f64,
+    /// The reward the agent receives.
+    pub reward: f64,
+}
+
+/// Target of the bucket pivot: the target's horizontal reach l̂_xy along the CURRENT swing
+/// direction, lifted by the bucket length (eq. 8): (l̂_xy cos θ, l̂_xy sin θ, p̂_z + l^bkt).
+pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> Vector3<f64> {
+    let l_xy = target.x.hypot(target.y); // eq. (7)
+    let (s, c) = swing_rad.sin_cos();
+    Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
+}
+
+/// Evaluate both rewards for a pose; `reward` holds the one selected by `p.kind`.
+pub fn evaluate(
+    p: &RewardParams,
+    swing_rad: f64,
+    pose: &Pose,
+    target: &Vector3<f64>,
+    bucket_m: f64,
+) -> RewardTerms {
+    let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
+    let d_swg = wrap_angle(swing_target - swing_rad).abs(); // eq. (10), on the circle
+    let d_bmarm = (arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip).norm(); // eq. (11)
+    // p̂^{bkt}: straight below the ACTUAL bucket pivot (eq. 9)
+    let bkt_target = Vector3::new(pose.arm_tip.x, pose.arm_tip.y, pose.arm_tip.z - bucket_m);
+    let d_bkt = (bkt_target - pose.tip).norm(); // eq. (12)
+    let d_tip = (target - pose.tip).norm();
+    let (r_swg, r_bmarm, r_bkt) = (shaping(d_swg), shaping(d_bmarm), shaping(d_bkt));
+    let reward = match p.kind {
+        RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
+        RewardKind::Euclidean => shaping(d_tip),
+    };
+    RewardTerms {
+        d_swg,
+        d_bmarm,
+        d_bkt,
+        r_swg,
+        r_bmarm,
+        r_bkt,
+        d_tip,
+        reward,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::ExcavatorParams;
+
+    #[test]
+    fn shaping_peaks_at_three_and_is_minus_one_at_one_from_both_sides() {
+        assert_eq!(shaping(0.0), 3.0);
+        assert_eq!(shaping(1.0), -1.0);
+        assert!((shaping(1.0 - 1e-9) + 1.0).abs() < 1e-7);
+        assert!((shaping(1.0 + 1e-9) + 1.0).abs() < 1e-7);
+        assert_eq!(shaping(0.5), 0.0);
+        assert_eq!(shaping(2.0), -4.0);
+        // monotone decreasing in d
+        let mut last = f64::INFINITY;
+        for i in 0..300 {
+            let r = shaping(i as f64 * 0.01);
+            assert!(r < last);
+            last = r;
+        }
+    }
+
+    #[test]
+    fn swing_error_is_taken_on_the_circle() {
+        let exc = ExcavatorParams::default();
+        let q = [1f64.to_radians(), 0.3, -1.6, 0.0];
+        let pose = exc.forward(&q);
+        let th = 359f64.to_radians();
+        let target = Vector3::new(6.0 * th.cos(), 6.0 * th.sin(), 0.0);
+        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m);
+        assert!((t.d_swg - 2f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn hand_computed_pose() {
+        // swing 0, arm tip at (6, 0, 1), tip at (6.5, 0, 0); target (0, 5, -0.2) (azimuth 90°).
+        let pose = Pose {
+            boom_tip: Vector3::zeros(),
+            arm_tip: Vector3::new(6.0, 0.0, 1.0),
+            tip: Vector3::new(6.5, 0.0, 0.0),
+        };
+        let target = Vector3::new(0.0, 5.0, -0.2);
+        let p = RewardParams {
+            kind: RewardKind::Independent,
+            c1: 2.0,
+            c2: 0.5,
+        };
+        let t = evaluate(&p, 0.0, &pose, &target, 1.5);
+        // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
+        assert_eq!(
+            arm_tip_target(&target, 0.0, 1.5),
+            Vector3::new(5.0, 0.0, 1.3)
+        );
+        assert!((t.d_swg - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert!((t.d_bmarm - (1.0f64 + 0.09).sqrt()).abs() < 1e-12);
+        // p̂^{bkt} = (6, 0, -0.5): below the actual pivot
+        assert!((t.d_bkt - (0.25f64 + 0.25).sqrt()).abs() < 1e-12);
+        let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2)
+            + 0.5 * shaping(1.09f64.sqrt())
+            + shaping(0.5f64.sqrt());
+        assert!((t.reward - want).abs() < 1e-12);
+        let e = evaluate(
+            &RewardParams {
+                kind: RewardKind::Euclidean,
+                ..p
+            },
+            0.0,
+            &pose,
+            &target,
+            1.5,
+        );
+        assert!((e.reward - shaping((6.5f64.powi(2) + 25.0 + 0.04).sqrt())).abs() < 1e-12);
+    }
+
+    /// Reference values computed from the paper's equations in our frame (shared/golden).
+    #[test]
+    fn matches_golden_independent_reward() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/golden_independent_reward.csv"
+        );
+        let text = std::fs::read_to_string(path).expect("golden file");
+        let mut rows = 0;
+        for line in text.lines().filter(|l| !l.starts_with('#')).skip(1) {
+            let v: Vec<f64> = line.split(',').map(|s| s.parse().unwrap()).collect();
+            let pose = Pose {
+                boom_tip: Vector3::zeros(),
+                arm_tip: Vector3::new(v[1], v[2], v[3]),
+                tip: Vector3::new(v[4], v[5], v[6]),
+            };
+            let target = Vector3::new(v[7], v[8], v[9]);
+            let p = RewardParams {
+                kind: RewardKind::Independent,
+                c1: v[11],
+                c2: v[12],
+            };
+            let t = evaluate(&p, v[0], &pose, &target, v[10]);
+            let got = [
+                t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip,
+            ];
+            for (g, w) in got.iter().zip(&v[13..21]) {
+                assert!(
+                    (g - w).abs() < 1e-6 * (1.0 + w.abs()),
+                    "row {rows}: {got:?} vs {:?}",
+                    &v[13..]
+                );
+            }
+            let e = evaluate(
+                &RewardParams {
+                    kind: RewardKind::Euclidean,
+                    ..p
+                },
+                v[0],
+                &pose,
+                &target,
+                v[10],
+            );
+            assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
+            rows += 1;
+        }
+        assert!(rows >= 60, "golden rows read: {rows}");
+    }
+}

@@ -1,0 +1,236 @@
+//! Hydraulic actuator model, one channel per joint (design.md):
+//!
+//! ```text
+//! u ∈ [-1, 1] → deadband → speed target v* = u'·v_max(sign) → dead time T_d
+//!             → first-order lag  τ·dv/dt = v*(t - T_d) - v → θ += v·h, stopped at the limits
+//! ```
+//!
+//! The deadband models the spool overlap of the main valve: |u| ≤ δ gives no flow, beyond it
+//! the flow rises linearly so that |u| = 1 still gives full speed: u' = sign(u)(|u| - δ)/(1 - δ).
+//! The lag is discretised exactly for a piecewise-constant input: v ← v + α(v* - v),
+//! α = 1 - exp(-h/τ). The dead time is a ring buffer of `round(T_d/h)` sub-steps.
+
+use super::kinematics::{ExcavatorParams, N_JOINTS, wrap_angle};
+use serde::{Deserialize, Serialize};
+
+/// The `[actuator]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorParams {
+    /// Commands with |u| at or below this give no motion (valve overlap), normalised units.
+    pub deadband: f64,
+    /// Pure transport delay between command and flow, s (literature: 0.1-0.3 s, up to 0.5 s).
+    pub dead_time_s: f64,
+    /// First-order time constant of boom, arm and bucket, s (literature: 0.1-0.2 s).
+    pub lag_s: f64,
+    /// First-order time constant of the swing (larger inertia), s.
+    pub swing_lag_s: f64,
+    /// Physics sub-steps per control step (h = control_dt_s / substeps).
+    pub substeps: usize,
+}
+
+impl Default for ActuatorParams {
+    fn default() -> Self {
+        Self {
+            deadband: 0.05,
+            dead_time_s: 0.15,
+            lag_s: 0.15,
+            swing_lag_s: 0.3,
+            substeps: 10,
+        }
+    }
+}
+
+/// State of the four actuator channels and the joint angles they drive.
+#[derive(Clone, Debug)]
+pub struct Hydraulics {
+    /// Joint angles, rad (swing wrapped to (-π, π]).
+    pub q: [f64; N_JOINTS],
+    /// Joint speeds, rad/s.
+    pub v: [f64; N_JOINTS],
+    /// Speed limits (positive, negative direction), rad/s.
+    v_max: [(f64, f64); N_JOINTS],
+    /// Joint ranges; swing has none.
+    range: [Option<(f64, f64)>; N_JOINTS],
+    /// Lag factor α per joint.
+    alpha: [f64; N_JOINTS],
+    deadband: f64,
+    /// Sub-step h, s.
+    h: f64,
+    /// Delay line of speed targets, one slot per sub-step; `head` is the oldest.
+    delay: Vec<[f64; N_JOINTS]>,
+    head: usize,
+}
+
+impl Hydraulics {
+    /// `control_dt_s` is split into `act.substeps` sub-steps.
+    pub fn new(exc: &ExcavatorParams, act: &ActuatorParams, control_dt_s: f64) -> Self {
+        let h = control_dt_s / act.substeps as f64;
+        let lag = |j: usize| if j == 0 { act.swing_lag_s } else { act.lag_s };
+        let alpha = std::array::from_fn(|j| {
+            if lag(j) > 0.0 {
+                1.0 - (-h / lag(j)).exp()
+            } else {
+                1.0
+            }
+        });
+        let n_delay = (act.dead_time_s / h).round() as usize;
+        Self {
+            q: [0.0; N_JOINTS],
+            v: [0.0; N_JOINTS],
+            v_max: std::array::from_fn(|j| exc.speed_limits(j)),
+            range: std::array::from_fn(|j| exc.joint_range(j)),
+            alpha,
+            deadband: act.deadband,
+            h,
+            delay: vec![[0.0; N_JOINTS]; n_delay],
+            head: 0,
+        }
+    }
+
+    /// Put the joints at `q` at rest with an empty (zero) delay line.
+    pub fn reset(&mut self, q: [f64; N_JOINTS]) {
+        self.q = q;
+        self.q[0] = wrap_angle(q[0]);
+        self.v = [0.0; N_JOINTS];
+        self.delay.iter_mut().for_each(|s| *s = [0.0; N_JOINTS]);
+        self.head = 0;
+    }
+
+    /// Speed target v* of a command after deadband and speed limit, rad/s.
+    pub fn speed_target(&self, j: usize, u: f64) -> f64 {
+        let u = u.clamp(-1.0, 1.0);
+        let mag = u.abs();
+        if mag <= self.deadband {
+            return 0.0;
+        }
+        let scaled = (mag - self.deadband) / (1.0 - self.deadband);
+        let (pos, neg) = self.v_max[j];
+        if u > 0.0 { scaled * pos } else { -scaled * neg }
+    }
+
+    /// Advance one control period holding the commands `u` (normalised, clipped to [-1, 1]).
+    pub fn step(&mut self, u: &[f64; N_JOINTS], substeps: usize) {
+        let target: [f64; N_JOINTS] = std::array::from_fn(|j| self.speed_target(j, u[j]));
+        for _ in 0..substeps {
+            let delayed = if self.delay.is_empty() {
+                target
+            } else {
+                let out = std::mem::replace(&mut self.delay[self.head], target);
+                self.head = (self.head + 1) % self.delay.len();
+                out
+            };
+            for j in 0..N_JOINTS {
+                self.v[j] += self.alpha[j] * (delayed[j] - self.v[j]);
+                let q = self.q[j] + self.v[j] * self.h;
+                self.q[j] = match self.range[j] {
+                    None => wrap_angle(q),
+                    Some((lo, hi)) => {
+                        // the cylinder is at its end stop: no further motion outwards
+                        if q <= lo || q >= hi {
+                            self.v[j] = 0.0;
+                        }
+                        q.clamp(lo, hi)
+                    }
+                };
+            }
+        }
+    }
+
+    /// Sub-step length h, s.
+    pub fn substep_s(&self) -> f64 {
+        self.h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.05;
+
+    fn setup() -> (Hydraulics, ActuatorParams, ExcavatorParams) {
+        let exc = ExcavatorParams::default();
+        let act = ActuatorParams::default();
+        let mut h = Hydraulics::new(&exc, &act, DT);
+        h.reset([0.0, 0.0, -1.5, 0.0]);
+        (h, act, exc)
+    }
+
+    /// Step the arm channel (index 2) one sub-step at a time to check the timing precisely.
+    #[test]
+    fn step_response_dead_time_then_first_order_lag() {
+        let (mut h, act, exc) = setup();
+        let sub = h.substep_s();
+        let n_dead = (act.dead_time_s / sub).round() as usize;
+        let n_tau = (act.lag_s / sub).round() as usize;
+        let u = [0.0, 0.0, 1.0, 0.0];
+        for _ in 0..n_dead {
+            h.step(&u, 1);
+            assert_eq!(h.v[2], 0.0, "nothing moves during the dead time");
+            assert_eq!(h.q[2], -1.5);
+        }
+        for _ in 0..n_tau {
+            h.step(&u, 1);
+        }
+        let frac = h.v[2] / exc.arm_speed_rad_s;
+        assert!(
+            (frac - (1.0 - (-1.0f64).exp())).abs() < 1e-9,
+            "63 % after one τ, got {frac}"
+        );
+        for _ in 0..(20.0 / sub) as usize {
+            h.step(&u, 1);
+        }
+        // the arm has reached its upper stop and is held there
+        assert_eq!(h.q[2], exc.arm_max_rad);
+        assert_eq!(h.v[2], 0.0);
+    }
+
+    #[test]
+    fn zero_command_gives_no_drift() {
+        let (mut h, _, _) = setup();
+        let q0 = h.q;
+        for _ in 0..1000 {
+            h.step(&[0.0; 4], 10);
+        }
+        assert_eq!(h.q, q0);
+    }
+
+    #[test]
+    fn deadband_blocks_small_commands_and_full_command_gives_full_speed() {
+        let (h, act, exc) = setup();
+        assert_eq!(h.speed_target(1, act.deadband * 0.99), 0.0);
+        assert_eq!(h.speed_target(1, -act.deadband), 0.0);
+        assert!(h.speed_target(1, act.deadband + 0.01) > 0.0);
+        assert_eq!(h.speed_target(1, 1.0), exc.boom_raise_speed_rad_s);
+        // boom lowers faster than it raises
+        assert_eq!(h.speed_target(1, -1.0), -exc.boom_lower_speed_rad_s);
+        assert!(exc.boom_lower_speed_rad_s > exc.boom_raise_speed_rad_s);
+        // commands beyond ±1 are clipped
+        assert_eq!(h.speed_target(3, 7.0), exc.bucket_speed_rad_s);
+    }
+
+    #[test]
+    fn saturated_commands_never_leave_the_joint_range() {
+        let (mut h, _, exc) = setup();
+        for sign in [1.0, -1.0, 1.0] {
+            for _ in 0..400 {
+                h.step(&[sign; 4], 10);
+                for j in 1..4 {
+                    let (lo, hi) = exc.joint_range(j).unwrap();
+                    assert!(h.q[j] >= lo && h.q[j] <= hi);
+                }
+                assert!(h.q[0] > -std::f64::consts::PI && h.q[0] <= std::f64::consts::PI);
+            }
+        }
+    }
+
+    #[test]
+    fn steady_speed_matches_limit() {
+        let (mut h, _, exc) = setup();
+        for _ in 0..100 {
+            h.step(&[1.0, 0.0, 0.0, 0.0], 10);
+        }
+        assert!((h.v[0] - exc.swing_speed_rad_s).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,10 @@
+//! The simulator: kinematics, hydraulic actuators and the machine that combines them.
+//! It knows nothing of learning.
+
+pub mod actuator;
+pub mod excavator;
+pub mod kinematics;
+
+pub use actuator::ActuatorParams;
+pub use excavator::Excavator;
+pub use kinematics::{ExcavatorParams, N_JOINTS, Pose};

@@ -1,0 +1,362 @@
+//! Tip trajectories: CSV `t,x,y,z` (s, m, world frame), `#` comments, linear interpolation.
+//! The shipped files are compiled into the binary so `--traj linear` works from anywhere.
+
+use crate::sim::ExcavatorParams;
+use nalgebra::Vector3;
+use rand::Rng;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+
+/// A time-stamped tip path.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    pub name: String,
+    /// Strictly increasing, starting at 0, s.
+    pub t: Vec<f64>,
+    /// Tip targets, m.
+    pub p: Vec<Vector3<f64>>,
+}
+
+/// What is wrong with a trajectory file, and where.
+#[derive(Debug, thiserror::Error)]
+pub enum TrajError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
+    #[error("{file}: line {line}: {reason}")]
+    Bad {
+        file: String,
+        line: u64,
+        reason: String,
+    },
+    #[error("{file}: {reason}")]
+    File { file: String, reason: String },
+}
+
+/// Shipped trajectories, in evaluation order.
+pub const SHIPPED: [(&str, &str); 7] = [
+    ("linear_lv0", include_str!("../trajectories/linear_lv0.csv")),
+    ("linear_lv1", include_str!("../trajectories/linear_lv1.csv")),
+    ("linear_lv2", include_str!("../trajectories/linear_lv2.csv")),
+    ("linear_lv3", include_str!("../trajectories/linear_lv3.csv")),
+    ("slope_lv0", include_str!("../trajectories/slope_lv0.csv")),
+    ("slope_lv1", include_str!("../trajectories/slope_lv1.csv")),
+    ("slope_lv2", include_str!("../trajectories/slope_lv2.csv")),
+];
+
+impl Trajectory {
+    /// Parse CSV text; `file` names the source in errors. Every point must be reachable by
+    /// `exc` with the bucket vertical.
+    pub fn parse(file: &str, text: &str, exc: &ExcavatorParams) -> Result<Self, TrajError> {
+        let bad = |line: u64, reason: String| TrajError::Bad {
+            file: file.to_string(),
+            line,
+            reason,
+        };
+        let mut rdr = csv::ReaderBuilder::new()
+            .comment(Some(b'#'))
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let header = rdr
+            .headers()
+            .map_err(|e| bad(e.position().map_or(1, |p| p.line()), e.to_string()))?
+            .clone();
+        let names: Vec<&str> = header.iter().collect();
+        if names != ["t", "x", "y", "z"] {
+            let line = header.position().map_or(1, |p| p.line());
+            return Err(bad(
+                line,
+                format!("header must be `t,x,y,z`, found `{}`", names.join(",")),
+            ));
+        }
+        let (mut t, mut p) = (Vec::new(), Vec::new());
+        for rec in rdr.records() {
+            let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+            let line = rec.position().map_or(0, |p| p.line());
+            if rec.len() != 4 {
+                return Err(bad(
+                    line,
+                    format!("expected 4 columns t,x,y,z, found {}", rec.len()),
+                ));
+            }
+            let mut v = [0.0; 4];
+            for (i, (field, col)) in rec.iter().zip(["t", "x", "y", "z"]).enumerate() {
+                let x: f64 = field
+                    .parse()
+                    .map_err(|_| bad(line, format!("column {col}: `{field}` is not a number")))?;
+                if !x.is_finite() {
+                    return Err(bad(line, format!("column {col}: `{field}` is not finite")));
+                }
+                v[i] = x;
+            }
+            match t.last() {
+                None if v[0] != 0.0 => {
+                    return Err(bad(line, format!("time must start at 0, found {}", v[0])));
+                }
+                Some(&last) if v[0] <= last => {
+                    return Err(bad(
+                        line,
+                        format!("time must increase strictly: {} after {last}", v[0]),
+                    ));
+                }
+                _ => {}
+            }
+            let pt = Vector3::new(v[1], v[2], v[3]);
+            exc.inverse_vertical(&pt).map_err(|e| {
+                bad(
+                    line,
+                    format!("point ({}, {}, {}) m is unreachable: {e}", v[1], v[2], v[3]),
+                )
+            })?;
+            t.push(v[0]);
+            p.push(pt);
+        }
+        if t.len() < 2 {
+            return Err(TrajError::File {
+                file: file.to_string(),
+                reason: format!("needs at least 2 rows, found {}", t.len()),
+            });
+        }
+        let name = Path::new(file)
+            .file_stem()
+            .map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
+        Ok(Self { name, t, p })
+    }
+
+    pub fn load(path: &Path, exc: &ExcavatorParams) -> Result<Self, TrajError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| TrajError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::parse(&file, &text, exc)
+    }
+
+    /// Resolve a `--traj` argument: `linear`, `slope`, `all`, a shipped name, or a CSV path.
+    pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, TrajError> {
+        let pick = |prefix: &str| -> Result<Vec<Self>, TrajError> {
+            SHIPPED
+                .iter()
+                .filter(|(n, _)| n.starts_with(prefix))
+                .map(|(n, text)| Self::parse(&format!("{n}.csv"), text, exc))
+                .collect()
+        };
+        match spec {
+            "linear" | "slope" => pick(spec),
+            "all" => pick(""),
+            s => match SHIPPED.iter().find(|(n, _)| *n == s) {
+                Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
+                None => Ok(vec![Self::load(Path::new(s), exc)?]),
+            },
+        }
+    }
+
+    /// Duration, s.
+    pub fn duration_s(&self) -> f64 {
+        *self.t.last().expect("at least two rows")
+    }
+
+    /// Target at time `time` (s), linear between rows, held before 0 and after the end.
+    pub fn at(&self, time: f64) -> Vector3<f64> {
+        if time <= 0.0 {
+            return self.p[0];
+        }
+        let i = self.t.partition_point(|&ti| ti <= time);
+        if i >= self.t.len() {
+            return *self.p.last().expect("non-empty");
+        }
+        let (t0, t1) = (self.t[i - 1], self.t[i]);
+        let s = (time - t0) / (t1 - t0);
+        self.p[i - 1] + (self.p[i] - self.p[i - 1]) * s
+    }
+
+    /// A straight path from `a` to `b` at `speed_m_s`, sampled every `dt_s`.
+    pub fn line(name: &str, a: Vector3<f64>, b: Vector3<f64>, speed_m_s: f64, dt_s: f64) -> Self {
+        let dur = (b - a).norm() / speed_m_s;
+        let n = (dur / dt_s).ceil().max(1.0) as usize;
+        let t: Vec<f64> = (0..=n).map(|i| dur * i as f64 / n as f64).collect();
+        let p = t.iter().map(|&ti| a + (b - a) * (ti / dur)).collect();
+        Self {
+            name: name.to_string(),
+            t,
+            p,
+        }
+    }
+
+    /// Write as CSV with a comment header.
+    pub fn to_csv(&self, comment: &str) -> String {
+        let mut s = format!("# {comment}\nt,x,y,z\n");
+        for (t, p) in self.t.iter().zip(&self.p) {
+            s += &format!("{t:.4},{:.5},{:.5},{:.5}\n", p.x, p.y, p.z);
+        }
+        s
+    }
+}
+
+/// The working region where training targets live and evaluation paths are drawn:
+/// cylindrical coordinates about the swing axis, every point reachable with the bucket vertical.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkRegion {
+    /// Horizontal reach from the swing axis, m.
+    pub reach_min_m: f64,
+    pub reach_max_m: f64,
+    /// Azimuth (swing direction of the target), rad.
+    pub azimuth_min_rad: f64,
+    pub azimuth_max_rad: f64,
+    /// Tip height, m.
+    pub z_min_m: f64,
+    pub z_max_m: f64,
+}
+
+impl Default for WorkRegion {
+    fn default() -> Self {
+        Self {
+            reach_min_m: 4.5,
+            reach_max_m: 8.0,
+            azimuth_min_rad: -45f64.to_radians(),
+            azimuth_max_rad: 45f64.to_radians(),
+            z_min_m: -1.0,
+            z_max_m: 1.5,
+        }
+    }
+}
+
+impl WorkRegion {
+    /// A uniform random point (uniform in reach, azimuth and height).
+    pub fn sample(&self, rng: &mut impl Rng) -> Vector3<f64> {
+        let r = rng.random_range(self.reach_min_m..=self.reach_max_m);
+        let a = rng.random_range(self.azimuth_min_rad..=self.azimuth_max_rad);
+        let z = rng.random_range(self.z_min_m..=self.z_max_m);
+        Vector3::new(r * a.cos(), r * a.sin(), z)
+    }
+
+    /// Is `p` inside (with a tolerance of 1 mm)?
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        let (r, a) = (p.x.hypot(p.y), p.y.atan2(p.x));
+        let tol = 1e-3;
+        r >= self.reach_min_m - tol
+            && r <= self.reach_max_m + tol
+            && a >= self.azimuth_min_rad - tol
+            && a <= self.azimuth_max_rad + tol
+            && p.z >= self.z_min_m - tol
+            && p.z <= self.z_max_m + tol
+    }
+
+    /// Does the straight segment a → b stay inside? (A chord of the cylinder sector can
+    /// pass closer to the swing axis than `reach_min_m`.)
+    pub fn contains_segment(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        (0..=20).all(|k| self.contains(&(a + (b - a) * (k as f64 / 20.0))))
+    }
+}
+
+/// `n` random straight paths in the region at random speeds in `[v_min, v_max]` m/s, at
+/// least `min_len_m` long: the unseen evaluation set (seeded, so reproducible).
+pub fn random_lines(
+    region: &WorkRegion,
+    seed: u64,
+    n: usize,
+    v_min: f64,
+    v_max: f64,
+    min_len_m: f64,
+) -> Vec<Trajectory> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|i| {
+            loop {
+                let (a, b) = (region.sample(&mut rng), region.sample(&mut rng));
+                if (b - a).norm() >= min_len_m && region.contains_segment(&a, &b) {
+                    let v = rng.random_range(v_min..=v_max);
+                    break Trajectory::line(&format!("random_{i:02}"), a, b, v, 0.25);
+                }
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn exc() -> ExcavatorParams {
+        ExcavatorParams::default()
+    }
+
+    fn err(text: &str) -> String {
+        Trajectory::parse("x.csv", text, &exc())
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn every_shipped_file_loads_is_reachable_non_radial_and_realistic() {
+        let all = Trajectory::resolve("all", &exc()).unwrap();
+        assert_eq!(all.len(), 7);
+        for tr in &all {
+            let speed = (tr.p[tr.p.len() - 1] - tr.p[0]).norm() / tr.duration_s();
+            assert!((0.2..=0.5).contains(&speed), "{}: {speed} m/s", tr.name);
+            let az0 = tr.p[0].y.atan2(tr.p[0].x);
+            let az1 = tr.p.last().unwrap().y.atan2(tr.p.last().unwrap().x);
+            assert!(
+                (az0 - az1).abs() > 10f64.to_radians(),
+                "{} must need swing",
+                tr.name
+            );
+            assert!(
+                tr.p.iter().all(|p| WorkRegion::default().contains(p)),
+                "{} in region",
+                tr.name
+            );
+        }
+        assert_eq!(Trajectory::resolve("linear", &exc()).unwrap().len(), 4);
+        assert_eq!(Trajectory::resolve("slope", &exc()).unwrap().len(), 3);
+    }
+
+    #[test]
+    fn interpolates_linearly_and_holds_ends() {
+        let tr = Trajectory::parse("a.csv", "t,x,y,z\n0,5,0,0\n2,7,0,1\n", &exc()).unwrap();
+        assert_eq!(tr.at(1.0), Vector3::new(6.0, 0.0, 0.5));
+        assert_eq!(tr.at(-3.0), Vector3::new(5.0, 0.0, 0.0));
+        assert_eq!(tr.at(9.0), Vector3::new(7.0, 0.0, 1.0));
+        assert_eq!(tr.name, "a");
+    }
+
+    #[test]
+    fn rejects_bad_files_with_line_and_reason() {
+        assert!(err("").contains("header"), "{}", err(""));
+        assert!(err("t,x,y\n0,5,0\n").contains("line 1: header"));
+        assert!(err("t,x,y,z\n0,5,0,0\n1,5,0\n").contains("line 3: expected 4 columns"));
+        assert!(err("t,x,y,z\n0,5,0,0\n1,5,0,0,0\n").contains("line 3: expected 4 columns"));
+        assert!(
+            err("t,x,y,z\n0,5,0,0\n1,abc,0,0\n")
+                .contains("line 3: column x: `abc` is not a number")
+        );
+        assert!(
+            err("t,x,y,z\n0,5,0,0\n1,NaN,0,0\n").contains("line 3: column x: `NaN` is not finite")
+        );
+        assert!(err("t,x,y,z\n0,5,0,0\n1,5,inf,0\n").contains("not finite"));
+        assert!(err("t,x,y,z\n0,5,0,0\n0,5,0,0\n").contains("line 3: time must increase"));
+        assert!(err("t,x,y,z\n1,5,0,0\n2,5,0,0\n").contains("line 2: time must start at 0"));
+        assert!(
+            err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n")
+                .contains("line 4: point (30, 0, 0) m is unreachable")
+        );
+        assert!(err("t,x,y,z\n0,5,0,0\n").contains("at least 2 rows"));
+    }
+
+    #[test]
+    fn random_lines_are_reproducible_and_inside() {
+        let r = WorkRegion::default();
+        let a = random_lines(&r, 7, 20, 0.1, 0.4, 1.0);
+        let b = random_lines(&r, 7, 20, 0.1, 0.4, 1.0);
+        assert_eq!(a.len(), 20);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.p, y.p);
+            assert!(x.p.iter().all(|p| exc().inverse_vertical(p).is_ok()));
+        }
+    }
+}
