@@ -3,6 +3,7 @@
 //! the learner (`nn`, `rl`) knows nothing of excavators — it sees the `env::Env` trait.
 
 pub mod env;
+pub mod eval;
 pub mod reward;
 pub mod sim;
 pub mod traj;

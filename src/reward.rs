@@ -28,22 +28,14 @@ pub struct RewardParams {
 
 impl Default for RewardParams {
     fn default() -> Self {
-        Self {
-            kind: RewardKind::Independent,
-            c1: 1.0,
-            c2: 1.0,
-        }
+        Self { kind: RewardKind::Independent, c1: 1.0, c2: 1.0 }
     }
 }
 
 /// Shaping of one distance: r^k = -(d^k)² if d^k > 1, else 4(d^k - 1)² - 1 (eq. 13).
 /// +3 at d = 0, 0 at d = 0.5, -1 at d = 1 (continuous there).
 pub fn shaping(d: f64) -> f64 {
-    if d > 1.0 {
-        -d * d
-    } else {
-        4.0 * (d - 1.0) * (d - 1.0) - 1.0
-    }
+    if d > 1.0 { -d * d } else { 4.0 * (d - 1.0) * (d - 1.0) - 1.0 }
 }
 
 /// Distances and partial rewards of one step.
@@ -73,13 +65,7 @@ pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> V
 }
 
 /// Evaluate both rewards for a pose; `reward` holds the one selected by `p.kind`.
-pub fn evaluate(
-    p: &RewardParams,
-    swing_rad: f64,
-    pose: &Pose,
-    target: &Vector3<f64>,
-    bucket_m: f64,
-) -> RewardTerms {
+pub fn evaluate(p: &RewardParams, swing_rad: f64, pose: &Pose, target: &Vector3<f64>, bucket_m: f64) -> RewardTerms {
     let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
     let d_swg = wrap_angle(swing_target - swing_rad).abs(); // eq. (10), on the circle
     let d_bmarm = (arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip).norm(); // eq. (11)
@@ -92,16 +78,7 @@ pub fn evaluate(
         RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
         RewardKind::Euclidean => shaping(d_tip),
     };
-    RewardTerms {
-        d_swg,
-        d_bmarm,
-        d_bkt,
-        r_swg,
-        r_bmarm,
-        r_bkt,
-        d_tip,
-        reward,
-    }
+    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, reward }
 }
 
 #[cfg(test)]
@@ -140,51 +117,27 @@ mod tests {
     #[test]
     fn hand_computed_pose() {
         // swing 0, arm tip at (6, 0, 1), tip at (6.5, 0, 0); target (0, 5, -0.2) (azimuth 90°).
-        let pose = Pose {
-            boom_tip: Vector3::zeros(),
-            arm_tip: Vector3::new(6.0, 0.0, 1.0),
-            tip: Vector3::new(6.5, 0.0, 0.0),
-        };
+        let pose =
+            Pose { boom_tip: Vector3::zeros(), arm_tip: Vector3::new(6.0, 0.0, 1.0), tip: Vector3::new(6.5, 0.0, 0.0) };
         let target = Vector3::new(0.0, 5.0, -0.2);
-        let p = RewardParams {
-            kind: RewardKind::Independent,
-            c1: 2.0,
-            c2: 0.5,
-        };
+        let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5 };
         let t = evaluate(&p, 0.0, &pose, &target, 1.5);
         // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
-        assert_eq!(
-            arm_tip_target(&target, 0.0, 1.5),
-            Vector3::new(5.0, 0.0, 1.3)
-        );
+        assert_eq!(arm_tip_target(&target, 0.0, 1.5), Vector3::new(5.0, 0.0, 1.3));
         assert!((t.d_swg - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert!((t.d_bmarm - (1.0f64 + 0.09).sqrt()).abs() < 1e-12);
         // p̂^{bkt} = (6, 0, -0.5): below the actual pivot
         assert!((t.d_bkt - (0.25f64 + 0.25).sqrt()).abs() < 1e-12);
-        let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2)
-            + 0.5 * shaping(1.09f64.sqrt())
-            + shaping(0.5f64.sqrt());
+        let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2) + 0.5 * shaping(1.09f64.sqrt()) + shaping(0.5f64.sqrt());
         assert!((t.reward - want).abs() < 1e-12);
-        let e = evaluate(
-            &RewardParams {
-                kind: RewardKind::Euclidean,
-                ..p
-            },
-            0.0,
-            &pose,
-            &target,
-            1.5,
-        );
+        let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, 0.0, &pose, &target, 1.5);
         assert!((e.reward - shaping((6.5f64.powi(2) + 25.0 + 0.04).sqrt())).abs() < 1e-12);
     }
 
     /// Reference values computed from the paper's equations in our frame (shared/golden).
     #[test]
     fn matches_golden_independent_reward() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/golden_independent_reward.csv"
-        );
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/golden_independent_reward.csv");
         let text = std::fs::read_to_string(path).expect("golden file");
         let mut rows = 0;
         for line in text.lines().filter(|l| !l.starts_with('#')).skip(1) {
@@ -195,32 +148,13 @@ mod tests {
                 tip: Vector3::new(v[4], v[5], v[6]),
             };
             let target = Vector3::new(v[7], v[8], v[9]);
-            let p = RewardParams {
-                kind: RewardKind::Independent,
-                c1: v[11],
-                c2: v[12],
-            };
+            let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12] };
             let t = evaluate(&p, v[0], &pose, &target, v[10]);
-            let got = [
-                t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip,
-            ];
+            let got = [t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip];
             for (g, w) in got.iter().zip(&v[13..21]) {
-                assert!(
-                    (g - w).abs() < 1e-6 * (1.0 + w.abs()),
-                    "row {rows}: {got:?} vs {:?}",
-                    &v[13..]
-                );
+                assert!((g - w).abs() < 1e-6 * (1.0 + w.abs()), "row {rows}: {got:?} vs {:?}", &v[13..]);
             }
-            let e = evaluate(
-                &RewardParams {
-                    kind: RewardKind::Euclidean,
-                    ..p
-                },
-                v[0],
-                &pose,
-                &target,
-                v[10],
-            );
+            let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10]);
             assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
             rows += 1;
         }

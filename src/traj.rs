@@ -22,16 +22,9 @@ pub struct Trajectory {
 #[derive(Debug, thiserror::Error)]
 pub enum TrajError {
     #[error("{file}: cannot read: {source}")]
-    Io {
-        file: String,
-        source: std::io::Error,
-    },
+    Io { file: String, source: std::io::Error },
     #[error("{file}: line {line}: {reason}")]
-    Bad {
-        file: String,
-        line: u64,
-        reason: String,
-    },
+    Bad { file: String, line: u64, reason: String },
     #[error("{file}: {reason}")]
     File { file: String, reason: String },
 }
@@ -51,43 +44,29 @@ impl Trajectory {
     /// Parse CSV text; `file` names the source in errors. Every point must be reachable by
     /// `exc` with the bucket vertical.
     pub fn parse(file: &str, text: &str, exc: &ExcavatorParams) -> Result<Self, TrajError> {
-        let bad = |line: u64, reason: String| TrajError::Bad {
-            file: file.to_string(),
-            line,
-            reason,
-        };
+        let bad = |line: u64, reason: String| TrajError::Bad { file: file.to_string(), line, reason };
         let mut rdr = csv::ReaderBuilder::new()
             .comment(Some(b'#'))
             .flexible(true)
             .trim(csv::Trim::All)
             .from_reader(text.as_bytes());
-        let header = rdr
-            .headers()
-            .map_err(|e| bad(e.position().map_or(1, |p| p.line()), e.to_string()))?
-            .clone();
+        let header = rdr.headers().map_err(|e| bad(e.position().map_or(1, |p| p.line()), e.to_string()))?.clone();
         let names: Vec<&str> = header.iter().collect();
         if names != ["t", "x", "y", "z"] {
             let line = header.position().map_or(1, |p| p.line());
-            return Err(bad(
-                line,
-                format!("header must be `t,x,y,z`, found `{}`", names.join(",")),
-            ));
+            return Err(bad(line, format!("header must be `t,x,y,z`, found `{}`", names.join(","))));
         }
         let (mut t, mut p) = (Vec::new(), Vec::new());
         for rec in rdr.records() {
             let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
             let line = rec.position().map_or(0, |p| p.line());
             if rec.len() != 4 {
-                return Err(bad(
-                    line,
-                    format!("expected 4 columns t,x,y,z, found {}", rec.len()),
-                ));
+                return Err(bad(line, format!("expected 4 columns t,x,y,z, found {}", rec.len())));
             }
             let mut v = [0.0; 4];
             for (i, (field, col)) in rec.iter().zip(["t", "x", "y", "z"]).enumerate() {
-                let x: f64 = field
-                    .parse()
-                    .map_err(|_| bad(line, format!("column {col}: `{field}` is not a number")))?;
+                let x: f64 =
+                    field.parse().map_err(|_| bad(line, format!("column {col}: `{field}` is not a number")))?;
                 if !x.is_finite() {
                     return Err(bad(line, format!("column {col}: `{field}` is not finite")));
                 }
@@ -98,20 +77,13 @@ impl Trajectory {
                     return Err(bad(line, format!("time must start at 0, found {}", v[0])));
                 }
                 Some(&last) if v[0] <= last => {
-                    return Err(bad(
-                        line,
-                        format!("time must increase strictly: {} after {last}", v[0]),
-                    ));
+                    return Err(bad(line, format!("time must increase strictly: {} after {last}", v[0])));
                 }
                 _ => {}
             }
             let pt = Vector3::new(v[1], v[2], v[3]);
-            exc.inverse_vertical(&pt).map_err(|e| {
-                bad(
-                    line,
-                    format!("point ({}, {}, {}) m is unreachable: {e}", v[1], v[2], v[3]),
-                )
-            })?;
+            exc.inverse_vertical(&pt)
+                .map_err(|e| bad(line, format!("point ({}, {}, {}) m is unreachable: {e}", v[1], v[2], v[3])))?;
             t.push(v[0]);
             p.push(pt);
         }
@@ -121,18 +93,13 @@ impl Trajectory {
                 reason: format!("needs at least 2 rows, found {}", t.len()),
             });
         }
-        let name = Path::new(file)
-            .file_stem()
-            .map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
+        let name = Path::new(file).file_stem().map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
         Ok(Self { name, t, p })
     }
 
     pub fn load(path: &Path, exc: &ExcavatorParams) -> Result<Self, TrajError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TrajError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|source| TrajError::Io { file: file.clone(), source })?;
         Self::parse(&file, &text, exc)
     }
 
@@ -180,11 +147,7 @@ impl Trajectory {
         let n = (dur / dt_s).ceil().max(1.0) as usize;
         let t: Vec<f64> = (0..=n).map(|i| dur * i as f64 / n as f64).collect();
         let p = t.iter().map(|&ti| a + (b - a) * (ti / dur)).collect();
-        Self {
-            name: name.to_string(),
-            t,
-            p,
-        }
+        Self { name: name.to_string(), t, p }
     }
 
     /// Write as CSV with a comment header.
@@ -287,9 +250,7 @@ mod tests {
     }
 
     fn err(text: &str) -> String {
-        Trajectory::parse("x.csv", text, &exc())
-            .unwrap_err()
-            .to_string()
+        Trajectory::parse("x.csv", text, &exc()).unwrap_err().to_string()
     }
 
     #[test]
@@ -301,16 +262,8 @@ mod tests {
             assert!((0.2..=0.5).contains(&speed), "{}: {speed} m/s", tr.name);
             let az0 = tr.p[0].y.atan2(tr.p[0].x);
             let az1 = tr.p.last().unwrap().y.atan2(tr.p.last().unwrap().x);
-            assert!(
-                (az0 - az1).abs() > 10f64.to_radians(),
-                "{} must need swing",
-                tr.name
-            );
-            assert!(
-                tr.p.iter().all(|p| WorkRegion::default().contains(p)),
-                "{} in region",
-                tr.name
-            );
+            assert!((az0 - az1).abs() > 10f64.to_radians(), "{} must need swing", tr.name);
+            assert!(tr.p.iter().all(|p| WorkRegion::default().contains(p)), "{} in region", tr.name);
         }
         assert_eq!(Trajectory::resolve("linear", &exc()).unwrap().len(), 4);
         assert_eq!(Trajectory::resolve("slope", &exc()).unwrap().len(), 3);
@@ -331,20 +284,12 @@ mod tests {
         assert!(err("t,x,y\n0,5,0\n").contains("line 1: header"));
         assert!(err("t,x,y,z\n0,5,0,0\n1,5,0\n").contains("line 3: expected 4 columns"));
         assert!(err("t,x,y,z\n0,5,0,0\n1,5,0,0,0\n").contains("line 3: expected 4 columns"));
-        assert!(
-            err("t,x,y,z\n0,5,0,0\n1,abc,0,0\n")
-                .contains("line 3: column x: `abc` is not a number")
-        );
-        assert!(
-            err("t,x,y,z\n0,5,0,0\n1,NaN,0,0\n").contains("line 3: column x: `NaN` is not finite")
-        );
+        assert!(err("t,x,y,z\n0,5,0,0\n1,abc,0,0\n").contains("line 3: column x: `abc` is not a number"));
+        assert!(err("t,x,y,z\n0,5,0,0\n1,NaN,0,0\n").contains("line 3: column x: `NaN` is not finite"));
         assert!(err("t,x,y,z\n0,5,0,0\n1,5,inf,0\n").contains("not finite"));
         assert!(err("t,x,y,z\n0,5,0,0\n0,5,0,0\n").contains("line 3: time must increase"));
         assert!(err("t,x,y,z\n1,5,0,0\n2,5,0,0\n").contains("line 2: time must start at 0"));
-        assert!(
-            err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n")
-                .contains("line 4: point (30, 0, 0) m is unreachable")
-        );
+        assert!(err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n").contains("line 4: point (30, 0, 0) m is unreachable"));
         assert!(err("t,x,y,z\n0,5,0,0\n").contains("at least 2 rows"));
     }
 

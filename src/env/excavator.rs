@@ -90,12 +90,7 @@ pub struct ExcavatorEnv {
 }
 
 impl ExcavatorEnv {
-    pub fn new(
-        exc: ExcavatorParams,
-        act: ActuatorParams,
-        params: EnvParams,
-        reward: RewardParams,
-    ) -> Self {
+    pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
         let machine = Excavator::new(exc, act, params.control_dt_s);
         let target = machine.pose().tip;
         Self {
@@ -168,13 +163,7 @@ impl ExcavatorEnv {
 
     fn update_terms(&mut self) {
         let m = &self.machine;
-        self.terms = reward::evaluate(
-            &self.reward,
-            m.q()[0],
-            m.pose(),
-            &self.target,
-            m.params.bucket_m,
-        );
+        self.terms = reward::evaluate(&self.reward, m.q()[0], m.pose(), &self.target, m.params.bucket_m);
         let t = &self.terms;
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.d_tip];
     }
@@ -222,9 +211,7 @@ impl ExcavatorEnv {
         if self.rng.random_bool(p.static_prob) {
             self.target = p.region.sample(&mut self.rng);
             self.target_vel = Vector3::zeros();
-            self.segment_left_s = self
-                .rng
-                .random_range(p.static_hold_min_s..=p.static_hold_max_s);
+            self.segment_left_s = self.rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
             return;
         }
         // a moving segment from the current target to a new point whose chord stays inside
@@ -239,9 +226,7 @@ impl ExcavatorEnv {
         if speed < 0.01 || len < 1e-6 {
             // too slow to matter: hold the current point instead
             self.target_vel = Vector3::zeros();
-            self.segment_left_s = self
-                .rng
-                .random_range(p.static_hold_min_s..=p.static_hold_max_s);
+            self.segment_left_s = self.rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
         } else {
             self.target_vel = (end - self.target) * (speed / len);
             // whole control periods, so the target stops on (not past) the end point
@@ -262,11 +247,7 @@ impl Env for ExcavatorEnv {
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         let start = self.params.region.sample(&mut self.rng);
-        let q = self
-            .machine
-            .params
-            .inverse_vertical(&start)
-            .expect("working region is reachable (validated)");
+        let q = self.machine.params.inverse_vertical(&start).expect("working region is reachable (validated)");
         self.target = self.params.region.sample(&mut self.rng);
         self.target_vel = Vector3::zeros();
         self.segment_left_s = 0.0;
@@ -296,21 +277,12 @@ mod tests {
     use super::*;
 
     fn env(params: EnvParams) -> ExcavatorEnv {
-        ExcavatorEnv::new(
-            ExcavatorParams::default(),
-            ActuatorParams::default(),
-            params,
-            RewardParams::default(),
-        )
+        ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), params, RewardParams::default())
     }
 
     #[test]
     fn observation_layout_and_scaling() {
-        let mut e = env(EnvParams {
-            obs_target_velocity: true,
-            obs_tip_error: true,
-            ..Default::default()
-        });
+        let mut e = env(EnvParams { obs_target_velocity: true, obs_tip_error: true, ..Default::default() });
         assert_eq!(e.obs_dim(), 23);
         let mut obs = vec![0.0f32; 23];
         let q = [0.2, 0.3, -1.7, 0.1];
@@ -323,12 +295,7 @@ mod tests {
         assert!((obs[12] as f64 - -1.7 / PI).abs() < 1e-6);
         assert!((obs[16] as f64 - pose.arm_tip.z / 5.0).abs() < 1e-6);
         assert!((obs[20] as f64 - (tgt.x - pose.tip.x) / 5.0).abs() < 1e-6);
-        e.step_driven(
-            &[0.5, 0.0, 0.0, -0.2],
-            tgt,
-            Vector3::new(0.25, 0.0, 0.0),
-            &mut obs,
-        );
+        e.step_driven(&[0.5, 0.0, 0.0, -0.2], tgt, Vector3::new(0.25, 0.0, 0.0), &mut obs);
         assert_eq!(&obs[6..10], &[0.5, 0.0, 0.0, -0.2]);
         assert_eq!(obs[17], 0.5);
     }
@@ -361,10 +328,7 @@ mod tests {
             }
             last = t;
         }
-        assert!(
-            moving > 5000 && still > 2000 && jumps > 10,
-            "{moving} {still} {jumps}"
-        );
+        assert!(moving > 5000 && still > 2000 && jumps > 10, "{moving} {still} {jumps}");
         assert!(max_speed > 0.4 && max_speed <= 0.5 + 1e-9, "{max_speed}");
     }
 
@@ -387,10 +351,7 @@ mod tests {
 
     #[test]
     fn truncates_after_episode_steps_and_terminates_below_ground() {
-        let mut e = env(EnvParams {
-            episode_steps: 10,
-            ..Default::default()
-        });
+        let mut e = env(EnvParams { episode_steps: 10, ..Default::default() });
         let mut obs = vec![0.0f32; 17];
         e.reset(1, &mut obs);
         for k in 1..=10 {
@@ -398,13 +359,8 @@ mod tests {
             assert_eq!(s.truncated, k == 10);
             assert!(!s.terminated);
         }
-        let mut e = env(EnvParams {
-            terminate_below_z_m: -0.5,
-            ..Default::default()
-        });
-        let q = ExcavatorParams::default()
-            .inverse_vertical(&Vector3::new(7.0, 0.0, 0.0))
-            .unwrap();
+        let mut e = env(EnvParams { terminate_below_z_m: -0.5, ..Default::default() });
+        let q = ExcavatorParams::default().inverse_vertical(&Vector3::new(7.0, 0.0, 0.0)).unwrap();
         e.reset_to(q, Vector3::new(7.0, 0.0, 0.0), &mut obs);
         // lowering the boom drives the tip into the ground
         let ended = (0..200).any(|_| e.step(&[0.0, -1.0, 0.0, 0.0], &mut obs).terminated);

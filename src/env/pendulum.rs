@@ -40,18 +40,13 @@ impl Pendulum {
     pub fn step_torque(&mut self, torque: f64, obs: &mut [f32]) -> Step {
         let u = torque.clamp(-MAX_TORQUE, MAX_TORQUE);
         let cost = angle_normalize(self.th).powi(2) + 0.1 * self.thdot.powi(2) + 0.001 * u * u;
-        let newthdot = (self.thdot
-            + (3.0 * G / (2.0 * L) * self.th.sin() + 3.0 / (M * L * L) * u) * DT)
+        let newthdot = (self.thdot + (3.0 * G / (2.0 * L) * self.th.sin() + 3.0 / (M * L * L) * u) * DT)
             .clamp(-MAX_SPEED, MAX_SPEED);
         self.th += newthdot * DT;
         self.thdot = newthdot;
         self.steps += 1;
         self.observe(obs);
-        Step {
-            reward: -cost,
-            terminated: false,
-            truncated: self.steps >= MAX_EPISODE_STEPS,
-        }
+        Step { reward: -cost, terminated: false, truncated: self.steps >= MAX_EPISODE_STEPS }
     }
 }
 
@@ -85,27 +80,15 @@ mod tests {
     /// torque, the reward and the observation after it.
     #[test]
     fn matches_gymnasium_rollout() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/golden_pendulum_v1.csv"
-        );
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/golden_pendulum_v1.csv");
         let text = std::fs::read_to_string(path).unwrap();
         let mut obs = [0.0f32; 3];
         let mut n = 0;
         for line in text.lines().filter(|l| !l.starts_with('#')).skip(1) {
             let v: Vec<f64> = line.split(',').map(|s| s.parse().unwrap()).collect();
-            let mut p = Pendulum {
-                th: v[1],
-                thdot: v[2],
-                steps: 0,
-            };
+            let mut p = Pendulum { th: v[1], thdot: v[2], steps: 0 };
             let s = p.step_torque(v[3], &mut obs);
-            assert!(
-                (s.reward - v[4]).abs() < 1e-6,
-                "row {n}: {} vs {}",
-                s.reward,
-                v[4]
-            );
+            assert!((s.reward - v[4]).abs() < 1e-6, "row {n}: {} vs {}", s.reward, v[4]);
             for i in 0..3 {
                 assert!((obs[i] as f64 - v[5 + i]).abs() < 1e-5, "row {n} obs {i}");
             }

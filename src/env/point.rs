@@ -49,10 +49,6 @@ impl Env for PointGoal {
         }
         self.steps += 1;
         self.observe(obs);
-        Step {
-            reward: -self.distance() as f64,
-            terminated: false,
-            truncated: self.steps >= EPISODE_STEPS,
-        }
+        Step { reward: -self.distance() as f64, terminated: false, truncated: self.steps >= EPISODE_STEPS }
     }
 }

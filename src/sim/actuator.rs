@@ -31,13 +31,7 @@ pub struct ActuatorParams {
 
 impl Default for ActuatorParams {
     fn default() -> Self {
-        Self {
-            deadband: 0.05,
-            dead_time_s: 0.15,
-            lag_s: 0.15,
-            swing_lag_s: 0.3,
-            substeps: 10,
-        }
+        Self { deadband: 0.05, dead_time_s: 0.15, lag_s: 0.15, swing_lag_s: 0.3, substeps: 10 }
     }
 }
 
@@ -67,13 +61,7 @@ impl Hydraulics {
     pub fn new(exc: &ExcavatorParams, act: &ActuatorParams, control_dt_s: f64) -> Self {
         let h = control_dt_s / act.substeps as f64;
         let lag = |j: usize| if j == 0 { act.swing_lag_s } else { act.lag_s };
-        let alpha = std::array::from_fn(|j| {
-            if lag(j) > 0.0 {
-                1.0 - (-h / lag(j)).exp()
-            } else {
-                1.0
-            }
-        });
+        let alpha = std::array::from_fn(|j| if lag(j) > 0.0 { 1.0 - (-h / lag(j)).exp() } else { 1.0 });
         let n_delay = (act.dead_time_s / h).round() as usize;
         Self {
             q: [0.0; N_JOINTS],
@@ -174,10 +162,7 @@ mod tests {
             h.step(&u, 1);
         }
         let frac = h.v[2] / exc.arm_speed_rad_s;
-        assert!(
-            (frac - (1.0 - (-1.0f64).exp())).abs() < 1e-9,
-            "63 % after one τ, got {frac}"
-        );
+        assert!((frac - (1.0 - (-1.0f64).exp())).abs() < 1e-9, "63 % after one τ, got {frac}");
         for _ in 0..(20.0 / sub) as usize {
             h.step(&u, 1);
         }

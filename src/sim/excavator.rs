@@ -20,14 +20,7 @@ impl Excavator {
     pub fn new(params: ExcavatorParams, actuator: ActuatorParams, control_dt_s: f64) -> Self {
         let hyd = Hydraulics::new(&params, &actuator, control_dt_s);
         let pose = params.forward(&hyd.q);
-        Self {
-            params,
-            actuator,
-            hyd,
-            control_dt_s,
-            u: [0.0; N_JOINTS],
-            pose,
-        }
+        Self { params, actuator, hyd, control_dt_s, u: [0.0; N_JOINTS], pose }
     }
 
     /// Place the machine at rest at joint angles `q`, rad.

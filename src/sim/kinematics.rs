@@ -135,11 +135,7 @@ impl ExcavatorParams {
         let r3 = r2 + self.bucket_m * c3;
         let z3 = z2 + self.bucket_m * s3;
         let world = |r: f64, z: f64| Vector3::new(r * c, r * s, z);
-        Pose {
-            boom_tip: world(r1, z1),
-            arm_tip: world(r2, z2),
-            tip: world(r3, z3),
-        }
+        Pose { boom_tip: world(r1, z1), arm_tip: world(r2, z2), tip: world(r3, z3) }
     }
 
     /// Analytic inverse kinematics for a tip position with the bucket hanging vertically
@@ -154,11 +150,7 @@ impl ExcavatorParams {
         let (l1, l2) = (self.boom_m, self.arm_m);
         let cos_arm = (dx * dx + dz * dz - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
         if !(-1.0..=1.0).contains(&cos_arm) {
-            return Err(IkError::OutOfReach {
-                dist_m: dx.hypot(dz),
-                min_m: (l1 - l2).abs(),
-                max_m: l1 + l2,
-            });
+            return Err(IkError::OutOfReach { dist_m: dx.hypot(dz), min_m: (l1 - l2).abs(), max_m: l1 + l2 });
         }
         let arm = -cos_arm.acos();
         let boom = dz.atan2(dx) - (l2 * arm.sin()).atan2(l1 + l2 * arm.cos());
@@ -167,12 +159,7 @@ impl ExcavatorParams {
         for (j, &qj) in q.iter().enumerate().skip(1) {
             let (lo, hi) = self.joint_range(j).expect("non-swing joints have a range");
             if qj < lo - 1e-9 || qj > hi + 1e-9 {
-                return Err(IkError::JointLimit {
-                    joint: JOINT_NAMES[j],
-                    angle_rad: qj,
-                    min_rad: lo,
-                    max_rad: hi,
-                });
+                return Err(IkError::JointLimit { joint: JOINT_NAMES[j], angle_rad: qj, min_rad: lo, max_rad: hi });
             }
         }
         Ok(q)
@@ -182,17 +169,10 @@ impl ExcavatorParams {
 /// Why a tip position cannot be reached with the bucket vertical.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum IkError {
-    #[error(
-        "bucket pivot is {dist_m:.2} m from the boom foot, outside the reach {min_m:.2}..{max_m:.2} m"
-    )]
+    #[error("bucket pivot is {dist_m:.2} m from the boom foot, outside the reach {min_m:.2}..{max_m:.2} m")]
     OutOfReach { dist_m: f64, min_m: f64, max_m: f64 },
     #[error("needs {joint} at {:.1}°, outside its range {:.1}°..{:.1}°", angle_rad.to_degrees(), min_rad.to_degrees(), max_rad.to_degrees())]
-    JointLimit {
-        joint: &'static str,
-        angle_rad: f64,
-        min_rad: f64,
-        max_rad: f64,
-    },
+    JointLimit { joint: &'static str, angle_rad: f64, min_rad: f64, max_rad: f64 },
 }
 
 #[cfg(test)]
@@ -252,11 +232,7 @@ mod tests {
     #[test]
     fn inverse_vertical_round_trips_and_hangs_bucket() {
         let p = ExcavatorParams::default();
-        for tgt in [
-            Vector3::new(6.0, 1.0, 0.0),
-            Vector3::new(4.5, -1.5, -1.0),
-            Vector3::new(7.5, 2.0, 1.2),
-        ] {
+        for tgt in [Vector3::new(6.0, 1.0, 0.0), Vector3::new(4.5, -1.5, -1.0), Vector3::new(7.5, 2.0, 1.2)] {
             let q = p.inverse_vertical(&tgt).unwrap();
             let pose = p.forward(&q);
             assert!(close(&pose.tip, &tgt, 1e-9), "{tgt:?} -> {:?}", pose.tip);
@@ -269,15 +245,9 @@ mod tests {
     #[test]
     fn inverse_rejects_unreachable() {
         let p = ExcavatorParams::default();
-        assert!(matches!(
-            p.inverse_vertical(&Vector3::new(15.0, 0.0, 0.0)),
-            Err(IkError::OutOfReach { .. })
-        ));
+        assert!(matches!(p.inverse_vertical(&Vector3::new(15.0, 0.0, 0.0)), Err(IkError::OutOfReach { .. })));
         // close to the cab: needs the arm folded beyond its range
-        assert!(matches!(
-            p.inverse_vertical(&Vector3::new(3.0, 0.0, 1.5)),
-            Err(IkError::JointLimit { .. })
-        ));
+        assert!(matches!(p.inverse_vertical(&Vector3::new(3.0, 0.0, 1.5)), Err(IkError::JointLimit { .. })));
     }
 
     #[test]

@@ -1,0 +1,278 @@
+//! Evaluation along a path: roll out a controller, record every step, score the tracking.
+//!
+//! The machine starts at rest at a home pose; for `settle_s` the target holds the path's first
+//! point (unscored approach), then it moves along the path. The error of a scored step is
+//! e_t = ||P̂_t - P_t|| after the step; `rmse_cm` = sqrt(mean e_t²)·100 (the paper's μ_err),
+//! `max_err_cm` = max e_t·100.
+
+use crate::env::excavator::ExcavatorEnv;
+use crate::sim::N_JOINTS;
+use crate::sim::kinematics::wrap_angle;
+use crate::traj::Trajectory;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// The `[eval]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalParams {
+    /// Unscored approach holding the first point, s.
+    pub settle_s: f64,
+    /// Tip position of the rest pose every evaluation starts from (bucket vertical), m.
+    pub home_tip_m: [f64; 3],
+    /// Position gain of the IK reference controller, 1/s.
+    pub ik_gain_per_s: f64,
+}
+
+impl Default for EvalParams {
+    fn default() -> Self {
+        Self { settle_s: 5.0, home_tip_m: [6.0, 0.0, 1.0], ik_gain_per_s: 2.5 }
+    }
+}
+
+/// One control step of an evaluation (written by `eval --out` as CSV).
+#[derive(Clone, Debug, Serialize)]
+pub struct StepRecord {
+    /// Trajectory time; negative during the settle phase, s.
+    pub t_s: f64,
+    pub target_x_m: f64,
+    pub target_y_m: f64,
+    pub target_z_m: f64,
+    pub tip_x_m: f64,
+    pub tip_y_m: f64,
+    pub tip_z_m: f64,
+    pub q_swing_rad: f64,
+    pub q_boom_rad: f64,
+    pub q_arm_rad: f64,
+    pub q_bucket_rad: f64,
+    pub u_swing: f64,
+    pub u_boom: f64,
+    pub u_arm: f64,
+    pub u_bucket: f64,
+    pub err_m: f64,
+    pub scored: bool,
+}
+
+/// Scores of one trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    pub trajectory: String,
+    pub rmse_cm: f64,
+    pub max_err_cm: f64,
+    pub mean_err_cm: f64,
+    /// Trajectory time of the largest error, s.
+    pub worst_t_s: f64,
+    /// Scored steps.
+    pub steps: usize,
+}
+
+impl Metrics {
+    pub fn from_records(trajectory: &str, rec: &[StepRecord]) -> Self {
+        let scored: Vec<&StepRecord> = rec.iter().filter(|r| r.scored).collect();
+        let n = scored.len().max(1) as f64;
+        let worst = scored.iter().max_by(|a, b| a.err_m.total_cmp(&b.err_m));
+        Self {
+            trajectory: trajectory.to_string(),
+            rmse_cm: (scored.iter().map(|r| r.err_m * r.err_m).sum::<f64>() / n).sqrt() * 100.0,
+            max_err_cm: worst.map_or(0.0, |r| r.err_m * 100.0),
+            mean_err_cm: scored.iter().map(|r| r.err_m).sum::<f64>() / n * 100.0,
+            worst_t_s: worst.map_or(0.0, |r| r.t_s),
+            steps: scored.len(),
+        }
+    }
+}
+
+/// Anything that drives the excavator along a path through its normalised commands.
+pub trait Controller {
+    /// Called once before a rollout.
+    fn reset(&mut self) {}
+    /// Commands for the step starting at trajectory time `t_s`; `obs` is what a policy sees.
+    fn act(&mut self, env: &ExcavatorEnv, obs: &[f32], traj: &Trajectory, t_s: f64) -> [f32; N_JOINTS];
+}
+
+/// Model-based reference: analytic IK with the bucket vertical, feed-forward of the path's
+/// joint speeds and P feedback, both previewed by P_j = T_d + τ_j (dead time + lag) with a
+/// Smith-style prediction of where the joint will come to rest:
+///
+/// ```text
+/// q_pred = q + v·τ_j + Σ_{commands still in the dead-time pipeline} v_cmd·dt
+/// q̇_cmd  = q̇_des(t + P_j) + K·(q_des(t + P_j) - q_pred)
+/// ```
+///
+/// It acts only through the same commands as a policy: q̇_cmd is inverted through the speed
+/// limits and the deadband. Unlike a policy it sees the path ahead (preview).
+pub struct IkController {
+    pub gain_per_s: f64,
+    /// Speed commands of the last dead-time steps (rad/s), newest last.
+    pipeline: Vec<[f64; N_JOINTS]>,
+}
+
+impl IkController {
+    pub fn new(gain_per_s: f64) -> Self {
+        Self { gain_per_s, pipeline: Vec::new() }
+    }
+}
+
+impl Controller for IkController {
+    fn reset(&mut self) {
+        self.pipeline.clear();
+    }
+
+    fn act(&mut self, env: &ExcavatorEnv, _obs: &[f32], traj: &Trajectory, t_s: f64) -> [f32; N_JOINTS] {
+        let m = env.machine();
+        let (dt, act) = (m.control_dt_s, &m.actuator);
+        let (q, v) = (*m.q(), *m.qdot());
+        let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
+        let n_dead = (act.dead_time_s / dt).round() as usize;
+        let db = act.deadband;
+        let mut qdot_cmd = [0.0; N_JOINTS];
+        let u = std::array::from_fn(|j| {
+            let lag = if j == 0 { act.swing_lag_s } else { act.lag_s };
+            let t_p = t_s + act.dead_time_s + lag;
+            let (q_a, q_b) = (ik(t_p), ik(t_p + dt));
+            let in_pipeline: f64 = self.pipeline.iter().map(|c| c[j]).sum::<f64>() * dt;
+            let q_pred = q[j] + v[j] * lag + in_pipeline;
+            let ff = wrap_angle(q_b[j] - q_a[j]) / dt;
+            let qdot = ff + self.gain_per_s * wrap_angle(q_a[j] - q_pred);
+            // invert u → speed: the speed target is sign(u)(|u| - δ)/(1 - δ)·v_max
+            let v_max = if qdot >= 0.0 { m.speed_target(j, 1.0) } else { -m.speed_target(j, -1.0) };
+            let mag = (qdot.abs() / v_max).min(1.0);
+            // below 1 mrad/s stay inside the deadband: no hunting around the target
+            let u = if qdot.abs() < 1e-3 { 0.0 } else { qdot.signum() * (db + (1.0 - db) * mag) };
+            qdot_cmd[j] = m.speed_target(j, u);
+            u as f32
+        });
+        if n_dead > 0 {
+            if self.pipeline.len() == n_dead {
+                self.pipeline.remove(0);
+            }
+            self.pipeline.push(qdot_cmd);
+        }
+        u
+    }
+}
+
+/// Roll out `ctl` along `traj` and return every step; the env's own machine is used.
+pub fn rollout(env: &mut ExcavatorEnv, ctl: &mut dyn Controller, traj: &Trajectory, p: &EvalParams) -> Vec<StepRecord> {
+    let dt = env.params.control_dt_s;
+    let home = Vector3::from(p.home_tip_m);
+    let q0 = env.machine().params.inverse_vertical(&home).expect("home pose is reachable (validated)");
+    let mut obs = vec![0.0f32; env.params.obs_dim()];
+    env.reset_to(q0, traj.at(0.0), &mut obs);
+    let n_settle = (p.settle_s / dt).round() as i64;
+    let n_track = (traj.duration_s() / dt).ceil() as i64;
+    let mut out = Vec::with_capacity((n_settle + n_track) as usize);
+    ctl.reset();
+    for k in -n_settle..n_track {
+        let t = k as f64 * dt;
+        let u = ctl.act(env, &obs, traj, t);
+        let t_next = t + dt;
+        let target = traj.at(t_next);
+        // velocity of the path at t_next (zero while holding the first point)
+        let vel = if t_next < 0.0 {
+            Vector3::zeros()
+        } else {
+            (traj.at(t_next + 0.5 * dt) - traj.at(t_next - 0.5 * dt)) / dt
+        };
+        env.step_driven(&u, target, vel, &mut obs);
+        let m = env.machine();
+        let (tip, q) = (m.pose().tip, m.q());
+        out.push(StepRecord {
+            t_s: t_next,
+            target_x_m: target.x,
+            target_y_m: target.y,
+            target_z_m: target.z,
+            tip_x_m: tip.x,
+            tip_y_m: tip.y,
+            tip_z_m: tip.z,
+            q_swing_rad: q[0],
+            q_boom_rad: q[1],
+            q_arm_rad: q[2],
+            q_bucket_rad: q[3],
+            u_swing: m.u[0],
+            u_boom: m.u[1],
+            u_arm: m.u[2],
+            u_bucket: m.u[3],
+            err_m: (target - tip).norm(),
+            scored: t_next >= -1e-9,
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::excavator::EnvParams;
+    use crate::reward::RewardParams;
+    use crate::sim::{ActuatorParams, ExcavatorParams};
+
+    fn env() -> ExcavatorEnv {
+        ExcavatorEnv::new(
+            ExcavatorParams::default(),
+            ActuatorParams::default(),
+            EnvParams::default(),
+            RewardParams::default(),
+        )
+    }
+
+    fn rec(t: f64, err: f64, scored: bool) -> StepRecord {
+        StepRecord {
+            t_s: t,
+            target_x_m: 0.0,
+            target_y_m: 0.0,
+            target_z_m: 0.0,
+            tip_x_m: 0.0,
+            tip_y_m: 0.0,
+            tip_z_m: 0.0,
+            q_swing_rad: 0.0,
+            q_boom_rad: 0.0,
+            q_arm_rad: 0.0,
+            q_bucket_rad: 0.0,
+            u_swing: 0.0,
+            u_boom: 0.0,
+            u_arm: 0.0,
+            u_bucket: 0.0,
+            err_m: err,
+            scored,
+        }
+    }
+
+    #[test]
+    fn metrics_by_hand_and_settle_unscored() {
+        let r = [rec(-0.1, 5.0, false), rec(0.0, 0.03, true), rec(0.05, 0.04, true)];
+        let m = Metrics::from_records("x", &r);
+        assert_eq!(m.steps, 2);
+        assert!((m.rmse_cm - (0.5f64 * (9.0 + 16.0)).sqrt()).abs() < 1e-9);
+        assert!((m.max_err_cm - 4.0).abs() < 1e-12);
+        assert!((m.mean_err_cm - 3.5).abs() < 1e-9);
+        assert_eq!(m.worst_t_s, 0.05);
+    }
+
+    #[test]
+    fn ik_controller_tracks_every_shipped_path_closely() {
+        let mut e = env();
+        let p = EvalParams::default();
+        for tr in Trajectory::resolve("all", &ExcavatorParams::default()).unwrap() {
+            let r = rollout(&mut e, &mut IkController::new(p.ik_gain_per_s), &tr, &p);
+            let m = Metrics::from_records(&tr.name, &r);
+            // measured: rmse 0.36 cm, max 2.85 cm (the stop at the end of the path) on every file
+            assert!(m.rmse_cm < 1.0 && m.max_err_cm < 4.0, "{m:?}");
+            assert_eq!(m.steps as f64, (tr.duration_s() / 0.05).ceil());
+        }
+    }
+
+    #[test]
+    fn doing_nothing_scores_badly() {
+        struct Idle;
+        impl Controller for Idle {
+            fn act(&mut self, _: &ExcavatorEnv, _: &[f32], _: &Trajectory, _: f64) -> [f32; 4] {
+                [0.0; 4]
+            }
+        }
+        let mut e = env();
+        let tr = &Trajectory::resolve("linear_lv0", &ExcavatorParams::default()).unwrap()[0];
+        let m = Metrics::from_records("x", &rollout(&mut e, &mut Idle, tr, &EvalParams::default()));
+        assert!(m.rmse_cm > 100.0, "{m:?}");
+    }
+}
