@@ -258,7 +258,8 @@ mod tests {
             let m = Metrics::from_records(&tr.name, &r);
             // measured: rmse 0.36 cm, max 2.85 cm (the stop at the end of the path) on every file
             assert!(m.rmse_cm < 1.0 && m.max_err_cm < 4.0, "{m:?}");
-            assert_eq!(m.steps as f64, (tr.duration_s() / 0.05).ceil());
+            // scored: t = 0, dt, ..., ceil(T/dt)·dt
+            assert_eq!(m.steps as f64, (tr.duration_s() / 0.05).ceil() + 1.0);
         }
     }
 
