@@ -7,3 +7,4 @@ pub mod eval;
 pub mod reward;
 pub mod sim;
 pub mod traj;
+pub mod nn;

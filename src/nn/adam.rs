@@ -1,0 +1,99 @@
+//! Adam (Kingma & Ba 2015) with bias correction, in the form of `torch.optim.Adam`:
+//!
+//! ```text
+//! m ← β1·m + (1-β1)·g          v ← β2·v + (1-β2)·g²
+//! θ ← θ - lr/(1-β1^t) · m / (sqrt(v)/sqrt(1-β2^t) + ε)
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdamParams {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    /// Clip the global gradient norm to this value before the step; 0 = off.
+    pub max_grad_norm: f64,
+}
+
+impl Default for AdamParams {
+    fn default() -> Self {
+        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8, max_grad_norm: 0.0 }
+    }
+}
+
+/// Optimiser state for one flat parameter vector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Adam {
+    pub p: AdamParams,
+    pub m: Vec<f32>,
+    pub v: Vec<f32>,
+    /// Steps taken.
+    pub t: u64,
+}
+
+impl Adam {
+    pub fn new(p: AdamParams, n: usize) -> Self {
+        Self { p, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+
+    /// One step on `params` with gradient `grads` (clipped in place if configured).
+    pub fn step(&mut self, params: &mut [f32], grads: &mut [f32]) {
+        if self.p.max_grad_norm > 0.0 {
+            let norm = grads.iter().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt();
+            if norm > self.p.max_grad_norm {
+                let s = (self.p.max_grad_norm / norm) as f32;
+                grads.iter_mut().for_each(|g| *g *= s);
+            }
+        }
+        self.t += 1;
+        let (b1, b2) = (self.p.beta1 as f32, self.p.beta2 as f32);
+        // 1 - β in f64: 1 - 0.999f32 is off by 5e-5 relative
+        let (c1, c2) = ((1.0 - self.p.beta1) as f32, (1.0 - self.p.beta2) as f32);
+        let step = (self.p.lr / (1.0 - self.p.beta1.powi(self.t as i32))) as f32;
+        let inv_bc2 = (1.0 / (1.0 - self.p.beta2.powi(self.t as i32)).sqrt()) as f32;
+        let eps = self.p.eps as f32;
+        for i in 0..params.len() {
+            let g = grads[i];
+            self.m[i] = b1 * self.m[i] + c1 * g;
+            self.v[i] = b2 * self.v[i] + c2 * g * g;
+            params[i] -= step * self.m[i] / (self.v[i].sqrt() * inv_bc2 + eps);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two steps by hand from the formula of `torch.optim.Adam` (PyTorch docs, algorithm box):
+    /// θ0 = 1, g1 = 0.5, g2 = -0.25, lr = 0.1, β = (0.9, 0.999), ε = 1e-8.
+    #[test]
+    fn two_steps_match_hand_computation() {
+        let mut adam = Adam::new(AdamParams { lr: 0.1, ..Default::default() }, 1);
+        let mut th = [1.0f32];
+        adam.step(&mut th, &mut [0.5]);
+        // m1 = 0.05, v1 = 0.00025; m̂ = 0.5, v̂ = 0.25 → θ1 = 1 - 0.1·0.5/(0.5 + 1e-8)
+        let th1 = 1.0 - 0.1 * 0.5 / (0.5 + 1e-8);
+        assert!((th[0] as f64 - th1).abs() < 1e-7, "{} vs {th1}", th[0]);
+        adam.step(&mut th, &mut [-0.25]);
+        let m2: f64 = 0.9 * 0.05 + 0.1 * -0.25;
+        let v2: f64 = 0.999 * 0.00025 + 0.001 * 0.0625;
+        let th2 = th1 - 0.1 / (1.0 - 0.81) * m2 / (v2.sqrt() / (1.0 - 0.999f64.powi(2)).sqrt() + 1e-8);
+        assert!((th[0] as f64 - th2).abs() < 1e-6, "{} vs {th2}", th[0]);
+    }
+
+    #[test]
+    fn minimises_a_quadratic_and_clips() {
+        let mut adam = Adam::new(AdamParams { lr: 0.05, max_grad_norm: 1.0, ..Default::default() }, 2);
+        let mut x = [3.0f32, -2.0];
+        for _ in 0..2000 {
+            let mut g = [2.0 * x[0], 20.0 * x[1]];
+            adam.step(&mut x, &mut g);
+            assert!((g[0] * g[0] + g[1] * g[1]).sqrt() <= 1.0 + 1e-5);
+        }
+        assert!(x[0].abs() < 1e-2 && x[1].abs() < 1e-2, "{x:?}");
+    }
+}

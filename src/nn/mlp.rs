@@ -1,0 +1,249 @@
+//! Multi-layer perceptron with hand-written backprop over a batch.
+//!
+//! Layout (shared/perf-notes.md): the batch is the rows of a column-major matrix
+//! X (B × n_in); layer l has W_l (n_in × n_out) and b_l (n_out), Y = X·W + 1·bᵀ.
+//! Backward, with δ = ∂L/∂Y after the activation derivative:
+//!   ∂L/∂W = Xᵀ·δ,  ∂L/∂b = 1ᵀ·δ,  ∂L/∂X = δ·Wᵀ.
+//! All parameters live in one flat vector (W_1, b_1, W_2, b_2, ...) so Adam, Polyak averaging
+//! and model files see one slice. Hidden layers use ReLU; the output is linear or tanh.
+
+use super::gemm::{MatRef, matmul};
+use nalgebra::{DMatrix, RealField};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Scalars the MLP runs on (f32 for training, f64 for gradient checks).
+pub trait Real: RealField + Copy + num_traits::One + 'static {}
+impl Real for f32 {}
+impl Real for f64 {}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OutAct {
+    Linear,
+    Tanh,
+}
+
+/// Weights and the shape of the network.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mlp<T: Real = f32> {
+    /// Layer widths `[n_in, h_1, ..., n_out]`.
+    pub sizes: Vec<usize>,
+    pub out_act: OutAct,
+    /// Flat parameters W_1, b_1, W_2, b_2, ... (each W column-major n_in × n_out).
+    pub params: Vec<T>,
+}
+
+/// Per-batch-size buffers: activations and deltas of every layer, allocated once.
+pub struct Workspace<T: Real = f32> {
+    pub batch: usize,
+    /// `acts[0]` is the input (B × n_in); `acts[l]` the output of layer l (B × sizes[l]).
+    pub acts: Vec<DMatrix<T>>,
+    /// `deltas[l]` = ∂L/∂(pre-activation of layer l) for l ≥ 1; `deltas[0]` = ∂L/∂input.
+    pub deltas: Vec<DMatrix<T>>,
+}
+
+impl<T: Real> Workspace<T> {
+    pub fn new(sizes: &[usize], batch: usize) -> Self {
+        let mats = || sizes.iter().map(|&n| DMatrix::zeros(batch, n)).collect();
+        Self { batch, acts: mats(), deltas: mats() }
+    }
+
+    pub fn input_mut(&mut self) -> &mut DMatrix<T> {
+        &mut self.acts[0]
+    }
+
+    pub fn output(&self) -> &DMatrix<T> {
+        self.acts.last().expect("at least one layer")
+    }
+
+    /// ∂L/∂input after `backward`.
+    pub fn input_grad(&self) -> &DMatrix<T> {
+        &self.deltas[0]
+    }
+}
+
+impl<T: Real> Mlp<T> {
+    /// PyTorch's default `nn.Linear` initialisation: W, b ~ U(-1/√n_in, 1/√n_in).
+    pub fn new(sizes: &[usize], out_act: OutAct, rng: &mut impl Rng) -> Self {
+        assert!(sizes.len() >= 2 && sizes.iter().all(|&n| n > 0), "bad layer sizes {sizes:?}");
+        let mut params = Vec::with_capacity(Self::count(sizes));
+        for w in sizes.windows(2) {
+            let bound = 1.0 / (w[0] as f64).sqrt();
+            for _ in 0..(w[0] + 1) * w[1] {
+                params.push(nalgebra::convert(rng.random_range(-bound..bound)));
+            }
+        }
+        Self { sizes: sizes.to_vec(), out_act, params }
+    }
+
+    /// Number of parameters of a network with these widths.
+    pub fn count(sizes: &[usize]) -> usize {
+        sizes.windows(2).map(|w| (w[0] + 1) * w[1]).sum()
+    }
+
+    pub fn n_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    /// Offsets of W_l and b_l (l counted from 0) in `params`.
+    pub fn layer_offsets(&self, l: usize) -> (usize, usize) {
+        let w_off = Self::count(&self.sizes[..=l]);
+        (w_off, w_off + self.sizes[l] * self.sizes[l + 1])
+    }
+
+    /// (W_l, b_l) as slices.
+    pub fn layer(&self, l: usize) -> (&[T], &[T]) {
+        let (w, b) = self.layer_offsets(l);
+        (&self.params[w..b], &self.params[b..b + self.sizes[l + 1]])
+    }
+
+    pub fn workspace(&self, batch: usize) -> Workspace<T> {
+        Workspace::new(&self.sizes, batch)
+    }
+
+    /// Forward pass over `ws.acts[0]`; the result is `ws.output()`.
+    pub fn forward(&self, ws: &mut Workspace<T>) {
+        let last = self.n_layers() - 1;
+        for l in 0..=last {
+            let (w, b) = self.layer(l);
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (prev, rest) = ws.acts.split_at_mut(l + 1);
+            let (x, y) = (&prev[l], &mut rest[0]);
+            matmul(y.as_mut_slice(), x.into(), MatRef::col_major(w, n_in, n_out), false); // (B, n_out)
+            for (j, mut col) in y.column_iter_mut().enumerate() {
+                let bj = b[j];
+                if l < last {
+                    col.apply(|v| *v = (*v + bj).max(T::zero())); // ReLU
+                } else if self.out_act == OutAct::Tanh {
+                    col.apply(|v| *v = (*v + bj).tanh());
+                } else {
+                    col.apply(|v| *v += bj);
+                }
+            }
+        }
+    }
+
+    /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
+    /// Writes ∂L/∂params into `grads` (overwriting) when `param_grads`, and always ∂L/∂input
+    /// into `ws.deltas[0]` (used for the actor's ∂Q/∂a).
+    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, grads: &mut [T], param_grads: bool) {
+        let last = self.n_layers();
+        assert_eq!(grads.len(), self.params.len());
+        // δ_L = d_out ⊙ act'(y)
+        let y = &ws.acts[last];
+        let delta = &mut ws.deltas[last];
+        match self.out_act {
+            OutAct::Linear => delta.copy_from(d_out),
+            OutAct::Tanh => delta.zip_zip_apply(d_out, y, |d, g, y| *d = g * (T::one() - y * y)),
+        }
+        for l in (0..last).rev() {
+            let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (w_off, b_off) = self.layer_offsets(l);
+            let (d_lo, d_hi) = ws.deltas.split_at_mut(l + 1);
+            let delta = &d_hi[0]; // (B, n_out)
+            if param_grads {
+                let (gw, gb) = grads[w_off..b_off + n_out].split_at_mut(b_off - w_off);
+                matmul(gw, MatRef::from(&ws.acts[l]).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
+                for (j, col) in delta.column_iter().enumerate() {
+                    gb[j] = col.sum();
+                }
+            }
+            // ∂L/∂X = δ·Wᵀ (B, n_in), then through the ReLU of the layer below
+            let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t();
+            let dx = &mut d_lo[l];
+            matmul(dx.as_mut_slice(), delta.into(), w, false);
+            if l > 0 {
+                dx.zip_apply(&ws.acts[l], |d, a| {
+                    if a <= T::zero() {
+                        *d = T::zero()
+                    }
+                });
+            }
+        }
+    }
+
+    /// Polyak averaging θ' ← τθ + (1 - τ)θ'.
+    pub fn polyak_from(&mut self, online: &Self, tau: T) {
+        for (t, &o) in self.params.iter_mut().zip(&online.params) {
+            *t += tau * (o - *t);
+        }
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.params.iter().all(|p| p.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// Central finite differences in f64 against backprop, for every weight and bias of all
+    /// layers and for the input gradient, with a tanh and a linear head.
+    #[test]
+    fn finite_difference_gradient_check() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for out_act in [OutAct::Tanh, OutAct::Linear] {
+            let sizes = [5, 7, 6, 3];
+            let net = Mlp::<f64>::new(&sizes, out_act, &mut rng);
+            let batch = 4;
+            let mut ws = net.workspace(batch);
+            let x = DMatrix::from_fn(batch, 5, |_, _| rng.random_range(-1.0..1.0));
+            let target = DMatrix::from_fn(batch, 3, |_, _| rng.random_range(-1.0..1.0));
+            // L = ½ Σ (y - t)²  →  ∂L/∂y = y - t
+            let loss = |net: &Mlp<f64>, x: &DMatrix<f64>, ws: &mut Workspace<f64>| {
+                ws.input_mut().copy_from(x);
+                net.forward(ws);
+                0.5 * (ws.output() - &target).norm_squared()
+            };
+            loss(&net, &x, &mut ws);
+            let d_out = ws.output() - &target;
+            let mut grads = vec![0.0; net.params.len()];
+            net.backward(&mut ws, &d_out, &mut grads, true);
+            let dx = ws.input_grad().clone();
+            let h = 1e-6;
+            for i in 0..net.params.len() {
+                let (mut p, mut m) = (net.clone(), net.clone());
+                p.params[i] += h;
+                m.params[i] -= h;
+                let fd = (loss(&p, &x, &mut ws) - loss(&m, &x, &mut ws)) / (2.0 * h);
+                assert!((fd - grads[i]).abs() < 1e-7 * (1.0 + fd.abs()), "param {i}: fd {fd} vs {}", grads[i]);
+            }
+            for i in 0..x.len() {
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[i] += h;
+                xm[i] -= h;
+                let fd = (loss(&net, &xp, &mut ws) - loss(&net, &xm, &mut ws)) / (2.0 * h);
+                assert!((fd - dx[i]).abs() < 1e-7 * (1.0 + fd.abs()), "input {i}: fd {fd} vs {}", dx[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn layout_and_init_bounds() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let net = Mlp::<f32>::new(&[17, 180, 180, 180, 4], OutAct::Tanh, &mut rng);
+        assert_eq!(net.params.len(), 18 * 180 + 181 * 180 * 2 + 181 * 4);
+        assert_eq!(net.layer_offsets(1), (18 * 180, 18 * 180 + 180 * 180));
+        let (w0, _) = net.layer(0);
+        assert!(w0.iter().all(|w| w.abs() <= 1.0 / 17f32.sqrt()));
+    }
+
+    #[test]
+    fn forward_matches_hand_computation() {
+        // 2 → 2 → 1: W1 = [[1, -1], [2, 0.5]] (rows = inputs), b1 = [0, -3], W2 = [1, 2], b2 = 0.5
+        let net = Mlp::<f64> {
+            sizes: vec![2, 2, 1],
+            out_act: OutAct::Linear,
+            params: vec![1.0, 2.0, -1.0, 0.5, 0.0, -3.0, 1.0, 2.0, 0.5],
+        };
+        let mut ws = net.workspace(1);
+        ws.input_mut().copy_from_slice(&[1.0, 1.0]);
+        net.forward(&mut ws);
+        // h = relu([1 + 2, -1 + 0.5 - 3]) = [3, 0];  y = 3 + 0 + 0.5
+        assert_eq!(ws.output()[0], 3.5);
+    }
+}

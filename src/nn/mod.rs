@@ -1,0 +1,8 @@
+//! Neural networks from scratch: GEMM on nalgebra storage, MLP with backprop, Adam.
+
+pub mod adam;
+pub mod gemm;
+pub mod mlp;
+
+pub use adam::{Adam, AdamParams};
+pub use mlp::{Mlp, OutAct, Workspace};
