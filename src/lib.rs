@@ -8,3 +8,4 @@ pub mod reward;
 pub mod sim;
 pub mod traj;
 pub mod nn;
+pub mod rl;

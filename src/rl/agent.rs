@@ -1,0 +1,386 @@
+//! Deterministic actor-critic: TD3 (Fujimoto et al. 2018) and DDPG (Lillicrap et al. 2015)
+//! as two settings of one algorithm.
+//!
+//! ```text
+//! a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1)        target policy smoothing (TD3)
+//! y  = r + γ·(1 - terminated)·min_k Q'_k(s', a')           clipped double-Q (TD3: k = 1, 2)
+//! L_Q = mean (Q_k(s, a) - y)²                              each critic
+//! L_π = -mean Q_1(s, π(s))       every `policy_delay` updates, then Polyak on all targets
+//! ```
+//! DDPG is the same with one critic, no smoothing and a delay of 1.
+
+use crate::nn::{Adam, AdamParams, Mlp, OutAct, Workspace};
+use crate::rl::replay::{Batch, Replay};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    Td3,
+    Ddpg,
+}
+
+/// Learning settings of the `[agent]` config section. Network defaults: the paper's Table I
+/// (actor 17-180-180-180-4; critic 1 hidden 180-180-180; critic 2 hidden 64-180-180).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentParams {
+    pub algo: Algo,
+    pub actor_hidden: Vec<usize>,
+    pub critic1_hidden: Vec<usize>,
+    /// Second critic (TD3 only).
+    pub critic2_hidden: Vec<usize>,
+    pub actor_adam: AdamParams,
+    pub critic_adam: AdamParams,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Polyak factor τ of the target networks.
+    pub tau: f64,
+    pub batch_size: usize,
+    /// TD3: std of the target smoothing noise σ̃ (normalised actions).
+    pub policy_noise: f64,
+    /// TD3: the smoothing noise is clipped to ±noise_clip.
+    pub noise_clip: f64,
+    /// TD3: actor and targets are updated every `policy_delay` critic updates.
+    pub policy_delay: u64,
+}
+
+impl Default for AgentParams {
+    fn default() -> Self {
+        Self {
+            algo: Algo::Td3,
+            actor_hidden: vec![180, 180, 180],
+            critic1_hidden: vec![180, 180, 180],
+            critic2_hidden: vec![64, 180, 180],
+            actor_adam: AdamParams::default(),
+            critic_adam: AdamParams::default(),
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            policy_noise: 0.2,
+            noise_clip: 0.5,
+            policy_delay: 2,
+        }
+    }
+}
+
+impl AgentParams {
+    pub fn n_critics(&self) -> usize {
+        match self.algo {
+            Algo::Td3 => 2,
+            Algo::Ddpg => 1,
+        }
+    }
+
+    fn delay(&self) -> u64 {
+        match self.algo {
+            Algo::Td3 => self.policy_delay,
+            Algo::Ddpg => 1,
+        }
+    }
+
+    fn smoothing(&self) -> bool {
+        self.algo == Algo::Td3
+    }
+
+    pub fn actor_sizes(&self, obs_dim: usize, act_dim: usize) -> Vec<usize> {
+        [&[obs_dim][..], &self.actor_hidden, &[act_dim]].concat()
+    }
+
+    pub fn critic_sizes(&self, k: usize, obs_dim: usize, act_dim: usize) -> Vec<usize> {
+        let hidden = if k == 0 { &self.critic1_hidden } else { &self.critic2_hidden };
+        [&[obs_dim + act_dim][..], hidden, &[1]].concat()
+    }
+}
+
+/// A network with its target copy, optimiser and buffers.
+pub struct Net {
+    pub online: Mlp,
+    pub target: Mlp,
+    pub adam: Adam,
+    pub grads: Vec<f32>,
+    /// Workspace for the online net on a training batch.
+    ws: Workspace,
+    /// Workspace for the target net on a training batch.
+    ws_target: Workspace,
+}
+
+impl Net {
+    fn new(sizes: &[usize], out: OutAct, adam: &AdamParams, batch: usize, rng: &mut impl Rng) -> Self {
+        let online = Mlp::new(sizes, out, rng);
+        let n = online.params.len();
+        Self {
+            target: online.clone(),
+            ws: online.workspace(batch),
+            ws_target: online.workspace(batch),
+            adam: Adam::new(adam.clone(), n),
+            grads: vec![0.0; n],
+            online,
+        }
+    }
+
+    fn step(&mut self) {
+        self.adam.step(&mut self.online.params, &mut self.grads);
+    }
+}
+
+/// Losses of one update.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Mean over critics of mean (Q - y)².
+    pub critic_loss: f64,
+    /// -mean Q_1(s, π(s)) when the actor was updated.
+    pub actor_loss: Option<f64>,
+}
+
+pub struct Agent {
+    pub params: AgentParams,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub actor: Net,
+    pub critics: Vec<Net>,
+    /// Drives batch sampling and target smoothing noise.
+    pub rng: ChaCha8Rng,
+    /// Critic updates done.
+    pub updates: u64,
+    batch: Batch,
+    ws_act: Workspace,
+    y: Vec<f32>,
+    d_q: DMatrix<f32>,  // (B, 1)
+    d_pi: DMatrix<f32>, // (B, act_dim)
+}
+
+/// Copy [s | a] into a critic input (B × (o + a)): in column-major layout a concatenation of
+/// columns is a concatenation of slices.
+fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>) {
+    let input = ws.input_mut().as_mut_slice();
+    let n = s.len();
+    input[..n].copy_from_slice(s.as_slice());
+    input[n..].copy_from_slice(a.as_slice());
+}
+
+impl Agent {
+    /// Networks are initialised from `init_seed`; sampling and noise use `rng_seed`.
+    pub fn new(params: AgentParams, obs_dim: usize, act_dim: usize, init_seed: u64, rng_seed: u64) -> Self {
+        let mut init = ChaCha8Rng::seed_from_u64(init_seed);
+        let b = params.batch_size;
+        let actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
+        let critics = (0..params.n_critics())
+            .map(|k| Net::new(&params.critic_sizes(k, obs_dim, act_dim), OutAct::Linear, &params.critic_adam, b, &mut init))
+            .collect();
+        Self {
+            ws_act: actor.online.workspace(1),
+            actor,
+            critics,
+            rng: ChaCha8Rng::seed_from_u64(rng_seed),
+            updates: 0,
+            batch: Batch::new(b, obs_dim, act_dim),
+            y: vec![0.0; b],
+            d_q: DMatrix::zeros(b, 1),
+            d_pi: DMatrix::zeros(b, act_dim),
+            obs_dim,
+            act_dim,
+            params,
+        }
+    }
+
+    /// The deterministic policy π(s) for one observation.
+    pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        self.ws_act.input_mut().copy_from_slice(obs);
+        self.actor.online.forward(&mut self.ws_act);
+        action.copy_from_slice(self.ws_act.output().as_slice());
+    }
+
+    /// One gradient update from a batch sampled out of `replay`.
+    pub fn update(&mut self, replay: &Replay) -> UpdateStats {
+        replay.sample(&mut self.rng, &mut self.batch);
+        self.compute_targets();
+        self.update_critics_and_actor()
+    }
+
+    /// y = r + γ(1 - term)·min_k Q'_k(s', a') into `self.y`.
+    fn compute_targets(&mut self) {
+        let p = &self.params;
+        let actor = &mut self.actor;
+        actor.ws_target.input_mut().copy_from(&self.batch.next_obs);
+        actor.target.forward(&mut actor.ws_target);
+        let a_next = &mut actor.ws_target.acts.last_mut().expect("layers"); // (B, act_dim)
+        if p.smoothing() {
+            let (sigma, clip) = (p.policy_noise as f32, p.noise_clip as f32);
+            for a in a_next.iter_mut() {
+                let n: f32 = self.rng.sample(StandardNormal);
+                *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
+            }
+        }
+        let a_next = actor.ws_target.output();
+        self.y.iter_mut().for_each(|y| *y = f32::INFINITY);
+        for c in &mut self.critics {
+            write_critic_input(&mut c.ws_target, &self.batch.next_obs, a_next);
+            c.target.forward(&mut c.ws_target);
+            for (y, &q) in self.y.iter_mut().zip(c.ws_target.output().iter()) {
+                *y = y.min(q);
+            }
+        }
+        let gamma = p.gamma as f32;
+        for ((y, &r), &nd) in self.y.iter_mut().zip(&self.batch.rew).zip(&self.batch.not_done) {
+            *y = r + gamma * nd * *y;
+        }
+    }
+
+    fn update_critics_and_actor(&mut self) -> UpdateStats {
+        let b = self.params.batch_size as f32;
+        let mut critic_loss = 0.0;
+        for c in &mut self.critics {
+            write_critic_input(&mut c.ws, &self.batch.obs, &self.batch.act);
+            c.online.forward(&mut c.ws);
+            let mut loss = 0.0f64;
+            for ((d, &q), &y) in self.d_q.iter_mut().zip(c.ws.output().iter()).zip(&self.y) {
+                let e = q - y;
+                loss += (e * e) as f64;
+                *d = 2.0 * e / b; // ∂/∂q of mean (q - y)²
+            }
+            critic_loss += loss / b as f64;
+            c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, true);
+            c.step();
+        }
+        self.updates += 1;
+        let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
+        if self.updates % self.params.delay() == 0 {
+            stats.actor_loss = Some(self.update_actor());
+            let tau = self.params.tau as f32;
+            self.actor.target.polyak_from(&self.actor.online, tau);
+            for c in &mut self.critics {
+                c.target.polyak_from(&c.online, tau);
+            }
+        }
+        stats
+    }
+
+    /// Deterministic policy gradient: ∂L/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ. Returns L_π.
+    fn update_actor(&mut self) -> f64 {
+        let b = self.params.batch_size;
+        let actor = &mut self.actor;
+        actor.ws.input_mut().copy_from(&self.batch.obs);
+        actor.online.forward(&mut actor.ws);
+        let c = &mut self.critics[0];
+        write_critic_input(&mut c.ws, &self.batch.obs, actor.ws.output());
+        c.online.forward(&mut c.ws);
+        let loss = -c.ws.output().iter().map(|&q| q as f64).sum::<f64>() / b as f64;
+        self.d_q.fill(-1.0 / b as f32);
+        c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, false);
+        // ∂L/∂a: the last act_dim columns of the critic's input gradient
+        let n_obs = b * self.obs_dim;
+        self.d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
+        actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true);
+        actor.step();
+        loss
+    }
+
+    /// Every weight of every network is finite.
+    pub fn is_finite(&self) -> bool {
+        std::iter::once(&self.actor).chain(&self.critics).all(|n| n.online.is_finite() && n.target.is_finite())
+    }
+
+    /// The targets y of the last update (for tests).
+    pub fn last_targets(&self) -> &[f32] {
+        &self.y
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny(algo: Algo) -> AgentParams {
+        AgentParams {
+            algo,
+            actor_hidden: vec![8],
+            critic1_hidden: vec![8],
+            critic2_hidden: vec![6],
+            batch_size: 4,
+            ..Default::default()
+        }
+    }
+
+    /// Terminal masking and no masking on truncation, for both algorithms.
+    #[test]
+    fn target_masks_terminal_but_not_truncated() {
+        for algo in [Algo::Td3, Algo::Ddpg] {
+            let mut ag = Agent::new(tiny(algo), 2, 1, 1, 2);
+            let mut rb = Replay::new(4, 2, 1);
+            // two rows: the first terminated, the second truncated only
+            rb.push(&[0.1, 0.2], &[0.5], 1.0, &[0.3, -0.4], true, false);
+            rb.push(&[0.5, 0.6], &[-0.5], -2.0, &[0.7, 0.8], false, true);
+            ag.params.policy_noise = 0.3;
+            ag.params.noise_clip = 0.1;
+            ag.update(&rb);
+            let y = ag.last_targets().to_vec();
+            for (row, &idx) in ag.batch.idx.iter().enumerate() {
+                let r = rb.rew[idx];
+                if rb.terminated[idx] {
+                    assert_eq!(y[row], r, "terminal: no bootstrap");
+                } else {
+                    assert_ne!(y[row], r, "truncated: bootstrapped");
+                }
+            }
+        }
+    }
+
+    /// Exact numbers: with zeroed last layers every Q' is its bias, so y is known by hand.
+    #[test]
+    fn target_uses_min_of_twins_and_clipped_smoothing() {
+        let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 2);
+        for (k, bias) in [(0, 3.0f32), (1, -1.5)] {
+            let t = &mut ag.critics[k].target;
+            let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
+            t.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            t.params[b_off] = bias;
+        }
+        let mut rb = Replay::new(2, 2, 1);
+        rb.push(&[0.0, 0.0], &[0.0], 0.5, &[0.0, 0.0], false, true);
+        ag.update(&rb);
+        let want = 0.5 + 0.99 * -1.5; // min(3, -1.5)
+        assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
+    }
+
+    #[test]
+    fn smoothing_noise_is_clipped() {
+        // a' must lie within ±noise_clip of π'(s') (before the [-1, 1] clip)
+        let mut ag = Agent::new(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 3, 4);
+        let mut rb = Replay::new(2, 2, 1);
+        rb.push(&[0.0, 0.0], &[0.0], 0.0, &[0.2, 0.1], false, false);
+        ag.batch.next_obs.fill(0.0);
+        let mut ws = ag.actor.target.workspace(1);
+        ws.input_mut().copy_from_slice(&[0.2, 0.1]);
+        ag.actor.target.forward(&mut ws);
+        let clean = ws.output()[0];
+        rb.sample(&mut ag.rng, &mut ag.batch);
+        ag.compute_targets();
+        for &a in ag.actor.ws_target.output().iter() {
+            assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_weights_different_seed_different() {
+        let run = |seed: u64| {
+            let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, seed, seed + 100);
+            let mut rb = Replay::new(50, 2, 1);
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            for _ in 0..50 {
+                let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                rb.push(&s, &[rng.random_range(-1.0..1.0)], s[0], &[s[1], s[0]], false, false);
+            }
+            for _ in 0..20 {
+                ag.update(&rb);
+            }
+            (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
+        };
+        assert_eq!(run(1), run(1));
+        assert_ne!(run(1), run(2));
+    }
+}

@@ -1,0 +1,10 @@
+//! Reinforcement learning: replay, exploration noise, TD3/DDPG, the training loop.
+//! Generic over `env::Env`; nothing here knows about excavators.
+
+pub mod agent;
+pub mod noise;
+pub mod replay;
+pub mod trainer;
+
+pub use agent::{Agent, AgentParams, Algo, UpdateStats};
+pub use trainer::{LoopParams, Trainer};

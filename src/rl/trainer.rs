@@ -1,0 +1,203 @@
+//! The training loop, generic over any `Env`: act (random for the first `learning_starts`
+//! steps, then π(s) + exploration noise), step, store, update.
+
+use crate::env::Env;
+use crate::rl::agent::{Agent, AgentParams, UpdateStats};
+use crate::rl::noise::{Noise, NoiseKind};
+use crate::rl::replay::Replay;
+use rand::{Rng, RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Loop settings (part of the `[train]` config section).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopParams {
+    /// Replay capacity, transitions.
+    pub buffer_size: usize,
+    /// Uniform random actions before this many steps; updates start after it.
+    pub learning_starts: u64,
+    /// Gradient updates per environment step.
+    pub updates_per_step: usize,
+    pub exploration: NoiseKind,
+    /// Exploration noise σ in the normalised action space.
+    pub exploration_sigma: f64,
+    /// OU mean reversion θ per step (Ornstein-Uhlenbeck only).
+    pub ou_theta: f64,
+}
+
+impl Default for LoopParams {
+    fn default() -> Self {
+        Self {
+            buffer_size: 1_000_000,
+            learning_starts: 10_000,
+            updates_per_step: 1,
+            exploration: NoiseKind::Gaussian,
+            exploration_sigma: 0.1,
+            ou_theta: 0.15,
+        }
+    }
+}
+
+/// Statistics of a finished episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeStats {
+    pub episode: u64,
+    pub ret: f64,
+    pub len: u64,
+    /// Per-step means of the env's reward components.
+    pub components: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct StepOutcome {
+    pub episode: Option<EpisodeStats>,
+    pub update: Option<UpdateStats>,
+}
+
+/// Independent RNG streams derived from one seed.
+pub fn rng_stream(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+pub struct Trainer<E: Env> {
+    pub env: E,
+    pub agent: Agent,
+    pub replay: Replay,
+    pub params: LoopParams,
+    pub noise: Noise,
+    /// Exploration noise, random actions and episode seeds.
+    pub rng: ChaCha8Rng,
+    pub step: u64,
+    pub episode: u64,
+    pub ep_return: f64,
+    pub ep_len: u64,
+    pub ep_components: Vec<f64>,
+    pub obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
+impl<E: Env> Trainer<E> {
+    /// Everything random derives from `seed`: network init, batches, noise, episodes.
+    pub fn new(mut env: E, agent_params: AgentParams, params: LoopParams, seed: u64) -> Self {
+        let (o, a) = (env.obs_dim(), env.act_dim());
+        let agent = Agent::new(agent_params, o, a, rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
+        let mut rng = rng_stream(seed, 3);
+        let mut obs = vec![0.0; o];
+        env.reset(rng.next_u64(), &mut obs);
+        let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
+        Self {
+            replay: Replay::new(params.buffer_size, o, a),
+            ep_components: vec![0.0; env.component_names().len()],
+            env,
+            agent,
+            params,
+            noise,
+            rng,
+            step: 0,
+            episode: 0,
+            ep_return: 0.0,
+            ep_len: 0,
+            obs,
+            next_obs: vec![0.0; o],
+            action: vec![0.0; a],
+        }
+    }
+
+    /// One environment step plus `updates_per_step` updates once learning has started.
+    pub fn step(&mut self) -> StepOutcome {
+        if self.step < self.params.learning_starts {
+            self.action.iter_mut().for_each(|a| *a = self.rng.random_range(-1.0..=1.0));
+        } else {
+            self.agent.act(&self.obs, &mut self.action);
+            self.noise.apply(&mut self.action, &mut self.rng);
+        }
+        let s = self.env.step(&self.action, &mut self.next_obs);
+        self.replay.push(&self.obs, &self.action, s.reward as f32, &self.next_obs, s.terminated, s.truncated);
+        self.step += 1;
+        self.ep_return += s.reward;
+        self.ep_len += 1;
+        for (acc, c) in self.ep_components.iter_mut().zip(self.env.components()) {
+            *acc += c;
+        }
+        std::mem::swap(&mut self.obs, &mut self.next_obs);
+        let mut out = StepOutcome::default();
+        if s.terminated || s.truncated {
+            out.episode = Some(EpisodeStats {
+                episode: self.episode,
+                ret: self.ep_return,
+                len: self.ep_len,
+                components: self.ep_components.iter().map(|c| c / self.ep_len as f64).collect(),
+            });
+            self.episode += 1;
+            self.ep_return = 0.0;
+            self.ep_len = 0;
+            self.ep_components.iter_mut().for_each(|c| *c = 0.0);
+            self.noise.reset();
+            self.env.reset(self.rng.next_u64(), &mut self.obs);
+        }
+        if self.step >= self.params.learning_starts {
+            for _ in 0..self.params.updates_per_step {
+                out.update = Some(self.agent.update(&self.replay));
+            }
+        }
+        out
+    }
+}
+
+/// Mean undiscounted return of the deterministic policy over `episodes` episodes of `env`.
+pub fn evaluate_return<E: Env>(agent: &mut Agent, env: &mut E, episodes: u64, seed: u64) -> f64 {
+    let mut obs = vec![0.0; env.obs_dim()];
+    let mut action = vec![0.0; env.act_dim()];
+    let mut total = 0.0;
+    for ep in 0..episodes {
+        env.reset(seed.wrapping_add(ep), &mut obs);
+        loop {
+            agent.act(&obs, &mut action);
+            let s = env.step(&action, &mut obs);
+            total += s.reward;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+    }
+    total / episodes as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::point::{EPISODE_STEPS, PointGoal};
+    use crate::rl::agent::Algo;
+
+    /// TD3 and DDPG each solve the point-goal task in a few thousand steps.
+    #[test]
+    fn td3_and_ddpg_solve_point_goal() {
+        for algo in [Algo::Td3, Algo::Ddpg] {
+            let ap = AgentParams {
+                algo,
+                actor_hidden: vec![64, 64],
+                critic1_hidden: vec![64, 64],
+                critic2_hidden: vec![64, 64],
+                batch_size: 64,
+                ..Default::default()
+            };
+            let lp = LoopParams { learning_starts: 500, buffer_size: 10_000, ..Default::default() };
+            let mut t = Trainer::new(PointGoal::default(), ap, lp, 7);
+            let mut env = PointGoal::default();
+            let before = evaluate_return(&mut t.agent, &mut env, 20, 1000);
+            for _ in 0..3000 {
+                t.step();
+            }
+            let after = evaluate_return(&mut t.agent, &mut env, 20, 1000);
+            // mean start distance ≈ 0.75 over 50 steps; a policy moving straight at full speed
+            // scores about -9, doing nothing about -38
+            assert!(after > -14.0 && after > before + 10.0, "{algo:?}: {before} -> {after}");
+            assert_eq!(t.step, 3000);
+            assert_eq!(t.episode, 3000 / EPISODE_STEPS as u64);
+        }
+    }
+}
