@@ -6,6 +6,7 @@
 //! `max_err_cm` = max e_t·100.
 
 use crate::env::excavator::ExcavatorEnv;
+use crate::nn::{Mlp, Workspace};
 use crate::sim::N_JOINTS;
 use crate::sim::kinematics::wrap_angle;
 use crate::traj::Trajectory;
@@ -150,6 +151,48 @@ impl Controller for IkController {
         }
         u
     }
+}
+
+/// A trained actor: the commands are π(obs).
+pub struct PolicyController {
+    actor: Mlp,
+    ws: Workspace,
+}
+
+impl PolicyController {
+    pub fn new(actor: Mlp) -> Self {
+        Self { ws: actor.workspace(1), actor }
+    }
+}
+
+impl Controller for PolicyController {
+    fn act(&mut self, _env: &ExcavatorEnv, obs: &[f32], _traj: &Trajectory, _t_s: f64) -> [f32; N_JOINTS] {
+        self.ws.input_mut().copy_from_slice(obs);
+        self.actor.forward(&mut self.ws);
+        std::array::from_fn(|j| self.ws.output()[j])
+    }
+}
+
+/// Score `ctl` on each path with a fresh env of the given machine; returns metrics and records.
+pub fn evaluate(
+    ctl: &mut dyn Controller,
+    trajs: &[Trajectory],
+    env: &mut ExcavatorEnv,
+    p: &EvalParams,
+) -> Vec<(Metrics, Vec<StepRecord>)> {
+    trajs
+        .iter()
+        .map(|tr| {
+            let rec = rollout(env, ctl, tr, p);
+            (Metrics::from_records(&tr.name, &rec), rec)
+        })
+        .collect()
+}
+
+/// Mean of the trajectories' rmse and the largest max error, cm.
+pub fn summarize(ms: &[Metrics]) -> (f64, f64) {
+    let n = ms.len().max(1) as f64;
+    (ms.iter().map(|m| m.rmse_cm).sum::<f64>() / n, ms.iter().map(|m| m.max_err_cm).fold(0.0, f64::max))
 }
 
 /// Roll out `ctl` along `traj` and return every step; the env's own machine is used.

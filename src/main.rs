@@ -1,1 +1,11 @@
-fn main() {}
+//! The `excavator-rl` binary: parse the command line, run it, map failures to exit codes.
+
+use clap::Parser;
+
+fn main() {
+    let cli = excavator_rl::cli::Cli::parse();
+    if let Err(f) = excavator_rl::cli::run(cli) {
+        eprintln!("error: {}", f.msg);
+        std::process::exit(f.code);
+    }
+}

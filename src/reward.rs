@@ -39,7 +39,7 @@ pub fn shaping(d: f64) -> f64 {
 }
 
 /// Distances and partial rewards of one step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RewardTerms {
     /// d^swg, rad (on the circle).
     pub d_swg: f64,

@@ -241,6 +241,26 @@ pub fn random_lines(
         .collect()
 }
 
+/// Seed of the validation set (model selection during training).
+pub const VALIDATION_SEED: u64 = 1;
+/// Seed of the unseen test set reported in the README (never used in training).
+pub const UNSEEN_SEED: u64 = 2026;
+
+/// 8 random lines at 0.1-0.4 m/s used to pick the best model during training: not the
+/// shipped evaluation paths, so model selection never sees them.
+pub fn validation_set(region: &WorkRegion) -> Vec<Trajectory> {
+    let mut v = random_lines(region, VALIDATION_SEED, 8, 0.1, 0.4, 1.5);
+    v.iter_mut().enumerate().for_each(|(i, t)| t.name = format!("val_{i:02}"));
+    v
+}
+
+/// 20 random lines at 0.1-0.4 m/s: paths no training run has seen.
+pub fn unseen_set(region: &WorkRegion) -> Vec<Trajectory> {
+    let mut v = random_lines(region, UNSEEN_SEED, 20, 0.1, 0.4, 1.5);
+    v.iter_mut().enumerate().for_each(|(i, t)| t.name = format!("unseen_{i:02}"));
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

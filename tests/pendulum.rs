@@ -6,12 +6,12 @@
 use excavator_rl::env::pendulum::Pendulum;
 use excavator_rl::nn::AdamParams;
 use excavator_rl::rl::trainer::evaluate_return;
-use excavator_rl::rl::{AgentParams, LoopParams, Trainer};
+use excavator_rl::rl::{AgentParams, TrainParams, Trainer};
 
 fn train(seed: u64) -> f64 {
     let adam = AdamParams { lr: 1e-3, ..Default::default() };
     let ap = AgentParams { gamma: 0.98, actor_adam: adam.clone(), critic_adam: adam, ..Default::default() };
-    let lp = LoopParams { learning_starts: 5_000, buffer_size: 200_000, ..Default::default() };
+    let lp = TrainParams { learning_starts: 5_000, buffer_size: 200_000, ..Default::default() };
     let mut t = Trainer::new(Pendulum::default(), ap, lp, seed);
     for _ in 0..20_000 {
         t.step();

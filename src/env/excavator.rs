@@ -75,6 +75,8 @@ impl EnvParams {
 /// Names of the logged reward components.
 pub const COMPONENTS: [&str; 4] = ["r_swg", "r_bmarm", "r_bkt", "d_tip_m"];
 
+/// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
+#[derive(Clone, Serialize, Deserialize)]
 pub struct ExcavatorEnv {
     pub params: EnvParams,
     pub reward: RewardParams,

@@ -280,6 +280,22 @@ impl Agent {
         loss
     }
 
+    /// Floating-point operations of the matrix products of one update (averaged over the
+    /// policy delay): 2·B·n_in·n_out per layer forward, twice that backward with parameter
+    /// gradients (∂W and ∂X), once that for ∂X only.
+    pub fn flops_per_update(&self) -> f64 {
+        let b = self.params.batch_size as f64;
+        let macs = |net: &Mlp| net.sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>() * b;
+        let actor = macs(&self.actor.online);
+        let critics: f64 = self.critics.iter().map(|c| macs(&c.online)).sum();
+        let c0 = macs(&self.critics[0].online);
+        // targets: π'(s') and every Q'; critics: forward + backward with ∂W
+        let every = actor + critics + 3.0 * critics;
+        // actor step: π forward, Q_1 forward, Q_1 backward (∂X only), π backward with ∂W
+        let delayed = actor + c0 + c0 + 2.0 * actor;
+        2.0 * (every + delayed / self.params.delay() as f64)
+    }
+
     /// Every weight of every network is finite.
     pub fn is_finite(&self) -> bool {
         std::iter::once(&self.actor).chain(&self.critics).all(|n| n.online.is_finite() && n.target.is_finite())

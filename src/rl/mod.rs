@@ -7,4 +7,4 @@ pub mod replay;
 pub mod trainer;
 
 pub use agent::{Agent, AgentParams, Algo, UpdateStats};
-pub use trainer::{LoopParams, Trainer};
+pub use trainer::{TrainParams, Trainer};

@@ -13,7 +13,7 @@ pub enum NoiseKind {
     OrnsteinUhlenbeck,
 }
 
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Noise {
     pub kind: NoiseKind,
     pub sigma: f32,

@@ -9,10 +9,18 @@ use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-/// Loop settings (part of the `[train]` config section).
+/// The `[train]` config section: budget, schedule and loop settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct LoopParams {
+pub struct TrainParams {
+    /// Environment steps to train for.
+    pub total_steps: u64,
+    /// Master seed (overridden by `train --seed`).
+    pub seed: u64,
+    /// Evaluate the policy on the paths every this many steps (at the next episode end).
+    pub eval_every_steps: u64,
+    /// Write a resumable checkpoint every this many steps.
+    pub checkpoint_every_steps: u64,
     /// Replay capacity, transitions.
     pub buffer_size: usize,
     /// Uniform random actions before this many steps; updates start after it.
@@ -26,9 +34,13 @@ pub struct LoopParams {
     pub ou_theta: f64,
 }
 
-impl Default for LoopParams {
+impl Default for TrainParams {
     fn default() -> Self {
         Self {
+            total_steps: 200_000,
+            seed: 0,
+            eval_every_steps: 20_480,
+            checkpoint_every_steps: 50_000,
             buffer_size: 1_000_000,
             learning_starts: 10_000,
             updates_per_step: 1,
@@ -66,7 +78,7 @@ pub struct Trainer<E: Env> {
     pub env: E,
     pub agent: Agent,
     pub replay: Replay,
-    pub params: LoopParams,
+    pub params: TrainParams,
     pub noise: Noise,
     /// Exploration noise, random actions and episode seeds.
     pub rng: ChaCha8Rng,
@@ -82,7 +94,7 @@ pub struct Trainer<E: Env> {
 
 impl<E: Env> Trainer<E> {
     /// Everything random derives from `seed`: network init, batches, noise, episodes.
-    pub fn new(mut env: E, agent_params: AgentParams, params: LoopParams, seed: u64) -> Self {
+    pub fn new(mut env: E, agent_params: AgentParams, params: TrainParams, seed: u64) -> Self {
         let (o, a) = (env.obs_dim(), env.act_dim());
         let agent = Agent::new(agent_params, o, a, rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
         let mut rng = rng_stream(seed, 3);
@@ -185,7 +197,7 @@ mod tests {
                 batch_size: 64,
                 ..Default::default()
             };
-            let lp = LoopParams { learning_starts: 500, buffer_size: 10_000, ..Default::default() };
+            let lp = TrainParams { learning_starts: 500, buffer_size: 10_000, ..Default::default() };
             let mut t = Trainer::new(PointGoal::default(), ap, lp, 7);
             let mut env = PointGoal::default();
             let before = evaluate_return(&mut t.agent, &mut env, 20, 1000);

@@ -36,7 +36,8 @@ impl Default for ActuatorParams {
 }
 
 /// State of the four actuator channels and the joint angles they drive.
-#[derive(Clone, Debug)]
+/// All of it is state, saved in checkpoints so a resumed run continues exactly.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Hydraulics {
     /// Joint angles, rad (swing wrapped to (-π, π]).
     pub q: [f64; N_JOINTS],

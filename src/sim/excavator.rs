@@ -4,7 +4,7 @@ use super::actuator::{ActuatorParams, Hydraulics};
 use super::kinematics::{ExcavatorParams, N_JOINTS, Pose};
 
 /// A simulated excavator. Knows nothing of targets, rewards or learning.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Excavator {
     pub params: ExcavatorParams,
     pub actuator: ActuatorParams,

@@ -82,7 +82,7 @@ impl Default for ExcavatorParams {
 }
 
 /// Points of the arm in the world frame, m.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     pub boom_tip: Vector3<f64>,
     /// Bucket pivot, the paper's p^{bm·arm}.

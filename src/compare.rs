@@ -1,0 +1,190 @@
+//! `excavator-rl compare`: DDPG, TD3-Euclidean and TD3-independent trained from one base
+//! config on the same budget and seeds (independent runs in parallel), then Table I with
+//! mean ± std over seeds beside the paper's values and the IK reference.
+
+use crate::cli::Failure;
+use crate::config::Config;
+use crate::eval::{self, IkController, Metrics};
+use crate::reward::RewardKind;
+use crate::rl::Algo;
+use crate::run::{self, TrainOptions, TrainOutcome};
+use crate::traj::Trajectory;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// The compared methods: name, algorithm, reward, and the paper's Table I (mean, max) cm for
+/// linear and slope.
+pub const METHODS: [(&str, Algo, RewardKind, [(f64, f64); 2]); 3] = [
+    ("DDPG", Algo::Ddpg, RewardKind::Independent, [(9.12, 16.22), (10.76, 22.55)]),
+    ("TD3-Euclidean", Algo::Td3, RewardKind::Euclidean, [(3.89, 17.18), (6.21, 17.32)]),
+    ("TD3-independent", Algo::Td3, RewardKind::Independent, [(2.27, 6.77), (1.79, 9.67)]),
+];
+
+struct Job {
+    method: usize,
+    seed: u64,
+    config: PathBuf,
+    out: PathBuf,
+}
+
+/// Mean and sample standard deviation.
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let v = if x.len() > 1 { x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (m, v.sqrt())
+}
+
+/// (mean rmse over the group's levels, max of their max errors).
+fn group(ms: &[Metrics], prefix: &str) -> (f64, f64) {
+    let g: Vec<Metrics> = ms.iter().filter(|m| m.trajectory.starts_with(prefix)).cloned().collect();
+    eval::summarize(&g)
+}
+
+/// Validation-rmse learning curve of one run: (step, rmse cm) from its progress.csv.
+fn learning_curve(dir: &Path) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = header.iter().position(|h| *h == "eval_val_rmse_cm");
+    lines
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let v = f.get(col?)?.parse().ok()?;
+            Some((f[0].parse().ok()?, v))
+        })
+        .collect()
+}
+
+pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usize>) -> Result<(), Failure> {
+    let input = |m: String| Failure { code: 2, msg: m };
+    let base = Config::load(config).map_err(|e| input(e.to_string()))?;
+    if seeds == 0 {
+        return Err(input("--seeds must be >= 1".into()));
+    }
+    let stem = config.file_stem().map_or("compare".into(), |s| s.to_string_lossy().into_owned());
+    let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/compare-{stem}")));
+    std::fs::create_dir_all(&out).map_err(|e| input(format!("{}: cannot create: {e}", out.display())))?;
+    let mut queue = Vec::new();
+    for (k, (name, algo, reward, _)) in METHODS.iter().enumerate() {
+        let mut cfg = base.clone();
+        cfg.agent.algo = *algo;
+        cfg.reward.kind = *reward;
+        let path = out.join(format!("{name}.toml"));
+        let header = format!("# compare: {name}, derived from {} (only agent.algo and reward.kind differ)\n", config.display());
+        std::fs::write(&path, header + &cfg.to_toml()).map_err(|e| input(format!("{}: {e}", path.display())))?;
+        for s in 0..seeds {
+            let seed = base.train.seed + s;
+            queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
+        }
+    }
+    let n_jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    eprintln!("compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}", queue.len(), METHODS.len(), out.display());
+    let stop = Arc::new(AtomicBool::new(false));
+    let s2 = stop.clone();
+    let _ = ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst));
+    queue.reverse();
+    let queue = Mutex::new(queue);
+    let results: Mutex<Vec<(usize, u64, PathBuf, Result<Vec<Metrics>, Failure>)>> = Mutex::new(Vec::new());
+    std::thread::scope(|sc| {
+        for _ in 0..n_jobs {
+            sc.spawn(|| {
+                while let Some(job) = queue.lock().expect("queue").pop() {
+                    let opts = TrainOptions {
+                        config: Some(job.config.clone()),
+                        seed: Some(job.seed),
+                        out: Some(job.out.clone()),
+                        resume: None,
+                        progress: false,
+                    };
+                    let r = match run::train(&opts, &stop) {
+                        Ok(TrainOutcome::Finished { metrics, wall_s, .. }) => {
+                            let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
+                            eprintln!(
+                                "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
+                                METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
+                            );
+                            Ok(metrics)
+                        }
+                        Ok(TrainOutcome::Interrupted { dir, .. }) => {
+                            Err(Failure { code: 130, msg: format!("interrupted; resume with train --resume {}", dir.display()) })
+                        }
+                        Err(e) => Err(e.into()),
+                    };
+                    results.lock().expect("results").push((job.method, job.seed, job.out, r));
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().expect("results");
+    results.sort_by_key(|r| (r.0, r.1));
+    if let Some((_, _, _, Err(e))) = results.iter().find(|r| r.3.is_err()) {
+        return Err(Failure { code: e.code, msg: e.msg.clone() });
+    }
+    // the model-based reference on the same paths and machine
+    let trajs = Trajectory::resolve("all", &base.excavator).map_err(|e| input(e.to_string()))?;
+    let mut env = run::env_from(&base);
+    let ik: Vec<Metrics> = eval::evaluate(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval)
+        .into_iter()
+        .map(|r| r.0)
+        .collect();
+    let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
+    let mut row = |name: &str, seed: &str, m: &Metrics| {
+        csv += &format!("{name},{seed},{},{:.4},{:.4},{:.4},{}\n", m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps)
+    };
+    for (k, seed, _, r) in &results {
+        for m in r.as_ref().expect("checked") {
+            row(METHODS[*k].0, &seed.to_string(), m);
+        }
+    }
+    for m in &ik {
+        row("IK-reference", "-", m);
+    }
+    let csv_path = out.join("compare.csv");
+    std::fs::write(&csv_path, csv).map_err(|e| input(format!("{}: {e}", csv_path.display())))?;
+
+    println!("Table I — mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
+    println!("{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
+    for (t, task) in ["linear", "slope"].iter().enumerate() {
+        for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
+            let per_seed: Vec<(f64, f64)> =
+                results.iter().filter(|r| r.0 == k).map(|r| group(r.3.as_ref().expect("checked"), task)).collect();
+            let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
+            let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
+            println!(
+                "{:<8} {:<16} {:>8.2} ± {:<5.2} {:>8.2} ± {:<5.2}   {:>6.2} / {:<6.2}",
+                task, name, rm, rs, mm, ms, paper[t].0, paper[t].1
+            );
+        }
+        let (ir, im) = group(&ik, task);
+        println!("{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
+    }
+    // learning curves: validation rmse, mean and min-max over seeds, aligned by evaluation index
+    let mut series = Vec::new();
+    for (k, (name, ..)) in METHODS.iter().enumerate() {
+        let curves: Vec<Vec<(f64, f64)>> = results.iter().filter(|r| r.0 == k).map(|r| learning_curve(&r.2)).collect();
+        let n = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+        let line: Vec<(f64, f64)> = (0..n)
+            .map(|i| {
+                let xs: Vec<f64> = curves.iter().map(|c| c[i].0).collect();
+                let ys: Vec<f64> = curves.iter().map(|c| c[i].1).collect();
+                (mean_std(&xs).0, mean_std(&ys).0)
+            })
+            .collect();
+        let band = (0..n)
+            .map(|i| {
+                let ys = curves.iter().map(|c| c[i].1);
+                (line[i].0, ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max))
+            })
+            .collect();
+        series.push((*name, line, Some(band)));
+    }
+    let svg = out.join("learning_curve.svg");
+    if series.iter().all(|s| !s.1.is_empty()) {
+        crate::plot::curves(&svg, "validation rmse during training (mean, min-max over seeds)", "step", "rmse [cm]", &series)
+            .map_err(input)?;
+    }
+    eprintln!("wrote {} and {}", csv_path.display(), svg.display());
+    Ok(())
+}

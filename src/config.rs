@@ -1,0 +1,222 @@
+//! The experiment configuration: one TOML file with the sections
+//! `[excavator] [actuator] [env] [reward] [agent] [train] [eval]`. Every key has a documented
+//! default (see each section's struct); unknown keys are errors; `validate` names the key.
+
+use crate::env::excavator::EnvParams;
+use crate::eval::EvalParams;
+use crate::nn::AdamParams;
+use crate::reward::RewardParams;
+use crate::rl::{AgentParams, trainer::TrainParams};
+use crate::sim::{ActuatorParams, ExcavatorParams};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub excavator: ExcavatorParams,
+    pub actuator: ActuatorParams,
+    pub env: EnvParams,
+    pub reward: RewardParams,
+    pub agent: AgentParams,
+    pub train: TrainParams,
+    pub eval: EvalParams,
+}
+
+/// A config problem: the file and what is wrong (key and reason, or the parser's position).
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io { file: String, source: std::io::Error },
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: [{key}] {reason}")]
+    Invalid { file: String, key: String, reason: String },
+}
+
+/// A failed check: the dotted key inside its section and why.
+struct Bad(String, String);
+
+fn check(ok: bool, key: &str, reason: impl Into<String>) -> Result<(), Bad> {
+    if ok { Ok(()) } else { Err(Bad(key.to_string(), reason.into())) }
+}
+
+fn positive(x: f64, key: &str) -> Result<(), Bad> {
+    check(x > 0.0 && x.is_finite(), key, format!("must be > 0, got {x}"))
+}
+
+fn non_negative(x: f64, key: &str) -> Result<(), Bad> {
+    check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {x}"))
+}
+
+fn range(lo: f64, hi: f64, key_lo: &str, key_hi: &str) -> Result<(), Bad> {
+    check(lo < hi, key_lo, format!("{key_lo} = {lo} must be below {key_hi} = {hi} (empty range)"))
+}
+
+fn hidden(h: &[usize], key: &str) -> Result<(), Bad> {
+    check(!h.is_empty(), key, "needs at least one hidden layer")?;
+    check(h.iter().all(|&n| n > 0), key, format!("layer sizes must be > 0, got {h:?}"))
+}
+
+fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
+    positive(a.lr, &format!("{key}.lr"))?;
+    check((0.0..1.0).contains(&a.beta1), &format!("{key}.beta1"), format!("must be in [0, 1), got {}", a.beta1))?;
+    check((0.0..1.0).contains(&a.beta2), &format!("{key}.beta2"), format!("must be in [0, 1), got {}", a.beta2))?;
+    positive(a.eps, &format!("{key}.eps"))?;
+    non_negative(a.max_grad_norm, &format!("{key}.max_grad_norm"))
+}
+
+impl Config {
+    /// Read, parse and validate a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: file.clone(), source })?;
+        Self::parse(&file, &text)
+    }
+
+    pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
+        let cfg: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.to_string(), message: e.to_string() })?;
+        cfg.validate().map_err(|Bad(key, reason)| ConfigError::Invalid { file: file.to_string(), key, reason })?;
+        Ok(cfg)
+    }
+
+    /// The resolved config as TOML (every key, defaults filled in).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+
+    fn validate(&self) -> Result<(), Bad> {
+        self.validate_machine()?;
+        self.validate_env()?;
+        self.validate_learning()
+    }
+
+    fn validate_machine(&self) -> Result<(), Bad> {
+        let x = &self.excavator;
+        for (v, k) in [(x.boom_m, "boom_m"), (x.arm_m, "arm_m"), (x.bucket_m, "bucket_m")] {
+            positive(v, &format!("excavator.{k}"))?;
+        }
+        range(x.boom_min_rad, x.boom_max_rad, "excavator.boom_min_rad", "excavator.boom_max_rad")?;
+        range(x.arm_min_rad, x.arm_max_rad, "excavator.arm_min_rad", "excavator.arm_max_rad")?;
+        range(x.bucket_min_rad, x.bucket_max_rad, "excavator.bucket_min_rad", "excavator.bucket_max_rad")?;
+        for (v, k) in [
+            (x.swing_speed_rad_s, "swing_speed_rad_s"),
+            (x.boom_raise_speed_rad_s, "boom_raise_speed_rad_s"),
+            (x.boom_lower_speed_rad_s, "boom_lower_speed_rad_s"),
+            (x.arm_speed_rad_s, "arm_speed_rad_s"),
+            (x.bucket_speed_rad_s, "bucket_speed_rad_s"),
+        ] {
+            positive(v, &format!("excavator.{k}"))?;
+        }
+        let a = &self.actuator;
+        check((0.0..1.0).contains(&a.deadband), "actuator.deadband", format!("must be in [0, 1), got {}", a.deadband))?;
+        non_negative(a.dead_time_s, "actuator.dead_time_s")?;
+        non_negative(a.lag_s, "actuator.lag_s")?;
+        non_negative(a.swing_lag_s, "actuator.swing_lag_s")?;
+        check(a.substeps >= 1, "actuator.substeps", "must be >= 1")
+    }
+
+    fn validate_env(&self) -> Result<(), Bad> {
+        let e = &self.env;
+        positive(e.control_dt_s, "env.control_dt_s")?;
+        check(e.episode_steps >= 1, "env.episode_steps", "must be >= 1")?;
+        let r = &e.region;
+        range(r.reach_min_m, r.reach_max_m, "env.region.reach_min_m", "env.region.reach_max_m")?;
+        range(r.azimuth_min_rad, r.azimuth_max_rad, "env.region.azimuth_min_rad", "env.region.azimuth_max_rad")?;
+        range(r.z_min_m, r.z_max_m, "env.region.z_min_m", "env.region.z_max_m")?;
+        // every corner of the region must be reachable with the bucket vertical
+        for reach in [r.reach_min_m, r.reach_max_m] {
+            for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
+                for z in [r.z_min_m, r.z_max_m] {
+                    let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
+                    if let Err(err) = self.excavator.inverse_vertical(&p) {
+                        return Err(Bad("env.region".into(), format!("corner ({reach}, {az:.3} rad, {z}) unreachable: {err}")));
+                    }
+                }
+            }
+        }
+        non_negative(e.target_max_speed_m_s, "env.target_max_speed_m_s")?;
+        check((0.0..=1.0).contains(&e.static_prob), "env.static_prob", format!("must be in [0, 1], got {}", e.static_prob))?;
+        positive(e.static_hold_min_s, "env.static_hold_min_s")?;
+        range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
+        non_negative(self.reward.c1, "reward.c1")?;
+        non_negative(self.reward.c2, "reward.c2")?;
+        let v = &self.eval;
+        non_negative(v.settle_s, "eval.settle_s")?;
+        positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;
+        let home = Vector3::from(v.home_tip_m);
+        self.excavator
+            .inverse_vertical(&home)
+            .map_err(|err| Bad("eval.home_tip_m".into(), format!("{:?} unreachable: {err}", v.home_tip_m)))?;
+        Ok(())
+    }
+
+    fn validate_learning(&self) -> Result<(), Bad> {
+        let a = &self.agent;
+        hidden(&a.actor_hidden, "agent.actor_hidden")?;
+        hidden(&a.critic1_hidden, "agent.critic1_hidden")?;
+        hidden(&a.critic2_hidden, "agent.critic2_hidden")?;
+        adam(&a.actor_adam, "agent.actor_adam")?;
+        adam(&a.critic_adam, "agent.critic_adam")?;
+        check((0.0..=1.0).contains(&a.gamma), "agent.gamma", format!("must be in [0, 1], got {}", a.gamma))?;
+        check(a.tau > 0.0 && a.tau <= 1.0, "agent.tau", format!("must be in (0, 1], got {}", a.tau))?;
+        check(a.batch_size >= 1, "agent.batch_size", "must be >= 1")?;
+        non_negative(a.policy_noise, "agent.policy_noise")?;
+        non_negative(a.noise_clip, "agent.noise_clip")?;
+        check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
+        let t = &self.train;
+        check(t.total_steps >= 1, "train.total_steps", "must be >= 1")?;
+        check(
+            t.buffer_size >= a.batch_size,
+            "train.buffer_size",
+            format!("must be >= agent.batch_size = {}, got {}", a.batch_size, t.buffer_size),
+        )?;
+        check(
+            t.learning_starts >= a.batch_size as u64,
+            "train.learning_starts",
+            format!("must be >= agent.batch_size = {} (a batch needs that many transitions)", a.batch_size),
+        )?;
+        check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
+        non_negative(t.exploration_sigma, "train.exploration_sigma")?;
+        check((0.0..=1.0).contains(&t.ou_theta), "train.ou_theta", format!("must be in [0, 1], got {}", t.ou_theta))?;
+        check(t.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;
+        check(t.checkpoint_every_steps >= 1, "train.checkpoint_every_steps", "must be >= 1")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> String {
+        Config::parse("c.toml", text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let c = Config::parse("c.toml", "").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(Config::parse("r.toml", &c.to_toml()).unwrap(), c);
+    }
+
+    #[test]
+    fn errors_name_file_and_key() {
+        assert!(err("[env]\nepisode_stepz = 3\n").contains("unknown field `episode_stepz`"));
+        assert!(err("[env]\nepisode_steps = \"a\"\n").contains("line 2"));
+        assert!(err("[actuator]\ndead_time_s = -0.1\n").contains("c.toml: [actuator.dead_time_s] must be >= 0"));
+        assert!(err("[actuator]\nlag_s = -1\n").contains("[actuator.lag_s]"));
+        assert!(err("[env]\ncontrol_dt_s = 0\n").contains("[env.control_dt_s] must be > 0"));
+        assert!(err("[excavator]\narm_speed_rad_s = 0\n").contains("[excavator.arm_speed_rad_s]"));
+        assert!(err("[excavator]\nboom_min_rad = 1.2\n").contains("[excavator.boom_min_rad]"));
+        assert!(err("[agent]\nactor_hidden = [180, 0]\n").contains("[agent.actor_hidden]"));
+        assert!(err("[agent]\ncritic2_hidden = []\n").contains("[agent.critic2_hidden]"));
+        assert!(err("[agent.actor_adam]\nlr = 0\n").contains("[agent.actor_adam.lr]"));
+        assert!(err("[train]\nbuffer_size = 100\n").contains("[train.buffer_size] must be >= agent.batch_size"));
+        assert!(err("[reward]\nc1 = -1\n").contains("[reward.c1]"));
+        assert!(err("[env]\nepisode_steps = 0\n").contains("[env.episode_steps]"));
+        assert!(err("[env.region]\nreach_max_m = 12\n").contains("[env.region] corner"));
+        assert!(err("[reward]\nkind = \"manhattan\"\n").contains("unknown variant `manhattan`"));
+    }
+}

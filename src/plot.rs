@@ -1,0 +1,97 @@
+//! SVG figures with plotters: tracking views of one evaluation and learning curves.
+
+use crate::eval::StepRecord;
+use plotters::prelude::*;
+use std::path::Path;
+
+type PlotResult = Result<(), String>;
+
+fn err(path: &Path, e: impl std::fmt::Display) -> String {
+    format!("{}: cannot draw: {e}", path.display())
+}
+
+fn bounds(vals: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let lo = vals.clone().fold(f64::INFINITY, f64::min);
+    let hi = vals.fold(f64::NEG_INFINITY, f64::max);
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    (lo - pad, hi + pad)
+}
+
+/// Target vs tip in two coordinates of the scored part (top view: x-y; side view: reach-z).
+fn xy_plot(path: &Path, title: &str, xl: &str, yl: &str, target: &[(f64, f64)], tip: &[(f64, f64)]) -> PlotResult {
+    let root = SVGBackend::new(path, (640, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let all = target.iter().chain(tip);
+    let (x0, x1) = bounds(all.clone().map(|p| p.0));
+    let (y0, y1) = bounds(all.map(|p| p.1));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(path, e))?;
+    chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(|e| err(path, e))?;
+    chart
+        .draw_series(LineSeries::new(target.iter().copied(), BLUE.stroke_width(2)))
+        .map_err(|e| err(path, e))?
+        .label("target")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    chart
+        .draw_series(LineSeries::new(tip.iter().copied(), RED))
+        .map_err(|e| err(path, e))?
+        .label("tip")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+    chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))
+}
+
+/// `{stem}_top.svg`, `{stem}_side.svg` and `{stem}_error.svg` in `dir`.
+pub fn tracking(dir: &Path, stem: &str, rec: &[StepRecord]) -> PlotResult {
+    let scored: Vec<&StepRecord> = rec.iter().filter(|r| r.scored).collect();
+    let tgt_xy: Vec<(f64, f64)> = scored.iter().map(|r| (r.target_x_m, r.target_y_m)).collect();
+    let tip_xy: Vec<(f64, f64)> = scored.iter().map(|r| (r.tip_x_m, r.tip_y_m)).collect();
+    xy_plot(&dir.join(format!("{stem}_top.svg")), &format!("{stem}: top view"), "x [m]", "y [m]", &tgt_xy, &tip_xy)?;
+    let reach = |x: f64, y: f64| x.hypot(y);
+    let tgt_rz: Vec<(f64, f64)> = scored.iter().map(|r| (reach(r.target_x_m, r.target_y_m), r.target_z_m)).collect();
+    let tip_rz: Vec<(f64, f64)> = scored.iter().map(|r| (reach(r.tip_x_m, r.tip_y_m), r.tip_z_m)).collect();
+    let side = dir.join(format!("{stem}_side.svg"));
+    xy_plot(&side, &format!("{stem}: side view"), "reach from swing axis [m]", "z [m]", &tgt_rz, &tip_rz)?;
+    let e: Vec<(f64, f64)> = scored.iter().map(|r| (r.t_s, r.err_m * 100.0)).collect();
+    curves(&dir.join(format!("{stem}_error.svg")), &format!("{stem}: tracking error"), "t [s]", "error [cm]", &[("error", e, None)])
+}
+
+/// A series: label, (x, y) mean curve, optional (x, lo, hi) band.
+pub type Series = (&'static str, Vec<(f64, f64)>, Option<Vec<(f64, f64, f64)>>);
+
+/// Line plot of several series with optional min-max bands.
+pub fn curves(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -> PlotResult {
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let pts = || series.iter().flat_map(|s| s.1.iter().copied());
+    let band_y = || series.iter().flat_map(|s| s.2.iter().flatten().flat_map(|b| [b.1, b.2]));
+    let (x0, x1) = bounds(pts().map(|p| p.0));
+    let (y0, y1) = bounds(pts().map(|p| p.1).chain(band_y()));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(path, e))?;
+    chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(|e| err(path, e))?;
+    for (i, (label, line, band)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        if let Some(b) = band {
+            let poly: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.2)).chain(b.iter().rev().map(|p| (p.0, p.1))).collect();
+            chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled()))).map_err(|e| err(path, e))?;
+        }
+        chart
+            .draw_series(LineSeries::new(line.iter().copied(), color.stroke_width(2)))
+            .map_err(|e| err(path, e))?
+            .label(*label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+    }
+    chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))
+}
