@@ -210,10 +210,18 @@ impl WorkRegion {
             && p.z <= self.z_max_m + tol
     }
 
-    /// Does the straight segment a → b stay inside? (A chord of the cylinder sector can
-    /// pass closer to the swing axis than `reach_min_m`.)
+    /// Does the straight segment a → b stay inside? The region is the intersection of a
+    /// wedge (convex while its azimuth span is below π), a disk, a slab — all convex, so the
+    /// ends decide — and the outside of the inner disk, which a chord can cut: there the
+    /// point of the segment closest to the swing axis decides.
     pub fn contains_segment(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
-        (0..=20).all(|k| self.contains(&(a + (b - a) * (k as f64 / 20.0))))
+        let (a2, d2) = (a.xy(), (b - a).xy());
+        let s = if d2.norm_squared() > 0.0 { (-a2.dot(&d2) / d2.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+        let closest = (a2 + d2 * s).norm();
+        self.azimuth_max_rad - self.azimuth_min_rad < std::f64::consts::PI
+            && self.contains(a)
+            && self.contains(b)
+            && closest >= self.reach_min_m - 1e-3
     }
 }
 
@@ -311,6 +319,20 @@ mod tests {
         assert!(err("t,x,y,z\n1,5,0,0\n2,5,0,0\n").contains("line 2: time must start at 0"));
         assert!(err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n").contains("line 4: point (30, 0, 0) m is unreachable"));
         assert!(err("t,x,y,z\n0,5,0,0\n").contains("at least 2 rows"));
+    }
+
+    #[test]
+    fn segment_test_catches_chords_through_the_inner_disk() {
+        let r = WorkRegion::default();
+        let a = Vector3::new(4.6 * 0.7f64.cos(), 4.6 * 0.7f64.sin(), 0.0);
+        let b = Vector3::new(4.6 * (-0.7f64).cos(), 4.6 * (-0.7f64).sin(), 0.0);
+        assert!(r.contains(&a) && r.contains(&b));
+        assert!(!r.contains_segment(&a, &b), "the chord passes 3.5 m from the axis");
+        let c = Vector3::new(7.5, 0.5, 1.0);
+        assert!(r.contains_segment(&a, &c));
+        for k in 0..=1000 {
+            assert!(r.contains(&(a + (c - a) * (k as f64 / 1000.0))));
+        }
     }
 
     #[test]

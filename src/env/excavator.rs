@@ -41,8 +41,10 @@ pub struct EnvParams {
     /// A static point is held for a uniform time in this range, s.
     pub static_hold_min_s: f64,
     pub static_hold_max_s: f64,
-    /// Early termination when the tip goes this far below ground level, m.
-    pub terminate_below_z_m: f64,
+    /// Optional early termination when the tip goes this far below ground level, m.
+    /// Off by default: the shaped reward is negative far from the target, so an early end
+    /// would reward failing (the agent learns to dive). Non-finite states always terminate.
+    pub terminate_below_z_m: Option<f64>,
     /// Opt-in: append the target velocity (3 values) to the observation.
     pub obs_target_velocity: bool,
     /// Opt-in: append the tip error P̂ - P (3 values) to the observation.
@@ -59,7 +61,7 @@ impl Default for EnvParams {
             static_prob: 0.5,
             static_hold_min_s: 2.0,
             static_hold_max_s: 8.0,
-            terminate_below_z_m: -2.0,
+            terminate_below_z_m: None,
             obs_target_velocity: false,
             obs_tip_error: false,
         }
@@ -83,8 +85,9 @@ pub struct ExcavatorEnv {
     machine: Excavator,
     target: Vector3<f64>,
     target_vel: Vector3<f64>,
-    /// Time left in the current target segment, s.
-    segment_left_s: f64,
+    /// Control steps left in the current target segment (an integer, so the target stops
+    /// exactly on the segment's end and never outside the region).
+    segment_left_steps: u64,
     rng: ChaCha8Rng,
     steps: usize,
     terms: RewardTerms,
@@ -101,7 +104,7 @@ impl ExcavatorEnv {
             machine,
             target,
             target_vel: Vector3::zeros(),
-            segment_left_s: 0.0,
+            segment_left_steps: 0,
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
             terms: RewardTerms::default(),
@@ -158,7 +161,7 @@ impl ExcavatorEnv {
         let finite = tip.iter().all(|x| x.is_finite()) && self.terms.reward.is_finite();
         Step {
             reward: if finite { self.terms.reward } else { 0.0 },
-            terminated: !finite || tip.z < self.params.terminate_below_z_m,
+            terminated: !finite || self.params.terminate_below_z_m.is_some_and(|z| tip.z < z),
             truncated: self.steps >= self.params.episode_steps,
         }
     }
@@ -201,11 +204,18 @@ impl ExcavatorEnv {
     /// Advance the random training target by one control period.
     fn advance_target(&mut self) {
         let dt = self.params.control_dt_s;
-        if self.segment_left_s <= 0.0 {
+        if self.segment_left_steps == 0 {
             self.new_segment();
         }
         self.target += self.target_vel * dt;
-        self.segment_left_s -= dt;
+        self.segment_left_steps = self.segment_left_steps.saturating_sub(1);
+    }
+
+    /// A random hold time of a static target, in control steps (at least one).
+    fn hold_steps(&mut self) -> u64 {
+        let p = &self.params;
+        let s = self.rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
+        ((s / p.control_dt_s).round() as u64).max(1)
     }
 
     fn new_segment(&mut self) {
@@ -213,26 +223,33 @@ impl ExcavatorEnv {
         if self.rng.random_bool(p.static_prob) {
             self.target = p.region.sample(&mut self.rng);
             self.target_vel = Vector3::zeros();
-            self.segment_left_s = self.rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
+            self.segment_left_steps = self.hold_steps();
             return;
         }
-        // a moving segment from the current target to a new point whose chord stays inside
-        let end = loop {
-            let e = p.region.sample(&mut self.rng);
-            if p.region.contains_segment(&self.target, &e) {
-                break e;
+        // a moving segment from the current target to a new point whose chord stays inside;
+        // from a corner few chords do, so after some tries start from a fresh point instead
+        let mut end = p.region.sample(&mut self.rng);
+        for _ in 0..32 {
+            if p.region.contains_segment(&self.target, &end) {
+                break;
             }
-        };
+            self.target = p.region.sample(&mut self.rng);
+            end = p.region.sample(&mut self.rng);
+        }
+        if !p.region.contains_segment(&self.target, &end) {
+            end = self.target;
+        }
         let speed = self.rng.random_range(0.0..=p.target_max_speed_m_s);
         let len = (end - self.target).norm();
-        if speed < 0.01 || len < 1e-6 {
+        let n_steps = (len / speed.max(1e-9) / p.control_dt_s).floor();
+        if speed < 0.01 || n_steps < 1.0 {
             // too slow to matter: hold the current point instead
             self.target_vel = Vector3::zeros();
-            self.segment_left_s = self.rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
+            self.segment_left_steps = self.hold_steps();
         } else {
             self.target_vel = (end - self.target) * (speed / len);
             // whole control periods, so the target stops on (not past) the end point
-            self.segment_left_s = ((len / speed) / p.control_dt_s).floor() * p.control_dt_s;
+            self.segment_left_steps = n_steps as u64;
         }
     }
 }
@@ -252,7 +269,7 @@ impl Env for ExcavatorEnv {
         let q = self.machine.params.inverse_vertical(&start).expect("working region is reachable (validated)");
         self.target = self.params.region.sample(&mut self.rng);
         self.target_vel = Vector3::zeros();
-        self.segment_left_s = 0.0;
+        self.segment_left_steps = 0;
         self.machine.reset(q);
         self.steps = 0;
         self.update_terms();
@@ -310,7 +327,7 @@ mod tests {
         let (mut moving, mut still, mut jumps) = (0, 0, 0);
         let mut last = *e.target();
         let mut max_speed: f64 = 0.0;
-        for k in 0..20_000 {
+        for k in 0..300_000 {
             let s = e.step(&[0.0; 4], &mut obs);
             if s.truncated {
                 e.reset(k as u64, &mut obs);
@@ -330,7 +347,7 @@ mod tests {
             }
             last = t;
         }
-        assert!(moving > 5000 && still > 2000 && jumps > 10, "{moving} {still} {jumps}");
+        assert!(moving > 75_000 && still > 30_000 && jumps > 150, "{moving} {still} {jumps}");
         assert!(max_speed > 0.4 && max_speed <= 0.5 + 1e-9, "{max_speed}");
     }
 
@@ -361,7 +378,7 @@ mod tests {
             assert_eq!(s.truncated, k == 10);
             assert!(!s.terminated);
         }
-        let mut e = env(EnvParams { terminate_below_z_m: -0.5, ..Default::default() });
+        let mut e = env(EnvParams { terminate_below_z_m: Some(-0.5), ..Default::default() });
         let q = ExcavatorParams::default().inverse_vertical(&Vector3::new(7.0, 0.0, 0.0)).unwrap();
         e.reset_to(q, Vector3::new(7.0, 0.0, 0.0), &mut obs);
         // lowering the boom drives the tip into the ground

@@ -1,0 +1,166 @@
+//! Integration tests that run the real binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_excavator-rl"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("exrl-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn data(name: &str) -> String {
+    format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+}
+
+fn results(v: &serde_json::Value) -> Vec<(String, f64, f64, f64, u64)> {
+    v["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["trajectory"].as_str().unwrap().to_string(),
+                r["rmse_cm"].as_f64().unwrap(),
+                r["max_err_cm"].as_f64().unwrap(),
+                r["mean_err_cm"].as_f64().unwrap(),
+                r["steps"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn train_tiny(out: &Path, seed: &str) -> Output {
+    run(&["train", "--config", &data("tiny.toml"), "--seed", seed, "--out", out.to_str().unwrap()])
+}
+
+#[test]
+fn ik_reference_json_and_thresholds() {
+    let o = run(&["eval", "--controller", "ik", "--traj", "linear", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = results(&json(&o));
+    assert_eq!(r.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(), ["linear_lv0", "linear_lv1", "linear_lv2", "linear_lv3"]);
+    assert!(r.iter().all(|x| x.1 < 1.0 && x.2 < 4.0 && x.3 <= x.1 && x.4 > 200), "{r:?}");
+    // exit 1 names the trajectory that failed
+    let o = run(&["eval", "--controller", "ik", "--traj", "slope_lv1", "--max-rmse-cm", "0.01"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("slope_lv1: rmse"), "{}", stderr(&o));
+    let o = run(&["eval", "--controller", "ik", "--traj", "slope_lv1", "--max-rmse-cm", "5", "--max-err-cm", "10"]);
+    assert_eq!(o.status.code(), Some(0));
+}
+
+#[test]
+fn bad_input_exits_2_naming_file_and_place() {
+    let d = tmp("bad");
+    let cfg = d.join("bad.toml");
+    std::fs::write(&cfg, "[actuator]\ndead_time_s = -1\n").unwrap();
+    let o = run(&["train", "--config", cfg.to_str().unwrap(), "--out", d.join("r").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("bad.toml: [actuator.dead_time_s] must be >= 0"), "{}", stderr(&o));
+    std::fs::write(&cfg, "[agent]\nbatchsize = 3\n").unwrap();
+    let o = run(&["train", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("bad.toml") && stderr(&o).contains("unknown field `batchsize`"), "{}", stderr(&o));
+    let o = run(&["train", "--config", "/nonexistent/x.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/x.toml: cannot read"));
+    let csv = d.join("path.csv");
+    std::fs::write(&csv, "t,x,y,z\n0,6,0,0\n0.5,6,0,oops\n").unwrap();
+    let o = run(&["eval", "--controller", "ik", "--traj", csv.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("path.csv: line 3: column z: `oops` is not a number"), "{}", stderr(&o));
+    std::fs::write(&csv, "t,x,y,z\n0,6,0,0\n1,20,0,0\n").unwrap();
+    let o = run(&["eval", "--controller", "ik", "--traj", csv.to_str().unwrap()]);
+    assert!(stderr(&o).contains("line 3: point (20, 0, 0) m is unreachable"), "{}", stderr(&o));
+    let o = run(&["eval", "--model", "/nonexistent/m.safetensors"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/m.safetensors: cannot read"));
+    let junk = d.join("junk.safetensors");
+    std::fs::write(&junk, b"this is not a model").unwrap();
+    let o = run(&["eval", "--model", junk.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("junk.safetensors: not a valid safetensors file"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"));
+}
+
+/// Train on the tiny config; check the run directory; the model written by train gives the
+/// same numbers in eval; user CSV trajectory; determinism across runs.
+#[test]
+fn train_then_eval_round_trip_and_determinism() {
+    let d = tmp("train");
+    let run_a = d.join("a");
+    let o = train_tiny(&run_a, "5");
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["config.toml", "progress.csv", "checkpoint.safetensors", "best.safetensors", "final.safetensors", "eval.json"] {
+        assert!(run_a.join(f).is_file(), "{f} missing");
+    }
+    let prog = std::fs::read_to_string(run_a.join("progress.csv")).unwrap();
+    let mut lines = prog.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("step,episode,return,r_swg,r_bmarm,r_bkt,d_tip_m,critic_loss,actor_loss,eval_linear_rmse_cm"));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 6, "3000 steps of 500-step episodes");
+    assert!(rows.last().unwrap().starts_with("3000,5,"));
+    // the resolved config is complete and loads again
+    let resolved = std::fs::read_to_string(run_a.join("config.toml")).unwrap();
+    assert!(resolved.contains("seed = 5") && resolved.contains("[excavator]") && resolved.contains("boom_m = 5.7"));
+    // eval of final.safetensors reproduces eval.json
+    let model = run_a.join("final.safetensors");
+    let o = run(&["eval", "--model", model.to_str().unwrap(), "--traj", "all", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_a.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(results(&json(&o)), results(&written));
+    assert_eq!(results(&written).len(), 7);
+    // a user CSV and --out with per-step CSV and plots
+    let csv = d.join("mine.csv");
+    std::fs::write(&csv, "# my path\nt,x,y,z\n0,6.0,1.0,0.0\n5,5.0,-0.5,0.3\n").unwrap();
+    let plots = d.join("plots");
+    let o = run(&["eval", "--model", model.to_str().unwrap(), "--traj", csv.to_str().unwrap(), "--out", plots.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("mine"));
+    for f in ["mine.csv", "mine_top.svg", "mine_side.svg", "mine_error.svg"] {
+        assert!(plots.join(f).is_file(), "{f}");
+    }
+    let per_step = std::fs::read_to_string(plots.join("mine.csv")).unwrap();
+    assert!(per_step.starts_with("t_s,target_x_m,target_y_m,target_z_m,tip_x_m"));
+    // same seed: identical model bytes; other seed: different
+    let run_b = d.join("b");
+    assert!(train_tiny(&run_b, "5").status.success());
+    // (the files' metadata order varies, a HashMap in safetensors; the tensors must not)
+    let weights = |p: &Path| excavator_rl::model::load_policy(p).unwrap().actor.params;
+    assert!(weights(&model) == weights(&run_b.join("final.safetensors")), "same seed, different weights");
+    let ck = |p: &Path| excavator_rl::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1].online.params.clone();
+    assert!(ck(&run_a) == ck(&run_b), "same seed, different critic");
+    let run_c = d.join("c");
+    assert!(train_tiny(&run_c, "6").status.success());
+    assert!(weights(&model) != weights(&run_c.join("final.safetensors")), "other seed, same weights");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn unwritable_output_is_detected_before_training() {
+    let d = tmp("ro");
+    let file = d.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    // a directory cannot be created below a regular file
+    let o = run(&["train", "--config", &data("tiny.toml"), "--out", file.join("run").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("cannot create output directory"), "{}", stderr(&o));
+}
