@@ -12,6 +12,10 @@ use nalgebra::{DMatrix, RealField};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+fn relu<T: Real>(x: T) -> T {
+    if x > T::zero() { x } else { T::zero() }
+}
+
 /// Scalars the MLP runs on (f32 for training, f64 for gradient checks).
 pub trait Real: RealField + Copy + num_traits::One + 'static {}
 impl Real for f32 {}
@@ -41,12 +45,14 @@ pub struct Workspace<T: Real = f32> {
     pub acts: Vec<DMatrix<T>>,
     /// `deltas[l]` = ∂L/∂(pre-activation of layer l) for l ≥ 1; `deltas[0]` = ∂L/∂input.
     pub deltas: Vec<DMatrix<T>>,
+    /// A row of ones (1 × B): ∂L/∂b = 1ᵀ·δ as a product.
+    ones: Vec<T>,
 }
 
 impl<T: Real> Workspace<T> {
     pub fn new(sizes: &[usize], batch: usize) -> Self {
         let mats = || sizes.iter().map(|&n| DMatrix::zeros(batch, n)).collect();
-        Self { batch, acts: mats(), deltas: mats() }
+        Self { batch, acts: mats(), deltas: mats(), ones: vec![T::one(); batch] }
     }
 
     pub fn input_mut(&mut self) -> &mut DMatrix<T> {
@@ -105,29 +111,30 @@ impl<T: Real> Mlp<T> {
     /// Forward pass over `ws.acts[0]`; the result is `ws.output()`.
     pub fn forward(&self, ws: &mut Workspace<T>) {
         let last = self.n_layers() - 1;
+        let batch = ws.batch;
         for l in 0..=last {
             let (w, b) = self.layer(l);
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
             let (prev, rest) = ws.acts.split_at_mut(l + 1);
             let (x, y) = (&prev[l], &mut rest[0]);
             matmul(y.as_mut_slice(), x.into(), MatRef::col_major(w, n_in, n_out), false); // (B, n_out)
-            for (j, mut col) in y.column_iter_mut().enumerate() {
-                let bj = b[j];
+            // + bias and activation, one contiguous column per output unit
+            for (col, &bj) in y.as_mut_slice().chunks_exact_mut(batch).zip(b) {
                 if l < last {
-                    col.apply(|v| *v = (*v + bj).max(T::zero())); // ReLU
+                    col.iter_mut().for_each(|v| *v = relu(*v + bj));
                 } else if self.out_act == OutAct::Tanh {
-                    col.apply(|v| *v = (*v + bj).tanh());
+                    col.iter_mut().for_each(|v| *v = (*v + bj).tanh());
                 } else {
-                    col.apply(|v| *v += bj);
+                    col.iter_mut().for_each(|v| *v += bj);
                 }
             }
         }
     }
 
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
-    /// Writes ∂L/∂params into `grads` (overwriting) when `param_grads`, and always ∂L/∂input
-    /// into `ws.deltas[0]` (used for the actor's ∂Q/∂a).
-    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, grads: &mut [T], param_grads: bool) {
+    /// Writes ∂L/∂params into `grads` (overwriting) when `param_grads`, and ∂L/∂input into
+    /// `ws.deltas[0]` when `input_grad` (used for the actor's ∂Q/∂a).
+    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, grads: &mut [T], param_grads: bool, input_grad: bool) {
         let last = self.n_layers();
         assert_eq!(grads.len(), self.params.len());
         // δ_L = d_out ⊙ act'(y)
@@ -137,6 +144,7 @@ impl<T: Real> Mlp<T> {
             OutAct::Linear => delta.copy_from(d_out),
             OutAct::Tanh => delta.zip_zip_apply(d_out, y, |d, g, y| *d = g * (T::one() - y * y)),
         }
+        let ones = MatRef::col_major(&ws.ones, 1, ws.batch);
         for l in (0..last).rev() {
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w_off, b_off) = self.layer_offsets(l);
@@ -145,20 +153,19 @@ impl<T: Real> Mlp<T> {
             if param_grads {
                 let (gw, gb) = grads[w_off..b_off + n_out].split_at_mut(b_off - w_off);
                 matmul(gw, MatRef::from(&ws.acts[l]).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
-                for (j, col) in delta.column_iter().enumerate() {
-                    gb[j] = col.sum();
-                }
+                matmul(gb, ones, delta.into(), false); // 1ᵀ·δ (1, n_out)
+            }
+            if l == 0 && !input_grad {
+                break;
             }
             // ∂L/∂X = δ·Wᵀ (B, n_in), then through the ReLU of the layer below
             let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t();
             let dx = &mut d_lo[l];
             matmul(dx.as_mut_slice(), delta.into(), w, false);
             if l > 0 {
-                dx.zip_apply(&ws.acts[l], |d, a| {
-                    if a <= T::zero() {
-                        *d = T::zero()
-                    }
-                });
+                for (d, &a) in dx.as_mut_slice().iter_mut().zip(ws.acts[l].as_slice()) {
+                    *d = if a > T::zero() { *d } else { T::zero() };
+                }
             }
         }
     }
@@ -202,7 +209,7 @@ mod tests {
             loss(&net, &x, &mut ws);
             let d_out = ws.output() - &target;
             let mut grads = vec![0.0; net.params.len()];
-            net.backward(&mut ws, &d_out, &mut grads, true);
+            net.backward(&mut ws, &d_out, &mut grads, true, true);
             let dx = ws.input_grad().clone();
             let h = 1e-6;
             for i in 0..net.params.len() {

@@ -244,7 +244,7 @@ impl Agent {
                 *d = 2.0 * e / b; // ∂/∂q of mean (q - y)²
             }
             critic_loss += loss / b as f64;
-            c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, true);
+            c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, true, false);
             c.step();
         }
         self.updates += 1;
@@ -271,28 +271,28 @@ impl Agent {
         c.online.forward(&mut c.ws);
         let loss = -c.ws.output().iter().map(|&q| q as f64).sum::<f64>() / b as f64;
         self.d_q.fill(-1.0 / b as f32);
-        c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, false);
+        c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, false, true);
         // ∂L/∂a: the last act_dim columns of the critic's input gradient
         let n_obs = b * self.obs_dim;
         self.d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
-        actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true);
+        actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true, false);
         actor.step();
         loss
     }
 
-    /// Floating-point operations of the matrix products of one update (averaged over the
-    /// policy delay): 2·B·n_in·n_out per layer forward, twice that backward with parameter
-    /// gradients (∂W and ∂X), once that for ∂X only.
+    /// Floating-point operations of the weight products of one update, as executed (averaged
+    /// over the policy delay): 2·B·n_in·n_out per layer forward; backward the same for ∂W of
+    /// every layer and for ∂X of every layer whose input gradient is needed.
     pub fn flops_per_update(&self) -> f64 {
         let b = self.params.batch_size as f64;
         let macs = |net: &Mlp| net.sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>() * b;
-        let actor = macs(&self.actor.online);
-        let critics: f64 = self.critics.iter().map(|c| macs(&c.online)).sum();
-        let c0 = macs(&self.critics[0].online);
-        // targets: π'(s') and every Q'; critics: forward + backward with ∂W
-        let every = actor + critics + 3.0 * critics;
-        // actor step: π forward, Q_1 forward, Q_1 backward (∂X only), π backward with ∂W
-        let delayed = actor + c0 + c0 + 2.0 * actor;
+        let first = |net: &Mlp| (net.sizes[0] * net.sizes[1]) as f64 * b;
+        let (actor, c0) = (&self.actor.online, &self.critics[0].online);
+        let critics = |f: &dyn Fn(&Mlp) -> f64| self.critics.iter().map(|c| f(&c.online)).sum::<f64>();
+        // targets π'(s'), Q'_k; critics forward, ∂W everywhere, ∂X except the input layer
+        let every = macs(actor) + critics(&macs) + critics(&|n| 3.0 * macs(n) - first(n));
+        // actor step: π forward, Q_1 forward, Q_1 ∂X only, π backward without ∂input
+        let delayed = macs(actor) + 2.0 * macs(c0) + 2.0 * macs(actor) - first(actor);
         2.0 * (every + delayed / self.params.delay() as f64)
     }
 
