@@ -18,8 +18,8 @@ pub const FORMAT: &str = "excavator-rl/checkpoint-v1";
 /// Product-level bookkeeping of a run, saved with the learner's state.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunState {
-    /// Best validation rmse so far, cm (model selection).
-    pub best_val_rmse_cm: f64,
+    /// Best validation rmse so far, cm (model selection); none before the first evaluation.
+    pub best_val_rmse_cm: Option<f64>,
     /// Training wall time accumulated over all sessions of the run, s.
     pub wall_s: f64,
     pub next_eval_step: u64,

@@ -225,7 +225,9 @@ fn eval_cmd(a: EvalArgs) -> Result<(), Failure> {
         spec => Trajectory::resolve(spec, &cfg.excavator).map_err(input)?,
     };
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
-    cfg.excavator.inverse_vertical(&home).map_err(|e| input(format!("eval.home_tip_m unreachable on this machine: {e}")))?;
+    cfg.excavator
+        .inverse_vertical(&home)
+        .map_err(|e| input(format!("eval.home_tip_m unreachable on this machine: {e}")))?;
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     }
@@ -264,7 +266,11 @@ fn check_thresholds(ms: &[Metrics], max_rmse: Option<f64>, max_err: Option<f64>)
             failed.push(format!("{}: max error {:.2} cm > {y} cm", m.trajectory, m.max_err_cm));
         }
     }
-    if failed.is_empty() { Ok(()) } else { Err(Failure { code: 1, msg: format!("threshold exceeded: {}", failed.join("; ")) }) }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure { code: 1, msg: format!("threshold exceeded: {}", failed.join("; ")) })
+    }
 }
 
 fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, out: &Path) -> Result<(), Failure> {
@@ -275,7 +281,8 @@ fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, out: &Path) -> Result<(), Fa
     let region = crate::traj::WorkRegion::default();
     for (i, tr) in traj::random_lines(&region, seed, n, vmin, vmax, 1.5).iter().enumerate() {
         let p = out.join(format!("random_{i:02}.csv"));
-        let comment = format!("random straight path {i} (seed {seed}, {vmin}-{vmax} m/s) in the default working region");
+        let comment =
+            format!("random straight path {i} (seed {seed}, {vmin}-{vmax} m/s) in the default working region");
         std::fs::write(&p, tr.to_csv(&comment)).map_err(|e| input(format!("{}: {e}", p.display())))?;
     }
     eprintln!("{n} paths written to {}", out.display());

@@ -72,7 +72,8 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         cfg.agent.algo = *algo;
         cfg.reward.kind = *reward;
         let path = out.join(format!("{name}.toml"));
-        let header = format!("# compare: {name}, derived from {} (only agent.algo and reward.kind differ)\n", config.display());
+        let header =
+            format!("# compare: {name}, derived from {} (only agent.algo and reward.kind differ)\n", config.display());
         std::fs::write(&path, header + &cfg.to_toml()).map_err(|e| input(format!("{}: {e}", path.display())))?;
         for s in 0..seeds {
             let seed = base.train.seed + s;
@@ -80,7 +81,12 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         }
     }
     let n_jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
-    eprintln!("compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}", queue.len(), METHODS.len(), out.display());
+    eprintln!(
+        "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
+        queue.len(),
+        METHODS.len(),
+        out.display()
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     let _ = ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst));
@@ -107,9 +113,10 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
                             );
                             Ok(metrics)
                         }
-                        Ok(TrainOutcome::Interrupted { dir, .. }) => {
-                            Err(Failure { code: 130, msg: format!("interrupted; resume with train --resume {}", dir.display()) })
-                        }
+                        Ok(TrainOutcome::Interrupted { dir, .. }) => Err(Failure {
+                            code: 130,
+                            msg: format!("interrupted; resume with train --resume {}", dir.display()),
+                        }),
                         Err(e) => Err(e.into()),
                     };
                     results.lock().expect("results").push((job.method, job.seed, job.out, r));
@@ -125,13 +132,17 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     // the model-based reference on the same paths and machine
     let trajs = Trajectory::resolve("all", &base.excavator).map_err(|e| input(e.to_string()))?;
     let mut env = run::env_from(&base);
-    let ik: Vec<Metrics> = eval::evaluate(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval)
-        .into_iter()
-        .map(|r| r.0)
-        .collect();
+    let ik: Vec<Metrics> =
+        eval::evaluate(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval)
+            .into_iter()
+            .map(|r| r.0)
+            .collect();
     let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
     let mut row = |name: &str, seed: &str, m: &Metrics| {
-        csv += &format!("{name},{seed},{},{:.4},{:.4},{:.4},{}\n", m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps)
+        csv += &format!(
+            "{name},{seed},{},{:.4},{:.4},{:.4},{}\n",
+            m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps
+        )
     };
     for (k, seed, _, r) in &results {
         for m in r.as_ref().expect("checked") {
@@ -182,8 +193,14 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     }
     let svg = out.join("learning_curve.svg");
     if series.iter().all(|s| !s.1.is_empty()) {
-        crate::plot::curves(&svg, "validation rmse during training (mean, min-max over seeds)", "step", "rmse [cm]", &series)
-            .map_err(input)?;
+        crate::plot::curves(
+            &svg,
+            "validation rmse during training (mean, min-max over seeds)",
+            "step",
+            "rmse [cm]",
+            &series,
+        )
+        .map_err(input)?;
     }
     eprintln!("wrote {} and {}", csv_path.display(), svg.display());
     Ok(())

@@ -132,13 +132,20 @@ impl Config {
                 for z in [r.z_min_m, r.z_max_m] {
                     let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
                     if let Err(err) = self.excavator.inverse_vertical(&p) {
-                        return Err(Bad("env.region".into(), format!("corner ({reach}, {az:.3} rad, {z}) unreachable: {err}")));
+                        return Err(Bad(
+                            "env.region".into(),
+                            format!("corner ({reach}, {az:.3} rad, {z}) unreachable: {err}"),
+                        ));
                     }
                 }
             }
         }
         non_negative(e.target_max_speed_m_s, "env.target_max_speed_m_s")?;
-        check((0.0..=1.0).contains(&e.static_prob), "env.static_prob", format!("must be in [0, 1], got {}", e.static_prob))?;
+        check(
+            (0.0..=1.0).contains(&e.static_prob),
+            "env.static_prob",
+            format!("must be in [0, 1], got {}", e.static_prob),
+        )?;
         positive(e.static_hold_min_s, "env.static_hold_min_s")?;
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
         non_negative(self.reward.c1, "reward.c1")?;
@@ -180,6 +187,7 @@ impl Config {
         )?;
         check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
         non_negative(t.exploration_sigma, "train.exploration_sigma")?;
+        positive(t.reward_scale, "train.reward_scale")?;
         check((0.0..=1.0).contains(&t.ou_theta), "train.ou_theta", format!("must be in [0, 1], got {}", t.ou_theta))?;
         check(t.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;
         check(t.checkpoint_every_steps >= 1, "train.checkpoint_every_steps", "must be >= 1")

@@ -10,7 +10,7 @@
 //! so a crash never leaves a half-written model under the final name.
 
 use crate::config::Config;
-use crate::env::excavator::{ANGLE_SCALE_RAD, POS_SCALE_M, VEL_SCALE_M_S};
+use crate::env::excavator::{ANGLE_SCALE_RAD, ERR_SCALE_M, POS_SCALE_M, VEL_SCALE_M_S};
 use crate::nn::{Mlp, OutAct};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use std::collections::HashMap;
@@ -101,7 +101,8 @@ impl Loaded {
     pub fn read(path: &Path) -> Result<Self, ModelError> {
         let file = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| ModelError::Io { file: file.clone(), source })?;
-        SafeTensors::deserialize(&bytes).map_err(|e| ModelError::Format { file: file.clone(), reason: e.to_string() })?;
+        SafeTensors::deserialize(&bytes)
+            .map_err(|e| ModelError::Format { file: file.clone(), reason: e.to_string() })?;
         Ok(Self { file, bytes })
     }
 
@@ -175,7 +176,7 @@ fn obs_layout(cfg: &Config) -> String {
         s += &format!(", target_vel_xyz/{VEL_SCALE_M_S}m_s");
     }
     if cfg.env.obs_tip_error {
-        s += &format!(", (target-tip)_xyz/{POS_SCALE_M}m");
+        s += &format!(", (target-tip)_xyz/{ERR_SCALE_M}m");
     }
     s
 }
@@ -213,7 +214,8 @@ pub fn load_policy(path: &Path) -> Result<Policy, ModelError> {
     let config = Config::parse(&format!("{} (metadata `config`)", f.file), &f.meta("config")?)
         .map_err(|e| f.content_err(e.to_string()))?;
     let obs_dim = config.env.obs_dim();
-    let meta_obs: usize = f.meta("obs_dim")?.parse().map_err(|_| f.content_err("metadata `obs_dim` is not a number"))?;
+    let meta_obs: usize =
+        f.meta("obs_dim")?.parse().map_err(|_| f.content_err("metadata `obs_dim` is not a number"))?;
     if meta_obs != obs_dim {
         return Err(f.content_err(format!("metadata obs_dim {meta_obs} disagrees with its config ({obs_dim})")));
     }

@@ -58,7 +58,13 @@ pub fn tracking(dir: &Path, stem: &str, rec: &[StepRecord]) -> PlotResult {
     let side = dir.join(format!("{stem}_side.svg"));
     xy_plot(&side, &format!("{stem}: side view"), "reach from swing axis [m]", "z [m]", &tgt_rz, &tip_rz)?;
     let e: Vec<(f64, f64)> = scored.iter().map(|r| (r.t_s, r.err_m * 100.0)).collect();
-    curves(&dir.join(format!("{stem}_error.svg")), &format!("{stem}: tracking error"), "t [s]", "error [cm]", &[("error", e, None)])
+    curves(
+        &dir.join(format!("{stem}_error.svg")),
+        &format!("{stem}: tracking error"),
+        "t [s]",
+        "error [cm]",
+        &[("error", e, None)],
+    )
 }
 
 /// A series: label, (x, y) mean curve, optional (x, lo, hi) band.
@@ -83,8 +89,11 @@ pub fn curves(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -
     for (i, (label, line, band)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         if let Some(b) = band {
-            let poly: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.2)).chain(b.iter().rev().map(|p| (p.0, p.1))).collect();
-            chart.draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled()))).map_err(|e| err(path, e))?;
+            let poly: Vec<(f64, f64)> =
+                b.iter().map(|p| (p.0, p.2)).chain(b.iter().rev().map(|p| (p.0, p.1))).collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
+                .map_err(|e| err(path, e))?;
         }
         chart
             .draw_series(LineSeries::new(line.iter().copied(), color.stroke_width(2)))

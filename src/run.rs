@@ -72,9 +72,11 @@ fn io_err(what: &str, path: &Path, e: impl std::fmt::Display) -> RunError {
 
 /// Fail before training if the run directory cannot be written.
 fn ensure_writable(dir: &Path) -> Result<(), RunError> {
-    std::fs::create_dir_all(dir).map_err(|e| RunError::Input(format!("{}: cannot create output directory: {e}", dir.display())))?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| RunError::Input(format!("{}: cannot create output directory: {e}", dir.display())))?;
     let probe = dir.join(".write-test");
-    std::fs::write(&probe, b"ok").map_err(|e| RunError::Input(format!("{}: output directory not writable: {e}", dir.display())))?;
+    std::fs::write(&probe, b"ok")
+        .map_err(|e| RunError::Input(format!("{}: output directory not writable: {e}", dir.display())))?;
     std::fs::remove_file(&probe).map_err(|e| io_err("clean up", &probe, e))
 }
 
@@ -122,7 +124,10 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
             (cfg, t, run, dir.clone())
         }
         None => {
-            let path = opts.config.as_ref().ok_or_else(|| RunError::Input("train needs --config FILE or --resume DIR".into()))?;
+            let path = opts
+                .config
+                .as_ref()
+                .ok_or_else(|| RunError::Input("train needs --config FILE or --resume DIR".into()))?;
             let mut cfg = Config::load(path).map_err(|e| RunError::Input(e.to_string()))?;
             if let Some(s) = opts.seed {
                 cfg.train.seed = s;
@@ -135,7 +140,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
             let prog = dir.join("progress.csv");
             std::fs::write(&prog, PROGRESS_HEADER.join(",") + "\n").map_err(|e| io_err("write", &prog, e))?;
             let run = RunState {
-                best_val_rmse_cm: f64::INFINITY,
+                best_val_rmse_cm: None,
                 wall_s: 0.0,
                 next_eval_step: cfg.train.eval_every_steps,
                 next_checkpoint_step: cfg.train.checkpoint_every_steps,
@@ -146,10 +151,15 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
     };
     let exc = &cfg.excavator;
     let shipped = |s| Trajectory::resolve(s, exc).map_err(|e| RunError::Input(e.to_string()));
-    let sets = EvalSets { linear: shipped("linear")?, slope: shipped("slope")?, validation: traj::validation_set(&cfg.env.region) };
+    let sets = EvalSets {
+        linear: shipped("linear")?,
+        slope: shipped("slope")?,
+        validation: traj::validation_set(&cfg.env.region),
+    };
     let mut eval_env = env_from(&cfg);
     let prog_path = dir.join("progress.csv");
-    let mut progress = std::fs::OpenOptions::new().append(true).open(&prog_path).map_err(|e| io_err("open", &prog_path, e))?;
+    let mut progress =
+        std::fs::OpenOptions::new().append(true).open(&prog_path).map_err(|e| io_err("open", &prog_path, e))?;
 
     let total = cfg.train.total_steps;
     let bar = if opts.progress && std::io::stderr().is_terminal() {
@@ -195,7 +205,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
         }
         let Some(ep) = episode else { continue };
         if !t.agent.is_finite() {
-            return Err(RunError::Numeric { step: t.step, what: "non-finite weight".into(), dir: dir.display().to_string() });
+            return Err(RunError::Numeric {
+                step: t.step,
+                what: "non-finite weight".into(),
+                dir: dir.display().to_string(),
+            });
         }
         let wall = wall0 + start.elapsed().as_secs_f64();
         let sps = (t.step - seg_step) as f64 / seg_start.elapsed().as_secs_f64().max(1e-9);
@@ -205,14 +219,15 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
             run.next_eval_step = t.step + cfg.train.eval_every_steps;
             let mut ctl = PolicyController::new(t.agent.actor.online.clone());
             let mut score = |set: &[Trajectory]| {
-                let ms: Vec<Metrics> = eval::evaluate(&mut ctl, set, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
+                let ms: Vec<Metrics> =
+                    eval::evaluate(&mut ctl, set, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
                 eval::summarize(&ms).0
             };
             let (lin, slo, val) = (score(&sets.linear), score(&sets.slope), score(&sets.validation));
             evals = [format!("{lin:.3}"), format!("{slo:.3}"), format!("{val:.3}")];
             last_eval = format!("rmse lin {lin:.1} slope {slo:.1} val {val:.1} cm");
-            if val < run.best_val_rmse_cm {
-                run.best_val_rmse_cm = val;
+            if run.best_val_rmse_cm.is_none_or(|best| val < best) {
+                run.best_val_rmse_cm = Some(val);
                 let p = dir.join("best.safetensors");
                 model::save_policy(&p, &t.agent.actor.online, &cfg).map_err(|e| io_err("write", &p, e))?;
             }
@@ -239,15 +254,18 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
     let fin = dir.join("final.safetensors");
     model::save_policy(&fin, &t.agent.actor.online, &cfg).map_err(|e| io_err("write", &fin, e))?;
     if !dir.join("best.safetensors").exists() {
-        model::save_policy(&dir.join("best.safetensors"), &t.agent.actor.online, &cfg).map_err(|e| io_err("write", &fin, e))?;
+        model::save_policy(&dir.join("best.safetensors"), &t.agent.actor.online, &cfg)
+            .map_err(|e| io_err("write", &fin, e))?;
     }
     let ck = dir.join("checkpoint.safetensors");
     checkpoint::save(&ck, &t, &cfg, &run).map_err(|e| io_err("write", &ck, e))?;
     let mut ctl = PolicyController::new(t.agent.actor.online.clone());
     let all: Vec<Trajectory> = sets.linear.into_iter().chain(sets.slope).collect();
-    let metrics: Vec<Metrics> = eval::evaluate(&mut ctl, &all, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
+    let metrics: Vec<Metrics> =
+        eval::evaluate(&mut ctl, &all, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
     let json = serde_json::json!({ "model": fin.display().to_string(), "results": metrics });
     let ej = dir.join("eval.json");
-    std::fs::write(&ej, serde_json::to_string_pretty(&json).expect("json") + "\n").map_err(|e| io_err("write", &ej, e))?;
+    std::fs::write(&ej, serde_json::to_string_pretty(&json).expect("json") + "\n")
+        .map_err(|e| io_err("write", &ej, e))?;
     Ok(TrainOutcome::Finished { dir, metrics, steps: t.step, wall_s: run.wall_s })
 }

@@ -27,7 +27,8 @@ fn data(name: &str) -> String {
 }
 
 fn json(o: &Output) -> serde_json::Value {
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", String::from_utf8_lossy(&o.stdout)))
 }
 
 fn results(v: &serde_json::Value) -> Vec<(String, f64, f64, f64, u64)> {
@@ -56,7 +57,10 @@ fn ik_reference_json_and_thresholds() {
     let o = run(&["eval", "--controller", "ik", "--traj", "linear", "--format", "json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r = results(&json(&o));
-    assert_eq!(r.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(), ["linear_lv0", "linear_lv1", "linear_lv2", "linear_lv3"]);
+    assert_eq!(
+        r.iter().map(|x| x.0.as_str()).collect::<Vec<_>>(),
+        ["linear_lv0", "linear_lv1", "linear_lv2", "linear_lv3"]
+    );
     assert!(r.iter().all(|x| x.1 < 1.0 && x.2 < 4.0 && x.3 <= x.1 && x.4 > 200), "{r:?}");
     // exit 1 names the trajectory that failed
     let o = run(&["eval", "--controller", "ik", "--traj", "slope_lv1", "--max-rmse-cm", "0.01"]);
@@ -108,13 +112,18 @@ fn train_then_eval_round_trip_and_determinism() {
     let run_a = d.join("a");
     let o = train_tiny(&run_a, "5");
     assert!(o.status.success(), "{}", stderr(&o));
-    for f in ["config.toml", "progress.csv", "checkpoint.safetensors", "best.safetensors", "final.safetensors", "eval.json"] {
+    for f in
+        ["config.toml", "progress.csv", "checkpoint.safetensors", "best.safetensors", "final.safetensors", "eval.json"]
+    {
         assert!(run_a.join(f).is_file(), "{f} missing");
     }
     let prog = std::fs::read_to_string(run_a.join("progress.csv")).unwrap();
     let mut lines = prog.lines();
     let header = lines.next().unwrap();
-    assert!(header.starts_with("step,episode,return,r_swg,r_bmarm,r_bkt,d_tip_m,critic_loss,actor_loss,eval_linear_rmse_cm"));
+    assert!(
+        header
+            .starts_with("step,episode,return,r_swg,r_bmarm,r_bkt,d_tip_m,critic_loss,actor_loss,eval_linear_rmse_cm")
+    );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 6, "3000 steps of 500-step episodes");
     assert!(rows.last().unwrap().starts_with("3000,5,"));
@@ -125,14 +134,23 @@ fn train_then_eval_round_trip_and_determinism() {
     let model = run_a.join("final.safetensors");
     let o = run(&["eval", "--model", model.to_str().unwrap(), "--traj", "all", "--format", "json"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_a.join("eval.json")).unwrap()).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_a.join("eval.json")).unwrap()).unwrap();
     assert_eq!(results(&json(&o)), results(&written));
     assert_eq!(results(&written).len(), 7);
     // a user CSV and --out with per-step CSV and plots
     let csv = d.join("mine.csv");
     std::fs::write(&csv, "# my path\nt,x,y,z\n0,6.0,1.0,0.0\n5,5.0,-0.5,0.3\n").unwrap();
     let plots = d.join("plots");
-    let o = run(&["eval", "--model", model.to_str().unwrap(), "--traj", csv.to_str().unwrap(), "--out", plots.to_str().unwrap()]);
+    let o = run(&[
+        "eval",
+        "--model",
+        model.to_str().unwrap(),
+        "--traj",
+        csv.to_str().unwrap(),
+        "--out",
+        plots.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("mine"));
     for f in ["mine.csv", "mine_top.svg", "mine_side.svg", "mine_error.svg"] {
@@ -146,7 +164,12 @@ fn train_then_eval_round_trip_and_determinism() {
     // (the files' metadata order varies, a HashMap in safetensors; the tensors must not)
     let weights = |p: &Path| excavator_rl::model::load_policy(p).unwrap().actor.params;
     assert!(weights(&model) == weights(&run_b.join("final.safetensors")), "same seed, different weights");
-    let ck = |p: &Path| excavator_rl::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1].online.params.clone();
+    let ck = |p: &Path| {
+        excavator_rl::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1]
+            .online
+            .params
+            .clone()
+    };
     assert!(ck(&run_a) == ck(&run_b), "same seed, different critic");
     let run_c = d.join("c");
     assert!(train_tiny(&run_c, "6").status.success());

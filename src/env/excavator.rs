@@ -21,6 +21,9 @@ pub const POS_SCALE_M: f64 = 5.0;
 pub const ANGLE_SCALE_RAD: f64 = PI;
 /// Fixed observation scale for target velocities, m/s.
 pub const VEL_SCALE_M_S: f64 = 0.5;
+/// Fixed observation scale of the tip error P̂ - P, m: finer than `POS_SCALE_M` so that the
+/// centimetres that matter for tracking are visible to the network (1 cm → 0.02).
+pub const ERR_SCALE_M: f64 = 0.5;
 /// Base observation size: P (3), P̂ (3), U (4), q (4), p^{bm·arm} (3) — Table I's 17 inputs.
 pub const BASE_OBS_DIM: usize = 17;
 
@@ -197,7 +200,10 @@ impl ExcavatorEnv {
             k += 3;
         }
         if self.params.obs_tip_error {
-            pos(&(self.target - pose.tip), &mut obs[k..k + 3]);
+            let e = self.target - pose.tip;
+            for i in 0..3 {
+                obs[k + i] = (e[i] / ERR_SCALE_M) as f32;
+            }
         }
     }
 
@@ -313,7 +319,7 @@ mod tests {
         assert_eq!(&obs[6..10], &[0.0; 4]);
         assert!((obs[12] as f64 - -1.7 / PI).abs() < 1e-6);
         assert!((obs[16] as f64 - pose.arm_tip.z / 5.0).abs() < 1e-6);
-        assert!((obs[20] as f64 - (tgt.x - pose.tip.x) / 5.0).abs() < 1e-6);
+        assert!((obs[20] as f64 - (tgt.x - pose.tip.x) / ERR_SCALE_M).abs() < 1e-6);
         e.step_driven(&[0.5, 0.0, 0.0, -0.2], tgt, Vector3::new(0.25, 0.0, 0.0), &mut obs);
         assert_eq!(&obs[6..10], &[0.5, 0.0, 0.0, -0.2]);
         assert_eq!(obs[17], 0.5);

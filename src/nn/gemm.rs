@@ -42,7 +42,12 @@ impl<'a, T: nalgebra::Scalar> From<&'a nalgebra::DMatrix<T>> for MatRef<'a, T> {
 }
 
 /// `dst (m × n, column-major) = a·b`, or `dst += a·b` when `accumulate`.
-pub fn matmul<T: Copy + 'static + num_traits::One>(dst: &mut [T], a: MatRef<'_, T>, b: MatRef<'_, T>, accumulate: bool) {
+pub fn matmul<T: Copy + 'static + num_traits::One>(
+    dst: &mut [T],
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    accumulate: bool,
+) {
     let (m, k, n) = (a.rows, a.cols, b.cols);
     assert_eq!(k, b.rows, "inner dimensions {k} vs {}", b.rows);
     assert!(dst.len() >= m * n);

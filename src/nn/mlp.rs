@@ -134,7 +134,14 @@ impl<T: Real> Mlp<T> {
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
     /// Writes ∂L/∂params into `grads` (overwriting) when `param_grads`, and ∂L/∂input into
     /// `ws.deltas[0]` when `input_grad` (used for the actor's ∂Q/∂a).
-    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, grads: &mut [T], param_grads: bool, input_grad: bool) {
+    pub fn backward(
+        &self,
+        ws: &mut Workspace<T>,
+        d_out: &DMatrix<T>,
+        grads: &mut [T],
+        param_grads: bool,
+        input_grad: bool,
+    ) {
         let last = self.n_layers();
         assert_eq!(grads.len(), self.params.len());
         // δ_L = d_out ⊙ act'(y)

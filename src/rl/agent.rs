@@ -170,7 +170,9 @@ impl Agent {
         let b = params.batch_size;
         let actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
         let critics = (0..params.n_critics())
-            .map(|k| Net::new(&params.critic_sizes(k, obs_dim, act_dim), OutAct::Linear, &params.critic_adam, b, &mut init))
+            .map(|k| {
+                Net::new(&params.critic_sizes(k, obs_dim, act_dim), OutAct::Linear, &params.critic_adam, b, &mut init)
+            })
             .collect();
         Self {
             ws_act: actor.online.workspace(1),

@@ -27,6 +27,9 @@ pub struct TrainParams {
     pub learning_starts: u64,
     /// Gradient updates per environment step.
     pub updates_per_step: usize,
+    /// The learner stores reward × reward_scale (logged returns stay unscaled). Keeps the
+    /// values Q ~ r/(1-γ) near unit scale, which Adam-trained critics reach quickly.
+    pub reward_scale: f64,
     pub exploration: NoiseKind,
     /// Exploration noise σ in the normalised action space.
     pub exploration_sigma: f64,
@@ -44,6 +47,7 @@ impl Default for TrainParams {
             buffer_size: 1_000_000,
             learning_starts: 10_000,
             updates_per_step: 1,
+            reward_scale: 1.0,
             exploration: NoiseKind::Gaussian,
             exploration_sigma: 0.1,
             ou_theta: 0.15,
@@ -128,7 +132,14 @@ impl<E: Env> Trainer<E> {
             self.noise.apply(&mut self.action, &mut self.rng);
         }
         let s = self.env.step(&self.action, &mut self.next_obs);
-        self.replay.push(&self.obs, &self.action, s.reward as f32, &self.next_obs, s.terminated, s.truncated);
+        self.replay.push(
+            &self.obs,
+            &self.action,
+            (s.reward * self.params.reward_scale) as f32,
+            &self.next_obs,
+            s.terminated,
+            s.truncated,
+        );
         self.step += 1;
         self.ep_return += s.reward;
         self.ep_len += 1;

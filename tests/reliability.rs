@@ -1,0 +1,179 @@
+//! Interruption, resume, crash safety and numeric faults, through the real binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_excavator-rl"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("exrl-rel-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The tiny test config with a longer budget, so a run lasts a few seconds.
+fn long_tiny(dir: &Path, extra: &str) -> PathBuf {
+    let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let text = base
+        .replace("total_steps = 3000", "total_steps = 60000")
+        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 2000");
+    let p = dir.join("long.toml");
+    std::fs::write(&p, format!("{text}\n{extra}")).unwrap();
+    p
+}
+
+fn weights(p: &Path) -> Vec<f32> {
+    excavator_rl::model::load_policy(p).unwrap().actor.params
+}
+
+fn signal(pid: u32, sig: &str) {
+    assert!(Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success());
+}
+
+/// Ctrl-C checkpoints and exits 130 with a resume hint; the resumed run ends bit-identical to
+/// an uninterrupted one (replay, RNGs, Adam moments, noise, env mid-episode, counters).
+#[test]
+fn sigint_then_resume_is_bit_identical() {
+    let d = tmp("resume");
+    let cfg = long_tiny(&d, "");
+    let full = d.join("full");
+    let o = bin()
+        .args(["train", "--config", cfg.to_str().unwrap(), "--seed", "3", "--out", full.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (i, (sig, wait_ms)) in [("-INT", 700u64), ("-TERM", 1500)].into_iter().enumerate() {
+        let part = d.join(format!("part{i}"));
+        let child = bin()
+            .args(["train", "--config", cfg.to_str().unwrap(), "--seed", "3", "--out", part.to_str().unwrap()])
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(wait_ms));
+        signal(child.id(), sig);
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(130), "{sig}: the run must still be going when signalled: {err}");
+        assert!(err.contains(&format!("excavator-rl train --resume {}", part.display())), "{err}");
+        assert!(!part.join("final.safetensors").exists());
+        let o = bin().args(["train", "--resume", part.to_str().unwrap()]).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            weights(&full.join("final.safetensors")) == weights(&part.join("final.safetensors")),
+            "{sig}: resumed run differs"
+        );
+        // progress.csv has each episode once
+        let prog = std::fs::read_to_string(part.join("progress.csv")).unwrap();
+        let full_prog = std::fs::read_to_string(full.join("progress.csv")).unwrap();
+        assert_eq!(prog.lines().count(), full_prog.lines().count());
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// SIGKILL at random moments never leaves a corrupt checkpoint under the final name.
+#[test]
+fn sigkill_at_random_moments_leaves_a_loadable_checkpoint() {
+    let d = tmp("kill");
+    let cfg = long_tiny(&d, "");
+    let mut loaded = 0;
+    for (i, ms) in [350u64, 900, 1300, 610, 1710, 2200].into_iter().enumerate() {
+        let out = d.join(format!("k{i}"));
+        let mut child = bin()
+            .args(["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(ms));
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        let ck = out.join("checkpoint.safetensors");
+        if ck.exists() {
+            let (_, t, _) = excavator_rl::checkpoint::load(&ck).unwrap_or_else(|e| panic!("kill {i}: {e}"));
+            assert!(t.step > 0 && t.agent.is_finite());
+            loaded += 1;
+            // and the run continues from it
+            if i == 0 {
+                let o = bin().args(["train", "--resume", out.to_str().unwrap()]).output().unwrap();
+                assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            }
+        }
+    }
+    assert!(loaded >= 3, "only {loaded} kills happened after a first checkpoint");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A diverging run stops with exit 3 naming the step, keeps its last good checkpoint and
+/// writes no model with NaNs.
+#[test]
+fn numeric_fault_stops_cleanly() {
+    let d = tmp("nan");
+    let cfg = d.join("nan.toml");
+    let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    // an absurd learning rate and reward scale blow the critic up within a few updates
+    let text = base
+        .replace(
+            "[train]",
+            "[agent.critic_adam]\nlr = 1e30\n\n[agent.actor_adam]\nlr = 1e30\n\n[train]\nreward_scale = 1e30",
+        )
+        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 500");
+    std::fs::write(&cfg, text).unwrap();
+    let out = d.join("run");
+    let o = bin().args(["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("training stopped at step") && err.contains("non-finite"), "{err}");
+    assert!(!out.join("final.safetensors").exists());
+    let ck = out.join("checkpoint.safetensors");
+    assert!(ck.exists(), "the checkpoint before learning started is kept");
+    assert!(excavator_rl::checkpoint::load(&ck).unwrap().1.agent.is_finite());
+    if out.join("best.safetensors").exists() {
+        assert!(excavator_rl::model::load_policy(&out.join("best.safetensors")).is_ok());
+    }
+}
+
+/// Model files with the wrong content are rejected by name, exit 2, no panic.
+#[test]
+fn bad_model_files_are_named() {
+    let d = tmp("models");
+    let out = d.join("run");
+    let tiny = format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"));
+    assert!(
+        bin().args(["train", "--config", &tiny, "--out", out.to_str().unwrap()]).output().unwrap().status.success()
+    );
+    let good = std::fs::read(out.join("final.safetensors")).unwrap();
+    let eval =
+        |p: &Path| bin().args(["eval", "--model", p.to_str().unwrap(), "--traj", "linear_lv0"]).output().unwrap();
+    let trunc = d.join("trunc.safetensors");
+    std::fs::write(&trunc, &good[..good.len() / 2]).unwrap();
+    let o = eval(&trunc);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("trunc.safetensors: not a valid safetensors file"));
+    // a policy whose config promises another observation size than its tensors have
+    let p = excavator_rl::model::load_policy(&out.join("final.safetensors")).unwrap();
+    let mut cfg = p.config.clone();
+    cfg.env.obs_tip_error = true;
+    let other = d.join("other.safetensors");
+    let mut bag = excavator_rl::model::TensorBag::with_meta(excavator_rl::model::policy_meta(&cfg, 20, 4));
+    bag.put_mlp("actor", &p.actor);
+    bag.write(&other).unwrap();
+    let o = eval(&other);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("other.safetensors")
+            && err.contains("tensor `actor.0.weight` is F32 [32, 17], expected F32 [32, 20]"),
+        "{err}"
+    );
+    // wrong tensor names
+    let renamed = d.join("renamed.safetensors");
+    let mut bag = excavator_rl::model::TensorBag::with_meta(excavator_rl::model::policy_meta(&p.config, 17, 4));
+    bag.put_mlp("policy", &p.actor);
+    bag.write(&renamed).unwrap();
+    let err = String::from_utf8_lossy(&eval(&renamed).stderr).into_owned();
+    assert!(err.contains("renamed.safetensors") && err.contains("actor"), "{err}");
+    assert!(!err.contains("panicked"));
+}
