@@ -4,6 +4,16 @@
 //! of dot products about 10x slower, and its small-dimension fallback mis-handles strided
 //! operands (shared/perf-notes.md). No copy is made for a transposed operand.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static CALLS: AtomicU64 = AtomicU64::new(0);
+
+/// Products computed so far by `matmul` (all threads): lets tests and benchmarks attribute
+/// work and allocations (the `gemm` crate allocates its packing buffer once per product).
+pub fn calls() -> u64 {
+    CALLS.load(Ordering::Relaxed)
+}
+
 /// A read-only matrix view: element (i, j) is `data[i·rs + j·cs]`.
 #[derive(Clone, Copy)]
 pub struct MatRef<'a, T> {
@@ -51,6 +61,7 @@ pub fn matmul<T: Copy + 'static + num_traits::One>(
     let (m, k, n) = (a.rows, a.cols, b.cols);
     assert_eq!(k, b.rows, "inner dimensions {k} vs {}", b.rows);
     assert!(dst.len() >= m * n);
+    CALLS.fetch_add(1, Ordering::Relaxed);
     // SAFETY: the asserts above and in the views keep every index inside the slices;
     // gemm reads `a`, `b` and writes `dst` (m × n, strides 1 and m) only.
     unsafe {

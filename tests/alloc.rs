@@ -1,0 +1,70 @@
+//! Heap allocations in steady state, counted with a global allocator wrapper.
+//!
+//! The project's own code allocates nothing per environment step or per update. The `gemm`
+//! crate allocates its packing buffer inside each large product (at most one allocation per
+//! product, measured here); that is the only allocation left in an update.
+
+use excavator_rl::config::Config;
+use excavator_rl::env::Env;
+use excavator_rl::nn::gemm;
+use excavator_rl::run::{env_from, make_trainer};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+fn allocs() -> u64 {
+    ALLOCS.load(Ordering::SeqCst)
+}
+
+/// One test function: the counters are process-wide and tests run in parallel threads.
+#[test]
+fn steady_state_allocations() {
+    // the simulator with reward and observation: none
+    let mut env = env_from(&Config::default());
+    let mut obs = vec![0.0; 17];
+    env.reset(1, &mut obs);
+    env.step(&[0.1, 0.2, 0.3, 0.4], &mut obs);
+    let before = allocs();
+    for k in 0..5_000 {
+        let a = (k as f32 * 0.01).sin();
+        env.step(&[a, -a, 0.5 * a, 0.2], &mut obs);
+    }
+    assert_eq!(allocs() - before, 0, "env steps allocate");
+
+    // the training loop with TD3 updates (Table I nets, batch 256)
+    let mut cfg = Config::default();
+    cfg.train.learning_starts = 300;
+    cfg.train.buffer_size = 5_000;
+    cfg.env.episode_steps = 100_000; // no episode end inside the measured window
+    let mut t = make_trainer(&cfg);
+    for _ in 0..400 {
+        t.step();
+    }
+    let (a0, g0) = (allocs(), gemm::calls());
+    for _ in 0..200 {
+        std::hint::black_box(t.step());
+    }
+    let (n_alloc, n_gemm) = (allocs() - a0, gemm::calls() - g0);
+    assert!(n_gemm > 200 * 40, "{n_gemm} products");
+    assert!(n_alloc <= n_gemm, "{n_alloc} allocations for {n_gemm} products: something besides gemm allocates");
+    eprintln!("200 training steps: {n_alloc} allocations, all inside {n_gemm} gemm products");
+}
