@@ -150,6 +150,7 @@ impl Config {
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
+        non_negative(self.reward.action_cost, "reward.action_cost")?;
         let v = &self.eval;
         non_negative(v.settle_s, "eval.settle_s")?;
         positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;

@@ -24,11 +24,15 @@ pub struct RewardParams {
     pub c1: f64,
     /// Weight c2 of the boom+arm term r^{bm·arm} (not given in the paper).
     pub c2: f64,
+    /// Opt-in (not in the paper; 0 = off): cost λ·Σ u_j² on the normalised commands, added
+    /// to either reward. It makes Q concave in the action, so the actor settles on small
+    /// commands near the target instead of saturating into bang-bang (see README).
+    pub action_cost: f64,
 }
 
 impl Default for RewardParams {
     fn default() -> Self {
-        Self { kind: RewardKind::Independent, c1: 1.0, c2: 1.0 }
+        Self { kind: RewardKind::Independent, c1: 1.0, c2: 1.0, action_cost: 0.0 }
     }
 }
 
@@ -52,6 +56,8 @@ pub struct RewardTerms {
     pub r_bkt: f64,
     /// ||P̂ - P||, m.
     pub d_tip: f64,
+    /// -λ·Σ u², the opt-in action cost.
+    pub r_act: f64,
     /// The reward the agent receives.
     pub reward: f64,
 }
@@ -64,8 +70,15 @@ pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> V
     Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
 }
 
-/// Evaluate both rewards for a pose; `reward` holds the one selected by `p.kind`.
-pub fn evaluate(p: &RewardParams, swing_rad: f64, pose: &Pose, target: &Vector3<f64>, bucket_m: f64) -> RewardTerms {
+/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`.
+pub fn evaluate(
+    p: &RewardParams,
+    swing_rad: f64,
+    pose: &Pose,
+    target: &Vector3<f64>,
+    bucket_m: f64,
+    u: &[f64; 4],
+) -> RewardTerms {
     let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
     let d_swg = wrap_angle(swing_target - swing_rad).abs(); // eq. (10), on the circle
     let d_bmarm = (arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip).norm(); // eq. (11)
@@ -74,11 +87,13 @@ pub fn evaluate(p: &RewardParams, swing_rad: f64, pose: &Pose, target: &Vector3<
     let d_bkt = (bkt_target - pose.tip).norm(); // eq. (12)
     let d_tip = (target - pose.tip).norm();
     let (r_swg, r_bmarm, r_bkt) = (shaping(d_swg), shaping(d_bmarm), shaping(d_bkt));
-    let reward = match p.kind {
-        RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
-        RewardKind::Euclidean => shaping(d_tip),
-    };
-    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, reward }
+    let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
+    let reward = r_act
+        + match p.kind {
+            RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
+            RewardKind::Euclidean => shaping(d_tip),
+        };
+    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, reward }
 }
 
 #[cfg(test)]
@@ -110,7 +125,7 @@ mod tests {
         let pose = exc.forward(&q);
         let th = 359f64.to_radians();
         let target = Vector3::new(6.0 * th.cos(), 6.0 * th.sin(), 0.0);
-        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m);
+        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m, &[0.0; 4]);
         assert!((t.d_swg - 2f64.to_radians()).abs() < 1e-12);
     }
 
@@ -120,8 +135,8 @@ mod tests {
         let pose =
             Pose { boom_tip: Vector3::zeros(), arm_tip: Vector3::new(6.0, 0.0, 1.0), tip: Vector3::new(6.5, 0.0, 0.0) };
         let target = Vector3::new(0.0, 5.0, -0.2);
-        let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5 };
-        let t = evaluate(&p, 0.0, &pose, &target, 1.5);
+        let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5, action_cost: 0.0 };
+        let t = evaluate(&p, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
         assert_eq!(arm_tip_target(&target, 0.0, 1.5), Vector3::new(5.0, 0.0, 1.3));
         assert!((t.d_swg - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -130,8 +145,11 @@ mod tests {
         assert!((t.d_bkt - (0.25f64 + 0.25).sqrt()).abs() < 1e-12);
         let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2) + 0.5 * shaping(1.09f64.sqrt()) + shaping(0.5f64.sqrt());
         assert!((t.reward - want).abs() < 1e-12);
-        let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, 0.0, &pose, &target, 1.5);
+        let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         assert!((e.reward - shaping((6.5f64.powi(2) + 25.0 + 0.04).sqrt())).abs() < 1e-12);
+        // the opt-in action cost: -λ Σ u²
+        let c = evaluate(&RewardParams { action_cost: 0.5, ..p }, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2]);
+        assert!((c.reward - (want - 0.5 * 1.29)).abs() < 1e-12 && (c.r_act + 0.645).abs() < 1e-12);
     }
 
     /// Reference values computed from the paper's equations in our frame (shared/golden).
@@ -148,13 +166,13 @@ mod tests {
                 tip: Vector3::new(v[4], v[5], v[6]),
             };
             let target = Vector3::new(v[7], v[8], v[9]);
-            let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12] };
-            let t = evaluate(&p, v[0], &pose, &target, v[10]);
+            let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12], action_cost: 0.0 };
+            let t = evaluate(&p, v[0], &pose, &target, v[10], &[0.0; 4]);
             let got = [t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip];
             for (g, w) in got.iter().zip(&v[13..21]) {
                 assert!((g - w).abs() < 1e-6 * (1.0 + w.abs()), "row {rows}: {got:?} vs {:?}", &v[13..]);
             }
-            let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10]);
+            let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10], &[0.0; 4]);
             assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
             rows += 1;
         }

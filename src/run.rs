@@ -80,13 +80,14 @@ fn ensure_writable(dir: &Path) -> Result<(), RunError> {
     std::fs::remove_file(&probe).map_err(|e| io_err("clean up", &probe, e))
 }
 
-const PROGRESS_HEADER: [&str; 14] = [
+const PROGRESS_HEADER: [&str; 15] = [
     "step",
     "episode",
     "return",
     "r_swg",
     "r_bmarm",
     "r_bkt",
+    "r_act",
     "d_tip_m",
     "critic_loss",
     "actor_loss",

@@ -78,7 +78,7 @@ impl EnvParams {
 }
 
 /// Names of the logged reward components.
-pub const COMPONENTS: [&str; 4] = ["r_swg", "r_bmarm", "r_bkt", "d_tip_m"];
+pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_m"];
 
 /// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
 #[derive(Clone, Serialize, Deserialize)]
@@ -94,7 +94,7 @@ pub struct ExcavatorEnv {
     rng: ChaCha8Rng,
     steps: usize,
     terms: RewardTerms,
-    comps: [f64; 4],
+    comps: [f64; 5],
 }
 
 impl ExcavatorEnv {
@@ -111,7 +111,7 @@ impl ExcavatorEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
             terms: RewardTerms::default(),
-            comps: [0.0; 4],
+            comps: [0.0; 5],
         }
     }
 
@@ -171,9 +171,9 @@ impl ExcavatorEnv {
 
     fn update_terms(&mut self) {
         let m = &self.machine;
-        self.terms = reward::evaluate(&self.reward, m.q()[0], m.pose(), &self.target, m.params.bucket_m);
+        self.terms = reward::evaluate(&self.reward, m.q()[0], m.pose(), &self.target, m.params.bucket_m, &m.u);
         let t = &self.terms;
-        self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.d_tip];
+        self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
     }
 
     /// Write the scaled observation (layout in `BASE_OBS_DIM`, then the opt-in features).

@@ -218,6 +218,7 @@ mod tests {
             let after = evaluate_return(&mut t.agent, &mut env, 20, 1000);
             // mean start distance ≈ 0.75 over 50 steps; a policy moving straight at full speed
             // scores about -9, doing nothing about -38
+            eprintln!("{algo:?}: {before} -> {after}");
             assert!(after > -14.0 && after > before + 10.0, "{algo:?}: {before} -> {after}");
             assert_eq!(t.step, 3000);
             assert_eq!(t.episode, 3000 / EPISODE_STEPS as u64);
