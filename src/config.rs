@@ -148,6 +148,7 @@ impl Config {
         )?;
         positive(e.static_hold_min_s, "env.static_hold_min_s")?;
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
+        positive(e.jump_max_m, "env.jump_max_m")?;
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
         non_negative(self.reward.action_cost, "reward.action_cost")?;

@@ -178,6 +178,9 @@ fn obs_layout(cfg: &Config) -> String {
     if cfg.env.obs_tip_error {
         s += &format!(", (target-tip)_xyz/{ERR_SCALE_M}m");
     }
+    if cfg.env.obs_polar_error {
+        s += &format!(", swing_to_target/{ANGLE_SCALE_RAD}rad, reach_error/{ERR_SCALE_M}m, height_error/{ERR_SCALE_M}m");
+    }
     s
 }
 

@@ -7,6 +7,7 @@
 
 use super::{Env, Step};
 use crate::reward::{self, RewardParams, RewardTerms};
+use crate::sim::kinematics::wrap_angle;
 use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS};
 use crate::traj::WorkRegion;
 use nalgebra::Vector3;
@@ -44,6 +45,11 @@ pub struct EnvParams {
     /// A static point is held for a uniform time in this range, s.
     pub static_hold_min_s: f64,
     pub static_hold_max_s: f64,
+    /// A re-sampled static point lies within this distance of the previous target, m
+    /// (bounded jumps keep most training near the target, where precision is learned).
+    pub jump_max_m: f64,
+    /// Episodes start with the target on the tip (else at a random point of the region).
+    pub start_on_tip: bool,
     /// Optional early termination when the tip goes this far below ground level, m.
     /// Off by default: the shaped reward is negative far from the target, so an early end
     /// would reward failing (the agent learns to dive). Non-finite states always terminate.
@@ -52,6 +58,10 @@ pub struct EnvParams {
     pub obs_target_velocity: bool,
     /// Opt-in: append the tip error P̂ - P (3 values) to the observation.
     pub obs_tip_error: bool,
+    /// Opt-in: append the error in the machine's own cylindrical frame (3 values): swing
+    /// angle to the target wrap(θ̂ - θ)/π, reach error (l̂_xy - l_xy) and height error
+    /// (p̂_z - p_z), both / ERR_SCALE_M — the quantities each joint group acts on.
+    pub obs_polar_error: bool,
 }
 
 impl Default for EnvParams {
@@ -64,16 +74,19 @@ impl Default for EnvParams {
             static_prob: 0.5,
             static_hold_min_s: 2.0,
             static_hold_max_s: 8.0,
+            jump_max_m: 100.0,
+            start_on_tip: false,
             terminate_below_z_m: None,
             obs_target_velocity: false,
             obs_tip_error: false,
+            obs_polar_error: false,
         }
     }
 }
 
 impl EnvParams {
     pub fn obs_dim(&self) -> usize {
-        BASE_OBS_DIM + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize)
+        BASE_OBS_DIM + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
     }
 }
 
@@ -204,6 +217,13 @@ impl ExcavatorEnv {
             for i in 0..3 {
                 obs[k + i] = (e[i] / ERR_SCALE_M) as f32;
             }
+            k += 3;
+        }
+        if self.params.obs_polar_error {
+            let t = &self.target;
+            obs[k] = (wrap_angle(t.y.atan2(t.x) - m.q()[0]) / ANGLE_SCALE_RAD) as f32;
+            obs[k + 1] = ((t.xy().norm() - pose.tip.xy().norm()) / ERR_SCALE_M) as f32;
+            obs[k + 2] = ((t.z - pose.tip.z) / ERR_SCALE_M) as f32;
         }
     }
 
@@ -227,7 +247,11 @@ impl ExcavatorEnv {
     fn new_segment(&mut self) {
         let p = &self.params;
         if self.rng.random_bool(p.static_prob) {
-            self.target = p.region.sample(&mut self.rng);
+            let from = self.target;
+            self.target = (0..64)
+                .map(|_| p.region.sample(&mut self.rng))
+                .find(|c| (c - from).norm() <= p.jump_max_m)
+                .unwrap_or(from);
             self.target_vel = Vector3::zeros();
             self.segment_left_steps = self.hold_steps();
             return;
@@ -273,7 +297,8 @@ impl Env for ExcavatorEnv {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         let start = self.params.region.sample(&mut self.rng);
         let q = self.machine.params.inverse_vertical(&start).expect("working region is reachable (validated)");
-        self.target = self.params.region.sample(&mut self.rng);
+        let other = self.params.region.sample(&mut self.rng);
+        self.target = if self.params.start_on_tip { start } else { other };
         self.target_vel = Vector3::zeros();
         self.segment_left_steps = 0;
         self.machine.reset(q);
