@@ -37,6 +37,7 @@ pub enum ControllerKind {
 pub enum Cmd {
     /// Train a policy; writes a run directory.
     Train {
+        /// Experiment config (TOML; see configs/).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Master seed (overrides [train] seed).
@@ -51,6 +52,7 @@ pub enum Cmd {
     },
     /// Evaluate a policy (or the IK reference) along trajectories.
     Eval {
+        /// Policy file (safetensors) written by train (final/best/checkpoint).
         #[arg(long, required_unless_present = "controller")]
         model: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "policy")]
@@ -75,8 +77,10 @@ pub enum Cmd {
     },
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
     Compare {
+        /// Base config; compare sets agent.algo and reward.kind per method.
         #[arg(long)]
         config: PathBuf,
+        /// Seeds per method ([train] seed, seed + 1, ...).
         #[arg(long, default_value_t = 3)]
         seeds: u64,
         /// Output directory (default runs/compare-<config stem>).
