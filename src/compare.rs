@@ -13,9 +13,14 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
-/// The compared methods: name, algorithm, reward, and the paper's Table I (mean, max) cm for
+/// A compared method: name, algorithm, reward, and the paper's Table I (mean, max) cm for
 /// linear and slope.
-pub const METHODS: [(&str, Algo, RewardKind, [(f64, f64); 2]); 3] = [
+pub type Method = (&'static str, Algo, RewardKind, [(f64, f64); 2]);
+
+/// Outcome of one run: method index, seed, run directory, final metrics.
+type RunResult = (usize, u64, PathBuf, Result<Vec<Metrics>, Failure>);
+
+pub const METHODS: [Method; 3] = [
     ("DDPG", Algo::Ddpg, RewardKind::Independent, [(9.12, 16.22), (10.76, 22.55)]),
     ("TD3-Euclidean", Algo::Td3, RewardKind::Euclidean, [(3.89, 17.18), (6.21, 17.32)]),
     ("TD3-independent", Algo::Td3, RewardKind::Independent, [(2.27, 6.77), (1.79, 9.67)]),
@@ -92,7 +97,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     let _ = ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst));
     queue.reverse();
     let queue = Mutex::new(queue);
-    let results: Mutex<Vec<(usize, u64, PathBuf, Result<Vec<Metrics>, Failure>)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<RunResult>> = Mutex::new(Vec::new());
     std::thread::scope(|sc| {
         for _ in 0..n_jobs {
             sc.spawn(|| {

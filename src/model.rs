@@ -179,7 +179,8 @@ fn obs_layout(cfg: &Config) -> String {
         s += &format!(", (target-tip)_xyz/{ERR_SCALE_M}m");
     }
     if cfg.env.obs_polar_error {
-        s += &format!(", swing_to_target/{ANGLE_SCALE_RAD}rad, reach_error/{ERR_SCALE_M}m, height_error/{ERR_SCALE_M}m");
+        s +=
+            &format!(", swing_to_target/{ANGLE_SCALE_RAD}rad, reach_error/{ERR_SCALE_M}m, height_error/{ERR_SCALE_M}m");
     }
     s
 }

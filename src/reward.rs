@@ -172,7 +172,8 @@ mod tests {
             for (g, w) in got.iter().zip(&v[13..21]) {
                 assert!((g - w).abs() < 1e-6 * (1.0 + w.abs()), "row {rows}: {got:?} vs {:?}", &v[13..]);
             }
-            let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10], &[0.0; 4]);
+            let e =
+                evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10], &[0.0; 4]);
             assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
             rows += 1;
         }

@@ -120,10 +120,9 @@ fn train_then_eval_round_trip_and_determinism() {
     let prog = std::fs::read_to_string(run_a.join("progress.csv")).unwrap();
     let mut lines = prog.lines();
     let header = lines.next().unwrap();
-    assert!(
-        header
-            .starts_with("step,episode,return,r_swg,r_bmarm,r_bkt,r_act,d_tip_m,critic_loss,actor_loss,eval_linear_rmse_cm")
-    );
+    assert!(header.starts_with(
+        "step,episode,return,r_swg,r_bmarm,r_bkt,r_act,d_tip_m,critic_loss,actor_loss,eval_linear_rmse_cm"
+    ));
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 6, "3000 steps of 500-step episodes");
     assert!(rows.last().unwrap().starts_with("3000,5,"));

@@ -86,7 +86,8 @@ impl Default for EnvParams {
 
 impl EnvParams {
     pub fn obs_dim(&self) -> usize {
-        BASE_OBS_DIM + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
+        BASE_OBS_DIM
+            + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
     }
 }
 

@@ -251,7 +251,7 @@ impl Agent {
         }
         self.updates += 1;
         let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
-        if self.updates % self.params.delay() == 0 {
+        if self.updates.is_multiple_of(self.params.delay()) {
             stats.actor_loss = Some(self.update_actor());
             let tau = self.params.tau as f32;
             self.actor.target.polyak_from(&self.actor.online, tau);
