@@ -186,3 +186,69 @@ fn unwritable_output_is_detected_before_training() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("cannot create output directory"), "{}", stderr(&o));
 }
+
+/// Every kind of bad config and trajectory file: exit 2, no panic, the message names the
+/// file and the key (config) or the line (CSV).
+#[test]
+fn bad_configs_and_trajectories_table() {
+    let d = tmp("table");
+    let configs = [
+        ("[env]\nepisode_steps = \"many\"\n", "line 2"),
+        ("[env]\ncontrol_dt_s = -0.05\n", "[env.control_dt_s] must be > 0"),
+        ("[actuator]\nlag_s = -0.1\n", "[actuator.lag_s] must be >= 0"),
+        ("[actuator]\ndead_time_s = -0.2\n", "[actuator.dead_time_s] must be >= 0"),
+        ("[excavator]\nswing_speed_rad_s = 0\n", "[excavator.swing_speed_rad_s] must be > 0"),
+        ("[excavator]\narm_min_rad = -0.5\narm_max_rad = -0.6\n", "[excavator.arm_min_rad]"),
+        ("[agent]\ncritic1_hidden = [180, 0, 180]\n", "[agent.critic1_hidden] layer sizes must be > 0"),
+        ("[agent]\nbatch_size = 512\n[train]\nbuffer_size = 256\n", "[train.buffer_size] must be >= agent.batch_size"),
+        ("[agent.critic_adam]\nlr = -1e-3\n", "[agent.critic_adam.lr] must be > 0"),
+        ("[reward]\nc2 = -0.5\n", "[reward.c2] must be >= 0"),
+        ("[env]\nepisode_steps = 0\n", "[env.episode_steps] must be >= 1"),
+        ("[trian]\ntotal_steps = 5\n", "unknown field `trian`"),
+    ];
+    for (i, (text, want)) in configs.iter().enumerate() {
+        let p = d.join(format!("c{i}.toml"));
+        std::fs::write(&p, text).unwrap();
+        let o = run(&["train", "--config", p.to_str().unwrap(), "--out", d.join(format!("r{i}")).to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(&format!("c{i}.toml")) && err.contains(want), "{text}: {err}");
+        assert!(!err.contains("panicked"));
+    }
+    let csvs = [
+        ("", "line 1: header must be `t,x,y,z`"),
+        ("time,x,y,z\n0,6,0,0\n1,6,0,0\n", "line 1: header must be `t,x,y,z`, found `time,x,y,z`"),
+        ("t,x,y,z\n0,6,0,0\n1,six,0,0\n", "line 3: column x: `six` is not a number"),
+        ("t,x,y,z\n0,6,0,0\n1,6,nan,0\n", "line 3: column y: `nan` is not finite"),
+        ("t,x,y,z\n0,6,0,0\n1,6,0,-inf\n", "line 3: column z: `-inf` is not finite"),
+        ("t,x,y,z\n0,6,0,0\n2,6,0,0\n1.5,6,0,0\n", "line 4: time must increase strictly"),
+        ("t,x,y,z\n0,6,0,0\n1,2,0,0\n", "line 3: point (2, 0, 0) m is unreachable"),
+        ("t,x,y,z\n0,6,0,0\n1,6,0\n", "line 3: expected 4 columns t,x,y,z, found 3"),
+    ];
+    for (i, (text, want)) in csvs.iter().enumerate() {
+        let p = d.join(format!("p{i}.csv"));
+        std::fs::write(&p, text).unwrap();
+        let o = run(&["eval", "--controller", "ik", "--traj", p.to_str().unwrap()]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{text:?}: {err}");
+        assert!(err.contains(&format!("p{i}.csv: {want}")), "{text:?}: {err}");
+    }
+}
+
+/// The CI preset trains and visibly learns: the validation rmse of its last evaluation is
+/// well below that of its first.
+#[test]
+fn quick_preset_learns() {
+    let d = tmp("quick");
+    let cfg = format!("{}/configs/quick.toml", env!("CARGO_MANIFEST_DIR"));
+    let o = run(&["train", "--config", &cfg, "--seed", "0", "--out", d.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let prog = std::fs::read_to_string(d.join("progress.csv")).unwrap();
+    let mut lines = prog.lines();
+    let col = lines.next().unwrap().split(',').position(|h| h == "eval_val_rmse_cm").unwrap();
+    let val: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
+    assert!(val.len() >= 5, "{val:?}");
+    let (first, last) = (val[0], *val.last().unwrap());
+    // measured (seed 0): 598 cm at 10k steps, 176 cm at 92k steps
+    assert!(last < 0.5 * first, "validation rmse {first:.0} -> {last:.0} cm");
+}
