@@ -196,7 +196,7 @@ mod tests {
     use crate::env::point::{EPISODE_STEPS, PointGoal};
     use crate::rl::agent::Algo;
 
-    /// TD3 and DDPG each solve the point-goal task in a few thousand steps.
+    /// TD3 and DDPG each solve the point-goal task within 2,000 steps (200 of them random).
     #[test]
     fn td3_and_ddpg_solve_point_goal() {
         for algo in [Algo::Td3, Algo::Ddpg] {
@@ -208,11 +208,11 @@ mod tests {
                 batch_size: 64,
                 ..Default::default()
             };
-            let lp = TrainParams { learning_starts: 500, buffer_size: 10_000, ..Default::default() };
+            let lp = TrainParams { learning_starts: 200, buffer_size: 10_000, ..Default::default() };
             let mut t = Trainer::new(PointGoal::default(), ap, lp, 7);
             let mut env = PointGoal::default();
             let before = evaluate_return(&mut t.agent, &mut env, 20, 1000);
-            for _ in 0..3000 {
+            for _ in 0..2000 {
                 t.step();
             }
             let after = evaluate_return(&mut t.agent, &mut env, 20, 1000);
@@ -220,8 +220,8 @@ mod tests {
             // scores about -9, doing nothing about -38
             eprintln!("{algo:?}: {before} -> {after}");
             assert!(after > -14.0 && after > before + 10.0, "{algo:?}: {before} -> {after}");
-            assert_eq!(t.step, 3000);
-            assert_eq!(t.episode, 3000 / EPISODE_STEPS as u64);
+            assert_eq!(t.step, 2000);
+            assert_eq!(t.episode, 2000 / EPISODE_STEPS as u64);
         }
     }
 }
