@@ -24,6 +24,9 @@ impl Default for AdamParams {
     }
 }
 
+/// Moments below this are set to zero (see `Adam::step`).
+const TINY: f32 = 1e-30;
+
 /// Optimiser state for one flat parameter vector.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
@@ -57,8 +60,13 @@ impl Adam {
         let eps = self.p.eps as f32;
         for i in 0..params.len() {
             let g = grads[i];
-            self.m[i] = b1 * self.m[i] + c1 * g;
-            self.v[i] = b2 * self.v[i] + c2 * g * g;
+            // moments of parameters whose gradient vanishes decay geometrically into subnormal
+            // floats, whose arithmetic is ~100x slower on x86: measured, Adam grew from 4 % to
+            // 37 % of a training step after 150k steps. Flush them to zero (far below ε).
+            let m = b1 * self.m[i] + c1 * g;
+            let v = b2 * self.v[i] + c2 * g * g;
+            self.m[i] = if m.abs() < TINY { 0.0 } else { m };
+            self.v[i] = if v < TINY { 0.0 } else { v };
             params[i] -= step * self.m[i] / (self.v[i].sqrt() * inv_bc2 + eps);
         }
     }
@@ -83,6 +91,19 @@ mod tests {
         let v2: f64 = 0.999 * 0.00025 + 0.001 * 0.0625;
         let th2 = th1 - 0.1 / (1.0 - 0.81) * m2 / (v2.sqrt() / (1.0 - 0.999f64.powi(2)).sqrt() + 1e-8);
         assert!((th[0] as f64 - th2).abs() < 1e-6, "{} vs {th2}", th[0]);
+    }
+
+    #[test]
+    fn vanished_gradients_leave_no_subnormal_moments() {
+        let mut adam = Adam::new(AdamParams::default(), 1);
+        let mut x = [1.0f32];
+        adam.step(&mut x, &mut [1e-3]);
+        for _ in 0..200_000 {
+            adam.step(&mut x, &mut [0.0]);
+            assert!(adam.m[0] == 0.0 || adam.m[0].is_normal());
+            assert!(adam.v[0] == 0.0 || adam.v[0].is_normal());
+        }
+        assert_eq!((adam.m[0], adam.v[0]), (0.0, 0.0));
     }
 
     #[test]
