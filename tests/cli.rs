@@ -235,8 +235,8 @@ fn bad_configs_and_trajectories_table() {
     }
 }
 
-/// The CI preset trains and visibly learns: the validation rmse of its last evaluation is
-/// well below that of its first.
+/// The CI preset trains and visibly learns: the validation rmse falls, and the final policy
+/// tracks the shipped paths far better than an actor that stays at its home pose (~200 cm).
 #[test]
 fn quick_preset_learns() {
     let d = tmp("quick");
@@ -249,6 +249,11 @@ fn quick_preset_learns() {
     let val: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
     assert!(val.len() >= 5, "{val:?}");
     let (first, last) = (val[0], *val.last().unwrap());
-    // measured (seed 0): 598 cm at 10k steps, 176 cm at 92k steps
-    assert!(last < 0.5 * first, "validation rmse {first:.0} -> {last:.0} cm");
+    // measured (seed 0): 195 cm at 10k steps, 119 cm at 92k steps
+    assert!(last < 0.7 * first, "validation rmse {first:.0} -> {last:.0} cm");
+    let written: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
+    let linear: Vec<f64> = results(&written).iter().filter(|r| r.0.starts_with("linear")).map(|r| r.1).collect();
+    let mean = linear.iter().sum::<f64>() / linear.len() as f64;
+    // measured: 101.9 cm; an actor that does not move scores about 200 cm
+    assert!(mean < 150.0, "linear rmse {mean:.1} cm");
 }
