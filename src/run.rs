@@ -70,6 +70,15 @@ fn io_err(what: &str, path: &Path, e: impl std::fmt::Display) -> RunError {
     RunError::Io(format!("{}: cannot {what}: {e}", path.display()))
 }
 
+fn save_checkpoint(dir: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState) -> Result<(), RunError> {
+    let ck = dir.join("checkpoint.safetensors");
+    checkpoint::save(&ck, t, cfg, run).map_err(|e| io_err("write", &ck, e))
+}
+
+fn save_actor(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config) -> Result<(), RunError> {
+    model::save_policy(path, &t.agent.actor.online, cfg).map_err(|e| io_err("write", path, e))
+}
+
 /// Fail before training if the run directory cannot be written.
 fn ensure_writable(dir: &Path) -> Result<(), RunError> {
     std::fs::create_dir_all(dir)
@@ -182,8 +191,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
     while t.step < total {
         if stop.load(Ordering::SeqCst) {
             run.wall_s = wall0 + start.elapsed().as_secs_f64();
-            let ck = dir.join("checkpoint.safetensors");
-            checkpoint::save(&ck, &t, &cfg, &run).map_err(|e| io_err("write", &ck, e))?;
+            save_checkpoint(&dir, &t, &cfg, &run)?;
             bar.finish_and_clear();
             return Ok(TrainOutcome::Interrupted { dir, step: t.step });
         }
@@ -229,8 +237,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
             last_eval = format!("rmse lin {lin:.1} slope {slo:.1} val {val:.1} cm");
             if run.best_val_rmse_cm.is_none_or(|best| val < best) {
                 run.best_val_rmse_cm = Some(val);
-                let p = dir.join("best.safetensors");
-                model::save_policy(&p, &t.agent.actor.online, &cfg).map_err(|e| io_err("write", &p, e))?;
+                save_actor(&dir.join("best.safetensors"), &t, &cfg)?;
             }
         }
         let mut row = vec![t.step.to_string(), ep.episode.to_string(), format!("{:.3}", ep.ret)];
@@ -246,20 +253,18 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
         if t.step >= run.next_checkpoint_step {
             run.next_checkpoint_step = t.step + cfg.train.checkpoint_every_steps;
             run.wall_s = wall;
-            let ck = dir.join("checkpoint.safetensors");
-            checkpoint::save(&ck, &t, &cfg, &run).map_err(|e| io_err("write", &ck, e))?;
+            save_checkpoint(&dir, &t, &cfg, &run)?;
         }
     }
     bar.finish_and_clear();
     run.wall_s = wall0 + start.elapsed().as_secs_f64();
     let fin = dir.join("final.safetensors");
-    model::save_policy(&fin, &t.agent.actor.online, &cfg).map_err(|e| io_err("write", &fin, e))?;
-    if !dir.join("best.safetensors").exists() {
-        model::save_policy(&dir.join("best.safetensors"), &t.agent.actor.online, &cfg)
-            .map_err(|e| io_err("write", &fin, e))?;
+    save_actor(&fin, &t, &cfg)?;
+    let best = dir.join("best.safetensors");
+    if !best.exists() {
+        save_actor(&best, &t, &cfg)?;
     }
-    let ck = dir.join("checkpoint.safetensors");
-    checkpoint::save(&ck, &t, &cfg, &run).map_err(|e| io_err("write", &ck, e))?;
+    save_checkpoint(&dir, &t, &cfg, &run)?;
     let mut ctl = PolicyController::new(t.agent.actor.online.clone());
     let all: Vec<Trajectory> = sets.linear.into_iter().chain(sets.slope).collect();
     let metrics: Vec<Metrics> =
