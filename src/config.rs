@@ -7,7 +7,7 @@ use crate::eval::EvalParams;
 use crate::nn::AdamParams;
 use crate::reward::RewardParams;
 use crate::rl::{AgentParams, trainer::TrainParams};
-use crate::sim::{ActuatorParams, ExcavatorParams};
+use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -22,6 +22,7 @@ pub struct Config {
     pub agent: AgentParams,
     pub train: TrainParams,
     pub eval: EvalParams,
+    pub randomize: RandomizeParams,
 }
 
 /// A config problem: the file and what is wrong (key and reason, or the parser's position).
@@ -126,16 +127,23 @@ impl Config {
         range(r.reach_min_m, r.reach_max_m, "env.region.reach_min_m", "env.region.reach_max_m")?;
         range(r.azimuth_min_rad, r.azimuth_max_rad, "env.region.azimuth_min_rad", "env.region.azimuth_max_rad")?;
         range(r.z_min_m, r.z_max_m, "env.region.z_min_m", "env.region.z_max_m")?;
-        // every corner of the region must be reachable with the bucket vertical
-        for reach in [r.reach_min_m, r.reach_max_m] {
-            for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
-                for z in [r.z_min_m, r.z_max_m] {
-                    let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
-                    if let Err(err) = self.excavator.inverse_vertical(&p) {
-                        return Err(Bad(
-                            "env.region".into(),
-                            format!("corner ({reach}, {az:.3} rad, {z}) unreachable: {err}"),
-                        ));
+        if let Some((k, why)) = self.randomize.invalid() {
+            return Err(Bad(format!("randomize.{k}"), why));
+        }
+        // every corner of the region must be reachable with the bucket vertical, by the
+        // nominal machine and by the smallest and largest randomised ones
+        let [lo, hi] = self.randomize.link_factor;
+        for (f, who) in [(1.0, "env.region"), (lo, "randomize.link_factor"), (hi, "randomize.link_factor")] {
+            let exc = RandomizeParams::scaled_links(&self.excavator, f);
+            for reach in [r.reach_min_m, r.reach_max_m] {
+                for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
+                    for z in [r.z_min_m, r.z_max_m] {
+                        let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
+                        if let Err(err) = exc.inverse_vertical(&p) {
+                            let why =
+                                format!("region corner ({reach}, {az:.3} rad, {z}) unreachable with links x{f}: {err}");
+                            return Err(Bad(who.into(), why));
+                        }
                     }
                 }
             }
@@ -226,7 +234,9 @@ mod tests {
         assert!(err("[train]\nbuffer_size = 100\n").contains("[train.buffer_size] must be >= agent.batch_size"));
         assert!(err("[reward]\nc1 = -1\n").contains("[reward.c1]"));
         assert!(err("[env]\nepisode_steps = 0\n").contains("[env.episode_steps]"));
-        assert!(err("[env.region]\nreach_max_m = 12\n").contains("[env.region] corner"));
+        assert!(err("[env.region]\nreach_max_m = 12\n").contains("[env.region] region corner"));
+        assert!(err("[randomize]\nlink_factor = [0.5, 1.0]\n").contains("[randomize.link_factor] region corner"));
+        assert!(err("[randomize]\nlag_factor = [2.0, 1.0]\n").contains("[randomize.lag_factor] must be [lo, hi]"));
         assert!(err("[reward]\nkind = \"manhattan\"\n").contains("unknown variant `manhattan`"));
     }
 }

@@ -36,8 +36,11 @@ pub enum RunError {
     Io(String),
 }
 
+/// The env of a config; training episodes draw machines per `[randomize]`, evaluation
+/// (`reset_to`) always uses the nominal one.
 pub fn env_from(cfg: &Config) -> ExcavatorEnv {
     ExcavatorEnv::new(cfg.excavator.clone(), cfg.actuator.clone(), cfg.env.clone(), cfg.reward.clone())
+        .with_randomize(cfg.randomize.clone())
 }
 
 /// A fresh trainer for a config (seed from `cfg.train.seed`).

@@ -8,7 +8,7 @@
 use super::{Env, Step};
 use crate::reward::{self, RewardParams, RewardTerms};
 use crate::sim::kinematics::wrap_angle;
-use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS};
+use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams};
 use crate::traj::WorkRegion;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -100,6 +100,9 @@ pub struct ExcavatorEnv {
     pub params: EnvParams,
     pub reward: RewardParams,
     machine: Excavator,
+    /// The configured machine; training episodes may draw variants of it (`randomize`).
+    nominal: (ExcavatorParams, ActuatorParams),
+    randomize: RandomizeParams,
     target: Vector3<f64>,
     target_vel: Vector3<f64>,
     /// Control steps left in the current target segment (an integer, so the target stops
@@ -113,12 +116,14 @@ pub struct ExcavatorEnv {
 
 impl ExcavatorEnv {
     pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
-        let machine = Excavator::new(exc, act, params.control_dt_s);
+        let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
         let target = machine.pose().tip;
         Self {
             params,
             reward,
             machine,
+            nominal: (exc, act),
+            randomize: RandomizeParams::default(),
             target,
             target_vel: Vector3::zeros(),
             segment_left_steps: 0,
@@ -127,6 +132,12 @@ impl ExcavatorEnv {
             terms: RewardTerms::default(),
             comps: [0.0; 5],
         }
+    }
+
+    /// Draw a new machine around the nominal one at every training episode (`reset`).
+    pub fn with_randomize(mut self, r: RandomizeParams) -> Self {
+        self.randomize = r;
+        self
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -143,6 +154,10 @@ impl ExcavatorEnv {
 
     /// Put the machine at rest at `q` with the target at `target` (evaluation start).
     pub fn reset_to(&mut self, q: [f64; N_JOINTS], target: Vector3<f64>, obs: &mut [f32]) {
+        if !self.randomize.is_off() {
+            // evaluation always runs on the configured machine
+            self.machine = Excavator::new(self.nominal.0.clone(), self.nominal.1.clone(), self.params.control_dt_s);
+        }
         self.machine.reset(q);
         self.target = target;
         self.target_vel = Vector3::zeros();
@@ -296,8 +311,18 @@ impl Env for ExcavatorEnv {
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
-        let start = self.params.region.sample(&mut self.rng);
-        let q = self.machine.params.inverse_vertical(&start).expect("working region is reachable (validated)");
+        if !self.randomize.is_off() {
+            let (e, a) = self.randomize.sample(&self.nominal.0, &self.nominal.1, &mut self.rng);
+            self.machine = Excavator::new(e, a, self.params.control_dt_s);
+        }
+        // the region is validated reachable for the nominal and the extreme machines; a
+        // variant that still misses a point gets another start point
+        let (start, q) = loop {
+            let p = self.params.region.sample(&mut self.rng);
+            if let Ok(q) = self.machine.params.inverse_vertical(&p) {
+                break (p, q);
+            }
+        };
         let other = self.params.region.sample(&mut self.rng);
         self.target = if self.params.start_on_tip { start } else { other };
         self.target_vel = Vector3::zeros();
@@ -416,6 +441,25 @@ mod tests {
         // lowering the boom drives the tip into the ground
         let ended = (0..200).any(|_| e.step(&[0.0, -1.0, 0.0, 0.0], &mut obs).terminated);
         assert!(ended);
+    }
+
+    #[test]
+    fn randomized_episodes_draw_machines_and_evaluation_uses_the_nominal_one() {
+        let r = RandomizeParams { link_factor: [0.97, 1.03], dead_time_factor: [1.0, 2.0], ..Default::default() };
+        let mut e = env(EnvParams::default()).with_randomize(r);
+        let mut obs = vec![0.0f32; 17];
+        let mut booms = Vec::new();
+        for seed in 0..5 {
+            e.reset(seed, &mut obs);
+            booms.push(e.machine().params.boom_m);
+            assert!((5.7 * 0.97..=5.7 * 1.03).contains(&e.machine().params.boom_m));
+        }
+        booms.dedup();
+        assert_eq!(booms.len(), 5, "each episode its own machine");
+        let q = ExcavatorParams::default().inverse_vertical(&Vector3::new(6.0, 0.0, 0.0)).unwrap();
+        e.reset_to(q, Vector3::new(6.0, 0.0, 0.0), &mut obs);
+        assert_eq!(e.machine().params, ExcavatorParams::default());
+        assert_eq!(e.machine().actuator, ActuatorParams::default());
     }
 
     #[test]

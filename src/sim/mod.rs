@@ -4,7 +4,9 @@
 pub mod actuator;
 pub mod excavator;
 pub mod kinematics;
+pub mod randomize;
 
 pub use actuator::ActuatorParams;
 pub use excavator::Excavator;
 pub use kinematics::{ExcavatorParams, N_JOINTS, Pose};
+pub use randomize::RandomizeParams;

@@ -1,0 +1,105 @@
+//! Per-episode randomisation of the machine (the `[randomize]` config section), so a policy
+//! can be trained for "another excavator": each factor is drawn uniformly from its range at
+//! every training episode and multiplies the nominal value. All ranges [1, 1] = off.
+
+use super::actuator::ActuatorParams;
+use super::kinematics::ExcavatorParams;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomizeParams {
+    /// Boom, arm and bucket lengths (one common factor).
+    pub link_factor: [f64; 2],
+    /// Dead time.
+    pub dead_time_factor: [f64; 2],
+    /// Both first-order lags (one common factor).
+    pub lag_factor: [f64; 2],
+    /// All joint speed limits (one common factor).
+    pub speed_factor: [f64; 2],
+}
+
+impl Default for RandomizeParams {
+    fn default() -> Self {
+        Self { link_factor: [1.0; 2], dead_time_factor: [1.0; 2], lag_factor: [1.0; 2], speed_factor: [1.0; 2] }
+    }
+}
+
+impl RandomizeParams {
+    pub fn is_off(&self) -> bool {
+        *self == Self::default()
+    }
+
+    fn ranges(&self) -> [(&'static str, [f64; 2]); 4] {
+        [
+            ("link_factor", self.link_factor),
+            ("dead_time_factor", self.dead_time_factor),
+            ("lag_factor", self.lag_factor),
+            ("speed_factor", self.speed_factor),
+        ]
+    }
+
+    /// The first range that is not `0 < lo <= hi`, as (key, reason).
+    pub fn invalid(&self) -> Option<(&'static str, String)> {
+        self.ranges().into_iter().find_map(|(k, [lo, hi])| {
+            (!(lo > 0.0 && lo <= hi && hi.is_finite()))
+                .then(|| (k, format!("must be [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]")))
+        })
+    }
+
+    /// A machine with the link lengths scaled by `f` (for validating the extremes).
+    pub fn scaled_links(exc: &ExcavatorParams, f: f64) -> ExcavatorParams {
+        ExcavatorParams { boom_m: exc.boom_m * f, arm_m: exc.arm_m * f, bucket_m: exc.bucket_m * f, ..exc.clone() }
+    }
+
+    /// Draw one machine.
+    pub fn sample(
+        &self,
+        exc: &ExcavatorParams,
+        act: &ActuatorParams,
+        rng: &mut impl Rng,
+    ) -> (ExcavatorParams, ActuatorParams) {
+        let mut draw = |[lo, hi]: [f64; 2]| if lo < hi { rng.random_range(lo..=hi) } else { lo };
+        let (fl, fd, fg, fs) =
+            (draw(self.link_factor), draw(self.dead_time_factor), draw(self.lag_factor), draw(self.speed_factor));
+        let mut e = Self::scaled_links(exc, fl);
+        e.swing_speed_rad_s *= fs;
+        e.boom_raise_speed_rad_s *= fs;
+        e.boom_lower_speed_rad_s *= fs;
+        e.arm_speed_rad_s *= fs;
+        e.bucket_speed_rad_s *= fs;
+        let a = ActuatorParams {
+            dead_time_s: act.dead_time_s * fd,
+            lag_s: act.lag_s * fg,
+            swing_lag_s: act.swing_lag_s * fg,
+            ..act.clone()
+        };
+        (e, a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn factors_stay_in_their_ranges_and_off_is_nominal() {
+        let (exc, act) = (ExcavatorParams::default(), ActuatorParams::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        assert_eq!(RandomizeParams::default().sample(&exc, &act, &mut rng), (exc.clone(), act.clone()));
+        let r = RandomizeParams { link_factor: [0.95, 1.05], dead_time_factor: [1.0, 2.0], ..Default::default() };
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for _ in 0..1000 {
+            let (e, a) = r.sample(&exc, &act, &mut rng);
+            let f = e.boom_m / exc.boom_m;
+            assert!((0.95..=1.05).contains(&f) && ((e.arm_m / exc.arm_m) - f).abs() < 1e-12);
+            let d = a.dead_time_s / act.dead_time_s;
+            (lo, hi) = (lo.min(d), hi.max(d));
+            assert_eq!(a.lag_s, act.lag_s);
+        }
+        assert!(lo < 1.05 && hi > 1.95, "{lo} {hi}");
+        assert!(RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.invalid().is_some());
+    }
+}
