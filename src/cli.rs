@@ -210,7 +210,8 @@ fn eval_cmd(a: EvalArgs) -> Result<(), Failure> {
             (p.config, Box::new(PolicyController::new(p.actor)), path.display().to_string())
         }
         (ControllerKind::Policy, None) => return Err(input("eval needs --model FILE or --controller ik")),
-        (ControllerKind::Ik, _) => {
+        (ControllerKind::Ik, Some(_)) => return Err(input("give either --model FILE or --controller ik, not both")),
+        (ControllerKind::Ik, None) => {
             let c = over.clone().unwrap_or_default();
             let g = c.eval.ik_gain_per_s;
             (c, Box::new(IkController::new(g)), "ik".to_string())

@@ -68,6 +68,9 @@ fn ik_reference_json_and_thresholds() {
     assert!(stderr(&o).contains("slope_lv1: rmse"), "{}", stderr(&o));
     let o = run(&["eval", "--controller", "ik", "--traj", "slope_lv1", "--max-rmse-cm", "5", "--max-err-cm", "10"]);
     assert_eq!(o.status.code(), Some(0));
+    let o = run(&["eval", "--controller", "ik", "--model", "m.safetensors"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("either --model FILE or --controller ik"));
 }
 
 #[test]
