@@ -183,6 +183,7 @@ impl Config {
         non_negative(a.policy_noise, "agent.policy_noise")?;
         non_negative(a.noise_clip, "agent.noise_clip")?;
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
+        non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
         let t = &self.train;
         check(t.total_steps >= 1, "train.total_steps", "must be >= 1")?;
         check(

@@ -47,6 +47,9 @@ pub struct AgentParams {
     pub noise_clip: f64,
     /// TD3: actor and targets are updated every `policy_delay` critic updates.
     pub policy_delay: u64,
+    /// Opt-in (0 = off): λ of a penalty λ·mean Σ z² on the actor's pre-tanh outputs z,
+    /// added to L_π, which keeps the actor out of tanh saturation (bang-bang commands).
+    pub actor_preact_l2: f64,
 }
 
 impl Default for AgentParams {
@@ -64,6 +67,7 @@ impl Default for AgentParams {
             policy_noise: 0.2,
             noise_clip: 0.5,
             policy_delay: 2,
+            actor_preact_l2: 0.0,
         }
     }
 }
@@ -277,6 +281,14 @@ impl Agent {
         // ∂L/∂a: the last act_dim columns of the critic's input gradient
         let n_obs = b * self.obs_dim;
         self.d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
+        let lambda = self.params.actor_preact_l2 as f32;
+        if lambda > 0.0 {
+            // ∂(λ z²/B)/∂a = 2λz/(B·(1 - a²)) with z = atanh(a); backward multiplies by 1 - a²
+            for (d, &a) in self.d_pi.iter_mut().zip(actor.ws.output().iter()) {
+                let a = a.clamp(-0.999_999, 0.999_999);
+                *d += 2.0 * lambda * a.atanh() / (b as f32 * (1.0 - a * a));
+            }
+        }
         actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true, false);
         actor.step();
         loss
@@ -363,6 +375,40 @@ mod tests {
         ag.update(&rb);
         let want = 0.5 + 0.99 * -1.5; // min(3, -1.5)
         assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
+    }
+
+    /// With ∂Q/∂a = 0 only the pre-activation penalty acts: the actor's outputs move out of
+    /// saturation, and without the penalty they do not move at all.
+    #[test]
+    fn preactivation_penalty_pulls_the_actor_out_of_saturation() {
+        let run = |lambda: f64| {
+            // a frozen critic (negligible learning rate) whose Q does not depend on a
+            let frozen = AdamParams { lr: 1e-30, ..Default::default() };
+            let p = AgentParams { actor_preact_l2: lambda, policy_delay: 1, critic_adam: frozen, ..tiny(Algo::Td3) };
+            let mut ag = Agent::new(p, 2, 1, 1, 2);
+            let c = &mut ag.critics[0].online;
+            let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
+            c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            let a = &mut ag.actor.online;
+            let (_, b_off) = a.layer_offsets(a.n_layers() - 1);
+            a.params[b_off] = 3.0; // tanh(3 + ...) ≈ 0.99: saturated
+            let mut rb = Replay::new(8, 2, 1);
+            for k in 0..8 {
+                rb.push(&[k as f32 * 0.1, -0.2], &[0.0], 0.0, &[0.0, 0.0], false, false);
+            }
+            let mut act = [0.0f32];
+            ag.act(&[0.3, -0.2], &mut act);
+            let before = act[0];
+            for _ in 0..300 {
+                ag.update(&rb);
+            }
+            ag.act(&[0.3, -0.2], &mut act);
+            (before, act[0])
+        };
+        let (before, after) = run(1.0);
+        assert!(before > 0.98 && after < before - 0.02, "{before} -> {after}");
+        let (before, after) = run(0.0);
+        assert_eq!(before, after);
     }
 
     #[test]
