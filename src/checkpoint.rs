@@ -50,15 +50,11 @@ fn net_names(k: usize) -> String {
     if k == 0 { "actor".to_string() } else { format!("critic{}", k - 1) }
 }
 
-fn nets<E: crate::env::Env>(t: &Trainer<E>) -> Vec<&Net> {
-    std::iter::once(&t.agent.actor).chain(&t.agent.critics).collect()
-}
-
 /// Write the full training state to `path` atomically.
 pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState) -> std::io::Result<()> {
     let mut bag = TensorBag::with_meta(model::policy_meta(cfg, t.agent.obs_dim, t.agent.act_dim));
     bag.meta.insert("format".into(), FORMAT.into());
-    let all = nets(t);
+    let all: Vec<&Net> = t.agent.nets().collect();
     for (k, n) in all.iter().enumerate() {
         let name = net_names(k);
         bag.put_mlp(&name, &n.online);
@@ -105,7 +101,7 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Mo
         .map_err(|e| f.content_err(e.to_string()))?;
     let state: State = serde_json::from_str(&f.meta("state")?).map_err(|e| f.content_err(format!("state: {e}")))?;
     let mut t = crate::run::make_trainer(&cfg);
-    let all: Vec<&mut Net> = std::iter::once(&mut t.agent.actor).chain(t.agent.critics.iter_mut()).collect();
+    let all: Vec<&mut Net> = t.agent.nets_mut().collect();
     if state.adam_t.len() != all.len() {
         return Err(f.content_err("network count differs from the config"));
     }

@@ -164,7 +164,7 @@ fn print_metrics_table(title: &str, ms: &[Metrics]) {
         println!("{:<16} {:>9.2} {:>9.2} {:>9.2} {:>7}", m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps);
     }
     for group in ["linear", "slope"] {
-        let g: Vec<Metrics> = ms.iter().filter(|m| m.trajectory.starts_with(group)).cloned().collect();
+        let g = eval::group(ms, group);
         if g.len() > 1 {
             let (rmse, max) = eval::summarize(&g);
             println!("{:<16} {:>9.2} {:>9.2}", format!("{group} (mean)"), rmse, max);
@@ -283,7 +283,7 @@ fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, out: &Path) -> Result<(), Fa
         return Err(input(format!("--min-speed-m-s {vmin} must be > 0 and <= --max-speed-m-s {vmax}")));
     }
     std::fs::create_dir_all(out).map_err(|e| input(format!("{}: cannot create: {e}", out.display())))?;
-    let region = crate::traj::WorkRegion::default();
+    let region = traj::WorkRegion::default();
     for (i, tr) in traj::random_lines(&region, seed, n, vmin, vmax, 1.5).iter().enumerate() {
         let p = out.join(format!("random_{i:02}.csv"));
         let comment =

@@ -43,8 +43,7 @@ fn mean_std(x: &[f64]) -> (f64, f64) {
 
 /// (mean rmse over the group's levels, max of their max errors).
 fn group(ms: &[Metrics], prefix: &str) -> (f64, f64) {
-    let g: Vec<Metrics> = ms.iter().filter(|m| m.trajectory.starts_with(prefix)).cloned().collect();
-    eval::summarize(&g)
+    eval::summarize(&eval::group(ms, prefix))
 }
 
 /// Validation-rmse learning curve of one run: (step, rmse cm) from its progress.csv.
@@ -137,11 +136,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     // the model-based reference on the same paths and machine
     let trajs = Trajectory::resolve("all", &base.excavator).map_err(|e| input(e.to_string()))?;
     let mut env = run::env_from(&base);
-    let ik: Vec<Metrics> =
-        eval::evaluate(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval)
-            .into_iter()
-            .map(|r| r.0)
-            .collect();
+    let ik = eval::scores(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval);
     let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
     let mut row = |name: &str, seed: &str, m: &Metrics| {
         csv += &format!(

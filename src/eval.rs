@@ -126,11 +126,16 @@ impl Controller for IkController {
         let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
         let n_dead = (act.dead_time_s / dt).round() as usize;
         let db = act.deadband;
+        // joint targets at the preview time and one step later, for the swing's lag and the
+        // other joints' lag (two IK pairs per step, not one per joint)
+        let plan = |lag: f64| {
+            let t_p = t_s + act.dead_time_s + lag;
+            (ik(t_p), ik(t_p + dt))
+        };
+        let (swing_plan, arm_plan) = (plan(act.swing_lag_s), plan(act.lag_s));
         let mut qdot_cmd = [0.0; N_JOINTS];
         let u = std::array::from_fn(|j| {
-            let lag = if j == 0 { act.swing_lag_s } else { act.lag_s };
-            let t_p = t_s + act.dead_time_s + lag;
-            let (q_a, q_b) = (ik(t_p), ik(t_p + dt));
+            let (lag, (q_a, q_b)) = if j == 0 { (act.swing_lag_s, swing_plan) } else { (act.lag_s, arm_plan) };
             let in_pipeline: f64 = self.pipeline.iter().map(|c| c[j]).sum::<f64>() * dt;
             let q_pred = q[j] + v[j] * lag + in_pipeline;
             let ff = wrap_angle(q_b[j] - q_a[j]) / dt;
@@ -187,6 +192,16 @@ pub fn evaluate(
             (Metrics::from_records(&tr.name, &rec), rec)
         })
         .collect()
+}
+
+/// `evaluate` without the per-step records.
+pub fn scores(ctl: &mut dyn Controller, trajs: &[Trajectory], env: &mut ExcavatorEnv, p: &EvalParams) -> Vec<Metrics> {
+    evaluate(ctl, trajs, env, p).into_iter().map(|(m, _)| m).collect()
+}
+
+/// The trajectories whose name starts with `prefix` (e.g. `linear`: all its levels).
+pub fn group(ms: &[Metrics], prefix: &str) -> Vec<Metrics> {
+    ms.iter().filter(|m| m.trajectory.starts_with(prefix)).cloned().collect()
 }
 
 /// Mean of the trajectories' rmse and the largest max error, cm.

@@ -230,11 +230,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
         if t.step >= run.next_eval_step || t.step >= total {
             run.next_eval_step = t.step + cfg.train.eval_every_steps;
             let mut ctl = PolicyController::new(t.agent.actor.online.clone());
-            let mut score = |set: &[Trajectory]| {
-                let ms: Vec<Metrics> =
-                    eval::evaluate(&mut ctl, set, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
-                eval::summarize(&ms).0
-            };
+            let mut score =
+                |set: &[Trajectory]| eval::summarize(&eval::scores(&mut ctl, set, &mut eval_env, &cfg.eval)).0;
             let (lin, slo, val) = (score(&sets.linear), score(&sets.slope), score(&sets.validation));
             evals = [format!("{lin:.3}"), format!("{slo:.3}"), format!("{val:.3}")];
             last_eval = format!("rmse lin {lin:.1} slope {slo:.1} val {val:.1} cm");
@@ -270,8 +267,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
     save_checkpoint(&dir, &t, &cfg, &run)?;
     let mut ctl = PolicyController::new(t.agent.actor.online.clone());
     let all: Vec<Trajectory> = sets.linear.into_iter().chain(sets.slope).collect();
-    let metrics: Vec<Metrics> =
-        eval::evaluate(&mut ctl, &all, &mut eval_env, &cfg.eval).into_iter().map(|(m, _)| m).collect();
+    let metrics = eval::scores(&mut ctl, &all, &mut eval_env, &cfg.eval);
     let json = serde_json::json!({ "model": fin.display().to_string(), "results": metrics });
     let ej = dir.join("eval.json");
     std::fs::write(&ej, serde_json::to_string_pretty(&json).expect("json") + "\n")

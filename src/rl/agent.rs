@@ -310,9 +310,18 @@ impl Agent {
         2.0 * (every + delayed / self.params.delay() as f64)
     }
 
+    /// The actor, then the critics.
+    pub fn nets(&self) -> impl Iterator<Item = &Net> {
+        std::iter::once(&self.actor).chain(&self.critics)
+    }
+
+    pub fn nets_mut(&mut self) -> impl Iterator<Item = &mut Net> {
+        std::iter::once(&mut self.actor).chain(self.critics.iter_mut())
+    }
+
     /// Every weight of every network is finite.
     pub fn is_finite(&self) -> bool {
-        std::iter::once(&self.actor).chain(&self.critics).all(|n| n.online.is_finite() && n.target.is_finite())
+        self.nets().all(|n| n.online.is_finite() && n.target.is_finite())
     }
 
     /// The targets y of the last update (for tests).
