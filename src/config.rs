@@ -157,6 +157,11 @@ impl Config {
         positive(e.static_hold_min_s, "env.static_hold_min_s")?;
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
         positive(e.jump_max_m, "env.jump_max_m")?;
+        for (j, &a) in e.action_scale.iter().enumerate() {
+            check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
+        }
+        non_negative(e.obs_fine_error_scale_m, "env.obs_fine_error_scale_m")?;
+        check(e.obs_past_commands <= 16, "env.obs_past_commands", "at most 16")?;
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
         non_negative(self.reward.action_cost, "reward.action_cost")?;
@@ -184,6 +189,7 @@ impl Config {
         non_negative(a.noise_clip, "agent.noise_clip")?;
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
         non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
+        non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;
         check(t.total_steps >= 1, "train.total_steps", "must be >= 1")?;
         check(
@@ -198,6 +204,12 @@ impl Config {
         )?;
         check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
         non_negative(t.exploration_sigma, "train.exploration_sigma")?;
+        if let Some(end) = t.exploration_sigma_end {
+            non_negative(end, "train.exploration_sigma_end")?;
+        }
+        if let Some(f) = t.lr_end_factor {
+            check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {f}"))?;
+        }
         positive(t.reward_scale, "train.reward_scale")?;
         check((0.0..=1.0).contains(&t.ou_theta), "train.ou_theta", format!("must be in [0, 1], got {}", t.ou_theta))?;
         check(t.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;

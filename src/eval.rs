@@ -145,8 +145,10 @@ impl Controller for IkController {
             let mag = (qdot.abs() / v_max).min(1.0);
             // below 1 mrad/s stay inside the deadband: no hunting around the target
             let u = if qdot.abs() < 1e-3 { 0.0 } else { qdot.signum() * (db + (1.0 - db) * mag) };
-            qdot_cmd[j] = m.speed_target(j, u);
-            u as f32
+            // in actor units, like a policy's output (saturating at the env's action scale)
+            let a = env.action_for_command(j, u);
+            qdot_cmd[j] = m.speed_target(j, env.command_for_action(j, a));
+            a as f32
         });
         if n_dead > 0 {
             if self.pipeline.len() == n_dead {

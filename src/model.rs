@@ -182,6 +182,15 @@ fn obs_layout(cfg: &Config) -> String {
         s +=
             &format!(", swing_to_target/{ANGLE_SCALE_RAD}rad, reach_error/{ERR_SCALE_M}m, height_error/{ERR_SCALE_M}m");
     }
+    if cfg.env.obs_fine_error_scale_m > 0.0 {
+        s += &format!(", tanh((target-tip)_xyz/{}m)", cfg.env.obs_fine_error_scale_m);
+    }
+    if cfg.env.obs_joint_speed {
+        s += ", qdot_swing_boom_arm_bucket/v_max_raise";
+    }
+    for k in 1..=cfg.env.obs_past_commands {
+        s += &format!(", u(t-{k})_swing_boom_arm_bucket");
+    }
     s
 }
 
@@ -195,7 +204,13 @@ pub fn policy_meta(cfg: &Config, obs_dim: usize, act_dim: usize) -> HashMap<Stri
         ("obs_layout".to_string(), obs_layout(cfg)),
         ("hidden_activation".to_string(), "relu".to_string()),
         ("output_activation".to_string(), "tanh".to_string()),
-        ("action".to_string(), "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket".to_string()),
+        (
+            "action".to_string(),
+            format!(
+                "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket; valve command = action x {:?}",
+                cfg.env.action_scale
+            ),
+        ),
     ])
 }
 

@@ -62,6 +62,24 @@ pub struct EnvParams {
     /// angle to the target wrap(θ̂ - θ)/π, reach error (l̂_xy - l_xy) and height error
     /// (p̂_z - p_z), both / ERR_SCALE_M — the quantities each joint group acts on.
     pub obs_polar_error: bool,
+    /// Opt-in (0 = off): append a fine view of the tip error, tanh((P̂ - P)/scale) (3 values),
+    /// m: with 0.05 m, 1 cm reads 0.2 where `obs_tip_error` gives 0.02.
+    pub obs_fine_error_scale_m: f64,
+    /// Opt-in: append the joint speeds, the state of the actuator lag (4 values, each / its
+    /// raising speed limit). Without them the actuator's state is hidden from the policy.
+    pub obs_joint_speed: bool,
+    /// Opt-in: append the last N commands before U (4·N values, newest first, in actor
+    /// units). With the dead time these are the commands still in flight; 0 = off.
+    pub obs_past_commands: usize,
+    /// Full command the actor's ±1 maps to, per joint (swing, boom, arm, bucket), as a
+    /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
+    /// direct command. Tracking at 0.3 m/s needs only |u| ≈ 0.05-0.15 of these fast joints,
+    /// so a smaller scale gives the policy resolution where it works.
+    pub action_scale: [f64; N_JOINTS],
+    /// Opt-in: invert the valve deadband δ of the configured actuator, as electro-hydraulic
+    /// controllers do: |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is
+    /// proportional to the action with no dead zone (a = 0 still gives u = 0).
+    pub deadband_compensation: bool,
 }
 
 impl Default for EnvParams {
@@ -80,6 +98,11 @@ impl Default for EnvParams {
             obs_target_velocity: false,
             obs_tip_error: false,
             obs_polar_error: false,
+            obs_fine_error_scale_m: 0.0,
+            obs_joint_speed: false,
+            obs_past_commands: 0,
+            action_scale: [1.0; N_JOINTS],
+            deadband_compensation: false,
         }
     }
 }
@@ -88,6 +111,8 @@ impl EnvParams {
     pub fn obs_dim(&self) -> usize {
         BASE_OBS_DIM
             + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
+            + 3 * (self.obs_fine_error_scale_m > 0.0) as usize
+            + N_JOINTS * (self.obs_joint_speed as usize + self.obs_past_commands)
     }
 }
 
@@ -110,6 +135,10 @@ pub struct ExcavatorEnv {
     segment_left_steps: u64,
     rng: ChaCha8Rng,
     steps: usize,
+    /// The current action U, actor units.
+    action: [f64; N_JOINTS],
+    /// The last `obs_past_commands` actions before the current one, newest first.
+    past: Vec<[f64; N_JOINTS]>,
     terms: RewardTerms,
     comps: [f64; 5],
 }
@@ -118,6 +147,7 @@ impl ExcavatorEnv {
     pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
         let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
         let target = machine.pose().tip;
+        let past = vec![[0.0; N_JOINTS]; params.obs_past_commands];
         Self {
             params,
             reward,
@@ -127,6 +157,8 @@ impl ExcavatorEnv {
             target,
             target_vel: Vector3::zeros(),
             segment_left_steps: 0,
+            action: [0.0; N_JOINTS],
+            past,
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
             terms: RewardTerms::default(),
@@ -159,6 +191,7 @@ impl ExcavatorEnv {
             self.machine = Excavator::new(self.nominal.0.clone(), self.nominal.1.clone(), self.params.control_dt_s);
         }
         self.machine.reset(q);
+        self.clear_past();
         self.target = target;
         self.target_vel = Vector3::zeros();
         self.steps = 0;
@@ -181,7 +214,12 @@ impl ExcavatorEnv {
     }
 
     fn apply(&mut self, action: &[f32]) {
-        let u: [f64; N_JOINTS] = std::array::from_fn(|j| action[j] as f64);
+        if !self.past.is_empty() {
+            self.past.rotate_right(1);
+            self.past[0] = self.action;
+        }
+        self.action = std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0));
+        let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
         self.machine.step(&u);
         self.steps += 1;
     }
@@ -205,6 +243,30 @@ impl ExcavatorEnv {
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
     }
 
+    /// Clear the command history (a fresh start at rest).
+    fn clear_past(&mut self) {
+        self.action = [0.0; N_JOINTS];
+        self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
+    }
+
+    /// Deadband δ the action map inverts (0 without `deadband_compensation`).
+    fn compensated_deadband(&self) -> f64 {
+        if self.params.deadband_compensation { self.machine.actuator.deadband } else { 0.0 }
+    }
+
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
+    pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
+        let (db, a) = (self.compensated_deadband(), a * self.params.action_scale[j]);
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * a.abs()) }
+    }
+
+    /// The action that gives valve command `u` (the inverse map, saturating at ±1).
+    pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
+        let db = self.compensated_deadband();
+        let mag = ((u.abs() - db) / (1.0 - db)).max(0.0) / self.params.action_scale[j];
+        (u.signum() * mag).clamp(-1.0, 1.0)
+    }
+
     /// Write the scaled observation (layout in `BASE_OBS_DIM`, then the opt-in features).
     pub fn observe(&self, obs: &mut [f32]) {
         let m = &self.machine;
@@ -217,7 +279,7 @@ impl ExcavatorEnv {
         pos(&pose.tip, &mut obs[0..3]);
         pos(&self.target, &mut obs[3..6]);
         for j in 0..N_JOINTS {
-            obs[6 + j] = m.u[j] as f32;
+            obs[6 + j] = self.action[j] as f32;
             obs[10 + j] = (m.q()[j] / ANGLE_SCALE_RAD) as f32;
         }
         pos(&pose.arm_tip, &mut obs[14..17]);
@@ -240,6 +302,26 @@ impl ExcavatorEnv {
             obs[k] = (wrap_angle(t.y.atan2(t.x) - m.q()[0]) / ANGLE_SCALE_RAD) as f32;
             obs[k + 1] = ((t.xy().norm() - pose.tip.xy().norm()) / ERR_SCALE_M) as f32;
             obs[k + 2] = ((t.z - pose.tip.z) / ERR_SCALE_M) as f32;
+            k += 3;
+        }
+        if self.params.obs_fine_error_scale_m > 0.0 {
+            let e = self.target - pose.tip;
+            for i in 0..3 {
+                obs[k + i] = (e[i] / self.params.obs_fine_error_scale_m).tanh() as f32;
+            }
+            k += 3;
+        }
+        if self.params.obs_joint_speed {
+            for j in 0..N_JOINTS {
+                obs[k + j] = (m.qdot()[j] / m.params.speed_limits(j).0) as f32;
+            }
+            k += N_JOINTS;
+        }
+        for p in &self.past {
+            for j in 0..N_JOINTS {
+                obs[k + j] = p[j] as f32;
+            }
+            k += N_JOINTS;
         }
     }
 
@@ -328,6 +410,7 @@ impl Env for ExcavatorEnv {
         self.target_vel = Vector3::zeros();
         self.segment_left_steps = 0;
         self.machine.reset(q);
+        self.clear_past();
         self.steps = 0;
         self.update_terms();
         self.observe(obs);
@@ -374,6 +457,81 @@ mod tests {
         e.step_driven(&[0.5, 0.0, 0.0, -0.2], tgt, Vector3::new(0.25, 0.0, 0.0), &mut obs);
         assert_eq!(&obs[6..10], &[0.5, 0.0, 0.0, -0.2]);
         assert_eq!(obs[17], 0.5);
+    }
+
+    #[test]
+    fn action_scale_joint_speeds_and_past_commands() {
+        let p = EnvParams {
+            obs_joint_speed: true,
+            obs_past_commands: 2,
+            action_scale: [0.5, 0.25, 1.0, 1.0],
+            ..Default::default()
+        };
+        let mut e = env(p);
+        assert_eq!(e.obs_dim(), 17 + 4 + 8);
+        let mut obs = vec![0.0f32; 29];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        e.reset_to(q, tgt, &mut obs);
+        assert_eq!(&obs[17..29], &[0.0; 12]);
+        let a1 = [1.0f32, 1.0, -0.5, 0.0];
+        e.step_driven(&a1, tgt, Vector3::zeros(), &mut obs);
+        // the machine gets the scaled command; U and the history are in actor units
+        assert_eq!(e.machine().u, [0.5, 0.25, -0.5, 0.0]);
+        assert_eq!(&obs[6..10], &a1);
+        assert_eq!(&obs[21..29], &[0.0; 8]);
+        let a2 = [0.0f32, -1.0, 0.0, 0.5];
+        for _ in 0..10 {
+            e.step_driven(&a2, tgt, Vector3::zeros(), &mut obs);
+        }
+        assert_eq!(&obs[21..25], &a2, "newest past command first");
+        let exc = ExcavatorParams::default();
+        let boom_speed = e.machine().qdot()[1] / exc.boom_raise_speed_rad_s;
+        assert!((obs[18] as f64 - boom_speed).abs() < 1e-6 && boom_speed < -0.2, "{boom_speed}");
+        e.reset_to(q, tgt, &mut obs);
+        assert_eq!(&obs[17..29], &[0.0; 12], "a reset clears speeds and history");
+    }
+
+    #[test]
+    fn fine_error_is_a_saturating_magnified_tip_error() {
+        let mut e = env(EnvParams { obs_tip_error: true, obs_fine_error_scale_m: 0.05, ..Default::default() });
+        assert_eq!(e.obs_dim(), 23);
+        let mut obs = vec![0.0f32; 23];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tip = ExcavatorParams::default().forward(&q).tip;
+        e.reset_to(q, tip + Vector3::new(0.01, -0.5, 0.0), &mut obs);
+        assert!((obs[17] - 0.02).abs() < 1e-6 && (obs[20] - 0.2f64.tanh() as f32).abs() < 1e-6);
+        assert!(obs[21] < -0.999 && obs[22].abs() < 1e-6);
+    }
+
+    #[test]
+    fn deadband_compensation_makes_speed_proportional_to_the_action() {
+        let params = EnvParams { deadband_compensation: true, action_scale: [0.5; 4], ..Default::default() };
+        let mut e = env(params);
+        let mut obs = vec![0.0f32; 17];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        let m = |e: &ExcavatorEnv, a: f64| e.machine().speed_target(2, e.command_for_action(2, a));
+        let full = m(&e, 1.0);
+        assert!((full - 0.5 * ExcavatorParams::default().arm_speed_rad_s).abs() < 1e-12);
+        for a in [-0.7, -0.01, 0.01, 0.3] {
+            assert!((m(&e, a) - a * full).abs() < 1e-12, "a = {a}");
+            let u = e.command_for_action(2, a);
+            assert!((e.action_for_command(2, u) - a).abs() < 1e-12);
+        }
+        assert_eq!(e.command_for_action(2, 0.0), 0.0);
+        // a small action moves the joint (without compensation it would sit in the deadband)
+        e.reset_to(q, tgt, &mut obs);
+        for _ in 0..20 {
+            e.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+        }
+        assert!(e.machine().q()[2] > -1.7 + 0.01, "{}", e.machine().q()[2]);
+        let mut plain = env(EnvParams { action_scale: [0.5; 4], ..Default::default() });
+        plain.reset_to(q, tgt, &mut obs);
+        for _ in 0..20 {
+            plain.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+        }
+        assert_eq!(plain.machine().q()[2], -1.7);
     }
 
     #[test]

@@ -50,6 +50,10 @@ pub struct AgentParams {
     /// Opt-in (0 = off): λ of a penalty λ·mean Σ z² on the actor's pre-tanh outputs z,
     /// added to L_π, which keeps the actor out of tanh saturation (bang-bang commands).
     pub actor_preact_l2: f64,
+    /// Opt-in (0 = off): λ_T of the temporal smoothness term of CAPS (Mysore et al. 2021),
+    /// λ_T·mean ||π(s) - π(s')||² over the batch's transitions, added to L_π with π(s') held
+    /// fixed. Successive commands that flip sign (bang-bang chatter) cost up to 4λ_T per joint.
+    pub actor_smooth_temporal: f64,
 }
 
 impl Default for AgentParams {
@@ -68,6 +72,7 @@ impl Default for AgentParams {
             noise_clip: 0.5,
             policy_delay: 2,
             actor_preact_l2: 0.0,
+            actor_smooth_temporal: 0.0,
         }
     }
 }
@@ -153,6 +158,8 @@ pub struct Agent {
     pub updates: u64,
     batch: Batch,
     ws_act: Workspace,
+    /// The online actor on the batch's next observations (temporal smoothness).
+    ws_next: Workspace,
     y: Vec<f32>,
     d_q: DMatrix<f32>,  // (B, 1)
     d_pi: DMatrix<f32>, // (B, act_dim)
@@ -180,6 +187,7 @@ impl Agent {
             .collect();
         Self {
             ws_act: actor.online.workspace(1),
+            ws_next: actor.online.workspace(if params.actor_smooth_temporal > 0.0 { b } else { 1 }),
             actor,
             critics,
             rng: ChaCha8Rng::seed_from_u64(rng_seed),
@@ -199,6 +207,14 @@ impl Agent {
         self.ws_act.input_mut().copy_from_slice(obs);
         self.actor.online.forward(&mut self.ws_act);
         action.copy_from_slice(self.ws_act.output().as_slice());
+    }
+
+    /// Scale both learning rates to `factor` × their configured values.
+    pub fn set_lr_factor(&mut self, factor: f64) {
+        self.actor.adam.p.lr = self.params.actor_adam.lr * factor;
+        for c in &mut self.critics {
+            c.adam.p.lr = self.params.critic_adam.lr * factor;
+        }
     }
 
     /// One gradient update from a batch sampled out of `replay`.
@@ -287,6 +303,16 @@ impl Agent {
             for (d, &a) in self.d_pi.iter_mut().zip(actor.ws.output().iter()) {
                 let a = a.clamp(-0.999_999, 0.999_999);
                 *d += 2.0 * lambda * a.atanh() / (b as f32 * (1.0 - a * a));
+            }
+        }
+        let lambda_t = self.params.actor_smooth_temporal as f32;
+        if lambda_t > 0.0 {
+            // ∂(λ_T ||π(s) - π(s')||²/B)/∂π(s) = 2λ_T(π(s) - π(s'))/B, π(s') a constant
+            self.ws_next.input_mut().copy_from(&self.batch.next_obs);
+            actor.online.forward(&mut self.ws_next);
+            let (now, next) = (actor.ws.output().iter(), self.ws_next.output().iter());
+            for ((d, &a), &a_next) in self.d_pi.iter_mut().zip(now).zip(next) {
+                *d += 2.0 * lambda_t * (a - a_next) / b as f32;
             }
         }
         actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true, false);
@@ -416,6 +442,41 @@ mod tests {
         };
         let (before, after) = run(1.0);
         assert!(before > 0.98 && after < before - 0.02, "{before} -> {after}");
+        let (before, after) = run(0.0);
+        assert_eq!(before, after);
+    }
+
+    #[test]
+    fn temporal_smoothness_pulls_successive_actions_together() {
+        // a frozen critic whose Q does not depend on a: only the CAPS term moves the actor
+        let run = |lambda: f64| {
+            let frozen = AdamParams { lr: 1e-30, ..Default::default() };
+            let p =
+                AgentParams { actor_smooth_temporal: lambda, policy_delay: 1, critic_adam: frozen, ..tiny(Algo::Td3) };
+            let mut ag = Agent::new(p, 2, 1, 1, 2);
+            let c = &mut ag.critics[0].online;
+            let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
+            c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            let (s, s_next) = ([0.8f32, -0.5], [-0.8f32, 0.5]);
+            let mut rb = Replay::new(4, 2, 1);
+            for _ in 0..4 {
+                rb.push(&s, &[0.0], 0.0, &s_next, false, false);
+                rb.push(&s_next, &[0.0], 0.0, &s, false, false);
+            }
+            let gap = |ag: &mut Agent| {
+                let (mut a, mut b) = ([0.0f32], [0.0f32]);
+                ag.act(&s, &mut a);
+                ag.act(&s_next, &mut b);
+                (a[0] - b[0]).abs()
+            };
+            let before = gap(&mut ag);
+            for _ in 0..300 {
+                ag.update(&rb);
+            }
+            (before, gap(&mut ag))
+        };
+        let (before, after) = run(1.0);
+        assert!(before > 0.05 && after < 0.5 * before, "{before} -> {after}");
         let (before, after) = run(0.0);
         assert_eq!(before, after);
     }

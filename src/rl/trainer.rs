@@ -33,6 +33,13 @@ pub struct TrainParams {
     pub exploration: NoiseKind,
     /// Exploration noise σ in the normalised action space.
     pub exploration_sigma: f64,
+    /// Opt-in: σ falls linearly from `exploration_sigma` at `learning_starts` to this value at
+    /// `total_steps` (none = constant). Late training then sees the near-target states and
+    /// small commands the deterministic policy will visit.
+    pub exploration_sigma_end: Option<f64>,
+    /// Opt-in: both learning rates fall linearly from their configured values at
+    /// `learning_starts` to this fraction of them at `total_steps` (none = constant).
+    pub lr_end_factor: Option<f64>,
     /// OU mean reversion θ per step (Ornstein-Uhlenbeck only).
     pub ou_theta: f64,
 }
@@ -50,8 +57,30 @@ impl Default for TrainParams {
             reward_scale: 1.0,
             exploration: NoiseKind::Gaussian,
             exploration_sigma: 0.1,
+            exploration_sigma_end: None,
+            lr_end_factor: None,
             ou_theta: 0.15,
         }
+    }
+}
+
+impl TrainParams {
+    /// Fraction of the learning phase done at env step `step`: 0 up to `learning_starts`,
+    /// 1 at `total_steps`, the clock of the linear schedules.
+    fn progress(&self, step: u64) -> f64 {
+        let span = self.total_steps.saturating_sub(self.learning_starts).max(1) as f64;
+        (step.saturating_sub(self.learning_starts) as f64 / span).min(1.0)
+    }
+
+    /// Exploration σ at env step `step` (the linear schedule of `exploration_sigma_end`).
+    pub fn sigma_at(&self, step: u64) -> f64 {
+        let end = self.exploration_sigma_end.unwrap_or(self.exploration_sigma);
+        self.exploration_sigma + (end - self.exploration_sigma) * self.progress(step)
+    }
+
+    /// Learning-rate multiplier at env step `step` (the schedule of `lr_end_factor`).
+    pub fn lr_factor_at(&self, step: u64) -> f64 {
+        1.0 + (self.lr_end_factor.unwrap_or(1.0) - 1.0) * self.progress(step)
     }
 }
 
@@ -129,6 +158,7 @@ impl<E: Env> Trainer<E> {
             self.action.iter_mut().for_each(|a| *a = self.rng.random_range(-1.0..=1.0));
         } else {
             self.agent.act(&self.obs, &mut self.action);
+            self.noise.sigma = self.params.sigma_at(self.step) as f32;
             self.noise.apply(&mut self.action, &mut self.rng);
         }
         let s = self.env.step(&self.action, &mut self.next_obs);
@@ -163,6 +193,9 @@ impl<E: Env> Trainer<E> {
             self.env.reset(self.rng.next_u64(), &mut self.obs);
         }
         if self.step >= self.params.learning_starts {
+            if self.params.lr_end_factor.is_some() {
+                self.agent.set_lr_factor(self.params.lr_factor_at(self.step));
+            }
             for _ in 0..self.params.updates_per_step {
                 out.update = Some(self.agent.update(&self.replay));
             }
@@ -195,6 +228,27 @@ mod tests {
     use super::*;
     use crate::env::point::{EPISODE_STEPS, PointGoal};
     use crate::rl::agent::Algo;
+
+    #[test]
+    fn schedules_are_linear_between_learning_starts_and_the_end() {
+        let p = TrainParams {
+            total_steps: 1100,
+            learning_starts: 100,
+            exploration_sigma: 0.3,
+            exploration_sigma_end: Some(0.1),
+            ..Default::default()
+        };
+        assert_eq!(p.sigma_at(0), 0.3);
+        assert_eq!(p.sigma_at(100), 0.3);
+        assert!((p.sigma_at(600) - 0.2).abs() < 1e-12);
+        assert!((p.sigma_at(1100) - 0.1).abs() < 1e-12);
+        assert!((p.sigma_at(5000) - 0.1).abs() < 1e-12);
+        assert_eq!(TrainParams { exploration_sigma_end: None, ..p.clone() }.sigma_at(600), 0.3);
+        let p = TrainParams { lr_end_factor: Some(0.1), ..p };
+        assert_eq!(p.lr_factor_at(100), 1.0);
+        assert!((p.lr_factor_at(600) - 0.55).abs() < 1e-12);
+        assert!((p.lr_factor_at(1100) - 0.1).abs() < 1e-12);
+    }
 
     /// TD3 and DDPG each solve the point-goal task within 2,000 steps (200 of them random).
     #[test]
