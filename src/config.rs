@@ -226,6 +226,22 @@ mod tests {
     }
 
     #[test]
+    fn every_preset_loads_and_validates() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                assert!(text.starts_with('#'), "{}: a preset says what it is for", path.display());
+                Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 10, "{n} presets");
+    }
+
+    #[test]
     fn defaults_are_valid_and_round_trip() {
         let c = Config::parse("c.toml", "").unwrap();
         assert_eq!(c, Config::default());

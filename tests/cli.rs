@@ -207,6 +207,9 @@ fn bad_configs_and_trajectories_table() {
         ("[agent.critic_adam]\nlr = -1e-3\n", "[agent.critic_adam.lr] must be > 0"),
         ("[reward]\nc2 = -0.5\n", "[reward.c2] must be >= 0"),
         ("[env]\nepisode_steps = 0\n", "[env.episode_steps] must be >= 1"),
+        ("[env]\naction_scale = [0.2, 0.0, 0.5, 0.3]\n", "[env.action_scale] entry 1 must be in (0, 1]"),
+        ("[train]\nlr_end_factor = 2.0\n", "[train.lr_end_factor] must be in (0, 1]"),
+        ("[agent]\nactor_smooth_temporal = -1\n", "[agent.actor_smooth_temporal] must be >= 0"),
         ("[trian]\ntotal_steps = 5\n", "unknown field `trian`"),
     ];
     for (i, (text, want)) in configs.iter().enumerate() {
