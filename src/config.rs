@@ -157,6 +157,11 @@ impl Config {
         positive(e.static_hold_min_s, "env.static_hold_min_s")?;
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
         positive(e.jump_max_m, "env.jump_max_m")?;
+        check(
+            (0.0..=1.0).contains(&e.far_jump_prob),
+            "env.far_jump_prob",
+            format!("must be in [0, 1], got {}", e.far_jump_prob),
+        )?;
         for (j, &a) in e.action_scale.iter().enumerate() {
             check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
         }

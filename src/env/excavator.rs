@@ -48,6 +48,9 @@ pub struct EnvParams {
     /// A re-sampled static point lies within this distance of the previous target, m
     /// (bounded jumps keep most training near the target, where precision is learned).
     pub jump_max_m: f64,
+    /// Opt-in (0 = off): probability that a re-sampled static point ignores `jump_max_m` and
+    /// comes from the whole region (long moves, as from the home pose to a far path start).
+    pub far_jump_prob: f64,
     /// Episodes start with the target on the tip (else at a random point of the region).
     pub start_on_tip: bool,
     /// Optional early termination when the tip goes this far below ground level, m.
@@ -93,6 +96,7 @@ impl Default for EnvParams {
             static_hold_min_s: 2.0,
             static_hold_max_s: 8.0,
             jump_max_m: 100.0,
+            far_jump_prob: 0.0,
             start_on_tip: false,
             terminate_below_z_m: None,
             obs_target_velocity: false,
@@ -346,9 +350,12 @@ impl ExcavatorEnv {
         let p = &self.params;
         if self.rng.random_bool(p.static_prob) {
             let from = self.target;
+            // no draw when off, so configs without it keep their random streams
+            let far = p.far_jump_prob > 0.0 && self.rng.random_bool(p.far_jump_prob);
+            let max_m = if far { f64::INFINITY } else { p.jump_max_m };
             self.target = (0..64)
                 .map(|_| p.region.sample(&mut self.rng))
-                .find(|c| (c - from).norm() <= p.jump_max_m)
+                .find(|c| (c - from).norm() <= max_m)
                 .unwrap_or(from);
             self.target_vel = Vector3::zeros();
             self.segment_left_steps = self.hold_steps();
@@ -564,6 +571,26 @@ mod tests {
         }
         assert!(moving > 75_000 && still > 30_000 && jumps > 150, "{moving} {still} {jumps}");
         assert!(max_speed > 0.4 && max_speed <= 0.5 + 1e-9, "{max_speed}");
+    }
+
+    #[test]
+    fn static_jumps_respect_jump_max_unless_far() {
+        let largest_jump = |far_jump_prob: f64| {
+            let p = EnvParams { static_prob: 1.0, jump_max_m: 0.5, far_jump_prob, ..Default::default() };
+            let mut e = env(p);
+            let mut obs = vec![0.0f32; 17];
+            e.reset(4, &mut obs);
+            let mut last = *e.target();
+            let mut largest: f64 = 0.0;
+            for _ in 0..20_000 {
+                e.step(&[0.0; 4], &mut obs);
+                largest = largest.max((e.target() - last).norm());
+                last = *e.target();
+            }
+            largest
+        };
+        assert!(largest_jump(0.0) <= 0.5 + 1e-12);
+        assert!(largest_jump(0.5) > 2.0);
     }
 
     #[test]
