@@ -76,11 +76,11 @@ pub struct EnvParams {
     pub obs_past_commands: usize,
     /// Full command the actor's ±1 maps to, per joint (swing, boom, arm, bucket), as a
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
-    /// direct command. Tracking at 0.3 m/s needs only |u| ≈ 0.05-0.15 of these fast joints,
-    /// so a smaller scale gives the policy resolution where it works.
+    /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke (the IK
+    /// reference's commands), so a smaller scale gives the policy resolution where it works.
     pub action_scale: [f64; N_JOINTS],
-    /// Opt-in: invert the valve deadband δ of the configured actuator, as electro-hydraulic
-    /// controllers do: |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is
+    /// Opt-in: invert the valve deadband δ of the machine driven (`actuator.deadband`, as a
+    /// calibrated valve map would), as electro-hydraulic controllers do: |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is
     /// proportional to the action with no dead zone (a = 0 still gives u = 0).
     pub deadband_compensation: bool,
 }
@@ -139,9 +139,11 @@ pub struct ExcavatorEnv {
     segment_left_steps: u64,
     rng: ChaCha8Rng,
     steps: usize,
-    /// The current action U, actor units.
+    /// The current action U, actor units (default: checkpoints written before it existed).
+    #[serde(default)]
     action: [f64; N_JOINTS],
     /// The last `obs_past_commands` actions before the current one, newest first.
+    #[serde(default)]
     past: Vec<[f64; N_JOINTS]>,
     terms: RewardTerms,
     comps: [f64; 5],
