@@ -51,6 +51,10 @@ fn non_negative(x: f64, key: &str) -> Result<(), Bad> {
     check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {x}"))
 }
 
+fn probability(x: f64, key: &str) -> Result<(), Bad> {
+    check((0.0..=1.0).contains(&x), key, format!("must be in [0, 1], got {x}"))
+}
+
 fn range(lo: f64, hi: f64, key_lo: &str, key_hi: &str) -> Result<(), Bad> {
     check(lo < hi, key_lo, format!("{key_lo} = {lo} must be below {key_hi} = {hi} (empty range)"))
 }
@@ -149,19 +153,11 @@ impl Config {
             }
         }
         non_negative(e.target_max_speed_m_s, "env.target_max_speed_m_s")?;
-        check(
-            (0.0..=1.0).contains(&e.static_prob),
-            "env.static_prob",
-            format!("must be in [0, 1], got {}", e.static_prob),
-        )?;
+        probability(e.static_prob, "env.static_prob")?;
         positive(e.static_hold_min_s, "env.static_hold_min_s")?;
         range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
         positive(e.jump_max_m, "env.jump_max_m")?;
-        check(
-            (0.0..=1.0).contains(&e.far_jump_prob),
-            "env.far_jump_prob",
-            format!("must be in [0, 1], got {}", e.far_jump_prob),
-        )?;
+        probability(e.far_jump_prob, "env.far_jump_prob")?;
         for (j, &a) in e.action_scale.iter().enumerate() {
             check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
         }
@@ -216,7 +212,7 @@ impl Config {
             check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {f}"))?;
         }
         positive(t.reward_scale, "train.reward_scale")?;
-        check((0.0..=1.0).contains(&t.ou_theta), "train.ou_theta", format!("must be in [0, 1], got {}", t.ou_theta))?;
+        probability(t.ou_theta, "train.ou_theta")?;
         check(t.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;
         check(t.checkpoint_every_steps >= 1, "train.checkpoint_every_steps", "must be >= 1")
     }

@@ -207,8 +207,9 @@ pub fn policy_meta(cfg: &Config, obs_dim: usize, act_dim: usize) -> HashMap<Stri
         (
             "action".to_string(),
             format!(
-                "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket; valve command = action x {:?}",
-                cfg.env.action_scale
+                "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket; valve command = action x {:?}{}",
+                cfg.env.action_scale,
+                if cfg.env.deadband_compensation { ", through the inverse of the valve deadband" } else { "" }
             ),
         ),
     ])

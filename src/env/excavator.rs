@@ -289,45 +289,36 @@ impl ExcavatorEnv {
             obs[10 + j] = (m.q()[j] / ANGLE_SCALE_RAD) as f32;
         }
         pos(&pose.arm_tip, &mut obs[14..17]);
+        // the opt-in features, in the order of `EnvParams`, each appended at `k`
         let mut k = BASE_OBS_DIM;
-        if self.params.obs_target_velocity {
-            for i in 0..3 {
-                obs[k + i] = (self.target_vel[i] / VEL_SCALE_M_S) as f32;
+        fn put(obs: &mut [f32], k: &mut usize, vals: impl IntoIterator<Item = f64>) {
+            for v in vals {
+                obs[*k] = v as f32;
+                *k += 1;
             }
-            k += 3;
         }
-        if self.params.obs_tip_error {
-            let e = self.target - pose.tip;
-            for i in 0..3 {
-                obs[k + i] = (e[i] / ERR_SCALE_M) as f32;
-            }
-            k += 3;
+        let p = &self.params;
+        let e = self.target - pose.tip; // P̂ - P
+        if p.obs_target_velocity {
+            put(obs, &mut k, self.target_vel.iter().map(|v| v / VEL_SCALE_M_S));
         }
-        if self.params.obs_polar_error {
+        if p.obs_tip_error {
+            put(obs, &mut k, e.iter().map(|v| v / ERR_SCALE_M));
+        }
+        if p.obs_polar_error {
             let t = &self.target;
-            obs[k] = (wrap_angle(t.y.atan2(t.x) - m.q()[0]) / ANGLE_SCALE_RAD) as f32;
-            obs[k + 1] = ((t.xy().norm() - pose.tip.xy().norm()) / ERR_SCALE_M) as f32;
-            obs[k + 2] = ((t.z - pose.tip.z) / ERR_SCALE_M) as f32;
-            k += 3;
+            let swing = wrap_angle(t.y.atan2(t.x) - m.q()[0]) / ANGLE_SCALE_RAD;
+            let reach = (t.xy().norm() - pose.tip.xy().norm()) / ERR_SCALE_M;
+            put(obs, &mut k, [swing, reach, e.z / ERR_SCALE_M]);
         }
-        if self.params.obs_fine_error_scale_m > 0.0 {
-            let e = self.target - pose.tip;
-            for i in 0..3 {
-                obs[k + i] = (e[i] / self.params.obs_fine_error_scale_m).tanh() as f32;
-            }
-            k += 3;
+        if p.obs_fine_error_scale_m > 0.0 {
+            put(obs, &mut k, e.iter().map(|v| (v / p.obs_fine_error_scale_m).tanh()));
         }
-        if self.params.obs_joint_speed {
-            for j in 0..N_JOINTS {
-                obs[k + j] = (m.qdot()[j] / m.params.speed_limits(j).0) as f32;
-            }
-            k += N_JOINTS;
+        if p.obs_joint_speed {
+            put(obs, &mut k, (0..N_JOINTS).map(|j| m.qdot()[j] / m.params.speed_limits(j).0));
         }
-        for p in &self.past {
-            for j in 0..N_JOINTS {
-                obs[k + j] = p[j] as f32;
-            }
-            k += N_JOINTS;
+        for past in &self.past {
+            put(obs, &mut k, past.iter().copied());
         }
     }
 
@@ -355,10 +346,8 @@ impl ExcavatorEnv {
             // no draw when off, so configs without it keep their random streams
             let far = p.far_jump_prob > 0.0 && self.rng.random_bool(p.far_jump_prob);
             let max_m = if far { f64::INFINITY } else { p.jump_max_m };
-            self.target = (0..64)
-                .map(|_| p.region.sample(&mut self.rng))
-                .find(|c| (c - from).norm() <= max_m)
-                .unwrap_or(from);
+            self.target =
+                (0..64).map(|_| p.region.sample(&mut self.rng)).find(|c| (c - from).norm() <= max_m).unwrap_or(from);
             self.target_vel = Vector3::zeros();
             self.segment_left_steps = self.hold_steps();
             return;

@@ -412,18 +412,24 @@ mod tests {
         assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
     }
 
+    /// An agent (2 inputs, 1 action) whose critic is frozen (negligible learning rate) and
+    /// blind to the action (zero output weights, ∂Q/∂a = 0), its actor updated every step:
+    /// only the actor's own regularisers move it.
+    fn with_blind_critic(p: AgentParams) -> Agent {
+        let frozen = AdamParams { lr: 1e-30, ..Default::default() };
+        let mut ag = Agent::new(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 2);
+        let c = &mut ag.critics[0].online;
+        let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
+        c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+        ag
+    }
+
     /// With ∂Q/∂a = 0 only the pre-activation penalty acts: the actor's outputs move out of
     /// saturation, and without the penalty they do not move at all.
     #[test]
     fn preactivation_penalty_pulls_the_actor_out_of_saturation() {
         let run = |lambda: f64| {
-            // a frozen critic (negligible learning rate) whose Q does not depend on a
-            let frozen = AdamParams { lr: 1e-30, ..Default::default() };
-            let p = AgentParams { actor_preact_l2: lambda, policy_delay: 1, critic_adam: frozen, ..tiny(Algo::Td3) };
-            let mut ag = Agent::new(p, 2, 1, 1, 2);
-            let c = &mut ag.critics[0].online;
-            let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
-            c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            let mut ag = with_blind_critic(AgentParams { actor_preact_l2: lambda, ..tiny(Algo::Td3) });
             let a = &mut ag.actor.online;
             let (_, b_off) = a.layer_offsets(a.n_layers() - 1);
             a.params[b_off] = 3.0; // tanh(3 + ...) ≈ 0.99: saturated
@@ -448,15 +454,9 @@ mod tests {
 
     #[test]
     fn temporal_smoothness_pulls_successive_actions_together() {
-        // a frozen critic whose Q does not depend on a: only the CAPS term moves the actor
+        // only the CAPS term moves the actor
         let run = |lambda: f64| {
-            let frozen = AdamParams { lr: 1e-30, ..Default::default() };
-            let p =
-                AgentParams { actor_smooth_temporal: lambda, policy_delay: 1, critic_adam: frozen, ..tiny(Algo::Td3) };
-            let mut ag = Agent::new(p, 2, 1, 1, 2);
-            let c = &mut ag.critics[0].online;
-            let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
-            c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            let mut ag = with_blind_critic(AgentParams { actor_smooth_temporal: lambda, ..tiny(Algo::Td3) });
             let (s, s_next) = ([0.8f32, -0.5], [-0.8f32, 0.5]);
             let mut rb = Replay::new(4, 2, 1);
             for _ in 0..4 {
