@@ -1,5 +1,6 @@
 //! `excavator-rl bench`: throughput figures, each the median of several timed repetitions
-//! after a warm-up. Single-threaded.
+//! after a warm-up. The environment runs on one thread; the update and training-loop figures
+//! in a pool of `--threads` (2: the twin critics side by side).
 
 use crate::cli::Failure;
 use crate::config::Config;
@@ -48,13 +49,13 @@ pub fn env_steps_per_s(reps: usize) -> f64 {
 /// A TD3 agent with the Table I nets and a replay buffer of random transitions.
 fn agent_and_replay(batch: usize) -> (Agent, crate::rl::replay::Replay) {
     let ap = AgentParams { batch_size: batch, ..Default::default() };
-    let agent = Agent::new(ap, 17, 4, 1, 2);
-    let mut rb = crate::rl::replay::Replay::new(20_000, 17, 4);
+    let agent = Agent::new(ap, 17, 4, 1, 1, 2);
+    let mut rb = crate::rl::replay::Replay::new(20_000, 17, 4, 1);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for _ in 0..20_000 {
         let o: [f32; 17] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
         let a: [f32; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
-        rb.push(&o, &a, rng.random_range(-5.0..3.0), &o, false, false);
+        rb.push(&o, &a, &[rng.random_range(-5.0..3.0)], &o, false, false);
     }
     (agent, rb)
 }
@@ -88,11 +89,12 @@ pub fn train_steps_per_s(reps: usize) -> f64 {
     })
 }
 
-pub fn bench(json: bool, reps: usize) -> Result<(), Failure> {
+pub fn bench(json: bool, reps: usize, threads: usize) -> Result<(), Failure> {
     let env = env_steps_per_s(reps);
-    let (u256, flops256) = td3_updates_per_s(256, reps);
-    let (u100, _) = td3_updates_per_s(100, reps);
-    let train = train_steps_per_s(reps);
+    let ((u256, flops256), (u100, _), train) = crate::rl::with_threads(threads, || {
+        (td3_updates_per_s(256, reps), td3_updates_per_s(100, reps), train_steps_per_s(reps))
+    })
+    .map_err(|msg| Failure { code: 2, msg })?;
     let gflops = u256 * flops256 / 1e9;
     if json {
         let j = serde_json::json!({
@@ -102,10 +104,11 @@ pub fn bench(json: bool, reps: usize) -> Result<(), Failure> {
             "train_steps_per_s": train,
             "gflops_b256": gflops,
             "reps": reps,
+            "threads": threads,
         });
         println!("{}", serde_json::to_string_pretty(&j).expect("json"));
     } else {
-        println!("median of {reps} repetitions, one thread");
+        println!("median of {reps} repetitions; env on one thread, updates on {threads}");
         println!("{:<34} {:>14.0}", "env control steps/s", env);
         println!("{:<34} {:>14.1}", "TD3 updates/s, batch 256", u256);
         println!("{:<34} {:>14.1}", "TD3 updates/s, batch 100", u100);

@@ -66,7 +66,8 @@ pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState
     let (len, o, a) = (r.len, r.obs_dim, r.act_dim);
     bag.put_f32("replay.obs", vec![len, o], &r.obs[..len * o]);
     bag.put_f32("replay.act", vec![len, a], &r.act[..len * a]);
-    bag.put_f32("replay.rew", vec![len], &r.rew[..len]);
+    let k = r.rew_dim; // one reward value: shape [len], as before decomposed rewards existed
+    bag.put_f32("replay.rew", if k == 1 { vec![len] } else { vec![len, k] }, &r.rew[..len * k]);
     bag.put_f32("replay.next_obs", vec![len, o], &r.next_obs[..len * o]);
     bag.put_u8("replay.terminated", r.terminated[..len].iter().map(|&b| b as u8).collect());
     bag.put_u8("replay.truncated", r.truncated[..len].iter().map(|&b| b as u8).collect());
@@ -121,7 +122,9 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Mo
     }
     r.obs[..len * o].copy_from_slice(&f.f32s("replay.obs", &[len, o])?);
     r.act[..len * a].copy_from_slice(&f.f32s("replay.act", &[len, a])?);
-    r.rew[..len].copy_from_slice(&f.f32s("replay.rew", &[len])?);
+    let k = r.rew_dim;
+    let rew_shape = if k == 1 { vec![len] } else { vec![len, k] };
+    r.rew[..len * k].copy_from_slice(&f.f32s("replay.rew", &rew_shape)?);
     r.next_obs[..len * o].copy_from_slice(&f.f32s("replay.next_obs", &[len, o])?);
     for (dst, src) in [("replay.terminated", &mut r.terminated), ("replay.truncated", &mut r.truncated)] {
         let bytes = f.u8s(dst, len)?;

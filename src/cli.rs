@@ -49,6 +49,9 @@ pub enum Cmd {
         /// Continue the interrupted run in DIR.
         #[arg(long, conflicts_with_all = ["config", "seed", "out"])]
         resume: Option<PathBuf>,
+        /// Threads per update: 2 runs the twin critics side by side (same results).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+        threads: u16,
     },
     /// Evaluate a policy (or the IK reference) along trajectories.
     Eval {
@@ -97,6 +100,9 @@ pub enum Cmd {
         /// Timed repetitions per figure (the median is reported).
         #[arg(long, default_value_t = 5)]
         reps: usize,
+        /// Threads for the update and training-loop figures (2: twin critics side by side).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+        threads: u16,
     },
     /// Write random straight paths in the working region as CSV files (seeded).
     Paths {
@@ -138,12 +144,14 @@ impl From<RunError> for Failure {
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
-        Cmd::Train { config, seed, out, resume } => train(TrainOptions { config, seed, out, resume, progress: true }),
+        Cmd::Train { config, seed, out, resume, threads } => {
+            train(TrainOptions { config, seed, out, resume, progress: true, threads: threads.into() })
+        }
         Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm } => {
             eval_cmd(EvalArgs { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm })
         }
         Cmd::Compare { config, seeds, out, jobs } => compare::compare(&config, seeds, out, jobs),
-        Cmd::Bench { format, reps } => bench::bench(format == Format::Json, reps),
+        Cmd::Bench { format, reps, threads } => bench::bench(format == Format::Json, reps, threads.into()),
         Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => paths(seed, n, min_speed_m_s, max_speed_m_s, &out),
     }
 }

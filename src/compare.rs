@@ -107,6 +107,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
                         out: Some(job.out.clone()),
                         resume: None,
                         progress: false,
+                        threads: 1, // the cores are used by `jobs` runs side by side
                     };
                     let r = match run::train(&opts, &stop) {
                         Ok(TrainOutcome::Finished { metrics, wall_s, .. }) => {

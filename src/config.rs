@@ -189,6 +189,7 @@ impl Config {
         non_negative(a.policy_noise, "agent.policy_noise")?;
         non_negative(a.noise_clip, "agent.noise_clip")?;
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
+        check(a.n_step >= 1, "agent.n_step", "must be >= 1 (1 = one-step targets)")?;
         non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
         non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;
@@ -262,6 +263,7 @@ mod tests {
         assert!(err("[agent]\ncritic2_hidden = []\n").contains("[agent.critic2_hidden]"));
         assert!(err("[agent.actor_adam]\nlr = 0\n").contains("[agent.actor_adam.lr]"));
         assert!(err("[train]\nbuffer_size = 100\n").contains("[train.buffer_size] must be >= agent.batch_size"));
+        assert!(err("[agent]\nn_step = 0\n").contains("[agent.n_step] must be >= 1"));
         assert!(err("[reward]\nc1 = -1\n").contains("[reward.c1]"));
         assert!(err("[env]\nepisode_steps = 0\n").contains("[env.episode_steps]"));
         assert!(err("[env.region]\nreach_max_m = 12\n").contains("[env.region] region corner"));

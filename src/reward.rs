@@ -62,6 +62,18 @@ pub struct RewardTerms {
     pub reward: f64,
 }
 
+impl RewardTerms {
+    /// The reward as a sum of terms (one critic output each with `agent.critic_per_term`):
+    /// independent [c1·r^swg, c2·r^{bm·arm}, r^bkt, r_act] (eq. 14 split: Table I's critics
+    /// have 4 outputs), Euclidean [r(d_tip), r_act]. Returns the array and how many are used.
+    pub fn split(&self, p: &RewardParams) -> ([f64; 4], usize) {
+        match p.kind {
+            RewardKind::Independent => ([p.c1 * self.r_swg, p.c2 * self.r_bmarm, self.r_bkt, self.r_act], 4),
+            RewardKind::Euclidean => ([self.reward - self.r_act, self.r_act, 0.0, 0.0], 2),
+        }
+    }
+}
+
 /// Target of the bucket pivot: the target's horizontal reach l̂_xy along the CURRENT swing
 /// direction, lifted by the bucket length (eq. 8): (l̂_xy cos θ, l̂_xy sin θ, p̂_z + l^bkt).
 pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> Vector3<f64> {

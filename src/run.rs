@@ -55,6 +55,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     /// Draw a progress bar (only when stderr is a terminal).
     pub progress: bool,
+    /// Threads of the run's pool (`rl::with_threads`); results do not depend on it.
+    pub threads: usize,
 }
 
 pub enum TrainOutcome {
@@ -128,6 +130,11 @@ fn truncate_progress(path: &Path, step: u64) -> Result<(), RunError> {
 }
 
 pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, RunError> {
+    crate::rl::with_threads(opts.threads, || train_here(opts, stop)).map_err(RunError::Input)?
+}
+
+/// `train` on the calling thread (inside the run's pool).
+fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, RunError> {
     let (cfg, mut t, mut run, dir) = match &opts.resume {
         Some(dir) => {
             let ck = dir.join("checkpoint.safetensors");
@@ -273,4 +280,32 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Run
     std::fs::write(&ej, serde_json::to_string_pretty(&json).expect("json") + "\n")
         .map_err(|e| io_err("write", &ej, e))?;
     Ok(TrainOutcome::Finished { dir, metrics, steps: t.step, wall_s: run.wall_s })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `agent.critic_per_term` on the excavator: critics with Table I's 4 outputs, a replay of
+    /// the 4 terms summing to the logged reward, finite updates.
+    #[test]
+    fn per_term_critic_learns_the_four_independent_terms() {
+        let mut cfg = Config::default();
+        cfg.agent.critic_per_term = true;
+        (cfg.agent.actor_hidden, cfg.agent.critic1_hidden, cfg.agent.critic2_hidden) = (vec![16], vec![16], vec![16]);
+        cfg.agent.batch_size = 32;
+        (cfg.train.learning_starts, cfg.train.buffer_size) = (100, 1_000);
+        let mut t = make_trainer(&cfg);
+        assert!(t.agent.critics.iter().all(|c| *c.online.sizes.last().unwrap() == 4));
+        assert_eq!(t.replay.rew_dim, 4);
+        let mut last = None;
+        for _ in 0..300 {
+            let ret_before = t.ep_return;
+            last = t.step().update.or(last);
+            let stored: f32 =
+                t.replay.rew[(t.replay.head + t.replay.capacity - 1) % t.replay.capacity * 4..][..4].iter().sum();
+            assert!((stored as f64 - (t.ep_return - ret_before)).abs() < 1e-4);
+        }
+        assert!(last.is_some_and(|u| u.critic_loss.is_finite()) && t.agent.is_finite());
+    }
 }

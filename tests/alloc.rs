@@ -59,12 +59,24 @@ fn steady_state_allocations() {
     for _ in 0..400 {
         t.step();
     }
-    let (a0, g0) = (allocs(), gemm::calls());
-    for _ in 0..200 {
-        std::hint::black_box(t.step());
+    // on one thread, then with the twin critics side by side on two (rayon::join)
+    for threads in [1, 2] {
+        excavator_rl::rl::with_threads(threads, || {
+            t.step(); // the pool's first use
+            let (a0, g0) = (allocs(), gemm::calls());
+            for _ in 0..200 {
+                std::hint::black_box(t.step());
+            }
+            let (n_alloc, n_gemm) = (allocs() - a0, gemm::calls() - g0);
+            assert!(n_gemm > 200 * 40, "{n_gemm} products");
+            assert!(
+                n_alloc <= n_gemm,
+                "{threads} threads: {n_alloc} allocations for {n_gemm} products: something besides gemm allocates"
+            );
+            eprintln!(
+                "200 training steps on {threads} threads: {n_alloc} allocations, all inside {n_gemm} gemm products"
+            );
+        })
+        .expect("pool");
     }
-    let (n_alloc, n_gemm) = (allocs() - a0, gemm::calls() - g0);
-    assert!(n_gemm > 200 * 40, "{n_gemm} products");
-    assert!(n_alloc <= n_gemm, "{n_alloc} allocations for {n_gemm} products: something besides gemm allocates");
-    eprintln!("200 training steps: {n_alloc} allocations, all inside {n_gemm} gemm products");
 }

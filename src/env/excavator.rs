@@ -74,6 +74,10 @@ pub struct EnvParams {
     /// Opt-in: append the last N commands before U (4·N values, newest first, in actor
     /// units). With the dead time these are the commands still in flight; 0 = off.
     pub obs_past_commands: usize,
+    /// Opt-in (0 = off): append the tip error's exponential average over this time, s
+    /// (3 values, / ERR_SCALE_M): ē ← ē + (1 - e^{-dt/τ})(e - ē) — the integral action of a
+    /// PI controller with a leak, which shows a slow, persistent offset growing.
+    pub obs_error_average_s: f64,
     /// Full command the actor's ±1 maps to, per joint (swing, boom, arm, bucket), as a
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
     /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke (the IK
@@ -105,6 +109,7 @@ impl Default for EnvParams {
             obs_fine_error_scale_m: 0.0,
             obs_joint_speed: false,
             obs_past_commands: 0,
+            obs_error_average_s: 0.0,
             action_scale: [1.0; N_JOINTS],
             deadband_compensation: false,
         }
@@ -117,6 +122,7 @@ impl EnvParams {
             + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
             + 3 * (self.obs_fine_error_scale_m > 0.0) as usize
             + N_JOINTS * (self.obs_joint_speed as usize + self.obs_past_commands)
+            + 3 * (self.obs_error_average_s > 0.0) as usize
     }
 }
 
@@ -147,6 +153,12 @@ pub struct ExcavatorEnv {
     past: Vec<[f64; N_JOINTS]>,
     terms: RewardTerms,
     comps: [f64; 5],
+    /// Exponential average of the tip error P̂ - P, m (`obs_error_average_s`).
+    #[serde(default)]
+    err_avg: Vector3<f64>,
+    /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
+    #[serde(default)]
+    parts: ([f64; 4], usize),
 }
 
 impl ExcavatorEnv {
@@ -156,7 +168,6 @@ impl ExcavatorEnv {
         let past = vec![[0.0; N_JOINTS]; params.obs_past_commands];
         Self {
             params,
-            reward,
             machine,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
@@ -167,8 +178,11 @@ impl ExcavatorEnv {
             past,
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
+            err_avg: Vector3::zeros(),
+            parts: RewardTerms::default().split(&reward),
             terms: RewardTerms::default(),
             comps: [0.0; 5],
+            reward,
         }
     }
 
@@ -232,6 +246,11 @@ impl ExcavatorEnv {
 
     fn finish(&mut self, obs: &mut [f32]) -> Step {
         self.update_terms();
+        let tau = self.params.obs_error_average_s;
+        if tau > 0.0 {
+            let e = self.target - self.machine.pose().tip;
+            self.err_avg += (1.0 - (-self.params.control_dt_s / tau).exp()) * (e - self.err_avg);
+        }
         self.observe(obs);
         let tip = self.machine.pose().tip;
         let finite = tip.iter().all(|x| x.is_finite()) && self.terms.reward.is_finite();
@@ -247,10 +266,12 @@ impl ExcavatorEnv {
         self.terms = reward::evaluate(&self.reward, m.q()[0], m.pose(), &self.target, m.params.bucket_m, &m.u);
         let t = &self.terms;
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
+        self.parts = t.split(&self.reward);
     }
 
-    /// Clear the command history (a fresh start at rest).
+    /// Clear the command history and the error average (a fresh start at rest).
     fn clear_past(&mut self) {
+        self.err_avg = Vector3::zeros();
         self.action = [0.0; N_JOINTS];
         self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
@@ -319,6 +340,9 @@ impl ExcavatorEnv {
         }
         for past in &self.past {
             put(obs, &mut k, past.iter().copied());
+        }
+        if p.obs_error_average_s > 0.0 {
+            put(obs, &mut k, self.err_avg.iter().map(|v| v / ERR_SCALE_M));
         }
     }
 
@@ -427,6 +451,10 @@ impl Env for ExcavatorEnv {
     fn components(&self) -> &[f64] {
         &self.comps
     }
+
+    fn reward_terms(&self) -> &[f64] {
+        &self.parts.0[..self.parts.1]
+    }
 }
 
 #[cfg(test)]
@@ -490,6 +518,29 @@ mod tests {
         assert_eq!(&obs[17..29], &[0.0; 12], "a reset clears speeds and history");
     }
 
+    /// With the machine held still the error is constant: its average rises as 1 - e^{-t/τ}
+    /// towards it; a reset clears it.
+    #[test]
+    fn error_average_is_a_first_order_filter_of_the_tip_error() {
+        let mut e = env(EnvParams { obs_tip_error: true, obs_error_average_s: 0.5, ..Default::default() });
+        assert_eq!(e.obs_dim(), 17 + 3 + 3);
+        let mut obs = vec![0.0f32; 23];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        e.reset_to(q, tgt, &mut obs);
+        assert_eq!(&obs[20..23], &[0.0; 3]);
+        for k in 1..=20 {
+            e.step_driven(&[0.0; 4], tgt, Vector3::zeros(), &mut obs);
+            let want = 1.0 - (-(k as f64) * 0.05 / 0.5).exp(); // fraction of the error
+            for i in 0..3 {
+                assert!((obs[20 + i] as f64 - want * obs[17 + i] as f64).abs() < 1e-6, "step {k}, axis {i}");
+            }
+        }
+        assert!(obs[20..23].iter().any(|v| v.abs() > 0.1));
+        e.reset_to(q, tgt, &mut obs);
+        assert_eq!(&obs[20..23], &[0.0; 3], "a reset clears the average");
+    }
+
     #[test]
     fn fine_error_is_a_saturating_magnified_tip_error() {
         let mut e = env(EnvParams { obs_tip_error: true, obs_fine_error_scale_m: 0.05, ..Default::default() });
@@ -530,6 +581,27 @@ mod tests {
             plain.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
         }
         assert_eq!(plain.machine().q()[2], -1.7);
+    }
+
+    #[test]
+    fn reward_terms_sum_to_the_reward() {
+        for (kind, n) in [(crate::reward::RewardKind::Independent, 4), (crate::reward::RewardKind::Euclidean, 2)] {
+            let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5 };
+            let mut e =
+                ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
+            let mut obs = vec![0.0f32; 17];
+            e.reset(4, &mut obs);
+            assert_eq!(e.reward_terms().len(), n, "{kind:?}: fixed from the start");
+            for k in 0..50 {
+                let a = (k as f32 * 0.3).sin();
+                let s = e.step(&[a, -a, 0.4, 0.2], &mut obs);
+                let t = e.reward_terms();
+                assert_eq!(t.len(), n);
+                assert!((t.iter().sum::<f64>() - s.reward).abs() < 1e-12, "{kind:?}: {t:?} vs {}", s.reward);
+                assert_eq!(t[n - 1], e.terms().r_act);
+                assert!(t[n - 1] < 0.0, "action cost is the last term");
+            }
+        }
     }
 
     #[test]

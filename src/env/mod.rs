@@ -29,4 +29,10 @@ pub trait Env {
     fn components(&self) -> &[f64] {
         &[]
     }
+    /// The last step's reward split into terms that sum to it (a critic with one output per
+    /// term learns from them: `agent.critic_per_term`). Empty: the reward is its only term.
+    /// The number of terms is fixed for an environment.
+    fn reward_terms(&self) -> &[f64] {
+        &[]
+    }
 }

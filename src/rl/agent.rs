@@ -7,7 +7,13 @@
 //! L_Q = mean (Q_k(s, a) - y)²                              each critic
 //! L_π = -mean Q_1(s, π(s))       every `policy_delay` updates, then Polyak on all targets
 //! ```
-//! DDPG is the same with one critic, no smoothing and a delay of 1.
+//! DDPG is the same with one critic, no smoothing and a delay of 1. With `n_step` = n the
+//! target bootstraps n steps on: r → Σ_{k<n} γ^k r_{t+k}, γ → γ^n, s' → s_{t+n} (replay.rs).
+//!
+//! With a decomposed reward r = Σ_j r_j (`critic_per_term`) each critic has one output per
+//! term, Q = Σ_j Q_j, and each Q_j learns its own term (a hybrid reward architecture,
+//! van Seijen et al. 2017): y_j = r_j + γ(1 - terminated)·Q'_{k*, j}(s', a') with k* the twin
+//! of lower total Q' in that row; L_Q sums the terms' squared errors; L_π = -mean Σ_j Q_1j.
 
 use crate::nn::{Adam, AdamParams, Mlp, OutAct, Workspace};
 use crate::rl::replay::{Batch, Replay};
@@ -54,6 +60,15 @@ pub struct AgentParams {
     /// λ_T·mean ||π(s) - π(s')||² over the batch's transitions, added to L_π with π(s') held
     /// fixed. Successive commands that flip sign (bang-bang chatter) cost up to 4λ_T per joint.
     pub actor_smooth_temporal: f64,
+    /// Opt-in: critics with one output per reward term (an environment's `reward_terms`; the
+    /// excavator's independent reward has 4, as Table I's critics have), each learning its
+    /// own term; the actor maximises their sum. Off: one output, the summed reward.
+    pub critic_per_term: bool,
+    /// n of n-step returns (1 = the one-step TD target of TD3/DDPG):
+    /// y = Σ_{k<n} γ^k r_{t+k} + γ^n Q'(s_{t+n}, a'), summed over the stored (exploratory)
+    /// actions, cut at episode ends. With a dead time of several control steps, an action's
+    /// reward arrives n > 1 steps later.
+    pub n_step: usize,
 }
 
 impl Default for AgentParams {
@@ -73,6 +88,8 @@ impl Default for AgentParams {
             policy_delay: 2,
             actor_preact_l2: 0.0,
             actor_smooth_temporal: 0.0,
+            critic_per_term: false,
+            n_step: 1,
         }
     }
 }
@@ -100,9 +117,10 @@ impl AgentParams {
         [&[obs_dim][..], &self.actor_hidden, &[act_dim]].concat()
     }
 
-    pub fn critic_sizes(&self, k: usize, obs_dim: usize, act_dim: usize) -> Vec<usize> {
+    /// Critic `k` maps [s | a] to `rew_dim` values (1, or one per reward term).
+    pub fn critic_sizes(&self, k: usize, obs_dim: usize, act_dim: usize, rew_dim: usize) -> Vec<usize> {
         let hidden = if k == 0 { &self.critic1_hidden } else { &self.critic2_hidden };
-        [&[obs_dim + act_dim][..], hidden, &[1]].concat()
+        [&[obs_dim + act_dim][..], hidden, &[rew_dim]].concat()
     }
 }
 
@@ -116,6 +134,8 @@ pub struct Net {
     ws: Workspace,
     /// Workspace for the target net on a training batch.
     ws_target: Workspace,
+    /// ∂L/∂output on a training batch (B × n_out).
+    d_out: DMatrix<f32>,
 }
 
 impl Net {
@@ -126,6 +146,7 @@ impl Net {
             target: online.clone(),
             ws: online.workspace(batch),
             ws_target: online.workspace(batch),
+            d_out: DMatrix::zeros(batch, *sizes.last().expect("layers")),
             adam: Adam::new(adam.clone(), n),
             grads: vec![0.0; n],
             online,
@@ -140,7 +161,7 @@ impl Net {
 /// Losses of one update.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct UpdateStats {
-    /// Mean over critics of mean (Q - y)².
+    /// Mean over critics of mean over the batch of Σ_terms (Q - y)².
     pub critic_loss: f64,
     /// -mean Q_1(s, π(s)) when the actor was updated.
     pub actor_loss: Option<f64>,
@@ -150,6 +171,8 @@ pub struct Agent {
     pub params: AgentParams,
     pub obs_dim: usize,
     pub act_dim: usize,
+    /// Critic outputs: 1, or the number of reward terms.
+    pub rew_dim: usize,
     pub actor: Net,
     pub critics: Vec<Net>,
     /// Drives batch sampling and target smoothing noise.
@@ -160,9 +183,20 @@ pub struct Agent {
     ws_act: Workspace,
     /// The online actor on the batch's next observations (temporal smoothness).
     ws_next: Workspace,
-    y: Vec<f32>,
-    d_q: DMatrix<f32>,  // (B, 1)
-    d_pi: DMatrix<f32>, // (B, act_dim)
+    y: DMatrix<f32>, // (B, rew_dim)
+}
+
+/// `f` on every critic; the twins of TD3 run side by side (`rayon::join`: on two threads
+/// inside a rayon pool of two, one after the other in a pool of one). Each call touches only
+/// its own critic, so the result is the same either way. Returns the sum of `f`'s values.
+fn each_critic(critics: &mut [Net], f: impl Fn(&mut Net) -> f64 + Sync) -> f64 {
+    match critics {
+        [a, b] => {
+            let (x, y) = rayon::join(|| f(a), || f(b));
+            x + y
+        }
+        _ => critics.iter_mut().map(f).sum(),
+    }
 }
 
 /// Copy [s | a] into a critic input (B × (o + a)): in column-major layout a concatenation of
@@ -175,14 +209,23 @@ fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>) {
 }
 
 impl Agent {
-    /// Networks are initialised from `init_seed`; sampling and noise use `rng_seed`.
-    pub fn new(params: AgentParams, obs_dim: usize, act_dim: usize, init_seed: u64, rng_seed: u64) -> Self {
+    /// Networks are initialised from `init_seed`; sampling and noise use `rng_seed`. The
+    /// critics have `rew_dim` outputs (the replay's reward width).
+    pub fn new(
+        params: AgentParams,
+        obs_dim: usize,
+        act_dim: usize,
+        rew_dim: usize,
+        init_seed: u64,
+        rng_seed: u64,
+    ) -> Self {
         let mut init = ChaCha8Rng::seed_from_u64(init_seed);
         let b = params.batch_size;
         let actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
         let critics = (0..params.n_critics())
             .map(|k| {
-                Net::new(&params.critic_sizes(k, obs_dim, act_dim), OutAct::Linear, &params.critic_adam, b, &mut init)
+                let sizes = params.critic_sizes(k, obs_dim, act_dim, rew_dim);
+                Net::new(&sizes, OutAct::Linear, &params.critic_adam, b, &mut init)
             })
             .collect();
         Self {
@@ -192,12 +235,11 @@ impl Agent {
             critics,
             rng: ChaCha8Rng::seed_from_u64(rng_seed),
             updates: 0,
-            batch: Batch::new(b, obs_dim, act_dim),
-            y: vec![0.0; b],
-            d_q: DMatrix::zeros(b, 1),
-            d_pi: DMatrix::zeros(b, act_dim),
+            batch: Batch::new(b, obs_dim, act_dim, rew_dim),
+            y: DMatrix::zeros(b, rew_dim),
             obs_dim,
             act_dim,
+            rew_dim,
             params,
         }
     }
@@ -219,12 +261,13 @@ impl Agent {
 
     /// One gradient update from a batch sampled out of `replay`.
     pub fn update(&mut self, replay: &Replay) -> UpdateStats {
-        replay.sample(&mut self.rng, &mut self.batch);
+        replay.sample(&mut self.rng, &mut self.batch, self.params.n_step, self.params.gamma as f32);
         self.compute_targets();
         self.update_critics_and_actor()
     }
 
-    /// y = r + γ(1 - term)·min_k Q'_k(s', a') into `self.y`.
+    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim): R and γ^m of the
+    /// n-step sample (m = 1 with `n_step = 1`).
     fn compute_targets(&mut self) {
         let p = &self.params;
         let actor = &mut self.actor;
@@ -238,37 +281,41 @@ impl Agent {
                 *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
             }
         }
-        let a_next = actor.ws_target.output();
-        self.y.iter_mut().for_each(|y| *y = f32::INFINITY);
-        for c in &mut self.critics {
-            write_critic_input(&mut c.ws_target, &self.batch.next_obs, a_next);
+        let (a_next, next_obs) = (actor.ws_target.output(), &self.batch.next_obs);
+        each_critic(&mut self.critics, |c| {
+            write_critic_input(&mut c.ws_target, next_obs, a_next);
             c.target.forward(&mut c.ws_target);
-            for (y, &q) in self.y.iter_mut().zip(c.ws_target.output().iter()) {
-                *y = y.min(q);
+            0.0
+        });
+        // TD3's clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j (with one
+        // output, min_k Q'_k); all of that row's terms come from it
+        let (batch, y) = (&self.batch, &mut self.y);
+        for i in 0..p.batch_size {
+            let total = |c: &&Net| c.ws_target.output().row(i).sum();
+            let q = self.critics.iter().min_by(|x, z| total(x).total_cmp(&total(z))).expect("a critic");
+            let q = q.ws_target.output();
+            for j in 0..self.rew_dim {
+                y[(i, j)] = batch.rew[(i, j)] + batch.discount[i] * q[(i, j)];
             }
-        }
-        let gamma = p.gamma as f32;
-        for ((y, &r), &nd) in self.y.iter_mut().zip(&self.batch.rew).zip(&self.batch.not_done) {
-            *y = r + gamma * nd * *y;
         }
     }
 
     fn update_critics_and_actor(&mut self) -> UpdateStats {
         let b = self.params.batch_size as f32;
-        let mut critic_loss = 0.0;
-        for c in &mut self.critics {
-            write_critic_input(&mut c.ws, &self.batch.obs, &self.batch.act);
+        let (batch, y) = (&self.batch, &self.y);
+        let critic_loss = each_critic(&mut self.critics, |c| {
+            write_critic_input(&mut c.ws, &batch.obs, &batch.act);
             c.online.forward(&mut c.ws);
             let mut loss = 0.0f64;
-            for ((d, &q), &y) in self.d_q.iter_mut().zip(c.ws.output().iter()).zip(&self.y) {
+            for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
                 let e = q - y;
                 loss += (e * e) as f64;
-                *d = 2.0 * e / b; // ∂/∂q of mean (q - y)²
+                *d = 2.0 * e / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
             }
-            critic_loss += loss / b as f64;
-            c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, true, false);
+            c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, true, false);
             c.step();
-        }
+            loss / b as f64
+        });
         self.updates += 1;
         let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
         if self.updates.is_multiple_of(self.params.delay()) {
@@ -291,16 +338,17 @@ impl Agent {
         let c = &mut self.critics[0];
         write_critic_input(&mut c.ws, &self.batch.obs, actor.ws.output());
         c.online.forward(&mut c.ws);
-        let loss = -c.ws.output().iter().map(|&q| q as f64).sum::<f64>() / b as f64;
-        self.d_q.fill(-1.0 / b as f32);
-        c.online.backward(&mut c.ws, &self.d_q, &mut c.grads, false, true);
+        let loss = -c.ws.output().iter().map(|&q| q as f64).sum::<f64>() / b as f64; // over terms too
+        c.d_out.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
+        c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, false, true);
         // ∂L/∂a: the last act_dim columns of the critic's input gradient
         let n_obs = b * self.obs_dim;
-        self.d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
+        let d_pi = &mut actor.d_out; // (B, act_dim)
+        d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
         let lambda = self.params.actor_preact_l2 as f32;
         if lambda > 0.0 {
             // ∂(λ z²/B)/∂a = 2λz/(B·(1 - a²)) with z = atanh(a); backward multiplies by 1 - a²
-            for (d, &a) in self.d_pi.iter_mut().zip(actor.ws.output().iter()) {
+            for (d, &a) in d_pi.iter_mut().zip(actor.ws.output().iter()) {
                 let a = a.clamp(-0.999_999, 0.999_999);
                 *d += 2.0 * lambda * a.atanh() / (b as f32 * (1.0 - a * a));
             }
@@ -311,11 +359,11 @@ impl Agent {
             self.ws_next.input_mut().copy_from(&self.batch.next_obs);
             actor.online.forward(&mut self.ws_next);
             let (now, next) = (actor.ws.output().iter(), self.ws_next.output().iter());
-            for ((d, &a), &a_next) in self.d_pi.iter_mut().zip(now).zip(next) {
+            for ((d, &a), &a_next) in d_pi.iter_mut().zip(now).zip(next) {
                 *d += 2.0 * lambda_t * (a - a_next) / b as f32;
             }
         }
-        actor.online.backward(&mut actor.ws, &self.d_pi, &mut actor.grads, true, false);
+        actor.online.backward(&mut actor.ws, &actor.d_out, &mut actor.grads, true, false);
         actor.step();
         loss
     }
@@ -352,7 +400,7 @@ impl Agent {
 
     /// The targets y of the last update (for tests).
     pub fn last_targets(&self) -> &[f32] {
-        &self.y
+        self.y.as_slice()
     }
 }
 
@@ -375,11 +423,11 @@ mod tests {
     #[test]
     fn target_masks_terminal_but_not_truncated() {
         for algo in [Algo::Td3, Algo::Ddpg] {
-            let mut ag = Agent::new(tiny(algo), 2, 1, 1, 2);
-            let mut rb = Replay::new(4, 2, 1);
+            let mut ag = Agent::new(tiny(algo), 2, 1, 1, 1, 2);
+            let mut rb = Replay::new(4, 2, 1, 1);
             // two rows: the first terminated, the second truncated only
-            rb.push(&[0.1, 0.2], &[0.5], 1.0, &[0.3, -0.4], true, false);
-            rb.push(&[0.5, 0.6], &[-0.5], -2.0, &[0.7, 0.8], false, true);
+            rb.push(&[0.1, 0.2], &[0.5], &[1.0], &[0.3, -0.4], true, false);
+            rb.push(&[0.5, 0.6], &[-0.5], &[-2.0], &[0.7, 0.8], false, true);
             ag.params.policy_noise = 0.3;
             ag.params.noise_clip = 0.1;
             ag.update(&rb);
@@ -398,18 +446,42 @@ mod tests {
     /// Exact numbers: with zeroed last layers every Q' is its bias, so y is known by hand.
     #[test]
     fn target_uses_min_of_twins_and_clipped_smoothing() {
-        let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 2);
+        let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
         for (k, bias) in [(0, 3.0f32), (1, -1.5)] {
             let t = &mut ag.critics[k].target;
             let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
             t.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
             t.params[b_off] = bias;
         }
-        let mut rb = Replay::new(2, 2, 1);
-        rb.push(&[0.0, 0.0], &[0.0], 0.5, &[0.0, 0.0], false, true);
+        let mut rb = Replay::new(2, 2, 1, 1);
+        rb.push(&[0.0, 0.0], &[0.0], &[0.5], &[0.0, 0.0], false, true);
         ag.update(&rb);
         let want = 0.5 + 0.99 * -1.5; // min(3, -1.5)
         assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
+    }
+
+    /// Per-term critics: every term bootstraps from the twin of lower TOTAL Q' (not the
+    /// element-wise minimum), and each term keeps its own reward.
+    #[test]
+    fn per_term_targets_take_all_terms_from_the_twin_of_lower_total() {
+        let p = AgentParams { critic_per_term: true, ..tiny(Algo::Td3) };
+        let mut ag = Agent::new(p, 2, 1, 2, 1, 2);
+        for (k, bias) in [(0, [3.0f32, -1.0]), (1, [-2.0, 1.5])] {
+            let t = &mut ag.critics[k].target;
+            assert_eq!(*t.sizes.last().unwrap(), 2);
+            let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
+            t.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+            t.params[b_off..b_off + 2].copy_from_slice(&bias);
+        }
+        let mut rb = Replay::new(2, 2, 1, 2);
+        rb.push(&[0.0, 0.0], &[0.0], &[0.5, -0.25], &[0.0, 0.0], false, true);
+        ag.update(&rb);
+        // totals 2 and -0.5: twin 2 gives both terms (element-wise min would give -2, -1)
+        let want = [0.5 + 0.99 * -2.0, -0.25 + 0.99 * 1.5];
+        let b = ag.params.batch_size;
+        for (j, w) in want.iter().enumerate() {
+            assert!(ag.last_targets()[j * b..(j + 1) * b].iter().all(|&y| (y - w).abs() < 1e-6), "{:?}", ag.y);
+        }
     }
 
     /// An agent (2 inputs, 1 action) whose critic is frozen (negligible learning rate) and
@@ -417,7 +489,7 @@ mod tests {
     /// only the actor's own regularisers move it.
     fn with_blind_critic(p: AgentParams) -> Agent {
         let frozen = AdamParams { lr: 1e-30, ..Default::default() };
-        let mut ag = Agent::new(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 2);
+        let mut ag = Agent::new(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 1, 2);
         let c = &mut ag.critics[0].online;
         let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
         c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
@@ -433,9 +505,9 @@ mod tests {
             let a = &mut ag.actor.online;
             let (_, b_off) = a.layer_offsets(a.n_layers() - 1);
             a.params[b_off] = 3.0; // tanh(3 + ...) ≈ 0.99: saturated
-            let mut rb = Replay::new(8, 2, 1);
+            let mut rb = Replay::new(8, 2, 1, 1);
             for k in 0..8 {
-                rb.push(&[k as f32 * 0.1, -0.2], &[0.0], 0.0, &[0.0, 0.0], false, false);
+                rb.push(&[k as f32 * 0.1, -0.2], &[0.0], &[0.0], &[0.0, 0.0], false, false);
             }
             let mut act = [0.0f32];
             ag.act(&[0.3, -0.2], &mut act);
@@ -458,10 +530,10 @@ mod tests {
         let run = |lambda: f64| {
             let mut ag = with_blind_critic(AgentParams { actor_smooth_temporal: lambda, ..tiny(Algo::Td3) });
             let (s, s_next) = ([0.8f32, -0.5], [-0.8f32, 0.5]);
-            let mut rb = Replay::new(4, 2, 1);
+            let mut rb = Replay::new(4, 2, 1, 1);
             for _ in 0..4 {
-                rb.push(&s, &[0.0], 0.0, &s_next, false, false);
-                rb.push(&s_next, &[0.0], 0.0, &s, false, false);
+                rb.push(&s, &[0.0], &[0.0], &s_next, false, false);
+                rb.push(&s_next, &[0.0], &[0.0], &s, false, false);
             }
             let gap = |ag: &mut Agent| {
                 let (mut a, mut b) = ([0.0f32], [0.0f32]);
@@ -484,15 +556,15 @@ mod tests {
     #[test]
     fn smoothing_noise_is_clipped() {
         // a' must lie within ±noise_clip of π'(s') (before the [-1, 1] clip)
-        let mut ag = Agent::new(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 3, 4);
-        let mut rb = Replay::new(2, 2, 1);
-        rb.push(&[0.0, 0.0], &[0.0], 0.0, &[0.2, 0.1], false, false);
+        let mut ag = Agent::new(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 1, 3, 4);
+        let mut rb = Replay::new(2, 2, 1, 1);
+        rb.push(&[0.0, 0.0], &[0.0], &[0.0], &[0.2, 0.1], false, false);
         ag.batch.next_obs.fill(0.0);
         let mut ws = ag.actor.target.workspace(1);
         ws.input_mut().copy_from_slice(&[0.2, 0.1]);
         ag.actor.target.forward(&mut ws);
         let clean = ws.output()[0];
-        rb.sample(&mut ag.rng, &mut ag.batch);
+        rb.sample(&mut ag.rng, &mut ag.batch, 1, 0.99);
         ag.compute_targets();
         for &a in ag.actor.ws_target.output().iter() {
             assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
@@ -502,12 +574,12 @@ mod tests {
     #[test]
     fn same_seed_same_weights_different_seed_different() {
         let run = |seed: u64| {
-            let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, seed, seed + 100);
-            let mut rb = Replay::new(50, 2, 1);
+            let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, seed, seed + 100);
+            let mut rb = Replay::new(50, 2, 1, 1);
             let mut rng = ChaCha8Rng::seed_from_u64(9);
             for _ in 0..50 {
                 let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
-                rb.push(&s, &[rng.random_range(-1.0..1.0)], s[0], &[s[1], s[0]], false, false);
+                rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0]], &[s[1], s[0]], false, false);
             }
             for _ in 0..20 {
                 ag.update(&rb);
@@ -516,5 +588,9 @@ mod tests {
         };
         assert_eq!(run(1), run(1));
         assert_ne!(run(1), run(2));
+        // the twin critics on two threads or one: the same weights, bit for bit
+        let on = |threads| crate::rl::with_threads(threads, || run(1)).expect("pool");
+        assert_eq!(on(2), on(1));
+        assert_eq!(on(2), run(1));
     }
 }

@@ -1,5 +1,9 @@
 //! Fixed-capacity ring replay buffer with uniform sampling from a seeded RNG.
 //! `terminated` and `truncated` are stored apart: a time-out is bootstrapped, a true end is not.
+//! A reward is `rew_dim` values: one, or the terms of a decomposed reward (one per critic output).
+//! Samples are n-step returns (n = 1: the plain transition): R = Σ_{k<m} γ^k r_{t+k} along
+//! the stored episode, m ≤ n steps, cut at the episode's end; bootstrap factor γ^m, 0 after a
+//! true end.
 
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -8,12 +12,15 @@ pub struct Replay {
     pub capacity: usize,
     pub obs_dim: usize,
     pub act_dim: usize,
+    /// Values per reward (1, or the number of reward terms).
+    pub rew_dim: usize,
     /// Transitions stored (≤ capacity).
     pub len: usize,
     /// Next slot to write.
     pub head: usize,
     pub obs: Vec<f32>,
     pub act: Vec<f32>,
+    /// Row-major (capacity, rew_dim).
     pub rew: Vec<f32>,
     pub next_obs: Vec<f32>,
     pub terminated: Vec<bool>,
@@ -22,74 +29,96 @@ pub struct Replay {
 
 /// A sampled mini-batch, batch as rows (column-major, like the networks' inputs).
 pub struct Batch {
-    pub obs: DMatrix<f32>,      // (B, obs_dim)
-    pub act: DMatrix<f32>,      // (B, act_dim)
-    pub rew: Vec<f32>,          // (B)
+    pub obs: DMatrix<f32>, // (B, obs_dim)
+    pub act: DMatrix<f32>, // (B, act_dim)
+    pub rew: DMatrix<f32>, // (B, rew_dim)
+    /// The observation m steps on, after the last summed reward.
     pub next_obs: DMatrix<f32>, // (B, obs_dim)
-    /// 1 - terminated: 0 stops the bootstrap at a true end, a truncation keeps it.
-    pub not_done: Vec<f32>, // (B)
+    /// γ^m·(1 - terminated): 0 stops the bootstrap at a true end, a truncation keeps it.
+    pub discount: Vec<f32>, // (B)
     /// Buffer slots of the rows.
     pub idx: Vec<usize>,
 }
 
 impl Batch {
-    pub fn new(batch: usize, obs_dim: usize, act_dim: usize) -> Self {
+    pub fn new(batch: usize, obs_dim: usize, act_dim: usize, rew_dim: usize) -> Self {
         Self {
             obs: DMatrix::zeros(batch, obs_dim),
             act: DMatrix::zeros(batch, act_dim),
-            rew: vec![0.0; batch],
+            rew: DMatrix::zeros(batch, rew_dim),
             next_obs: DMatrix::zeros(batch, obs_dim),
-            not_done: vec![0.0; batch],
+            discount: vec![0.0; batch],
             idx: vec![0; batch],
         }
     }
 }
 
 impl Replay {
-    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize, rew_dim: usize) -> Self {
         Self {
             capacity,
             obs_dim,
             act_dim,
+            rew_dim,
             len: 0,
             head: 0,
             obs: vec![0.0; capacity * obs_dim],
             act: vec![0.0; capacity * act_dim],
-            rew: vec![0.0; capacity],
+            rew: vec![0.0; capacity * rew_dim],
             next_obs: vec![0.0; capacity * obs_dim],
             terminated: vec![false; capacity],
             truncated: vec![false; capacity],
         }
     }
 
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminated: bool, truncated: bool) {
-        let (i, o, a) = (self.head, self.obs_dim, self.act_dim);
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: &[f32], next_obs: &[f32], terminated: bool, truncated: bool) {
+        let (i, o, a, k) = (self.head, self.obs_dim, self.act_dim, self.rew_dim);
         self.obs[i * o..(i + 1) * o].copy_from_slice(obs);
         self.act[i * a..(i + 1) * a].copy_from_slice(act);
         self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
-        self.rew[i] = rew;
+        self.rew[i * k..(i + 1) * k].copy_from_slice(rew);
         self.terminated[i] = terminated;
         self.truncated[i] = truncated;
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// Fill `b` with `b.rew.len()` transitions drawn uniformly with replacement.
-    pub fn sample(&self, rng: &mut impl Rng, b: &mut Batch) {
+    /// Fill `b` with `b.idx.len()` n-step samples whose first transitions are drawn
+    /// uniformly with replacement.
+    pub fn sample(&self, rng: &mut impl Rng, b: &mut Batch, n_step: usize, gamma: f32) {
         assert!(self.len > 0, "sampling an empty replay buffer");
-        let (o, a) = (self.obs_dim, self.act_dim);
-        for r in 0..b.rew.len() {
+        let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
+        let newest = (self.head + self.capacity - 1) % self.capacity;
+        for r in 0..b.idx.len() {
             let i = rng.random_range(0..self.len);
             b.idx[r] = i;
             for j in 0..o {
                 b.obs[(r, j)] = self.obs[i * o + j];
-                b.next_obs[(r, j)] = self.next_obs[i * o + j];
             }
             for j in 0..a {
                 b.act[(r, j)] = self.act[i * a + j];
             }
-            b.rew[r] = self.rew[i];
-            b.not_done[r] = if self.terminated[i] { 0.0 } else { 1.0 };
+            // walk the episode forward from slot i: R = Σ γ^m r, until n steps, its end or
+            // the newest transition
+            let (mut slot, mut g) = (i, 1.0f32);
+            for j in 0..k {
+                b.rew[(r, j)] = 0.0;
+            }
+            for m in 0..n_step.max(1) {
+                for j in 0..k {
+                    b.rew[(r, j)] += g * self.rew[slot * k + j];
+                }
+                g *= gamma;
+                let end = self.terminated[slot] || self.truncated[slot];
+                if end || m + 1 == n_step.max(1) || slot == newest {
+                    break;
+                }
+                slot = (slot + 1) % self.capacity;
+            }
+            for j in 0..o {
+                b.next_obs[(r, j)] = self.next_obs[slot * o + j];
+            }
+            b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
         }
     }
 }
@@ -102,29 +131,66 @@ mod tests {
 
     #[test]
     fn wraps_around_and_samples_what_was_stored() {
-        let mut r = Replay::new(3, 2, 1);
+        let mut r = Replay::new(3, 2, 1, 2);
         for k in 0..5 {
             let x = k as f32;
-            r.push(&[x, -x], &[x * 0.1], x, &[x + 1.0, 0.0], k == 3, k == 4);
+            r.push(&[x, -x], &[x * 0.1], &[x, 10.0 * x], &[x + 1.0, 0.0], k == 3, k == 4);
         }
         assert_eq!((r.len, r.head), (3, 2));
-        // slots hold transitions 3, 4, 2
-        assert_eq!(r.rew, vec![3.0, 4.0, 2.0]);
-        let mut b = Batch::new(64, 2, 1);
+        // slots hold transitions 3, 4, 2, each with its two reward terms
+        assert_eq!(r.rew, vec![3.0, 30.0, 4.0, 40.0, 2.0, 20.0]);
+        let mut b = Batch::new(64, 2, 1, 2);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        r.sample(&mut rng, &mut b);
+        r.sample(&mut rng, &mut b, 1, 0.5);
         let mut seen = [false; 3];
         for row in 0..64 {
-            let x = b.rew[row];
+            let x = b.rew[(row, 0)];
             assert!([2.0, 3.0, 4.0].contains(&x));
+            assert_eq!(b.rew[(row, 1)], 10.0 * x);
             assert_eq!(b.obs[(row, 0)], x);
             assert_eq!(b.obs[(row, 1)], -x);
             assert_eq!(b.next_obs[(row, 0)], x + 1.0);
             assert!((b.act[(row, 0)] - x * 0.1).abs() < 1e-6);
             // transition 3 terminated (not bootstrapped); 4 was only truncated (bootstrapped)
-            assert_eq!(b.not_done[row], if x == 3.0 { 0.0 } else { 1.0 });
+            assert_eq!(b.discount[row], if x == 3.0 { 0.0 } else { 0.5 });
             seen[b.idx[row]] = true;
         }
         assert_eq!(seen, [true; 3]);
+    }
+
+    /// n-step samples: rewards summed with γ^k along the episode, cut at a truncation
+    /// (bootstrapped), a termination (not) and the newest transition (the rest is unwritten).
+    #[test]
+    fn n_step_sums_along_the_episode_and_stops_at_its_end() {
+        let mut r = Replay::new(8, 1, 1, 1);
+        // episode A: slots 0-4 (rewards 1..5, truncated at 4); B: 5-6 (terminated at 6); 7: newest
+        for k in 0..8 {
+            r.push(&[k as f32], &[0.0], &[k as f32 + 1.0], &[k as f32 + 0.5], k == 6, k == 4);
+        }
+        let (g, n) = (0.5f32, 3);
+        // slot -> (R, next_obs, discount)
+        let want = |i: usize| match i {
+            0..=2 => {
+                let rs: f32 = (0..3).map(|m| g.powi(m) * (i as f32 + 1.0 + m as f32)).sum();
+                (rs, i as f32 + 2.5, g.powi(3))
+            }
+            3 => (4.0 + g * 5.0, 4.5, g * g),
+            4 => (5.0, 4.5, g),
+            5 => (6.0 + g * 7.0, 6.5, 0.0),
+            6 => (7.0, 6.5, 0.0),
+            _ => (8.0, 7.5, g),
+        };
+        let mut b = Batch::new(200, 1, 1, 1);
+        r.sample(&mut ChaCha8Rng::seed_from_u64(1), &mut b, n, g);
+        let mut seen = [false; 8];
+        for row in 0..200 {
+            let i = b.idx[row];
+            assert_eq!(b.obs[(row, 0)], i as f32);
+            let (rs, next, disc) = want(i);
+            assert!((b.rew[(row, 0)] - rs).abs() < 1e-6, "slot {i}: {} vs {rs}", b.rew[(row, 0)]);
+            assert_eq!((b.next_obs[(row, 0)], b.discount[row]), (next, disc), "slot {i}");
+            seen[i] = true;
+        }
+        assert_eq!(seen, [true; 8]);
     }
 }

@@ -123,19 +123,24 @@ pub struct Trainer<E: Env> {
     pub obs: Vec<f32>,
     next_obs: Vec<f32>,
     action: Vec<f32>,
+    /// The reward as stored: [r], or its terms with `critic_per_term`.
+    rew: Vec<f32>,
 }
 
 impl<E: Env> Trainer<E> {
     /// Everything random derives from `seed`: network init, batches, noise, episodes.
     pub fn new(mut env: E, agent_params: AgentParams, params: TrainParams, seed: u64) -> Self {
         let (o, a) = (env.obs_dim(), env.act_dim());
-        let agent = Agent::new(agent_params, o, a, rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
         let mut rng = rng_stream(seed, 3);
         let mut obs = vec![0.0; o];
         env.reset(rng.next_u64(), &mut obs);
+        let k = if agent_params.critic_per_term { env.reward_terms().len().max(1) } else { 1 };
+        let (init, sample) = (rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
+        let agent = Agent::new(agent_params, o, a, k, init, sample);
         let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
         Self {
-            replay: Replay::new(params.buffer_size, o, a),
+            replay: Replay::new(params.buffer_size, o, a, k),
+            rew: vec![0.0; k],
             ep_components: vec![0.0; env.component_names().len()],
             env,
             agent,
@@ -162,14 +167,16 @@ impl<E: Env> Trainer<E> {
             self.noise.apply(&mut self.action, &mut self.rng);
         }
         let s = self.env.step(&self.action, &mut self.next_obs);
-        self.replay.push(
-            &self.obs,
-            &self.action,
-            (s.reward * self.params.reward_scale) as f32,
-            &self.next_obs,
-            s.terminated,
-            s.truncated,
-        );
+        let scale = self.params.reward_scale;
+        match self.env.reward_terms() {
+            terms if self.rew.len() > 1 => {
+                let sum: f64 = terms.iter().sum();
+                debug_assert!(!s.reward.is_finite() || (sum - s.reward).abs() < 1e-9 * (1.0 + s.reward.abs()));
+                self.rew.iter_mut().zip(terms).for_each(|(r, t)| *r = (t * scale) as f32);
+            }
+            _ => self.rew[0] = (s.reward * scale) as f32,
+        }
+        self.replay.push(&self.obs, &self.action, &self.rew, &self.next_obs, s.terminated, s.truncated);
         self.step += 1;
         self.ep_return += s.reward;
         self.ep_len += 1;
