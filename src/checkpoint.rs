@@ -1,7 +1,7 @@
 //! Resumable training checkpoints: every network (online and target), the Adam moments, the
 //! replay buffer, every RNG state, the exploration noise, the environment mid-episode and the
 //! counters — so `train --resume` continues bit for bit. One safetensors file, written
-//! atomically (temp file + rename). Its `actor.*` tensors make it a valid policy file too.
+//! atomically (temp file + rename). Its `actor.*` tensors (the online actor) make it a valid policy file too.
 
 use crate::config::Config;
 use crate::env::excavator::ExcavatorEnv;
@@ -62,6 +62,9 @@ pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState
         bag.put_f32(&format!("adam.{name}.m"), vec![n.adam.m.len()], &n.adam.m);
         bag.put_f32(&format!("adam.{name}.v"), vec![n.adam.v.len()], &n.adam.v);
     }
+    if let Some(avg) = &t.agent.actor_avg {
+        bag.put_mlp("actor_avg", avg);
+    }
     let r = &t.replay;
     let (len, o, a) = (r.len, r.obs_dim, r.act_dim);
     bag.put_f32("replay.obs", vec![len, o], &r.obs[..len * o]);
@@ -114,6 +117,10 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Mo
         n.adam.m = f.f32s(&format!("adam.{name}.m"), &[n.adam.m.len()])?;
         n.adam.v = f.f32s(&format!("adam.{name}.v"), &[n.adam.v.len()])?;
         n.adam.t = state.adam_t[k];
+    }
+    if let Some(avg) = &mut t.agent.actor_avg {
+        let (sizes, act) = (avg.sizes.clone(), avg.out_act);
+        *avg = f.mlp("actor_avg", &sizes, act)?;
     }
     let r = &mut t.replay;
     let (len, o, a) = (state.replay_len, r.obs_dim, r.act_dim);

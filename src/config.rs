@@ -190,6 +190,7 @@ impl Config {
         non_negative(a.noise_clip, "agent.noise_clip")?;
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
         check(a.n_step >= 1, "agent.n_step", "must be >= 1 (1 = one-step targets)")?;
+        probability(a.actor_average_tau, "agent.actor_average_tau")?;
         non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
         non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;

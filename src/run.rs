@@ -81,7 +81,7 @@ fn save_checkpoint(dir: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &Ru
 }
 
 fn save_actor(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config) -> Result<(), RunError> {
-    model::save_policy(path, &t.agent.actor.online, cfg).map_err(|e| io_err("write", path, e))
+    model::save_policy(path, t.agent.policy(), cfg).map_err(|e| io_err("write", path, e))
 }
 
 /// Fail before training if the run directory cannot be written.
@@ -236,7 +236,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Ru
         let mut evals = [String::new(), String::new(), String::new()];
         if t.step >= run.next_eval_step || t.step >= total {
             run.next_eval_step = t.step + cfg.train.eval_every_steps;
-            let mut ctl = PolicyController::new(t.agent.actor.online.clone());
+            let mut ctl = PolicyController::new(t.agent.policy().clone());
             let mut score =
                 |set: &[Trajectory]| eval::summarize(&eval::scores(&mut ctl, set, &mut eval_env, &cfg.eval)).0;
             let (lin, slo, val) = (score(&sets.linear), score(&sets.slope), score(&sets.validation));
@@ -272,7 +272,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainOutcome, Ru
         save_actor(&best, &t, &cfg)?;
     }
     save_checkpoint(&dir, &t, &cfg, &run)?;
-    let mut ctl = PolicyController::new(t.agent.actor.online.clone());
+    let mut ctl = PolicyController::new(t.agent.policy().clone());
     let all: Vec<Trajectory> = sets.linear.into_iter().chain(sets.slope).collect();
     let metrics = eval::scores(&mut ctl, &all, &mut eval_env, &cfg.eval);
     let json = serde_json::json!({ "model": fin.display().to_string(), "results": metrics });

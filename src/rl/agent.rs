@@ -69,6 +69,11 @@ pub struct AgentParams {
     /// actions, cut at episode ends. With a dead time of several control steps, an action's
     /// reward arrives n > 1 steps later.
     pub n_step: usize,
+    /// Opt-in (0 = off): the policy evaluated and saved is an exponential average of the
+    /// actor's weights, θ̄ ← θ̄ + τ̄(θ - θ̄) after every actor update (Polyak-Ruppert
+    /// averaging of the iterates); exploration still uses the online actor. 1e-4 averages
+    /// over about 10,000 actor updates.
+    pub actor_average_tau: f64,
 }
 
 impl Default for AgentParams {
@@ -90,6 +95,7 @@ impl Default for AgentParams {
             actor_smooth_temporal: 0.0,
             critic_per_term: false,
             n_step: 1,
+            actor_average_tau: 0.0,
         }
     }
 }
@@ -174,6 +180,8 @@ pub struct Agent {
     /// Critic outputs: 1, or the number of reward terms.
     pub rew_dim: usize,
     pub actor: Net,
+    /// The averaged actor θ̄ (`actor_average_tau` > 0).
+    pub actor_avg: Option<Mlp>,
     pub critics: Vec<Net>,
     /// Drives batch sampling and target smoothing noise.
     pub rng: ChaCha8Rng,
@@ -229,6 +237,7 @@ impl Agent {
             })
             .collect();
         Self {
+            actor_avg: (params.actor_average_tau > 0.0).then(|| actor.online.clone()),
             ws_act: actor.online.workspace(1),
             ws_next: actor.online.workspace(if params.actor_smooth_temporal > 0.0 { b } else { 1 }),
             actor,
@@ -244,7 +253,12 @@ impl Agent {
         }
     }
 
-    /// The deterministic policy π(s) for one observation.
+    /// The policy to evaluate and deploy: the averaged actor θ̄ if on, else the online actor.
+    pub fn policy(&self) -> &Mlp {
+        self.actor_avg.as_ref().unwrap_or(&self.actor.online)
+    }
+
+    /// The deterministic (online) policy π(s) for one observation.
     pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         self.ws_act.input_mut().copy_from_slice(obs);
         self.actor.online.forward(&mut self.ws_act);
@@ -320,6 +334,9 @@ impl Agent {
         let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
         if self.updates.is_multiple_of(self.params.delay()) {
             stats.actor_loss = Some(self.update_actor());
+            if let Some(avg) = &mut self.actor_avg {
+                avg.polyak_from(&self.actor.online, self.params.actor_average_tau as f32);
+            }
             let tau = self.params.tau as f32;
             self.actor.target.polyak_from(&self.actor.online, tau);
             for c in &mut self.critics {
@@ -395,7 +412,7 @@ impl Agent {
 
     /// Every weight of every network is finite.
     pub fn is_finite(&self) -> bool {
-        self.nets().all(|n| n.online.is_finite() && n.target.is_finite())
+        self.nets().all(|n| n.online.is_finite() && n.target.is_finite()) && self.policy().is_finite()
     }
 
     /// The targets y of the last update (for tests).
@@ -551,6 +568,34 @@ mod tests {
         assert!(before > 0.05 && after < 0.5 * before, "{before} -> {after}");
         let (before, after) = run(0.0);
         assert_eq!(before, after);
+    }
+
+    /// θ̄ follows the online actor by τ̄ per actor update: with τ̄ = 1 it is the actor, with
+    /// τ̄ = 0.5 it lies strictly between its old value and the actor; it never explores.
+    #[test]
+    fn averaged_actor_follows_the_online_actor() {
+        let run = |tau: f64| {
+            let mut ag =
+                Agent::new(AgentParams { actor_average_tau: tau, policy_delay: 1, ..tiny(Algo::Td3) }, 2, 1, 1, 1, 2);
+            let mut rb = Replay::new(8, 2, 1, 1);
+            for k in 0..8 {
+                rb.push(&[k as f32 * 0.1, -0.2], &[0.3], &[k as f32], &[0.1, 0.0], false, false);
+            }
+            let before = ag.policy().params.clone();
+            ag.update(&rb);
+            (before, ag.policy().params.clone(), ag.actor.online.params.clone())
+        };
+        let (_, avg, online) = run(1.0);
+        assert_eq!(avg, online);
+        let (before, avg, online) = run(0.5);
+        let mut moved = 0;
+        for ((b, a), o) in before.iter().zip(&avg).zip(&online) {
+            assert!((a - 0.5 * (b + o)).abs() < 1e-6);
+            moved += (b != o) as usize;
+        }
+        assert!(moved > 0);
+        let ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
+        assert!(ag.actor_avg.is_none() && std::ptr::eq(ag.policy(), &ag.actor.online), "off by default");
     }
 
     #[test]
