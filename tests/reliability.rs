@@ -15,14 +15,16 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// The tiny test config with a longer budget, so a run lasts a few seconds.
-fn long_tiny(dir: &Path, extra: &str) -> PathBuf {
+/// The tiny test config with a longer budget, so a run lasts a few seconds; `agent` adds
+/// keys to its `[agent]` section.
+fn long_tiny(dir: &Path, agent: &str) -> PathBuf {
     let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let text = base
         .replace("total_steps = 3000", "total_steps = 60000")
-        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 2000");
+        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 2000")
+        .replace("[agent]\n", &format!("[agent]\n{agent}\n"));
     let p = dir.join("long.toml");
-    std::fs::write(&p, format!("{text}\n{extra}")).unwrap();
+    std::fs::write(&p, text).unwrap();
     p
 }
 
@@ -35,11 +37,12 @@ fn signal(pid: u32, sig: &str) {
 }
 
 /// Ctrl-C checkpoints and exits 130 with a resume hint; the resumed run ends bit-identical to
-/// an uninterrupted one (replay, RNGs, Adam moments, noise, env mid-episode, counters).
+/// an uninterrupted one (replay, RNGs, Adam moments, noise, env mid-episode, counters), with
+/// the state of the opt-in learners too (per-term rewards, n-step, the averaged actor).
 #[test]
 fn sigint_then_resume_is_bit_identical() {
     let d = tmp("resume");
-    let cfg = long_tiny(&d, "");
+    let cfg = long_tiny(&d, "critic_per_term = true\nn_step = 3\nactor_average_tau = 0.001");
     let full = d.join("full");
     let o = bin()
         .args(["train", "--config", cfg.to_str().unwrap(), "--seed", "3", "--out", full.to_str().unwrap()])
