@@ -207,6 +207,20 @@ fn each_critic(critics: &mut [Net], f: impl Fn(&mut Net) -> f64 + Sync) -> f64 {
     }
 }
 
+/// Phase 1 of an update: a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target
+/// actor's workspace output (B × act_dim); TD3's smoothing, none for DDPG.
+fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng, p: &AgentParams) {
+    actor.ws_target.input_mut().copy_from(next_obs);
+    actor.target.forward(&mut actor.ws_target);
+    if p.smoothing() {
+        let (sigma, clip) = (p.policy_noise as f32, p.noise_clip as f32);
+        for a in actor.ws_target.acts.last_mut().expect("layers").iter_mut() {
+            let n: f32 = rng.sample(StandardNormal);
+            *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
+        }
+    }
+}
+
 /// Copy [s | a] into a critic input (B × (o + a)): in column-major layout a concatenation of
 /// columns is a concatenation of slices.
 fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>) {
@@ -273,29 +287,80 @@ impl Agent {
         }
     }
 
-    /// One gradient update from a batch sampled out of `replay`.
+    /// One gradient update from a batch sampled out of `replay`, as four phases whose tasks
+    /// are independent (`rayon::join`: side by side in a pool of two threads, in this order
+    /// in a pool of one; each task touches its own buffers, so the numbers are the same):
+    /// 1. π'(s') with the smoothing noise ‖ each online critic on (s, a);
+    /// 2. each target critic on (s', a'), then y;
+    /// 3. each critic's backward and Adam step ‖ the online actor on s (and s') if the actor
+    ///    is due;
+    /// 4. the actor's step through Q_1, then Polyak averaging (every `policy_delay` updates).
     pub fn update(&mut self, replay: &Replay) -> UpdateStats {
         replay.sample(&mut self.rng, &mut self.batch, self.params.n_step, self.params.gamma as f32);
+        self.updates += 1;
+        let actor_due = self.updates.is_multiple_of(self.params.delay());
+        let (p, batch) = (&self.params, &self.batch);
+        let (actor, critics, rng) = (&mut self.actor, &mut self.critics, &mut self.rng);
+        rayon::join(
+            || target_actions(actor, &batch.next_obs, rng, p),
+            || {
+                each_critic(critics, |c| {
+                    write_critic_input(&mut c.ws, &batch.obs, &batch.act);
+                    c.online.forward(&mut c.ws);
+                    0.0
+                })
+            },
+        );
         self.compute_targets();
-        self.update_critics_and_actor()
+        let (b, batch, y) = (self.params.batch_size as f32, &self.batch, &self.y);
+        let (actor, ws_next) = (&mut self.actor, &mut self.ws_next);
+        let with_next = self.params.actor_smooth_temporal > 0.0;
+        let (critic_loss, ()) = rayon::join(
+            || {
+                each_critic(&mut self.critics, |c| {
+                    let mut loss = 0.0f64;
+                    for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
+                        let e = q - y;
+                        loss += (e * e) as f64;
+                        *d = 2.0 * e / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
+                    }
+                    c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, true, false);
+                    c.step();
+                    loss / b as f64
+                })
+            },
+            || {
+                if actor_due {
+                    actor.ws.input_mut().copy_from(&batch.obs);
+                    actor.online.forward(&mut actor.ws);
+                    if with_next {
+                        ws_next.input_mut().copy_from(&batch.next_obs);
+                        actor.online.forward(ws_next);
+                    }
+                }
+            },
+        );
+        let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
+        if actor_due {
+            stats.actor_loss = Some(self.update_actor());
+            if let Some(avg) = &mut self.actor_avg {
+                avg.polyak_from(&self.actor.online, self.params.actor_average_tau as f32);
+            }
+            let tau = self.params.tau as f32;
+            self.actor.target.polyak_from(&self.actor.online, tau);
+            each_critic(&mut self.critics, |c| {
+                c.target.polyak_from(&c.online, tau);
+                0.0
+            });
+        }
+        stats
     }
 
-    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim): R and γ^m of the
-    /// n-step sample (m = 1 with `n_step = 1`).
+    /// Phase 2: the target critics on (s', a') side by side, then
+    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim), with R and γ^m of
+    /// the n-step sample (m = 1 with `n_step = 1`).
     fn compute_targets(&mut self) {
-        let p = &self.params;
-        let actor = &mut self.actor;
-        actor.ws_target.input_mut().copy_from(&self.batch.next_obs);
-        actor.target.forward(&mut actor.ws_target);
-        let a_next = &mut actor.ws_target.acts.last_mut().expect("layers"); // (B, act_dim)
-        if p.smoothing() {
-            let (sigma, clip) = (p.policy_noise as f32, p.noise_clip as f32);
-            for a in a_next.iter_mut() {
-                let n: f32 = self.rng.sample(StandardNormal);
-                *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
-            }
-        }
-        let (a_next, next_obs) = (actor.ws_target.output(), &self.batch.next_obs);
+        let (a_next, next_obs) = (self.actor.ws_target.output(), &self.batch.next_obs);
         each_critic(&mut self.critics, |c| {
             write_critic_input(&mut c.ws_target, next_obs, a_next);
             c.target.forward(&mut c.ws_target);
@@ -304,7 +369,7 @@ impl Agent {
         // TD3's clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j (with one
         // output, min_k Q'_k); all of that row's terms come from it
         let (batch, y) = (&self.batch, &mut self.y);
-        for i in 0..p.batch_size {
+        for i in 0..self.params.batch_size {
             let total = |c: &&Net| c.ws_target.output().row(i).sum();
             let q = self.critics.iter().min_by(|x, z| total(x).total_cmp(&total(z))).expect("a critic");
             let q = q.ws_target.output();
@@ -314,44 +379,11 @@ impl Agent {
         }
     }
 
-    fn update_critics_and_actor(&mut self) -> UpdateStats {
-        let b = self.params.batch_size as f32;
-        let (batch, y) = (&self.batch, &self.y);
-        let critic_loss = each_critic(&mut self.critics, |c| {
-            write_critic_input(&mut c.ws, &batch.obs, &batch.act);
-            c.online.forward(&mut c.ws);
-            let mut loss = 0.0f64;
-            for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
-                let e = q - y;
-                loss += (e * e) as f64;
-                *d = 2.0 * e / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
-            }
-            c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, true, false);
-            c.step();
-            loss / b as f64
-        });
-        self.updates += 1;
-        let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
-        if self.updates.is_multiple_of(self.params.delay()) {
-            stats.actor_loss = Some(self.update_actor());
-            if let Some(avg) = &mut self.actor_avg {
-                avg.polyak_from(&self.actor.online, self.params.actor_average_tau as f32);
-            }
-            let tau = self.params.tau as f32;
-            self.actor.target.polyak_from(&self.actor.online, tau);
-            for c in &mut self.critics {
-                c.target.polyak_from(&c.online, tau);
-            }
-        }
-        stats
-    }
-
-    /// Deterministic policy gradient: ∂L/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ. Returns L_π.
+    /// Deterministic policy gradient: ∂L/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ, with π(s) (and π(s'))
+    /// already in the actor's workspaces (phase 3). Returns L_π.
     fn update_actor(&mut self) -> f64 {
         let b = self.params.batch_size;
         let actor = &mut self.actor;
-        actor.ws.input_mut().copy_from(&self.batch.obs);
-        actor.online.forward(&mut actor.ws);
         let c = &mut self.critics[0];
         write_critic_input(&mut c.ws, &self.batch.obs, actor.ws.output());
         c.online.forward(&mut c.ws);
@@ -373,8 +405,6 @@ impl Agent {
         let lambda_t = self.params.actor_smooth_temporal as f32;
         if lambda_t > 0.0 {
             // ∂(λ_T ||π(s) - π(s')||²/B)/∂π(s) = 2λ_T(π(s) - π(s'))/B, π(s') a constant
-            self.ws_next.input_mut().copy_from(&self.batch.next_obs);
-            actor.online.forward(&mut self.ws_next);
             let (now, next) = (actor.ws.output().iter(), self.ws_next.output().iter());
             for ((d, &a), &a_next) in d_pi.iter_mut().zip(now).zip(next) {
                 *d += 2.0 * lambda_t * (a - a_next) / b as f32;
@@ -610,7 +640,7 @@ mod tests {
         ag.actor.target.forward(&mut ws);
         let clean = ws.output()[0];
         rb.sample(&mut ag.rng, &mut ag.batch, 1, 0.99);
-        ag.compute_targets();
+        target_actions(&mut ag.actor, &ag.batch.next_obs, &mut ag.rng, &ag.params);
         for &a in ag.actor.ws_target.output().iter() {
             assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
         }
