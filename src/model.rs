@@ -191,6 +191,9 @@ fn obs_layout(cfg: &Config) -> String {
     for k in 1..=cfg.env.obs_past_commands {
         s += &format!(", u(t-{k})_swing_boom_arm_bucket");
     }
+    if cfg.env.obs_error_average_s > 0.0 {
+        s += &format!(", tip_error_xyz_average_{}s/{ERR_SCALE_M}m", cfg.env.obs_error_average_s);
+    }
     s
 }
 

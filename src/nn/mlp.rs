@@ -132,18 +132,11 @@ impl<T: Real> Mlp<T> {
     }
 
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
-    /// Writes ∂L/∂params into `grads` (overwriting) when `param_grads`, and ∂L/∂input into
+    /// Writes ∂L/∂params into `grads` (overwriting) when given, and ∂L/∂input into
     /// `ws.deltas[0]` when `input_grad` (used for the actor's ∂Q/∂a).
-    pub fn backward(
-        &self,
-        ws: &mut Workspace<T>,
-        d_out: &DMatrix<T>,
-        grads: &mut [T],
-        param_grads: bool,
-        input_grad: bool,
-    ) {
+    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, mut grads: Option<&mut [T]>, input_grad: bool) {
         let last = self.n_layers();
-        assert_eq!(grads.len(), self.params.len());
+        assert!(grads.as_ref().is_none_or(|g| g.len() == self.params.len()));
         // δ_L = d_out ⊙ act'(y)
         let y = &ws.acts[last];
         let delta = &mut ws.deltas[last];
@@ -157,7 +150,7 @@ impl<T: Real> Mlp<T> {
             let (w_off, b_off) = self.layer_offsets(l);
             let (d_lo, d_hi) = ws.deltas.split_at_mut(l + 1);
             let delta = &d_hi[0]; // (B, n_out)
-            if param_grads {
+            if let Some(grads) = grads.as_deref_mut() {
                 let (gw, gb) = grads[w_off..b_off + n_out].split_at_mut(b_off - w_off);
                 matmul(gw, MatRef::from(&ws.acts[l]).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
                 matmul(gb, ones, delta.into(), false); // 1ᵀ·δ (1, n_out)
@@ -216,7 +209,7 @@ mod tests {
             loss(&net, &x, &mut ws);
             let d_out = ws.output() - &target;
             let mut grads = vec![0.0; net.params.len()];
-            net.backward(&mut ws, &d_out, &mut grads, true, true);
+            net.backward(&mut ws, &d_out, Some(&mut grads), true);
             let dx = ws.input_grad().clone();
             let h = 1e-6;
             for i in 0..net.params.len() {

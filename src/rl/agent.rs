@@ -192,6 +192,9 @@ pub struct Agent {
     /// The online actor on the batch's next observations (temporal smoothness).
     ws_next: Workspace,
     y: DMatrix<f32>, // (B, rew_dim)
+    /// Q_1 on (s, π(s)) for the actor step, in two halves of the batch rows side by side:
+    /// (first row, workspace, ∂L/∂Q). Row results do not depend on the split.
+    q_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
 }
 
 /// `f` on every critic; the twins of TD3 run side by side (`rayon::join`: on two threads
@@ -258,6 +261,11 @@ impl Agent {
             critics,
             rng: ChaCha8Rng::seed_from_u64(rng_seed),
             updates: 0,
+            q_halves: {
+                let (sizes, h) = (params.critic_sizes(0, obs_dim, act_dim, rew_dim), b / 2);
+                let half = |r0: usize, n: usize| (r0, Workspace::new(&sizes, n), DMatrix::zeros(n, rew_dim));
+                if h == 0 { vec![half(0, b)] } else { vec![half(0, h), half(h, b - h)] }
+            },
             batch: Batch::new(b, obs_dim, act_dim, rew_dim),
             y: DMatrix::zeros(b, rew_dim),
             obs_dim,
@@ -294,7 +302,9 @@ impl Agent {
     /// 2. each target critic on (s', a'), then y;
     /// 3. each critic's backward and Adam step ‖ the online actor on s (and s') if the actor
     ///    is due;
-    /// 4. the actor's step through Q_1, then Polyak averaging (every `policy_delay` updates).
+    /// 4. the actor's step through Q_1 (its forward and input gradient on the two halves of
+    ///    the batch side by side), then Polyak averaging of the actor ‖ of each critic (every
+    ///    `policy_delay` updates).
     pub fn update(&mut self, replay: &Replay) -> UpdateStats {
         replay.sample(&mut self.rng, &mut self.batch, self.params.n_step, self.params.gamma as f32);
         self.updates += 1;
@@ -324,7 +334,7 @@ impl Agent {
                         loss += (e * e) as f64;
                         *d = 2.0 * e / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
                     }
-                    c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, true, false);
+                    c.online.backward(&mut c.ws, &c.d_out, Some(&mut c.grads), false);
                     c.step();
                     loss / b as f64
                 })
@@ -343,15 +353,22 @@ impl Agent {
         let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
         if actor_due {
             stats.actor_loss = Some(self.update_actor());
-            if let Some(avg) = &mut self.actor_avg {
-                avg.polyak_from(&self.actor.online, self.params.actor_average_tau as f32);
-            }
-            let tau = self.params.tau as f32;
-            self.actor.target.polyak_from(&self.actor.online, tau);
-            each_critic(&mut self.critics, |c| {
-                c.target.polyak_from(&c.online, tau);
-                0.0
-            });
+            let (tau, tau_avg) = (self.params.tau as f32, self.params.actor_average_tau as f32);
+            let (actor, avg) = (&mut self.actor, &mut self.actor_avg);
+            rayon::join(
+                || {
+                    if let Some(avg) = avg {
+                        avg.polyak_from(&actor.online, tau_avg);
+                    }
+                    actor.target.polyak_from(&actor.online, tau);
+                },
+                || {
+                    each_critic(&mut self.critics, |c| {
+                        c.target.polyak_from(&c.online, tau);
+                        0.0
+                    })
+                },
+            );
         }
         stats
     }
@@ -382,18 +399,43 @@ impl Agent {
     /// Deterministic policy gradient: ∂L/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ, with π(s) (and π(s'))
     /// already in the actor's workspaces (phase 3). Returns L_π.
     fn update_actor(&mut self) -> f64 {
-        let b = self.params.batch_size;
+        let (b, o) = (self.params.batch_size, self.obs_dim);
         let actor = &mut self.actor;
-        let c = &mut self.critics[0];
-        write_critic_input(&mut c.ws, &self.batch.obs, actor.ws.output());
-        c.online.forward(&mut c.ws);
-        let loss = -c.ws.output().iter().map(|&q| q as f64).sum::<f64>() / b as f64; // over terms too
-        c.d_out.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
-        c.online.backward(&mut c.ws, &c.d_out, &mut c.grads, false, true);
-        // ∂L/∂a: the last act_dim columns of the critic's input gradient
-        let n_obs = b * self.obs_dim;
+        let (q1, obs, pi) = (&self.critics[0].online, self.batch.obs.as_slice(), actor.ws.output().as_slice());
+        // Q_1(s, π(s)) and ∂Q_1/∂a over rows r0..r0 + h (column-major: row blocks of columns)
+        let half = |(r0, ws, d): &mut (usize, Workspace, DMatrix<f32>)| {
+            let h = ws.batch;
+            let input = ws.input_mut().as_mut_slice(); // (h, o + act_dim)
+            for (j, col) in input.chunks_exact_mut(h).enumerate() {
+                let (src, c) = if j < o { (obs, j) } else { (pi, j - o) };
+                col.copy_from_slice(&src[c * b + *r0..][..h]);
+            }
+            q1.forward(ws);
+            d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
+            q1.backward(ws, d, None, true);
+        };
+        match &mut self.q_halves[..] {
+            [x, y] => {
+                rayon::join(|| half(x), || half(y));
+            }
+            parts => parts.iter_mut().for_each(half),
+        }
+        // L_π = -mean Σ_j Q_j, summed in the full batch's order; ∂L/∂a: the last act_dim
+        // columns of each half's input gradient
+        let mut sum = 0.0f64;
+        for j in 0..self.rew_dim {
+            for (_, ws, _) in &self.q_halves {
+                ws.output().column(j).iter().for_each(|&q| sum += q as f64);
+            }
+        }
+        let loss = -sum / b as f64;
         let d_pi = &mut actor.d_out; // (B, act_dim)
-        d_pi.as_mut_slice().copy_from_slice(&c.ws.input_grad().as_slice()[n_obs..]);
+        for (r0, ws, _) in &self.q_halves {
+            let (h, g) = (ws.batch, ws.input_grad().as_slice());
+            for (j, col) in d_pi.as_mut_slice().chunks_exact_mut(b).enumerate() {
+                col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
+            }
+        }
         let lambda = self.params.actor_preact_l2 as f32;
         if lambda > 0.0 {
             // ∂(λ z²/B)/∂a = 2λz/(B·(1 - a²)) with z = atanh(a); backward multiplies by 1 - a²
@@ -410,7 +452,7 @@ impl Agent {
                 *d += 2.0 * lambda_t * (a - a_next) / b as f32;
             }
         }
-        actor.online.backward(&mut actor.ws, &actor.d_out, &mut actor.grads, true, false);
+        actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);
         actor.step();
         loss
     }
