@@ -149,24 +149,30 @@ impl<T: Real> Mlp<T> {
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
             let (w_off, b_off) = self.layer_offsets(l);
             let (d_lo, d_hi) = ws.deltas.split_at_mut(l + 1);
-            let delta = &d_hi[0]; // (B, n_out)
-            if let Some(grads) = grads.as_deref_mut() {
-                let (gw, gb) = grads[w_off..b_off + n_out].split_at_mut(b_off - w_off);
-                matmul(gw, MatRef::from(&ws.acts[l]).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
-                matmul(gb, ones, delta.into(), false); // 1ᵀ·δ (1, n_out)
-            }
-            if l == 0 && !input_grad {
-                break;
-            }
+            let (delta, x) = (&d_hi[0], &ws.acts[l]); // (B, n_out), (B, n_in)
+            let param_grads = grads.as_deref_mut().map(|g| g[w_off..b_off + n_out].split_at_mut(b_off - w_off));
             // ∂L/∂X = δ·Wᵀ (B, n_in), then through the ReLU of the layer below
+            let dx = (l > 0 || input_grad).then(|| &mut d_lo[l]);
             let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t();
-            let dx = &mut d_lo[l];
-            matmul(dx.as_mut_slice(), delta.into(), w, false);
-            if l > 0 {
-                for (d, &a) in dx.as_mut_slice().iter_mut().zip(ws.acts[l].as_slice()) {
-                    *d = if a > T::zero() { *d } else { T::zero() };
-                }
-            }
+            // the two products of a layer are independent: side by side in a pool of two
+            rayon::join(
+                || {
+                    if let Some((gw, gb)) = param_grads {
+                        matmul(gw, MatRef::from(x).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
+                        matmul(gb, ones, delta.into(), false); // 1ᵀ·δ (1, n_out)
+                    }
+                },
+                || {
+                    if let Some(dx) = dx {
+                        matmul(dx.as_mut_slice(), delta.into(), w, false);
+                        if l > 0 {
+                            for (d, &a) in dx.as_mut_slice().iter_mut().zip(x.as_slice()) {
+                                *d = if a > T::zero() { *d } else { T::zero() };
+                            }
+                        }
+                    }
+                },
+            );
         }
     }
 
