@@ -1,6 +1,6 @@
 //! `excavator-rl bench`: throughput figures, each the median of several timed repetitions
 //! after a warm-up. The environment runs on one thread; the update and training-loop figures
-//! in a pool of `--threads` (2: the twin critics side by side).
+//! in a pool of `--threads` (2: the update's independent tasks side by side, `Agent::update`).
 
 use crate::cli::Failure;
 use crate::config::Config;

@@ -49,7 +49,7 @@ pub enum Cmd {
         /// Continue the interrupted run in DIR.
         #[arg(long, conflicts_with_all = ["config", "seed", "out"])]
         resume: Option<PathBuf>,
-        /// Threads per update: 2 runs the twin critics side by side (same results).
+        /// Threads per update: 2 runs its independent tasks side by side (same results).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
         threads: u16,
     },
@@ -100,7 +100,7 @@ pub enum Cmd {
         /// Timed repetitions per figure (the median is reported).
         #[arg(long, default_value_t = 5)]
         reps: usize,
-        /// Threads for the update and training-loop figures (2: twin critics side by side).
+        /// Threads for the update and training-loop figures (2: the update split in two).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
         threads: u16,
     },

@@ -9,8 +9,8 @@ pub mod trainer;
 pub use agent::{Agent, AgentParams, Algo, UpdateStats};
 pub use trainer::{TrainParams, Trainer};
 
-/// Run `f` inside a rayon pool of `threads` threads: with two, the twin critics of every
-/// update run side by side (`agent::each_critic`). The results do not depend on the count.
+/// Run `f` inside a rayon pool of `threads` threads: with two, the independent tasks of every
+/// update run side by side (`Agent::update`). The results do not depend on the count.
 pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
