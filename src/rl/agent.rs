@@ -670,6 +670,110 @@ mod tests {
         assert!(ag.actor_avg.is_none() && std::ptr::eq(ag.policy(), &ag.actor.online), "off by default");
     }
 
+    /// A plain f64 forward pass: every layer's activation, Z = A·W + 1·bᵀ, ReLU / output act.
+    fn plain_forward(net: &Mlp, x: &DMatrix<f64>) -> Vec<DMatrix<f64>> {
+        let mut acts = vec![x.clone()];
+        for l in 0..net.n_layers() {
+            let (w, b) = net.layer(l);
+            let w = DMatrix::from_iterator(net.sizes[l], net.sizes[l + 1], w.iter().map(|&v| v as f64));
+            let mut z = acts[l].clone() * w;
+            for (j, mut col) in z.column_iter_mut().enumerate() {
+                col.add_scalar_mut(b[j] as f64);
+            }
+            let last = l + 1 == net.n_layers();
+            acts.push(z.map(|v| match (last, net.out_act) {
+                (false, _) => v.max(0.0),
+                (true, OutAct::Tanh) => v.tanh(),
+                (true, OutAct::Linear) => v,
+            }));
+        }
+        acts
+    }
+
+    /// The plain backward pass of `plain_forward`: flat ∂L/∂params and ∂L/∂input.
+    fn plain_backward(net: &Mlp, acts: &[DMatrix<f64>], d_out: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>) {
+        let n = net.n_layers();
+        let mut delta = match net.out_act {
+            OutAct::Tanh => d_out.component_mul(&acts[n].map(|y| 1.0 - y * y)),
+            OutAct::Linear => d_out.clone(),
+        };
+        let mut grads = vec![0.0; net.params.len()];
+        for l in (0..n).rev() {
+            let (w_off, b_off) = net.layer_offsets(l);
+            let gw = acts[l].transpose() * &delta;
+            grads[w_off..b_off].copy_from_slice(gw.as_slice());
+            for j in 0..net.sizes[l + 1] {
+                grads[b_off + j] = delta.column(j).sum();
+            }
+            let w = DMatrix::from_iterator(net.sizes[l], net.sizes[l + 1], net.layer(l).0.iter().map(|&v| v as f64));
+            let dx = &delta * w.transpose();
+            delta = if l > 0 { dx.zip_map(&acts[l], |d, a| if a > 0.0 { d } else { 0.0 }) } else { dx };
+        }
+        (grads, delta)
+    }
+
+    fn close(got: &[f32], want: &[f64], what: &str) {
+        assert_eq!(got.len(), want.len());
+        for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+            assert!((g as f64 - w).abs() < 1e-4 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
+        }
+    }
+
+    /// The optimised update (GEMM kernels, transposes as strides, the batch halves, tasks
+    /// side by side on two threads) against the same maths written plainly in f64: TD3's
+    /// targets with smoothing noise, both critics' gradients, the actor's gradient through
+    /// the updated Q_1, and Polyak averaging.
+    #[test]
+    fn update_agrees_with_a_plain_f64_reference() {
+        let p = AgentParams { policy_delay: 1, batch_size: 7, policy_noise: 0.3, noise_clip: 0.4, ..tiny(Algo::Td3) };
+        let (o, a) = (3, 2);
+        let mut ag = Agent::new(p, o, a, 1, 5, 6);
+        let mut rb = Replay::new(40, o, a, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for k in 0..40 {
+            let s: Vec<f32> = (0..o).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let u: Vec<f32> = (0..a).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let s2: Vec<f32> = (0..o).map(|_| rng.random_range(-1.0..1.0)).collect();
+            rb.push(&s, &u, &[rng.random_range(-2.0..3.0)], &s2, k % 13 == 12, false);
+        }
+        let (before, mut rng0) = ((ag.actor.target.clone(), ag.actor.online.clone()), ag.rng.clone());
+        let critics: Vec<(Mlp, Mlp)> = ag.critics.iter().map(|c| (c.online.clone(), c.target.clone())).collect();
+        crate::rl::with_threads(2, || ag.update(&rb)).expect("pool");
+
+        let mut batch = Batch::new(7, o, a, 1);
+        rb.sample(&mut rng0, &mut batch, 1, 0.99);
+        let f64m = |m: &DMatrix<f32>| m.map(|v| v as f64);
+        let (s, u, s2) = (f64m(&batch.obs), f64m(&batch.act), f64m(&batch.next_obs));
+        let mut a2 = plain_forward(&before.0, &s2).pop().unwrap();
+        for v in a2.iter_mut() {
+            let n: f32 = rng0.sample(StandardNormal);
+            *v = (*v + ((0.3 * n).clamp(-0.4, 0.4)) as f64).clamp(-1.0, 1.0);
+        }
+        let cat =
+            |x: &DMatrix<f64>, y: &DMatrix<f64>| DMatrix::from_iterator(7, o + a, x.iter().chain(y.iter()).copied());
+        let q_next: Vec<DMatrix<f64>> =
+            critics.iter().map(|c| plain_forward(&c.1, &cat(&s2, &a2)).pop().unwrap()).collect();
+        let y = DMatrix::from_fn(7, 1, |i, _| {
+            batch.rew[(i, 0)] as f64 + batch.discount[i] as f64 * q_next[0][i].min(q_next[1][i])
+        });
+        for (k, c) in critics.iter().enumerate() {
+            let acts = plain_forward(&c.0, &cat(&s, &u));
+            let d = (acts.last().unwrap() - &y) * (2.0 / 7.0); // ∂ mean (Q - y)²
+            close(&ag.critics[k].grads, &plain_backward(&c.0, &acts, &d).0, &format!("critic {k} grads"));
+        }
+        let pi = plain_forward(&before.1, &s);
+        let q1 = &ag.critics[0].online; // after its step, as TD3 uses it
+        let qa = plain_forward(q1, &cat(&s, pi.last().unwrap()));
+        let (_, dx) = plain_backward(q1, &qa, &DMatrix::from_element(7, 1, -1.0 / 7.0));
+        let d_pi = dx.columns(o, a).into_owned();
+        close(&ag.actor.grads, &plain_backward(&before.1, &pi, &d_pi).0, "actor grads");
+        let polyak = |t: &Mlp, on: &Mlp| -> Vec<f64> {
+            t.params.iter().zip(&on.params).map(|(&t, &o)| t as f64 + 0.005 * (o as f64 - t as f64)).collect()
+        };
+        close(&ag.actor.target.params, &polyak(&before.0, &ag.actor.online), "actor target");
+        close(&ag.critics[1].target.params, &polyak(&critics[1].1, &ag.critics[1].online), "critic 1 target");
+    }
+
     #[test]
     fn smoothing_noise_is_clipped() {
         // a' must lie within ±noise_clip of π'(s') (before the [-1, 1] clip)
