@@ -46,6 +46,12 @@ struct State {
     run: RunState,
 }
 
+/// Shape of the stored rewards: [len] with one value per transition (as before decomposed
+/// rewards existed, so older checkpoints load), else [len, k].
+fn rew_shape(len: usize, k: usize) -> Vec<usize> {
+    if k == 1 { vec![len] } else { vec![len, k] }
+}
+
 fn net_names(k: usize) -> String {
     if k == 0 { "actor".to_string() } else { format!("critic{}", k - 1) }
 }
@@ -69,8 +75,7 @@ pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState
     let (len, o, a) = (r.len, r.obs_dim, r.act_dim);
     bag.put_f32("replay.obs", vec![len, o], &r.obs[..len * o]);
     bag.put_f32("replay.act", vec![len, a], &r.act[..len * a]);
-    let k = r.rew_dim; // one reward value: shape [len], as before decomposed rewards existed
-    bag.put_f32("replay.rew", if k == 1 { vec![len] } else { vec![len, k] }, &r.rew[..len * k]);
+    bag.put_f32("replay.rew", rew_shape(len, r.rew_dim), &r.rew[..len * r.rew_dim]);
     bag.put_f32("replay.next_obs", vec![len, o], &r.next_obs[..len * o]);
     bag.put_u8("replay.terminated", r.terminated[..len].iter().map(|&b| b as u8).collect());
     bag.put_u8("replay.truncated", r.truncated[..len].iter().map(|&b| b as u8).collect());
@@ -129,9 +134,7 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Mo
     }
     r.obs[..len * o].copy_from_slice(&f.f32s("replay.obs", &[len, o])?);
     r.act[..len * a].copy_from_slice(&f.f32s("replay.act", &[len, a])?);
-    let k = r.rew_dim;
-    let rew_shape = if k == 1 { vec![len] } else { vec![len, k] };
-    r.rew[..len * k].copy_from_slice(&f.f32s("replay.rew", &rew_shape)?);
+    r.rew[..len * r.rew_dim].copy_from_slice(&f.f32s("replay.rew", &rew_shape(len, r.rew_dim))?);
     r.next_obs[..len * o].copy_from_slice(&f.f32s("replay.next_obs", &[len, o])?);
     for (dst, src) in [("replay.terminated", &mut r.terminated), ("replay.truncated", &mut r.truncated)] {
         let bytes = f.u8s(dst, len)?;

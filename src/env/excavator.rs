@@ -465,6 +465,13 @@ mod tests {
         ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), params, RewardParams::default())
     }
 
+    /// `reset_to` a fixed pose and target, both returned (to drive and reset again with).
+    fn at_rest(e: &mut ExcavatorEnv, obs: &mut [f32]) -> ([f64; N_JOINTS], Vector3<f64>) {
+        let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
+        e.reset_to(q, tgt, obs);
+        (q, tgt)
+    }
+
     #[test]
     fn observation_layout_and_scaling() {
         let mut e = env(EnvParams { obs_target_velocity: true, obs_tip_error: true, ..Default::default() });
@@ -496,9 +503,7 @@ mod tests {
         let mut e = env(p);
         assert_eq!(e.obs_dim(), 17 + 4 + 8);
         let mut obs = vec![0.0f32; 29];
-        let q = [0.2, 0.3, -1.7, 0.1];
-        let tgt = Vector3::new(6.0, 1.0, -0.5);
-        e.reset_to(q, tgt, &mut obs);
+        let (q, tgt) = at_rest(&mut e, &mut obs);
         assert_eq!(&obs[17..29], &[0.0; 12]);
         let a1 = [1.0f32, 1.0, -0.5, 0.0];
         e.step_driven(&a1, tgt, Vector3::zeros(), &mut obs);
@@ -525,9 +530,7 @@ mod tests {
         let mut e = env(EnvParams { obs_tip_error: true, obs_error_average_s: 0.5, ..Default::default() });
         assert_eq!(e.obs_dim(), 17 + 3 + 3);
         let mut obs = vec![0.0f32; 23];
-        let q = [0.2, 0.3, -1.7, 0.1];
-        let tgt = Vector3::new(6.0, 1.0, -0.5);
-        e.reset_to(q, tgt, &mut obs);
+        let (q, tgt) = at_rest(&mut e, &mut obs);
         assert_eq!(&obs[20..23], &[0.0; 3]);
         for k in 1..=20 {
             e.step_driven(&[0.0; 4], tgt, Vector3::zeros(), &mut obs);

@@ -224,13 +224,14 @@ fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng
     }
 }
 
-/// Copy [s | a] into a critic input (B × (o + a)): in column-major layout a concatenation of
-/// columns is a concatenation of slices.
-fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>) {
-    let input = ws.input_mut().as_mut_slice();
-    let n = s.len();
-    input[..n].copy_from_slice(s.as_slice());
-    input[n..].copy_from_slice(a.as_slice());
+/// Copy rows r0..r0 + h of [s | a] into a critic input (h × (o + a), h = `ws.batch`): in
+/// column-major layout each input column is a run of a column of s or of a.
+fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>, r0: usize) {
+    let (h, b, o) = (ws.batch, s.nrows(), s.ncols());
+    for (j, col) in ws.input_mut().as_mut_slice().chunks_exact_mut(h).enumerate() {
+        let (src, c) = if j < o { (s, j) } else { (a, j - o) };
+        col.copy_from_slice(&src.as_slice()[c * b + r0..][..h]);
+    }
 }
 
 impl Agent {
@@ -315,7 +316,7 @@ impl Agent {
             || target_actions(actor, &batch.next_obs, rng, p),
             || {
                 each_critic(critics, |c| {
-                    write_critic_input(&mut c.ws, &batch.obs, &batch.act);
+                    write_critic_input(&mut c.ws, &batch.obs, &batch.act, 0);
                     c.online.forward(&mut c.ws);
                     0.0
                 })
@@ -379,7 +380,7 @@ impl Agent {
     fn compute_targets(&mut self) {
         let (a_next, next_obs) = (self.actor.ws_target.output(), &self.batch.next_obs);
         each_critic(&mut self.critics, |c| {
-            write_critic_input(&mut c.ws_target, next_obs, a_next);
+            write_critic_input(&mut c.ws_target, next_obs, a_next, 0);
             c.target.forward(&mut c.ws_target);
             0.0
         });
@@ -401,15 +402,10 @@ impl Agent {
     fn update_actor(&mut self) -> f64 {
         let (b, o) = (self.params.batch_size, self.obs_dim);
         let actor = &mut self.actor;
-        let (q1, obs, pi) = (&self.critics[0].online, self.batch.obs.as_slice(), actor.ws.output().as_slice());
-        // Q_1(s, π(s)) and ∂Q_1/∂a over rows r0..r0 + h (column-major: row blocks of columns)
+        let (q1, obs, pi) = (&self.critics[0].online, &self.batch.obs, actor.ws.output());
+        // Q_1(s, π(s)) and ∂Q_1/∂a over rows r0..r0 + h
         let half = |(r0, ws, d): &mut (usize, Workspace, DMatrix<f32>)| {
-            let h = ws.batch;
-            let input = ws.input_mut().as_mut_slice(); // (h, o + act_dim)
-            for (j, col) in input.chunks_exact_mut(h).enumerate() {
-                let (src, c) = if j < o { (obs, j) } else { (pi, j - o) };
-                col.copy_from_slice(&src[c * b + *r0..][..h]);
-            }
+            write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
             q1.forward(ws);
             d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
             q1.backward(ws, d, None, true);

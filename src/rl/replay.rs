@@ -89,6 +89,7 @@ impl Replay {
         assert!(self.len > 0, "sampling an empty replay buffer");
         let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
         let newest = (self.head + self.capacity - 1) % self.capacity;
+        let n = n_step.max(1);
         for r in 0..b.idx.len() {
             let i = rng.random_range(0..self.len);
             b.idx[r] = i;
@@ -104,13 +105,13 @@ impl Replay {
             for j in 0..k {
                 b.rew[(r, j)] = 0.0;
             }
-            for m in 0..n_step.max(1) {
+            for m in 0..n {
                 for j in 0..k {
                     b.rew[(r, j)] += g * self.rew[slot * k + j];
                 }
                 g *= gamma;
                 let end = self.terminated[slot] || self.truncated[slot];
-                if end || m + 1 == n_step.max(1) || slot == newest {
+                if end || m + 1 == n || slot == newest {
                     break;
                 }
                 slot = (slot + 1) % self.capacity;
