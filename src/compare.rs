@@ -33,6 +33,26 @@ struct Job {
     out: PathBuf,
 }
 
+/// Runs `f` on every job, `n` at a time on scoped threads, in queue order; results in
+/// completion order.
+fn in_parallel<J: Send, R: Send>(jobs: Vec<J>, n: usize, f: impl Fn(J) -> R + Sync) -> Vec<R> {
+    let queue = Mutex::new(jobs.into_iter().rev().collect::<Vec<_>>());
+    let results = Mutex::new(Vec::new());
+    std::thread::scope(|sc| {
+        for _ in 0..n {
+            sc.spawn(|| {
+                loop {
+                    // the guard must drop before the job runs, or the runs go one at a time
+                    let Some(job) = queue.lock().expect("queue").pop() else { break };
+                    let r = f(job);
+                    results.lock().expect("results").push(r);
+                }
+            });
+        }
+    });
+    results.into_inner().expect("results")
+}
+
 /// Mean and sample standard deviation.
 fn mean_std(x: &[f64]) -> (f64, f64) {
     let n = x.len() as f64;
@@ -94,42 +114,31 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     let _ = ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst));
-    queue.reverse();
-    let queue = Mutex::new(queue);
-    let results: Mutex<Vec<RunResult>> = Mutex::new(Vec::new());
-    std::thread::scope(|sc| {
-        for _ in 0..n_jobs {
-            sc.spawn(|| {
-                while let Some(job) = queue.lock().expect("queue").pop() {
-                    let opts = TrainOptions {
-                        config: Some(job.config.clone()),
-                        seed: Some(job.seed),
-                        out: Some(job.out.clone()),
-                        resume: None,
-                        progress: false,
-                        threads: 1, // the cores are used by `jobs` runs side by side
-                    };
-                    let r = match run::train(&opts, &stop) {
-                        Ok(TrainOutcome::Finished { metrics, wall_s, .. }) => {
-                            let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
-                            eprintln!(
-                                "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
-                                METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
-                            );
-                            Ok(metrics)
-                        }
-                        Ok(TrainOutcome::Interrupted { dir, .. }) => Err(Failure {
-                            code: 130,
-                            msg: format!("interrupted; resume with train --resume {}", dir.display()),
-                        }),
-                        Err(e) => Err(e.into()),
-                    };
-                    results.lock().expect("results").push((job.method, job.seed, job.out, r));
-                }
-            });
-        }
+    let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
+        let opts = TrainOptions {
+            config: Some(job.config.clone()),
+            seed: Some(job.seed),
+            out: Some(job.out.clone()),
+            resume: None,
+            progress: false,
+            threads: 1, // the cores are used by `jobs` runs side by side
+        };
+        let r = match run::train(&opts, &stop) {
+            Ok(TrainOutcome::Finished { metrics, wall_s, .. }) => {
+                let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
+                eprintln!(
+                    "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
+                    METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
+                );
+                Ok(metrics)
+            }
+            Ok(TrainOutcome::Interrupted { dir, .. }) => {
+                Err(Failure { code: 130, msg: format!("interrupted; resume with train --resume {}", dir.display()) })
+            }
+            Err(e) => Err(e.into()),
+        };
+        (job.method, job.seed, job.out, r)
     });
-    let mut results = results.into_inner().expect("results");
     results.sort_by_key(|r| (r.0, r.1));
     if let Some((_, _, _, Err(e))) = results.iter().find(|r| r.3.is_err()) {
         return Err(Failure { code: e.code, msg: e.msg.clone() });
@@ -205,4 +214,28 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     }
     eprintln!("wrote {} and {}", csv_path.display(), svg.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicUsize;
+    use std::time::Duration;
+
+    /// Two workers run two jobs at once (a lock held across a job would serialise them),
+    /// and every job runs exactly once.
+    #[test]
+    fn in_parallel_overlaps_jobs_and_runs_each_once() {
+        let (active, peak) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let mut done = in_parallel((0..6).collect(), 2, |j: u32| {
+            let now = active.fetch_add(1, Ordering::SeqCst) + 1;
+            peak.fetch_max(now, Ordering::SeqCst);
+            std::thread::sleep(Duration::from_millis(50));
+            active.fetch_sub(1, Ordering::SeqCst);
+            j
+        });
+        done.sort();
+        assert_eq!(done, [0, 1, 2, 3, 4, 5]);
+        assert_eq!(peak.load(Ordering::SeqCst), 2);
+    }
 }
