@@ -166,6 +166,8 @@ impl Config {
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
         non_negative(self.reward.action_cost, "reward.action_cost")?;
+        non_negative(self.reward.precision_weight, "reward.precision_weight")?;
+        positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
         let v = &self.eval;
         non_negative(v.settle_s, "eval.settle_s")?;
         positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;

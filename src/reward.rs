@@ -28,11 +28,25 @@ pub struct RewardParams {
     /// to either reward. It makes Q concave in the action, so the actor settles on small
     /// commands near the target instead of saturating into bang-bang (see README).
     pub action_cost: f64,
+    /// Opt-in (not in the paper; 0 = off): weight w of a precision term -w·ln(1 + d/σ) added
+    /// to each distance's shaping (the swing's as the arc d^swg·l̂_xy at the target's reach).
+    /// Eq. (13) falls by only 8 per metre near d = 0, so 2 and 6 cm differ by 0.3 per step;
+    /// this term's slope is w/(σ + d): steep at the centimetre scale, gentle far away.
+    pub precision_weight: f64,
+    /// σ of the precision term, m.
+    pub precision_scale_m: f64,
 }
 
 impl Default for RewardParams {
     fn default() -> Self {
-        Self { kind: RewardKind::Independent, c1: 1.0, c2: 1.0, action_cost: 0.0 }
+        Self {
+            kind: RewardKind::Independent,
+            c1: 1.0,
+            c2: 1.0,
+            action_cost: 0.0,
+            precision_weight: 0.0,
+            precision_scale_m: 0.02,
+        }
     }
 }
 
@@ -40,6 +54,19 @@ impl Default for RewardParams {
 /// +3 at d = 0, 0 at d = 0.5, -1 at d = 1 (continuous there).
 pub fn shaping(d: f64) -> f64 {
     if d > 1.0 { -d * d } else { 4.0 * (d - 1.0) * (d - 1.0) - 1.0 }
+}
+
+impl RewardParams {
+    /// One term: eq. (13) of the distance d plus the opt-in precision term of its length
+    /// d_m, m (d_m = d for the point terms).
+    fn term(&self, d: f64, d_m: f64) -> f64 {
+        let precision = if self.precision_weight > 0.0 {
+            -self.precision_weight * (d_m / self.precision_scale_m).ln_1p()
+        } else {
+            0.0
+        };
+        shaping(d) + precision
+    }
 }
 
 /// Distances and partial rewards of one step.
@@ -98,12 +125,13 @@ pub fn evaluate(
     let bkt_target = Vector3::new(pose.arm_tip.x, pose.arm_tip.y, pose.arm_tip.z - bucket_m);
     let d_bkt = (bkt_target - pose.tip).norm(); // eq. (12)
     let d_tip = (target - pose.tip).norm();
-    let (r_swg, r_bmarm, r_bkt) = (shaping(d_swg), shaping(d_bmarm), shaping(d_bkt));
+    let reach_m = target.x.hypot(target.y); // l̂_xy, eq. (7)
+    let (r_swg, r_bmarm, r_bkt) = (p.term(d_swg, d_swg * reach_m), p.term(d_bmarm, d_bmarm), p.term(d_bkt, d_bkt));
     let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
     let reward = r_act
         + match p.kind {
             RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
-            RewardKind::Euclidean => shaping(d_tip),
+            RewardKind::Euclidean => p.term(d_tip, d_tip),
         };
     RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, reward }
 }
@@ -147,7 +175,7 @@ mod tests {
         let pose =
             Pose { boom_tip: Vector3::zeros(), arm_tip: Vector3::new(6.0, 0.0, 1.0), tip: Vector3::new(6.5, 0.0, 0.0) };
         let target = Vector3::new(0.0, 5.0, -0.2);
-        let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5, action_cost: 0.0 };
+        let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5, ..Default::default() };
         let t = evaluate(&p, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
         assert_eq!(arm_tip_target(&target, 0.0, 1.5), Vector3::new(5.0, 0.0, 1.3));
@@ -162,6 +190,16 @@ mod tests {
         // the opt-in action cost: -λ Σ u²
         let c = evaluate(&RewardParams { action_cost: 0.5, ..p }, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2]);
         assert!((c.reward - (want - 0.5 * 1.29)).abs() < 1e-12 && (c.r_act + 0.645).abs() < 1e-12);
+        // the opt-in precision term: -w ln(1 + d/σ) per distance, the swing's as an arc at reach 5
+        let q = RewardParams { precision_weight: 0.5, precision_scale_m: 0.1, ..p };
+        let t2 = evaluate(&q, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let prec = |d: f64| -0.5 * (1.0 + d / 0.1).ln();
+        assert!(
+            (t2.r_swg - (shaping(std::f64::consts::FRAC_PI_2) + prec(5.0 * std::f64::consts::FRAC_PI_2))).abs() < 1e-12
+        );
+        assert!((t2.r_bkt - (shaping(0.5f64.sqrt()) + prec(0.5f64.sqrt()))).abs() < 1e-12);
+        let want2 = 2.0 * t2.r_swg + 0.5 * (shaping(1.09f64.sqrt()) + prec(1.09f64.sqrt())) + t2.r_bkt;
+        assert!((t2.reward - want2).abs() < 1e-12);
     }
 
     /// Reference values computed from the paper's equations in our frame (shared/golden).
@@ -178,7 +216,7 @@ mod tests {
                 tip: Vector3::new(v[4], v[5], v[6]),
             };
             let target = Vector3::new(v[7], v[8], v[9]);
-            let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12], action_cost: 0.0 };
+            let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12], ..Default::default() };
             let t = evaluate(&p, v[0], &pose, &target, v[10], &[0.0; 4]);
             let got = [t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip];
             for (g, w) in got.iter().zip(&v[13..21]) {

@@ -589,7 +589,7 @@ mod tests {
     #[test]
     fn reward_terms_sum_to_the_reward() {
         for (kind, n) in [(crate::reward::RewardKind::Independent, 4), (crate::reward::RewardKind::Euclidean, 2)] {
-            let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5 };
+            let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5, ..Default::default() };
             let mut e =
                 ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
             let mut obs = vec![0.0f32; 17];
