@@ -58,14 +58,10 @@ pub fn shaping(d: f64) -> f64 {
 
 impl RewardParams {
     /// One term: eq. (13) of the distance d plus the opt-in precision term of its length
-    /// d_m, m (d_m = d for the point terms).
+    /// d_m, m (d_m = d for the point terms); with w = 0 it subtracts +0, so eq. (13) is kept
+    /// bit for bit.
     fn term(&self, d: f64, d_m: f64) -> f64 {
-        let precision = if self.precision_weight > 0.0 {
-            -self.precision_weight * (d_m / self.precision_scale_m).ln_1p()
-        } else {
-            0.0
-        };
-        shaping(d) + precision
+        shaping(d) - self.precision_weight * (d_m / self.precision_scale_m).ln_1p()
     }
 }
 
