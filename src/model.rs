@@ -68,9 +68,28 @@ impl TensorBag {
             .iter()
             .map(|(n, dt, shape, data)| (n.clone(), TensorView::new(*dt, shape.clone(), data).expect("consistent")))
             .collect();
-        let bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(std::io::Error::other)?;
+        let mut bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(std::io::Error::other)?;
+        sort_header(&mut bytes)?;
         write_atomic(path, &bytes)
     }
+}
+
+/// The safetensors crate writes `__metadata__` in `HashMap` order, which changes from run to
+/// run, so two writes of the same weights differed byte for byte. Re-emitting the JSON header
+/// through serde_json's sorted map makes the file a function of its content; only the key
+/// order changes, so the header keeps its length, padding and data offsets.
+fn sort_header(bytes: &mut [u8]) -> std::io::Result<()> {
+    let bad = |what: &str| std::io::Error::other(format!("safetensors header: {what}"));
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let header = &mut bytes[8..8 + n];
+    let json_len = header.iter().rposition(|&b| b != b' ').map_or(0, |i| i + 1);
+    let value: serde_json::Value = serde_json::from_slice(&header[..json_len]).map_err(|e| bad(&e.to_string()))?;
+    let sorted = serde_json::to_vec(&value).map_err(|e| bad(&e.to_string()))?;
+    if sorted.len() != json_len {
+        return Err(bad("length changed when sorted"));
+    }
+    header[..json_len].copy_from_slice(&sorted);
+    Ok(())
 }
 
 /// Write `bytes` to `path` through a temporary file and a rename.
@@ -283,6 +302,30 @@ mod tests {
         let back = load_policy(&path).unwrap();
         assert_eq!(back.actor, actor);
         assert_eq!(back.config, cfg);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn same_policy_gives_the_same_bytes() {
+        // Each save builds its metadata `HashMap` anew (a new hash seed, a new iteration
+        // order); the sorted header makes the files equal anyway.
+        let dir = std::env::temp_dir().join(format!("exrl-model-bytes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = Config::default();
+        let actor =
+            Mlp::new(&cfg.agent.actor_sizes(17, 4), OutAct::Tanh, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+        let files: Vec<Vec<u8>> = (0..4)
+            .map(|i| {
+                let path = dir.join(format!("p{i}.safetensors"));
+                save_policy(&path, &actor, &cfg).unwrap();
+                std::fs::read(&path).unwrap()
+            })
+            .collect();
+        assert!(files.iter().all(|f| *f == files[0]));
+        let n = u64::from_le_bytes(files[0][..8].try_into().unwrap()) as usize;
+        let header = std::str::from_utf8(&files[0][8..8 + n]).unwrap();
+        let keys = ["act_dim", "config", "format", "obs_dim"].map(|k| header.find(&format!("\"{k}\"")).unwrap());
+        assert!(keys.is_sorted(), "metadata keys in sorted order: {keys:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

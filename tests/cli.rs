@@ -163,9 +163,10 @@ fn train_then_eval_round_trip_and_determinism() {
     // same seed: identical model bytes; other seed: different
     let run_b = d.join("b");
     assert!(train_tiny(&run_b, "5").status.success());
-    // (the files' metadata order varies, a HashMap in safetensors; the tensors must not)
-    let weights = |p: &Path| excavator_rl::model::load_policy(p).unwrap().actor.params;
-    assert!(weights(&model) == weights(&run_b.join("final.safetensors")), "same seed, different weights");
+    let bytes = |p: &Path| std::fs::read(p).unwrap();
+    assert!(bytes(&model) == bytes(&run_b.join("final.safetensors")), "same seed, different model file");
+    assert!(bytes(&run_a.join("best.safetensors")) == bytes(&run_b.join("best.safetensors")), "same seed, best");
+    // (a checkpoint also records the wall time; its learner state must agree)
     let ck = |p: &Path| {
         excavator_rl::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1]
             .online
@@ -173,6 +174,7 @@ fn train_then_eval_round_trip_and_determinism() {
             .clone()
     };
     assert!(ck(&run_a) == ck(&run_b), "same seed, different critic");
+    let weights = |p: &Path| excavator_rl::model::load_policy(p).unwrap().actor.params;
     let run_c = d.join("c");
     assert!(train_tiny(&run_c, "6").status.success());
     assert!(weights(&model) != weights(&run_c.join("final.safetensors")), "other seed, same weights");
