@@ -1,6 +1,8 @@
 //! The experiment configuration: one TOML file with the sections
 //! `[excavator] [actuator] [env] [reward] [agent] [train] [eval]`. Every key has a documented
 //! default (see each section's struct); unknown keys are errors; `validate` names the key.
+//! A file may start with `base = "other.toml"` (relative to itself): the other file's keys
+//! become its defaults, so a preset states only what it changes.
 
 use crate::env::excavator::EnvParams;
 use crate::eval::EvalParams;
@@ -15,6 +17,11 @@ use std::path::Path;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// Another config file this one extends, relative to this file's directory; its keys are
+    /// this file's defaults (tables merge key by key, any other value is replaced). Resolved
+    /// by `load`, so never set in a loaded or saved config.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
     pub excavator: ExcavatorParams,
     pub actuator: ActuatorParams,
     pub env: EnvParams,
@@ -74,16 +81,47 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
 
 impl Config {
     /// Read, parse and validate a config file.
+    /// Read, resolve its `base` chain, parse and validate a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: file.clone(), source })?;
-        Self::parse(&file, &text)
+        let table = Self::load_table(path, &mut Vec::new())?;
+        let cfg: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { file: file.clone(), message: e.to_string() })?;
+        cfg.validate().map_err(|Bad(key, reason)| ConfigError::Invalid { file, key, reason })?;
+        Ok(cfg)
     }
 
+    /// A file's keys merged over its base's. Each file is first parsed on its own as a
+    /// `Config`, so an unknown key or a wrong type is reported with its file and line.
+    fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, ConfigError> {
+        let file = path.display().to_string();
+        let io = |source| ConfigError::Io { file: file.clone(), source };
+        let text = std::fs::read_to_string(path).map_err(io)?;
+        let canonical = path.canonicalize().map_err(io)?;
+        if chain.contains(&canonical) {
+            let message = format!("`base` chain loops back to {file}");
+            return Err(ConfigError::Parse { file: chain[0].display().to_string(), message });
+        }
+        chain.push(canonical);
+        let parse = |e: toml::de::Error| ConfigError::Parse { file: file.clone(), message: e.to_string() };
+        let layer: Config = toml::from_str(&text).map_err(parse)?;
+        let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
+        let Some(base) = layer.base else { return Ok(table) };
+        table.remove("base");
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+        let mut merged = Self::load_table(&base_path, chain)?;
+        merge(&mut merged, table);
+        Ok(merged)
+    }
+
+    /// Parse and validate a config given as text (a model file's resolved config).
     pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
         let cfg: Config =
             toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.to_string(), message: e.to_string() })?;
-        cfg.validate().map_err(|Bad(key, reason)| ConfigError::Invalid { file: file.to_string(), key, reason })?;
+        let invalid = |Bad(key, reason)| ConfigError::Invalid { file: file.to_string(), key, reason };
+        check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here").map_err(invalid)?;
+        cfg.validate().map_err(invalid)?;
         Ok(cfg)
     }
 
@@ -222,6 +260,18 @@ impl Config {
     }
 }
 
+/// `over`'s keys into `into`: tables merge key by key, any other value replaces.
+fn merge(into: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (into.get_mut(&key), value) {
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+            (_, value) => {
+                into.insert(key, value);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -251,6 +301,35 @@ mod tests {
         let c = Config::parse("c.toml", "").unwrap();
         assert_eq!(c, Config::default());
         assert_eq!(Config::parse("r.toml", &c.to_toml()).unwrap(), c);
+    }
+
+    #[test]
+    fn base_files_merge_and_errors_name_the_file() {
+        let dir = std::env::temp_dir().join(format!("exrl-config-base-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("sub")).unwrap();
+        let write = |name: &str, text: &str| {
+            std::fs::write(dir.join(name), text).unwrap();
+            dir.join(name)
+        };
+        write("a.toml", "[env]\nepisode_steps = 100\njump_max_m = 0.5\n[agent]\nactor_hidden = [8, 8, 8]\n");
+        let b = write("sub/b.toml", "base = \"../a.toml\"\n[env]\njump_max_m = 2.0\n[agent]\nactor_hidden = [4]\n");
+        let c = Config::load(&b).unwrap();
+        assert_eq!((c.env.episode_steps, c.env.jump_max_m), (100, 2.0));
+        assert_eq!(c.agent.actor_hidden, [4], "arrays replace");
+        assert_eq!(c.base, None);
+        assert!(!c.to_toml().contains("base"));
+        let msg = |p: &Path| Config::load(p).unwrap_err().to_string();
+        let e = msg(&write("typo.toml", "base = \"a.toml\"\n[env]\njump_max = 1\n"));
+        assert!(e.contains("typo.toml") && e.contains("line 3") && e.contains("unknown field `jump_max`"), "{e}");
+        let e = msg(&write("bad.toml", "base = \"a.toml\"\n[env]\nepisode_steps = 0\n"));
+        assert!(e.contains("bad.toml: [env.episode_steps]"), "{e}");
+        let e = msg(&write("gone.toml", "base = \"nowhere.toml\"\n"));
+        assert!(e.contains("nowhere.toml: cannot read"), "{e}");
+        write("l1.toml", "base = \"l2.toml\"\n");
+        let e = msg(&write("l2.toml", "base = \"l1.toml\"\n"));
+        assert!(e.contains("`base` chain loops back to"), "{e}");
+        assert!(err("base = \"a.toml\"\n").contains("[base] is resolved by reading a config file"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
