@@ -200,6 +200,7 @@ impl Config {
             check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
         }
         non_negative(e.obs_fine_error_scale_m, "env.obs_fine_error_scale_m")?;
+        non_negative(e.obs_error_average_scale_m, "env.obs_error_average_scale_m")?;
         check(e.obs_past_commands <= 16, "env.obs_past_commands", "at most 16")?;
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;

@@ -211,7 +211,12 @@ fn obs_layout(cfg: &Config) -> String {
         s += &format!(", u(t-{k})_swing_boom_arm_bucket");
     }
     if cfg.env.obs_error_average_s > 0.0 {
-        s += &format!(", tip_error_xyz_average_{}s/{ERR_SCALE_M}m", cfg.env.obs_error_average_s);
+        let (tau, scale) = (cfg.env.obs_error_average_s, cfg.env.obs_error_average_scale_m);
+        s += &if scale > 0.0 {
+            format!(", tanh(tip_error_xyz_average_{tau}s/{scale}m)")
+        } else {
+            format!(", tip_error_xyz_average_{tau}s/{ERR_SCALE_M}m")
+        };
     }
     s
 }

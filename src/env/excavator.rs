@@ -78,6 +78,9 @@ pub struct EnvParams {
     /// (3 values, / ERR_SCALE_M): ē ← ē + (1 - e^{-dt/τ})(e - ē) — the integral action of a
     /// PI controller with a leak, which shows a slow, persistent offset growing.
     pub obs_error_average_s: f64,
+    /// How `obs_error_average_s` reads: 0 = ē / ERR_SCALE_M; > 0 = tanh(ē / scale), m (the
+    /// fine view of `obs_fine_error_scale_m`, for offsets of a centimetre or two).
+    pub obs_error_average_scale_m: f64,
     /// Full command the actor's ±1 maps to, per joint (swing, boom, arm, bucket), as a
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
     /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke (the IK
@@ -110,6 +113,7 @@ impl Default for EnvParams {
             obs_joint_speed: false,
             obs_past_commands: 0,
             obs_error_average_s: 0.0,
+            obs_error_average_scale_m: 0.0,
             action_scale: [1.0; N_JOINTS],
             deadband_compensation: false,
         }
@@ -342,7 +346,12 @@ impl ExcavatorEnv {
             put(obs, &mut k, past.iter().copied());
         }
         if p.obs_error_average_s > 0.0 {
-            put(obs, &mut k, self.err_avg.iter().map(|v| v / ERR_SCALE_M));
+            let scale = p.obs_error_average_scale_m;
+            if scale > 0.0 {
+                put(obs, &mut k, self.err_avg.iter().map(|v| (v / scale).tanh()));
+            } else {
+                put(obs, &mut k, self.err_avg.iter().map(|v| v / ERR_SCALE_M));
+            }
         }
     }
 
@@ -542,6 +551,21 @@ mod tests {
         assert!(obs[20..23].iter().any(|v| v.abs() > 0.1));
         e.reset_to(q, tgt, &mut obs);
         assert_eq!(&obs[20..23], &[0.0; 3], "a reset clears the average");
+        // the fine reading: tanh(ē / 5 cm) of the same average
+        let p = EnvParams { obs_error_average_scale_m: 0.05, ..e.params.clone() };
+        let (mut plain, mut fine) = (env(e.params.clone()), env(p));
+        let mut obs_fine = obs.clone();
+        at_rest(&mut plain, &mut obs);
+        at_rest(&mut fine, &mut obs_fine);
+        for _ in 0..5 {
+            plain.step_driven(&[0.0; 4], tgt, Vector3::zeros(), &mut obs);
+            fine.step_driven(&[0.0; 4], tgt, Vector3::zeros(), &mut obs_fine);
+        }
+        for i in 20..23 {
+            let want = (obs[i] as f64 * ERR_SCALE_M / 0.05).tanh();
+            assert!((obs_fine[i] as f64 - want).abs() < 1e-6, "{i}: {} vs {want}", obs_fine[i]);
+        }
+        assert!(obs_fine[20..23].iter().any(|v| v.abs() > 0.5));
     }
 
     #[test]
