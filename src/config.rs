@@ -207,6 +207,7 @@ impl Config {
         non_negative(self.reward.action_cost, "reward.action_cost")?;
         non_negative(self.reward.precision_weight, "reward.precision_weight")?;
         positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
+        non_negative(self.reward.tip_precision_weight, "reward.tip_precision_weight")?;
         let v = &self.eval;
         non_negative(v.settle_s, "eval.settle_s")?;
         positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;

@@ -35,6 +35,11 @@ pub struct RewardParams {
     pub precision_weight: f64,
     /// σ of the precision term, m.
     pub precision_scale_m: f64,
+    /// Opt-in (not in the paper; 0 = off): weight of a precision term -w·ln(1 + ||P̂ - P||/σ)
+    /// on the tip distance itself, added to the independent reward (the Euclidean reward's
+    /// own term is that distance already). The per-joint terms reach zero together only at
+    /// the target, but their sum need not be steepest towards it.
+    pub tip_precision_weight: f64,
 }
 
 impl Default for RewardParams {
@@ -46,6 +51,7 @@ impl Default for RewardParams {
             action_cost: 0.0,
             precision_weight: 0.0,
             precision_scale_m: 0.02,
+            tip_precision_weight: 0.0,
         }
     }
 }
@@ -81,6 +87,10 @@ pub struct RewardTerms {
     pub d_tip: f64,
     /// -λ·Σ u², the opt-in action cost.
     pub r_act: f64,
+    /// The opt-in tip precision term of the independent reward (0 otherwise; absent from
+    /// checkpoints written before it existed).
+    #[serde(default)]
+    pub r_tip: f64,
     /// The reward the agent receives.
     pub reward: f64,
 }
@@ -91,7 +101,9 @@ impl RewardTerms {
     /// have 4 outputs), Euclidean [r(d_tip), r_act]. Returns the array and how many are used.
     pub fn split(&self, p: &RewardParams) -> ([f64; 4], usize) {
         match p.kind {
-            RewardKind::Independent => ([p.c1 * self.r_swg, p.c2 * self.r_bmarm, self.r_bkt, self.r_act], 4),
+            RewardKind::Independent => {
+                ([p.c1 * self.r_swg, p.c2 * self.r_bmarm, self.r_bkt, self.r_act + self.r_tip], 4)
+            }
             RewardKind::Euclidean => ([self.reward - self.r_act, self.r_act, 0.0, 0.0], 2),
         }
     }
@@ -124,12 +136,15 @@ pub fn evaluate(
     let reach_m = target.x.hypot(target.y); // l̂_xy, eq. (7)
     let (r_swg, r_bmarm, r_bkt) = (p.term(d_swg, d_swg * reach_m), p.term(d_bmarm, d_bmarm), p.term(d_bkt, d_bkt));
     let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
-    let reward = r_act
-        + match p.kind {
-            RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
-            RewardKind::Euclidean => p.term(d_tip, d_tip),
-        };
-    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, reward }
+    let (r_tip, r_task) = match p.kind {
+        RewardKind::Independent => {
+            let r_tip = -p.tip_precision_weight * (d_tip / p.precision_scale_m).ln_1p();
+            (r_tip, p.c1 * r_swg + p.c2 * r_bmarm + r_bkt + r_tip) // eq. (14) (+ the opt-in tip term)
+        }
+        RewardKind::Euclidean => (0.0, p.term(d_tip, d_tip)),
+    };
+    let reward = r_act + r_task;
+    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, r_tip, reward }
 }
 
 #[cfg(test)]
@@ -196,6 +211,11 @@ mod tests {
         assert!((t2.r_bkt - (shaping(0.5f64.sqrt()) + prec(0.5f64.sqrt()))).abs() < 1e-12);
         let want2 = 2.0 * t2.r_swg + 0.5 * (shaping(1.09f64.sqrt()) + prec(1.09f64.sqrt())) + t2.r_bkt;
         assert!((t2.reward - want2).abs() < 1e-12);
+        // the opt-in tip term: -w ln(1 + ||P̂ - P||/σ) on top, in the last critic slot
+        let t3 = evaluate(&RewardParams { tip_precision_weight: 3.0, ..q }, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let r_tip = -3.0 * (1.0 + t3.d_tip / 0.1).ln();
+        assert!(t3.d_tip > 1.0 && (t3.r_tip - r_tip).abs() < 1e-12 && (t3.reward - (want2 + r_tip)).abs() < 1e-12);
+        assert!((t3.split(&q).0[3] - r_tip).abs() < 1e-12 && t2.r_tip == 0.0);
     }
 
     /// Reference values computed from the paper's equations in our frame (shared/golden).
