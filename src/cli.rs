@@ -234,7 +234,8 @@ fn eval_cmd(a: EvalArgs) -> Result<(), Failure> {
         cfg.env.control_dt_s = o.env.control_dt_s;
     }
     let trajs = match a.traj.as_str() {
-        "unseen" => traj::unseen_set(&cfg.env.region),
+        // the default working region, whatever region the policy trained in: one fixed set
+        "unseen" => traj::unseen_set(&traj::WorkRegion::default()),
         spec => Trajectory::resolve(spec, &cfg.excavator).map_err(input)?,
     };
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
