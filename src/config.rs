@@ -80,7 +80,6 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
 }
 
 impl Config {
-    /// Read, parse and validate a config file.
     /// Read, resolve its `base` chain, parse and validate a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();

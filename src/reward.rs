@@ -67,7 +67,12 @@ impl RewardParams {
     /// d_m, m (d_m = d for the point terms); with w = 0 it subtracts +0, so eq. (13) is kept
     /// bit for bit.
     fn term(&self, d: f64, d_m: f64) -> f64 {
-        shaping(d) - self.precision_weight * (d_m / self.precision_scale_m).ln_1p()
+        shaping(d) + self.precision(self.precision_weight, d_m)
+    }
+
+    /// The precision term -w·ln(1 + d_m/σ) of a length d_m, m.
+    fn precision(&self, w: f64, d_m: f64) -> f64 {
+        -w * (d_m / self.precision_scale_m).ln_1p()
     }
 }
 
@@ -138,7 +143,7 @@ pub fn evaluate(
     let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
     let (r_tip, r_task) = match p.kind {
         RewardKind::Independent => {
-            let r_tip = -p.tip_precision_weight * (d_tip / p.precision_scale_m).ln_1p();
+            let r_tip = p.precision(p.tip_precision_weight, d_tip);
             (r_tip, p.c1 * r_swg + p.c2 * r_bmarm + r_bkt + r_tip) // eq. (14) (+ the opt-in tip term)
         }
         RewardKind::Euclidean => (0.0, p.term(d_tip, d_tip)),
