@@ -199,11 +199,18 @@ impl Config {
             check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
         }
         non_negative(e.obs_fine_error_scale_m, "env.obs_fine_error_scale_m")?;
+        non_negative(e.obs_joint_target_scale_rad, "env.obs_joint_target_scale_rad")?;
+        check(
+            !e.obs_fine_term_errors || e.obs_fine_error_scale_m > 0.0,
+            "env.obs_fine_term_errors",
+            "needs env.obs_fine_error_scale_m > 0 (its scale)",
+        )?;
         non_negative(e.obs_error_average_scale_m, "env.obs_error_average_scale_m")?;
         check(e.obs_past_commands <= 16, "env.obs_past_commands", "at most 16")?;
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
         non_negative(self.reward.action_cost, "reward.action_cost")?;
+        non_negative(self.reward.action_rate_cost, "reward.action_rate_cost")?;
         non_negative(self.reward.precision_weight, "reward.precision_weight")?;
         positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
         non_negative(self.reward.tip_precision_weight, "reward.tip_precision_weight")?;
@@ -232,6 +239,7 @@ impl Config {
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
         check(a.n_step >= 1, "agent.n_step", "must be >= 1 (1 = one-step targets)")?;
         probability(a.actor_average_tau, "agent.actor_average_tau")?;
+        non_negative(a.critic_huber_delta, "agent.critic_huber_delta")?;
         non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
         non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;
@@ -248,6 +256,11 @@ impl Config {
         )?;
         check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
         non_negative(t.exploration_sigma, "train.exploration_sigma")?;
+        check(
+            (0.0..=1.0).contains(&t.exploration_episode_scale_min),
+            "train.exploration_episode_scale_min",
+            "must be in [0, 1] (1 = off)",
+        )?;
         if let Some(end) = t.exploration_sigma_end {
             non_negative(end, "train.exploration_sigma_end")?;
         }

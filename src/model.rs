@@ -204,6 +204,17 @@ fn obs_layout(cfg: &Config) -> String {
     if cfg.env.obs_fine_error_scale_m > 0.0 {
         s += &format!(", tanh((target-tip)_xyz/{}m)", cfg.env.obs_fine_error_scale_m);
     }
+    if cfg.env.obs_fine_term_errors {
+        let f = cfg.env.obs_fine_error_scale_m;
+        s +=
+            &format!(", tanh(swing_arc_error/{f}m), tanh(arm_tip_error_reach_z/{f}m), tanh(bucket_error_reach_z/{f}m)");
+    }
+    if cfg.env.obs_joint_target_scale_rad > 0.0 {
+        let r = cfg.env.obs_joint_target_scale_rad;
+        s += &format!(
+            ", tanh((ik(target)-q)_swing_boom_arm_bucket/{r}rad), qdot_ik(target)_swing_boom_arm_bucket/v_max_raise"
+        );
+    }
     if cfg.env.obs_joint_speed {
         s += ", qdot_swing_boom_arm_bucket/v_max_raise";
     }

@@ -40,6 +40,11 @@ pub struct RewardParams {
     /// own term is that distance already). The per-joint terms reach zero together only at
     /// the target, but their sum need not be steepest towards it.
     pub tip_precision_weight: f64,
+    /// Opt-in (not in the paper; 0 = off): cost λ_Δ·Σ (a_j - a_j,prev)² on the change of the
+    /// actor's actions since the last step, added to r_act. Chatter then costs reward, which
+    /// the critic sees (the last action is in the observation), instead of being held down
+    /// by a smoothness term on the actor's loss (CAPS), which also damps its feedback gain.
+    pub action_rate_cost: f64,
 }
 
 impl Default for RewardParams {
@@ -52,6 +57,7 @@ impl Default for RewardParams {
             precision_weight: 0.0,
             precision_scale_m: 0.02,
             tip_precision_weight: 0.0,
+            action_rate_cost: 0.0,
         }
     }
 }
@@ -90,7 +96,7 @@ pub struct RewardTerms {
     pub r_bkt: f64,
     /// ||P̂ - P||, m.
     pub d_tip: f64,
-    /// -λ·Σ u², the opt-in action cost.
+    /// -λ·Σ u² - λ_Δ·Σ Δa², the opt-in action and action-rate costs.
     pub r_act: f64,
     /// The opt-in tip precision term of the independent reward (0 otherwise; absent from
     /// checkpoints written before it existed).
@@ -122,7 +128,8 @@ pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> V
     Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
 }
 
-/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`.
+/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`, given
+/// after actions that changed by `da` since the previous step.
 pub fn evaluate(
     p: &RewardParams,
     swing_rad: f64,
@@ -130,6 +137,7 @@ pub fn evaluate(
     target: &Vector3<f64>,
     bucket_m: f64,
     u: &[f64; 4],
+    da: &[f64; 4],
 ) -> RewardTerms {
     let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
     let d_swg = wrap_angle(swing_target - swing_rad).abs(); // eq. (10), on the circle
@@ -140,7 +148,8 @@ pub fn evaluate(
     let d_tip = (target - pose.tip).norm();
     let reach_m = target.x.hypot(target.y); // l̂_xy, eq. (7)
     let (r_swg, r_bmarm, r_bkt) = (p.term(d_swg, d_swg * reach_m), p.term(d_bmarm, d_bmarm), p.term(d_bkt, d_bkt));
-    let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
+    let sq = |v: &[f64; 4]| v.iter().map(|x| x * x).sum::<f64>();
+    let r_act = -p.action_cost * sq(u) - p.action_rate_cost * sq(da);
     let (r_tip, r_task) = match p.kind {
         RewardKind::Independent => {
             let r_tip = p.precision(p.tip_precision_weight, d_tip);
@@ -181,7 +190,7 @@ mod tests {
         let pose = exc.forward(&q);
         let th = 359f64.to_radians();
         let target = Vector3::new(6.0 * th.cos(), 6.0 * th.sin(), 0.0);
-        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m, &[0.0; 4]);
+        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m, &[0.0; 4], &[0.0; 4]);
         assert!((t.d_swg - 2f64.to_radians()).abs() < 1e-12);
     }
 
@@ -192,7 +201,7 @@ mod tests {
             Pose { boom_tip: Vector3::zeros(), arm_tip: Vector3::new(6.0, 0.0, 1.0), tip: Vector3::new(6.5, 0.0, 0.0) };
         let target = Vector3::new(0.0, 5.0, -0.2);
         let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5, ..Default::default() };
-        let t = evaluate(&p, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let t = evaluate(&p, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
         // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
         assert_eq!(arm_tip_target(&target, 0.0, 1.5), Vector3::new(5.0, 0.0, 1.3));
         assert!((t.d_swg - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -201,14 +210,34 @@ mod tests {
         assert!((t.d_bkt - (0.25f64 + 0.25).sqrt()).abs() < 1e-12);
         let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2) + 0.5 * shaping(1.09f64.sqrt()) + shaping(0.5f64.sqrt());
         assert!((t.reward - want).abs() < 1e-12);
-        let e = evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let e = evaluate(
+            &RewardParams { kind: RewardKind::Euclidean, ..p },
+            0.0,
+            &pose,
+            &target,
+            1.5,
+            &[0.0; 4],
+            &[0.0; 4],
+        );
         assert!((e.reward - shaping((6.5f64.powi(2) + 25.0 + 0.04).sqrt())).abs() < 1e-12);
         // the opt-in action cost: -λ Σ u²
-        let c = evaluate(&RewardParams { action_cost: 0.5, ..p }, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2]);
+        let c = evaluate(
+            &RewardParams { action_cost: 0.5, ..p },
+            0.0,
+            &pose,
+            &target,
+            1.5,
+            &[1.0, -0.5, 0.0, 0.2],
+            &[0.0; 4],
+        );
         assert!((c.reward - (want - 0.5 * 1.29)).abs() < 1e-12 && (c.r_act + 0.645).abs() < 1e-12);
+        // the opt-in action-rate cost: -λ_Δ Σ Δa², on top of it in r_act
+        let r = RewardParams { action_cost: 0.5, action_rate_cost: 2.0, ..p };
+        let d = evaluate(&r, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2], &[0.1, 0.0, -0.2, 0.0]);
+        assert!((d.r_act - (-0.645 - 2.0 * 0.05)).abs() < 1e-12 && (d.reward - (c.reward - 0.1)).abs() < 1e-12);
         // the opt-in precision term: -w ln(1 + d/σ) per distance, the swing's as an arc at reach 5
         let q = RewardParams { precision_weight: 0.5, precision_scale_m: 0.1, ..p };
-        let t2 = evaluate(&q, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let t2 = evaluate(&q, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
         let prec = |d: f64| -0.5 * (1.0 + d / 0.1).ln();
         assert!(
             (t2.r_swg - (shaping(std::f64::consts::FRAC_PI_2) + prec(5.0 * std::f64::consts::FRAC_PI_2))).abs() < 1e-12
@@ -217,7 +246,8 @@ mod tests {
         let want2 = 2.0 * t2.r_swg + 0.5 * (shaping(1.09f64.sqrt()) + prec(1.09f64.sqrt())) + t2.r_bkt;
         assert!((t2.reward - want2).abs() < 1e-12);
         // the opt-in tip term: -w ln(1 + ||P̂ - P||/σ) on top, in the last critic slot
-        let t3 = evaluate(&RewardParams { tip_precision_weight: 3.0, ..q }, 0.0, &pose, &target, 1.5, &[0.0; 4]);
+        let t3 =
+            evaluate(&RewardParams { tip_precision_weight: 3.0, ..q }, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
         let r_tip = -3.0 * (1.0 + t3.d_tip / 0.1).ln();
         assert!(t3.d_tip > 1.0 && (t3.r_tip - r_tip).abs() < 1e-12 && (t3.reward - (want2 + r_tip)).abs() < 1e-12);
         assert!((t3.split(&q).0[3] - r_tip).abs() < 1e-12 && t2.r_tip == 0.0);
@@ -238,13 +268,20 @@ mod tests {
             };
             let target = Vector3::new(v[7], v[8], v[9]);
             let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12], ..Default::default() };
-            let t = evaluate(&p, v[0], &pose, &target, v[10], &[0.0; 4]);
+            let t = evaluate(&p, v[0], &pose, &target, v[10], &[0.0; 4], &[0.0; 4]);
             let got = [t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip];
             for (g, w) in got.iter().zip(&v[13..21]) {
                 assert!((g - w).abs() < 1e-6 * (1.0 + w.abs()), "row {rows}: {got:?} vs {:?}", &v[13..]);
             }
-            let e =
-                evaluate(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10], &[0.0; 4]);
+            let e = evaluate(
+                &RewardParams { kind: RewardKind::Euclidean, ..p },
+                v[0],
+                &pose,
+                &target,
+                v[10],
+                &[0.0; 4],
+                &[0.0; 4],
+            );
             assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
             rows += 1;
         }

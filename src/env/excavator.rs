@@ -68,6 +68,19 @@ pub struct EnvParams {
     /// Opt-in (0 = off): append a fine view of the tip error, tanh((P̂ - P)/scale) (3 values),
     /// m: with 0.05 m, 1 cm reads 0.2 where `obs_tip_error` gives 0.02.
     pub obs_fine_error_scale_m: f64,
+    /// Opt-in (needs `obs_fine_error_scale_m`): append the errors the independent reward's
+    /// terms measure, each as tanh(e / obs_fine_error_scale_m) (5 values): the swing's arc
+    /// wrap(θ̂^swg - θ^swg)·l̂_xy, the bucket pivot's error to p̂^{bm·arm} along the reach and
+    /// in height, and the tip's error to p̂^{bkt} (below the pivot) along the reach and in
+    /// height. The tip error alone does not show them: a tilted bucket can make up for a
+    /// pivot a few centimetres short, with the tip within one.
+    pub obs_fine_term_errors: bool,
+    /// Opt-in (0 = off): append the joint-space view of the target through the machine's
+    /// analytic IK with the bucket vertical, q̂ = IK(P̂) (8 values): the joint errors
+    /// tanh(wrap(q̂_j - q_j) / scale), rad, and the joint speeds that follow the target,
+    /// (IK(P̂ + v̂·dt) - q̂)/dt, each / its raising speed limit. They make the per-joint
+    /// feedback and feed-forward nearly linear in the inputs. Zero for a target out of reach.
+    pub obs_joint_target_scale_rad: f64,
     /// Opt-in: append the joint speeds, the state of the actuator lag (4 values, each / its
     /// raising speed limit). Without them the actuator's state is hidden from the policy.
     pub obs_joint_speed: bool,
@@ -110,6 +123,8 @@ impl Default for EnvParams {
             obs_tip_error: false,
             obs_polar_error: false,
             obs_fine_error_scale_m: 0.0,
+            obs_fine_term_errors: false,
+            obs_joint_target_scale_rad: 0.0,
             obs_joint_speed: false,
             obs_past_commands: 0,
             obs_error_average_s: 0.0,
@@ -125,6 +140,8 @@ impl EnvParams {
         BASE_OBS_DIM
             + 3 * (self.obs_target_velocity as usize + self.obs_tip_error as usize + self.obs_polar_error as usize)
             + 3 * (self.obs_fine_error_scale_m > 0.0) as usize
+            + 5 * self.obs_fine_term_errors as usize
+            + 2 * N_JOINTS * (self.obs_joint_target_scale_rad > 0.0) as usize
             + N_JOINTS * (self.obs_joint_speed as usize + self.obs_past_commands)
             + 3 * (self.obs_error_average_s > 0.0) as usize
     }
@@ -152,6 +169,9 @@ pub struct ExcavatorEnv {
     /// The current action U, actor units (default: checkpoints written before it existed).
     #[serde(default)]
     action: [f64; N_JOINTS],
+    /// U minus the action before it (`reward.action_rate_cost`).
+    #[serde(default)]
+    action_change: [f64; N_JOINTS],
     /// The last `obs_past_commands` actions before the current one, newest first.
     #[serde(default)]
     past: Vec<[f64; N_JOINTS]>,
@@ -179,6 +199,7 @@ impl ExcavatorEnv {
             target_vel: Vector3::zeros(),
             segment_left_steps: 0,
             action: [0.0; N_JOINTS],
+            action_change: [0.0; N_JOINTS],
             past,
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
@@ -242,7 +263,9 @@ impl ExcavatorEnv {
             self.past.rotate_right(1);
             self.past[0] = self.action;
         }
+        let prev = self.action;
         self.action = std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0));
+        self.action_change = std::array::from_fn(|j| self.action[j] - prev[j]);
         let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
         self.machine.step(&u);
         self.steps += 1;
@@ -267,7 +290,15 @@ impl ExcavatorEnv {
 
     fn update_terms(&mut self) {
         let m = &self.machine;
-        self.terms = reward::evaluate(&self.reward, m.q()[0], m.pose(), &self.target, m.params.bucket_m, &m.u);
+        self.terms = reward::evaluate(
+            &self.reward,
+            m.q()[0],
+            m.pose(),
+            &self.target,
+            m.params.bucket_m,
+            &m.u,
+            &self.action_change,
+        );
         let t = &self.terms;
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
         self.parts = t.split(&self.reward);
@@ -277,6 +308,7 @@ impl ExcavatorEnv {
     fn clear_past(&mut self) {
         self.err_avg = Vector3::zeros();
         self.action = [0.0; N_JOINTS];
+        self.action_change = [0.0; N_JOINTS];
         self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
 
@@ -338,6 +370,30 @@ impl ExcavatorEnv {
         }
         if p.obs_fine_error_scale_m > 0.0 {
             put(obs, &mut k, e.iter().map(|v| (v / p.obs_fine_error_scale_m).tanh()));
+        }
+        if p.obs_fine_term_errors {
+            let (t, swing, bucket_m) = (&self.target, m.q()[0], m.params.bucket_m);
+            let radial = Vector3::new(swing.cos(), swing.sin(), 0.0); // current swing direction
+            let arc = wrap_angle(t.y.atan2(t.x) - swing) * t.xy().norm(); // eq. (10) · l̂_xy
+            let e_arm = reward::arm_tip_target(t, swing, bucket_m) - pose.arm_tip; // eq. (11)
+            let e_bkt = pose.arm_tip - Vector3::new(0.0, 0.0, bucket_m) - pose.tip; // eq. (12)
+            let vals = [arc, e_arm.dot(&radial), e_arm.z, e_bkt.dot(&radial), e_bkt.z];
+            put(obs, &mut k, vals.map(|v| (v / p.obs_fine_error_scale_m).tanh()));
+        }
+        if p.obs_joint_target_scale_rad > 0.0 {
+            let (exc, dt) = (&m.params, p.control_dt_s);
+            let ahead = self.target + self.target_vel * dt;
+            let (err, vel) = match (exc.vertical_angles(&self.target), exc.vertical_angles(&ahead)) {
+                (Ok(qt), Ok(qa)) => {
+                    let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
+                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], m.q()[j], j));
+                    let vel: [f64; N_JOINTS] = std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / exc.speed_limits(j).0);
+                    (err, vel)
+                }
+                _ => ([0.0; N_JOINTS], [0.0; N_JOINTS]),
+            };
+            put(obs, &mut k, err.map(|e| (e / p.obs_joint_target_scale_rad).tanh()));
+            put(obs, &mut k, vel);
         }
         if p.obs_joint_speed {
             put(obs, &mut k, (0..N_JOINTS).map(|j| m.qdot()[j] / m.params.speed_limits(j).0));
@@ -578,6 +634,69 @@ mod tests {
         e.reset_to(q, tip + Vector3::new(0.01, -0.5, 0.0), &mut obs);
         assert!((obs[17] - 0.02).abs() < 1e-6 && (obs[20] - 0.2f64.tanh() as f32).abs() < 1e-6);
         assert!(obs[21] < -0.999 && obs[22].abs() < 1e-6);
+    }
+
+    #[test]
+    fn joint_target_view_is_the_ik_error_and_the_ik_speed() {
+        let mut e = env(EnvParams { obs_joint_target_scale_rad: 0.01, ..Default::default() });
+        assert_eq!(e.obs_dim(), 25);
+        let mut obs = vec![0.0f32; 25];
+        let exc = ExcavatorParams::default();
+        let target = Vector3::new(6.0, 0.5, -0.6);
+        let q = exc.inverse_vertical(&target).unwrap();
+        e.reset_to(q, target, &mut obs);
+        assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
+        // the boom 5 mrad low and the target moving at 0.3 m/s along -y
+        let vel = Vector3::new(0.0, -0.3, 0.0);
+        e.reset_to([q[0], q[1] - 0.005, q[2], q[3]], target, &mut obs);
+        e.step_driven(&[0.0; 4], target, vel, &mut obs);
+        assert!((obs[18] as f64 - 0.5f64.tanh()).abs() < 1e-3, "boom error {}", obs[18]);
+        let ahead = exc.inverse_vertical(&(target + vel * 0.05)).unwrap();
+        let swing_speed = (ahead[0] - q[0]) / 0.05 / exc.speed_limits(0).0;
+        assert!(swing_speed < -0.01 && (obs[21] as f64 - swing_speed).abs() < 1e-6, "{} {swing_speed}", obs[21]);
+    }
+
+    #[test]
+    fn action_rate_cost_charges_the_change_of_the_action() {
+        let reward = RewardParams { action_rate_cost: 2.0, ..Default::default() };
+        let mut e =
+            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
+        let mut obs = vec![0.0f32; e.obs_dim()];
+        let (_, tgt) = at_rest(&mut e, &mut obs);
+        let mut r_act = |a: [f32; 4]| {
+            e.step_driven(&a, tgt, Vector3::zeros(), &mut obs);
+            e.terms().r_act
+        };
+        assert!((r_act([0.5, 0.0, 0.0, -0.25]) + 2.0 * 0.3125).abs() < 1e-12, "from rest");
+        assert_eq!(r_act([0.5, 0.0, 0.0, -0.25]), 0.0, "held");
+        assert!((r_act([0.2, 0.0, 0.0, -0.25]) + 2.0 * 0.09).abs() < 1e-6, "0.2f32 is not 0.2");
+    }
+
+    #[test]
+    fn fine_term_errors_vanish_only_on_the_terms_own_targets() {
+        let params = EnvParams { obs_fine_error_scale_m: 0.05, obs_fine_term_errors: true, ..Default::default() };
+        let mut e = env(params);
+        assert_eq!(e.obs_dim(), 25);
+        let mut obs = vec![0.0f32; 25];
+        let exc = ExcavatorParams::default();
+        let target = Vector3::new(6.0, 0.5, -0.6);
+        let q = exc.inverse_vertical(&target).unwrap(); // bucket vertical, tip on the target
+        e.reset_to(q, target, &mut obs);
+        assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "{:?}", &obs[17..25]);
+        // the bucket tilted: the tip error is small, the bucket term's error is large
+        let tilted = [q[0], q[1], q[2], q[3] + 0.02];
+        e.reset_to(tilted, target, &mut obs);
+        let p = exc.forward(&tilted);
+        let bkt = (p.arm_tip - Vector3::new(0.0, 0.0, exc.bucket_m) - p.tip) / 0.05;
+        let radial = Vector3::new(q[0].cos(), q[0].sin(), 0.0);
+        assert!(obs[20..23].iter().all(|v| v.abs() < 1e-6), "pivot and swing unchanged");
+        assert!((obs[23] as f64 - bkt.dot(&radial).tanh()).abs() < 1e-6 && obs[23].abs() > 0.3);
+        assert!((obs[24] as f64 - bkt.z.tanh()).abs() < 1e-6);
+        // the swing 1 cm of arc short of the target's azimuth (positive = turn left)
+        let reach = target.xy().norm();
+        let turned = [q[0] - 0.01 / reach, q[1], q[2], q[3]];
+        e.reset_to(turned, target, &mut obs);
+        assert!((obs[20] as f64 - 0.2f64.tanh()).abs() < 1e-5, "{}", obs[20]);
     }
 
     #[test]

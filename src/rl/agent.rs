@@ -74,6 +74,10 @@ pub struct AgentParams {
     /// averaging of the iterates); exploration still uses the online actor. 1e-4 averages
     /// over about 10,000 actor updates.
     pub actor_average_tau: f64,
+    /// Opt-in (0 = off, the squared TD error): the critics' loss is Huber's with this δ,
+    /// e² for |e| ≤ δ and 2δ|e| - δ² beyond (gradient 2·clamp(e, ±δ)), so the rare, large
+    /// TD errors of unpredictable target jumps do not dominate the centimetre-scale fit.
+    pub critic_huber_delta: f64,
 }
 
 impl Default for AgentParams {
@@ -96,6 +100,7 @@ impl Default for AgentParams {
             critic_per_term: false,
             n_step: 1,
             actor_average_tau: 0.0,
+            critic_huber_delta: 0.0,
         }
     }
 }
@@ -324,6 +329,8 @@ impl Agent {
         );
         self.compute_targets();
         let (b, batch, y) = (self.params.batch_size as f32, &self.batch, &self.y);
+        let delta =
+            if self.params.critic_huber_delta > 0.0 { self.params.critic_huber_delta as f32 } else { f32::INFINITY };
         let (actor, ws_next) = (&mut self.actor, &mut self.ws_next);
         let with_next = self.params.actor_smooth_temporal > 0.0;
         let (critic_loss, ()) = rayon::join(
@@ -332,8 +339,9 @@ impl Agent {
                     let mut loss = 0.0f64;
                     for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
                         let e = q - y;
-                        loss += (e * e) as f64;
-                        *d = 2.0 * e / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
+                        let ec = e.clamp(-delta, delta); // = e without Huber
+                        loss += (ec * (2.0 * e - ec)) as f64; // e² or 2δ|e| - δ²
+                        *d = 2.0 * ec / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
                     }
                     c.online.backward(&mut c.ws, &c.d_out, Some(&mut c.grads), false);
                     c.step();

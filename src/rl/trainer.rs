@@ -37,6 +37,11 @@ pub struct TrainParams {
     /// `total_steps` (none = constant). Late training then sees the near-target states and
     /// small commands the deterministic policy will visit.
     pub exploration_sigma_end: Option<f64>,
+    /// Opt-in (1 = off): each episode's σ is multiplied by a factor drawn uniformly from
+    /// [this, 1], so some episodes run nearly noise-free and the buffer holds the states the
+    /// deterministic policy visits (at rest on a target, zero commands), which constant
+    /// noise never reaches (OU σ 0.3, θ 0.15 has a stationary std of 0.57).
+    pub exploration_episode_scale_min: f64,
     /// Opt-in: both learning rates fall linearly from their configured values at
     /// `learning_starts` to this fraction of them at `total_steps` (none = constant).
     pub lr_end_factor: Option<f64>,
@@ -58,6 +63,7 @@ impl Default for TrainParams {
             exploration: NoiseKind::Gaussian,
             exploration_sigma: 0.1,
             exploration_sigma_end: None,
+            exploration_episode_scale_min: 1.0,
             lr_end_factor: None,
             ou_theta: 0.15,
         }
@@ -76,6 +82,13 @@ impl TrainParams {
     pub fn sigma_at(&self, step: u64) -> f64 {
         let end = self.exploration_sigma_end.unwrap_or(self.exploration_sigma);
         self.exploration_sigma + (end - self.exploration_sigma) * self.progress(step)
+    }
+
+    /// The noise factor of a new episode (`exploration_episode_scale_min`); no draw when off,
+    /// so configs without it keep their random streams.
+    fn draw_episode_scale(&self, rng: &mut impl Rng) -> f32 {
+        let min = self.exploration_episode_scale_min;
+        if min < 1.0 { rng.random_range(min..=1.0) as f32 } else { 1.0 }
     }
 
     /// Learning-rate multiplier at env step `step` (the schedule of `lr_end_factor`).
@@ -137,7 +150,8 @@ impl<E: Env> Trainer<E> {
         let k = if agent_params.critic_per_term { env.reward_terms().len().max(1) } else { 1 };
         let (init, sample) = (rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
         let agent = Agent::new(agent_params, o, a, k, init, sample);
-        let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
+        let mut noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
+        noise.episode_scale = params.draw_episode_scale(&mut rng);
         Self {
             replay: Replay::new(params.buffer_size, o, a, k),
             rew: vec![0.0; k],
@@ -198,6 +212,7 @@ impl<E: Env> Trainer<E> {
             self.ep_components.iter_mut().for_each(|c| *c = 0.0);
             self.noise.reset();
             self.env.reset(self.rng.next_u64(), &mut self.obs);
+            self.noise.episode_scale = self.params.draw_episode_scale(&mut self.rng);
         }
         if self.step >= self.params.learning_starts {
             if self.params.lr_end_factor.is_some() {

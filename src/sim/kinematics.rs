@@ -142,6 +142,18 @@ impl ExcavatorParams {
     /// (φ3 = -π/2), boom above the foot–pivot line (the only posture an excavator uses).
     /// Errors say why the point is out of reach.
     pub fn inverse_vertical(&self, tip: &Vector3<f64>) -> Result<[f64; N_JOINTS], IkError> {
+        let q = self.vertical_angles(tip)?;
+        for (j, &qj) in q.iter().enumerate().skip(1) {
+            let (lo, hi) = self.joint_range(j).expect("non-swing joints have a range");
+            if qj < lo - 1e-9 || qj > hi + 1e-9 {
+                return Err(IkError::JointLimit { joint: JOINT_NAMES[j], angle_rad: qj, min_rad: lo, max_rad: hi });
+            }
+        }
+        Ok(q)
+    }
+
+    /// The angles of `inverse_vertical` without the joint-range check (they may lie outside).
+    pub fn vertical_angles(&self, tip: &Vector3<f64>) -> Result<[f64; N_JOINTS], IkError> {
         let swing = tip.y.atan2(tip.x);
         let reach = tip.x.hypot(tip.y);
         // bucket pivot straight above the tip, relative to the boom foot in the swing plane
@@ -155,14 +167,7 @@ impl ExcavatorParams {
         let arm = -cos_arm.acos();
         let boom = dz.atan2(dx) - (l2 * arm.sin()).atan2(l1 + l2 * arm.cos());
         let bucket = -FRAC_PI_2 - boom - arm;
-        let q = [swing, boom, arm, bucket];
-        for (j, &qj) in q.iter().enumerate().skip(1) {
-            let (lo, hi) = self.joint_range(j).expect("non-swing joints have a range");
-            if qj < lo - 1e-9 || qj > hi + 1e-9 {
-                return Err(IkError::JointLimit { joint: JOINT_NAMES[j], angle_rad: qj, min_rad: lo, max_rad: hi });
-            }
-        }
-        Ok(q)
+        Ok([swing, boom, arm, bucket])
     }
 }
 
