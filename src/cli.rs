@@ -225,6 +225,8 @@ fn eval_cmd(a: EvalArgs) -> Result<(), Failure> {
             (c, Box::new(IkController::new(g)), "ik".to_string())
         }
     };
+    // the geometry the policy was trained on: its IK view keeps it on another machine
+    let trained_geometry = cfg.excavator.clone();
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own
         // observation and reward settings stay those it was trained with
@@ -246,6 +248,7 @@ fn eval_cmd(a: EvalArgs) -> Result<(), Failure> {
         std::fs::create_dir_all(dir).map_err(|e| input(format!("{}: cannot create: {e}", dir.display())))?;
     }
     let mut env = run::env_from(&cfg);
+    env.set_ik_geometry(trained_geometry);
     let results = eval::evaluate(ctl.as_mut(), &trajs, &mut env, &cfg.eval);
     let metrics: Vec<Metrics> = results.iter().map(|r| r.0.clone()).collect();
     if let Some(dir) = &a.out {

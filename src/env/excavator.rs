@@ -159,6 +159,11 @@ pub struct ExcavatorEnv {
     /// The configured machine; training episodes may draw variants of it (`randomize`).
     nominal: (ExcavatorParams, ActuatorParams),
     randomize: RandomizeParams,
+    /// The geometry the policy's IK view (`obs_joint_target_scale_rad`) assumes: the
+    /// configured machine, not a randomised episode's variant; `set_ik_geometry` for a policy
+    /// evaluated on another machine than it was trained for.
+    #[serde(default)]
+    ik_model: ExcavatorParams,
     target: Vector3<f64>,
     target_vel: Vector3<f64>,
     /// Control steps left in the current target segment (an integer, so the target stops
@@ -193,6 +198,7 @@ impl ExcavatorEnv {
         Self {
             params,
             machine,
+            ik_model: exc.clone(),
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
             target,
@@ -215,6 +221,11 @@ impl ExcavatorEnv {
     pub fn with_randomize(mut self, r: RandomizeParams) -> Self {
         self.randomize = r;
         self
+    }
+
+    /// The geometry the IK view assumes (default: the configured machine's).
+    pub fn set_ik_geometry(&mut self, geometry: ExcavatorParams) {
+        self.ik_model = geometry;
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -381,13 +392,14 @@ impl ExcavatorEnv {
             put(obs, &mut k, vals.map(|v| (v / p.obs_fine_error_scale_m).tanh()));
         }
         if p.obs_joint_target_scale_rad > 0.0 {
-            let (exc, dt) = (&m.params, p.control_dt_s);
+            let (exc, dt) = (&self.ik_model, p.control_dt_s);
             let ahead = self.target + self.target_vel * dt;
             let (err, vel) = match (exc.vertical_angles(&self.target), exc.vertical_angles(&ahead)) {
                 (Ok(qt), Ok(qa)) => {
                     let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
                     let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], m.q()[j], j));
-                    let vel: [f64; N_JOINTS] = std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / exc.speed_limits(j).0);
+                    let vel: [f64; N_JOINTS] =
+                        std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / m.params.speed_limits(j).0);
                     (err, vel)
                 }
                 _ => ([0.0; N_JOINTS], [0.0; N_JOINTS]),
@@ -646,6 +658,12 @@ mod tests {
         let q = exc.inverse_vertical(&target).unwrap();
         e.reset_to(q, target, &mut obs);
         assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
+        // an IK that assumes another geometry sees an error where there is none
+        let mut e2 = e.clone();
+        e2.set_ik_geometry(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() });
+        e2.reset_to(q, target, &mut obs);
+        assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
+        e.reset_to(q, target, &mut obs);
         // the boom 5 mrad low and the target moving at 0.3 m/s along -y
         let vel = Vector3::new(0.0, -0.3, 0.0);
         e.reset_to([q[0], q[1] - 0.005, q[2], q[3]], target, &mut obs);
