@@ -128,8 +128,8 @@ pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> V
     Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
 }
 
-/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`, given
-/// after actions that changed by `da` since the previous step.
+/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`; `da`
+/// is the change of the actor's actions since the previous step (the action-rate cost).
 pub fn evaluate(
     p: &RewardParams,
     swing_rad: f64,
