@@ -128,6 +128,27 @@ pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> V
     Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
 }
 
+/// The signed errors the independent reward's terms measure; their sizes are d^swg,
+/// d^{bm·arm} and d^bkt (eqs. 10-12).
+pub struct TermErrors {
+    /// wrap(θ̂^swg - θ^swg), rad: the target's azimuth minus the swing, on the circle.
+    pub swing_rad: f64,
+    /// p̂^{bm·arm} - p^{bm·arm}, m.
+    pub arm_tip_m: Vector3<f64>,
+    /// p̂^bkt - P, m, with p̂^bkt straight below the ACTUAL bucket pivot (eq. 9).
+    pub bucket_m: Vector3<f64>,
+}
+
+pub fn term_errors(swing_rad: f64, pose: &Pose, target: &Vector3<f64>, bucket_m: f64) -> TermErrors {
+    let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
+    let bkt_target = Vector3::new(pose.arm_tip.x, pose.arm_tip.y, pose.arm_tip.z - bucket_m);
+    TermErrors {
+        swing_rad: wrap_angle(swing_target - swing_rad),
+        arm_tip_m: arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip,
+        bucket_m: bkt_target - pose.tip,
+    }
+}
+
 /// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`; `da`
 /// is the change of the actor's actions since the previous step (the action-rate cost).
 pub fn evaluate(
@@ -139,12 +160,10 @@ pub fn evaluate(
     u: &[f64; 4],
     da: &[f64; 4],
 ) -> RewardTerms {
-    let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
-    let d_swg = wrap_angle(swing_target - swing_rad).abs(); // eq. (10), on the circle
-    let d_bmarm = (arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip).norm(); // eq. (11)
-    // p̂^{bkt}: straight below the ACTUAL bucket pivot (eq. 9)
-    let bkt_target = Vector3::new(pose.arm_tip.x, pose.arm_tip.y, pose.arm_tip.z - bucket_m);
-    let d_bkt = (bkt_target - pose.tip).norm(); // eq. (12)
+    let e = term_errors(swing_rad, pose, target, bucket_m);
+    let d_swg = e.swing_rad.abs(); // eq. (10), on the circle
+    let d_bmarm = e.arm_tip_m.norm(); // eq. (11)
+    let d_bkt = e.bucket_m.norm(); // eq. (12)
     let d_tip = (target - pose.tip).norm();
     let reach_m = target.x.hypot(target.y); // l̂_xy, eq. (7)
     let (r_swg, r_bmarm, r_bkt) = (p.term(d_swg, d_swg * reach_m), p.term(d_bmarm, d_bmarm), p.term(d_bkt, d_bkt));

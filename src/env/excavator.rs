@@ -159,11 +159,11 @@ pub struct ExcavatorEnv {
     /// The configured machine; training episodes may draw variants of it (`randomize`).
     nominal: (ExcavatorParams, ActuatorParams),
     randomize: RandomizeParams,
-    /// The geometry the policy's IK view (`obs_joint_target_scale_rad`) assumes: the
-    /// configured machine, not a randomised episode's variant; `set_ik_geometry` for a policy
-    /// evaluated on another machine than it was trained for.
+    /// The geometry the policy's IK view (`obs_joint_target_scale_rad`) assumes; none = the
+    /// configured machine's, never a randomised episode's variant (`set_ik_geometry`: a policy
+    /// evaluated on another machine than it was trained for).
     #[serde(default)]
-    ik_model: ExcavatorParams,
+    ik_geometry: Option<ExcavatorParams>,
     target: Vector3<f64>,
     target_vel: Vector3<f64>,
     /// Control steps left in the current target segment (an integer, so the target stops
@@ -198,7 +198,7 @@ impl ExcavatorEnv {
         Self {
             params,
             machine,
-            ik_model: exc.clone(),
+            ik_geometry: None,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
             target,
@@ -225,7 +225,7 @@ impl ExcavatorEnv {
 
     /// The geometry the IK view assumes (default: the configured machine's).
     pub fn set_ik_geometry(&mut self, geometry: ExcavatorParams) {
-        self.ik_model = geometry;
+        self.ik_geometry = Some(geometry);
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -373,9 +373,10 @@ impl ExcavatorEnv {
         if p.obs_tip_error {
             put(obs, &mut k, e.iter().map(|v| v / ERR_SCALE_M));
         }
+        let terms = || reward::term_errors(m.q()[0], pose, &self.target, m.params.bucket_m);
         if p.obs_polar_error {
             let t = &self.target;
-            let swing = wrap_angle(t.y.atan2(t.x) - m.q()[0]) / ANGLE_SCALE_RAD;
+            let swing = terms().swing_rad / ANGLE_SCALE_RAD;
             let reach = (t.xy().norm() - pose.tip.xy().norm()) / ERR_SCALE_M;
             put(obs, &mut k, [swing, reach, e.z / ERR_SCALE_M]);
         }
@@ -383,16 +384,15 @@ impl ExcavatorEnv {
             put(obs, &mut k, e.iter().map(|v| (v / p.obs_fine_error_scale_m).tanh()));
         }
         if p.obs_fine_term_errors {
-            let (t, swing, bucket_m) = (&self.target, m.q()[0], m.params.bucket_m);
+            let (e, swing) = (terms(), m.q()[0]);
             let radial = Vector3::new(swing.cos(), swing.sin(), 0.0); // current swing direction
-            let arc = wrap_angle(t.y.atan2(t.x) - swing) * t.xy().norm(); // eq. (10) · l̂_xy
-            let e_arm = reward::arm_tip_target(t, swing, bucket_m) - pose.arm_tip; // eq. (11)
-            let e_bkt = pose.arm_tip - Vector3::new(0.0, 0.0, bucket_m) - pose.tip; // eq. (12)
-            let vals = [arc, e_arm.dot(&radial), e_arm.z, e_bkt.dot(&radial), e_bkt.z];
+            let arc = e.swing_rad * self.target.xy().norm(); // d^swg · l̂_xy, signed
+            let (arm, bkt) = (e.arm_tip_m, e.bucket_m);
+            let vals = [arc, arm.dot(&radial), arm.z, bkt.dot(&radial), bkt.z];
             put(obs, &mut k, vals.map(|v| (v / p.obs_fine_error_scale_m).tanh()));
         }
         if p.obs_joint_target_scale_rad > 0.0 {
-            let (exc, dt) = (&self.ik_model, p.control_dt_s);
+            let (exc, dt) = (self.ik_geometry.as_ref().unwrap_or(&self.nominal.0), p.control_dt_s);
             let ahead = self.target + self.target_vel * dt;
             let (err, vel) = match (exc.vertical_angles(&self.target), exc.vertical_angles(&ahead)) {
                 (Ok(qt), Ok(qa)) => {
