@@ -1,8 +1,8 @@
 //! Heap allocations in steady state, counted with a global allocator wrapper.
 //!
-//! The project's own code allocates nothing per environment step or per update. The `gemm`
-//! crate allocates its packing buffer inside each large product (at most one allocation per
-//! product, measured here); that is the only allocation left in an update.
+//! Nothing is allocated per environment step or per training step with its update, on one
+//! thread or two: the buffers (workspaces, replay, each thread's matrix-product buffer) are
+//! all allocated before the steady state.
 
 use excavator_rl::config::Config;
 use excavator_rl::env::Env;
@@ -50,33 +50,33 @@ fn steady_state_allocations() {
     }
     assert_eq!(allocs() - before, 0, "env steps allocate");
 
-    // the training loop with TD3 updates (Table I nets, batch 256)
-    let mut cfg = Config::default();
-    cfg.train.learning_starts = 300;
-    cfg.train.buffer_size = 5_000;
-    cfg.env.episode_steps = 100_000; // no episode end inside the measured window
-    let mut t = make_trainer(&cfg);
-    for _ in 0..400 {
-        t.step();
-    }
-    // on one thread, then with the twin critics side by side on two (rayon::join)
-    for threads in [1, 2] {
-        excavator_rl::rl::with_threads(threads, || {
-            t.step(); // the pool's first use
-            let (a0, g0) = (allocs(), gemm::calls());
-            for _ in 0..200 {
-                std::hint::black_box(t.step());
-            }
-            let (n_alloc, n_gemm) = (allocs() - a0, gemm::calls() - g0);
-            assert!(n_gemm > 200 * 40, "{n_gemm} products");
-            assert!(
-                n_alloc <= n_gemm,
-                "{threads} threads: {n_alloc} allocations for {n_gemm} products: something besides gemm allocates"
-            );
-            eprintln!(
-                "200 training steps on {threads} threads: {n_alloc} allocations, all inside {n_gemm} gemm products"
-            );
-        })
-        .expect("pool");
+    // the training loop with TD3 updates: Table I nets at batch 256 (the default config), and
+    // the recommended preset (55 inputs with the IK view, 2 x 64 nets, batch 128)
+    let preset =
+        Config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/td3_independent.toml")))
+            .expect("preset");
+    for (name, mut cfg) in [("default", Config::default()), ("td3_independent.toml", preset)] {
+        cfg.train.learning_starts = 300;
+        cfg.train.buffer_size = 5_000;
+        cfg.env.episode_steps = 100_000; // no episode end inside the measured window
+        let mut t = make_trainer(&cfg);
+        for _ in 0..400 {
+            t.step();
+        }
+        // on one thread, then with the update's independent tasks side by side on two
+        for threads in [1, 2] {
+            excavator_rl::rl::with_threads(threads, || {
+                t.step();
+                let (a0, g0) = (allocs(), gemm::calls());
+                for _ in 0..200 {
+                    std::hint::black_box(t.step());
+                }
+                let (n_alloc, n_gemm) = (allocs() - a0, gemm::calls() - g0);
+                assert!(n_gemm > 200 * 40, "{n_gemm} products");
+                assert_eq!(n_alloc, 0, "{name}, {threads} threads: {n_alloc} allocations in 200 training steps");
+                eprintln!("{name}: 200 training steps on {threads} threads, {n_gemm} products: no allocation");
+            })
+            .expect("pool");
+        }
     }
 }

@@ -17,7 +17,7 @@ fn relu<T: Real>(x: T) -> T {
 }
 
 /// Scalars the MLP runs on (f32 for training, f64 for gradient checks).
-pub trait Real: RealField + Copy + num_traits::One + 'static {}
+pub trait Real: RealField + super::gemm::Element {}
 impl Real for f32 {}
 impl Real for f64 {}
 

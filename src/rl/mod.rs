@@ -11,10 +11,12 @@ pub use trainer::{TrainParams, Trainer};
 
 /// Run `f` inside a rayon pool of `threads` threads: with two, the independent tasks of every
 /// update run side by side (`Agent::update`). The results do not depend on the count.
+/// Every thread of the pool allocates its matrix-product buffer here, before `f`.
 pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()
         .map_err(|e| format!("cannot start {threads} threads: {e}"))?;
+    pool.broadcast(|_| crate::nn::gemm::warm_up());
     Ok(pool.install(f))
 }
