@@ -106,7 +106,10 @@ impl Hydraulics {
                 target
             } else {
                 let out = std::mem::replace(&mut self.delay[self.head], target);
-                self.head = (self.head + 1) % self.delay.len();
+                self.head += 1; // a wrap, not `%`: an integer division per sub-step showed in profiles
+                if self.head == self.delay.len() {
+                    self.head = 0;
+                }
                 out
             };
             for j in 0..N_JOINTS {

@@ -93,7 +93,10 @@ pub struct Pose {
 
 /// Wrap an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(2.0 * PI); // [0, 2π)
+    // a.rem_euclid(2π), [0, 2π), without the fmod call in the usual case: fmod is exact and
+    // returns `a` itself when |a| < 2π (so the result is bit for bit rem_euclid's)
+    let r = if a.abs() < 2.0 * PI { a } else { a % (2.0 * PI) };
+    let w = if r < 0.0 { r + 2.0 * PI } else { r };
     if w > PI { w - 2.0 * PI } else { w }
 }
 
@@ -260,5 +263,22 @@ mod tests {
         assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(-PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(359f64.to_radians()) + 1f64.to_radians()).abs() < 1e-12);
+    }
+
+    /// The fmod-free fast path gives rem_euclid's result bit for bit (the simulator's
+    /// trajectories, and so trained models, must not change with it).
+    #[test]
+    fn wrap_angle_is_rem_euclid_bit_for_bit() {
+        let reference = |a: f64| {
+            let w = a.rem_euclid(2.0 * PI);
+            if w > PI { w - 2.0 * PI } else { w }
+        };
+        let tau = 2.0 * PI;
+        let edges = [0.0, -0.0, PI, -PI, tau, -tau, 3.0 * PI, -3.0 * PI, 1e-300, -1e-300, 1e6, -1e6];
+        let near = edges.iter().flat_map(|&e: &f64| [e, e.next_up(), e.next_down()]);
+        let sweep = (-40_000..=40_000).map(|i| i as f64 * 4e-4 + 1e-9);
+        for a in near.chain(sweep) {
+            assert_eq!(wrap_angle(a).to_bits(), reference(a).to_bits(), "{a:e}");
+        }
     }
 }
