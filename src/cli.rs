@@ -103,6 +103,9 @@ pub enum Cmd {
         /// Threads for the update and training-loop figures (2: the update split in two).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
         threads: u16,
+        /// Measure this config's env, observation, nets and batch (default: Table I nets).
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Write random straight paths in the working region as CSV files (seeded).
     Paths {
@@ -151,7 +154,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             eval_cmd(EvalArgs { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm })
         }
         Cmd::Compare { config, seeds, out, jobs } => compare::compare(&config, seeds, out, jobs),
-        Cmd::Bench { format, reps, threads } => bench::bench(format == Format::Json, reps, threads.into()),
+        Cmd::Bench { format, reps, threads, config } => {
+            bench::bench(format == Format::Json, reps, threads.into(), config.as_deref())
+        }
         Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => paths(seed, n, min_speed_m_s, max_speed_m_s, &out),
     }
 }

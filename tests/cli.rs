@@ -266,3 +266,29 @@ fn quick_preset_learns() {
     // measured: 3.7 cm; an actor that does not move scores about 200 cm
     assert!(mean < 80.0, "linear rmse {mean:.1} cm");
 }
+
+/// `bench --config` measures that config's env and nets (the preset: 55 inputs, batch 128)
+/// and reports every figure as a positive rate; a missing config is a bad input (exit 2).
+#[test]
+fn bench_json_for_a_config() {
+    let cfg = format!("{}/configs/quick.toml", env!("CARGO_MANIFEST_DIR"));
+    let o = run(&["bench", "--reps", "1", "--format", "json", "--config", &cfg]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+    assert_eq!(j["obs_dim"], 55);
+    assert_eq!(j["batch_size"], 128);
+    for key in [
+        "env_steps_per_s",
+        "td3_updates_per_s_b256",
+        "td3_updates_per_s_b100",
+        "updates_per_s_config_batch",
+        "train_steps_per_s",
+        "gflops_b256",
+    ] {
+        let v = j[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {j}"));
+        assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+    }
+    let o = run(&["bench", "--config", "/no/such/bench.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/no/such/bench.toml"), "{}", stderr(&o));
+}
