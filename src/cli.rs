@@ -49,9 +49,10 @@ pub enum Cmd {
         /// Continue the interrupted run in DIR.
         #[arg(long, conflicts_with_all = ["config", "seed", "out"])]
         resume: Option<PathBuf>,
-        /// Threads per update: 2 runs its independent tasks side by side (same results).
-        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
-        threads: u16,
+        /// Threads per update: 2 runs its independent tasks side by side (same results;
+        /// default 2 when the machine has two cores or more, else 1).
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64))]
+        threads: Option<u16>,
     },
     /// Evaluate a policy (or the IK reference) along trajectories.
     Eval {
@@ -148,7 +149,10 @@ impl From<RunError> for Failure {
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
         Cmd::Train { config, seed, out, resume, threads } => {
-            train(TrainOptions { config, seed, out, resume, progress: true, threads: threads.into() })
+            // the update splits into two independent halves: a third thread has nothing to do
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let threads = threads.map_or(cores.min(2), usize::from);
+            train(TrainOptions { config, seed, out, resume, progress: true, threads })
         }
         Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm } => {
             eval_cmd(EvalArgs { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm })
