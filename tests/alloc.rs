@@ -3,27 +3,48 @@
 //! Nothing is allocated per environment step or per training step with its update, on one
 //! thread or two: the buffers (workspaces, replay, each thread's matrix-product buffer) are
 //! all allocated before the steady state.
+//!
+//! Only the threads doing the measured work count (the test's own thread and the threads of
+//! the training pool): libtest's main thread allocates for its own bookkeeping at moments of
+//! its choosing, and once landed 4 allocations inside the environment's window.
 
 use excavator_rl::config::Config;
 use excavator_rl::env::Env;
 use excavator_rl::nn::gemm;
 use excavator_rl::run::{env_from, make_trainer};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // const-initialised, no destructor: safe to read inside the allocator
+    static TRACKED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Count this thread's allocations from now on.
+fn track_this_thread() {
+    TRACKED.with(|t| t.set(true));
+}
+
+fn count() {
+    if TRACKED.with(|t| t.get()) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(p, l, n) }
     }
 }
@@ -35,9 +56,14 @@ fn allocs() -> u64 {
     ALLOCS.load(Ordering::SeqCst)
 }
 
-/// One test function: the counters are process-wide and tests run in parallel threads.
+/// One test function: the counter is process-wide and tests run in parallel threads.
 #[test]
 fn steady_state_allocations() {
+    track_this_thread();
+    // the counter works: a boxed value on this thread counts
+    let a0 = allocs();
+    std::hint::black_box(Box::new(1u64));
+    assert_eq!(allocs() - a0, 1);
     // the simulator with reward and observation: none
     let mut env = env_from(&Config::default());
     let mut obs = vec![0.0; 17];
@@ -66,6 +92,7 @@ fn steady_state_allocations() {
         // on one thread, then with the update's independent tasks side by side on two
         for threads in [1, 2] {
             excavator_rl::rl::with_threads(threads, || {
+                rayon::broadcast(|_| track_this_thread()); // every thread of the pool
                 t.step();
                 let (a0, g0) = (allocs(), gemm::calls());
                 for _ in 0..200 {
