@@ -5,8 +5,9 @@
 //! all allocated before the steady state.
 //!
 //! Only the threads doing the measured work count (the test's own thread and the threads of
-//! the training pool): libtest's main thread allocates for its own bookkeeping at moments of
-//! its choosing, and once landed 4 allocations inside the environment's window.
+//! the training pool). Counting every thread, a CI run once saw 4 allocations inside the
+//! environment's window that 30 local runs never showed; other threads of the process
+//! (libtest's own, most likely) allocate at moments of their choosing.
 
 use excavator_rl::config::Config;
 use excavator_rl::env::Env;
