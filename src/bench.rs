@@ -2,7 +2,8 @@
 //! after a warm-up. The environment runs on one thread; the update and training-loop figures
 //! in a pool of `--threads` (2: the update's independent tasks side by side, `Agent::update`).
 //! Without `--config` the nets are Table I's (the default config); with it, the config's
-//! environment, observation, nets and batch size.
+//! environment, observation, nets and batch size. The ceiling the update is compared with is
+//! measured too (`fma_peak_gflops`): the clock of these machines varies from day to day.
 
 use crate::cli::Failure;
 use crate::config::Config;
@@ -14,8 +15,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
-/// Median of `reps` timings of `f`, as `work / seconds` per run; one untimed warm-up first.
-fn median_rate(reps: usize, work: f64, mut f: impl FnMut()) -> f64 {
+/// `reps` timings of `f` as `work / seconds` per run, sorted; one untimed warm-up first.
+fn rates(reps: usize, work: f64, mut f: impl FnMut()) -> Vec<f64> {
     f();
     let mut rates: Vec<f64> = (0..reps.max(1))
         .map(|_| {
@@ -25,7 +26,13 @@ fn median_rate(reps: usize, work: f64, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     rates.sort_by(f64::total_cmp);
-    rates[rates.len() / 2]
+    rates
+}
+
+/// The median of `rates`.
+fn median_rate(reps: usize, work: f64, f: impl FnMut()) -> f64 {
+    let r = rates(reps, work, f);
+    r[r.len() / 2]
 }
 
 /// Control steps of the simulator (sub-steps, kinematics, reward, observation) per second.
@@ -47,6 +54,71 @@ pub fn env_steps_per_s(cfg: &Config, reps: usize) -> f64 {
         }
         std::hint::black_box(&obs);
     })
+}
+
+/// Independent FMA chains per loop round: with a latency of 4 cycles and two FMA ports, 8
+/// keep both ports busy; 12 leave a margin.
+const CHAINS: usize = 12;
+
+/// `rounds` × `CHAINS` fused multiply-adds on 16 f32 lanes (AVX-512), x ← x·a + b: the chains
+/// converge to b/(1 - a) = 1 (no overflow, no subnormals). Returns their sum.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fma_rounds_avx512(rounds: u64) -> f32 {
+    use std::arch::x86_64::*;
+    let (a, b) = (_mm512_set1_ps(0.999_999), _mm512_set1_ps(1e-6));
+    let mut x = [_mm512_set1_ps(0.0); CHAINS];
+    for _ in 0..rounds {
+        for x in &mut x {
+            *x = _mm512_fmadd_ps(*x, a, b);
+        }
+    }
+    x.iter().map(|&v| _mm512_reduce_add_ps(v)).sum()
+}
+
+/// The same on 8 lanes (AVX2 with FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn fma_rounds_avx2(rounds: u64) -> f32 {
+    use std::arch::x86_64::*;
+    let (a, b) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-6));
+    let mut x = [_mm256_set1_ps(0.0); CHAINS];
+    for _ in 0..rounds {
+        for x in &mut x {
+            *x = _mm256_fmadd_ps(*x, a, b);
+        }
+    }
+    let s = x.iter().fold(_mm256_set1_ps(0.0), |s, &v| _mm256_add_ps(s, v));
+    let q = _mm_add_ps(_mm256_castps256_ps128(s), _mm256_extractf128_ps::<1>(s));
+    let q = _mm_hadd_ps(q, q);
+    _mm_cvtss_f32(_mm_hadd_ps(q, q))
+}
+
+/// The f32 FMA ceiling of the threads of the current pool, measured: all run `fma_rounds_*`
+/// at once (the widest the CPU has), GFLOP/s of them together, the best of `reps` + 2 runs
+/// (a ceiling: interruptions only lower a run). `None` on a CPU without FMA vectors (the
+/// ratio to the ceiling is then not reported).
+pub fn fma_peak_gflops(reps: usize) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let (lanes, run): (usize, fn(u64) -> f32) = if is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has the instructions the function is compiled for
+            (16, |n| unsafe { fma_rounds_avx512(n) })
+        } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: as above
+            (8, |n| unsafe { fma_rounds_avx2(n) })
+        } else {
+            return None;
+        };
+        let rounds = 10_000_000u64; // about 0.03-0.06 s at 2-3.5 GHz
+        let flop = (rayon::current_num_threads() * CHAINS * lanes * 2) as f64 * rounds as f64;
+        let r = rates(reps + 2, flop / 1e9, || {
+            rayon::broadcast(|_| std::hint::black_box(run(std::hint::black_box(rounds))));
+        });
+        r.last().copied()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
 }
 
 /// A trainer of `cfg` (with `batch` if given) whose replay holds its first 1,000 transitions
@@ -94,7 +166,9 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
     let cfg = config.map(Config::load).transpose().map_err(|e| input(e.to_string()))?.unwrap_or_default();
     let batch = cfg.agent.batch_size;
     let env = env_steps_per_s(&cfg, reps);
-    let ((u256, flops256), (u100, _), (u_cfg, flops_cfg), train) = crate::rl::with_threads(threads, || {
+    let ((u256, flops256), (u100, _), (u_cfg, flops_cfg), train, peak) = crate::rl::with_threads(threads, || {
+        // the clock drifts within minutes: the ceiling is the best of runs before and after
+        let peak_before = fma_peak_gflops(reps);
         let u256 = updates_per_s(&cfg, 256, reps);
         let u100 = updates_per_s(&cfg, 100, reps);
         let u_cfg = match batch {
@@ -102,10 +176,14 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
             100 => u100,
             b => updates_per_s(&cfg, b, reps),
         };
-        (u256, u100, u_cfg, train_steps_per_s(&cfg, reps))
+        let train = train_steps_per_s(&cfg, reps);
+        let peak = peak_before.zip(fma_peak_gflops(reps)).map(|(a, b)| a.max(b));
+        (u256, u100, u_cfg, train, peak)
     })
     .map_err(input)?;
     let gflops = u256 * flops256 / 1e9;
+    // the update at batch 256 against the measured ceiling of the same threads
+    let ceiling = peak.map(|p| p * 1e9 / flops256);
     let sizes = |h: &[usize]| h.iter().map(|n| n.to_string()).collect::<Vec<_>>().join("x");
     let nets = format!(
         "actor {}, critics {} / {}",
@@ -126,6 +204,9 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
             "train_steps_per_s": train,
             "gflops_b256": gflops,
             "gflops_config_batch": u_cfg * flops_cfg / 1e9,
+            "fma_peak_gflops": peak,
+            "ceiling_updates_per_s_b256": ceiling,
+            "fraction_of_peak_b256": peak.map(|p| gflops / p),
             "reps": reps,
             "threads": threads,
         });
@@ -138,6 +219,44 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
         println!("{:<40} {:>14.1}", format!("updates/s, batch {batch} (the config's)"), u_cfg);
         println!("{:<40} {:>14.1}", format!("training loop steps/s (batch {batch})"), train);
         println!("{:<40} {:>14.1}   ({:.0} MFLOP/update)", "GFLOP/s of the update, batch 256", gflops, flops256 / 1e6);
+        match (peak, ceiling) {
+            (Some(p), Some(c)) => {
+                println!("{:<40} {:>14.1}", format!("FMA peak GFLOP/s, {threads} thread(s)"), p);
+                println!(
+                    "{:<40} {:>14.0}   ({:.0} % of it reached)",
+                    "ceiling: updates/s at batch 256",
+                    c,
+                    100.0 * u256 / c
+                );
+            }
+            _ => println!("FMA peak: not measured (no AVX2/AVX-512 FMA on this CPU)"),
+        }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// Each FMA chain follows x ← x·a + b from 0: after r rounds x = (1 - aʳ)·b/(1 - a), so the
+    /// loops compute what is counted (12 chains × lanes of them), on each path the CPU has.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn fma_loops_compute_the_counted_chains() {
+        let r = 1000u64;
+        let x = (1.0 - 0.999_999f64.powi(r as i32)) * 1e-6 / (1.0 - 0.999_999f64);
+        let check = |got: f32, lanes: usize| {
+            let want = x * (super::CHAINS * lanes) as f64;
+            assert!((got as f64 - want).abs() < 1e-3 * want, "{got} vs {want}");
+        };
+        if is_x86_feature_detected!("avx512f") {
+            // SAFETY: checked above
+            check(unsafe { super::fma_rounds_avx512(r) }, 16);
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: checked above
+            check(unsafe { super::fma_rounds_avx2(r) }, 8);
+        }
+        let peak = crate::rl::with_threads(1, || super::fma_peak_gflops(1)).expect("pool");
+        assert!(peak.is_none_or(|p| p.is_finite() && p > 0.0), "{peak:?}");
+    }
 }

@@ -268,7 +268,8 @@ fn quick_preset_learns() {
 }
 
 /// `bench --config` measures that config's env and nets (the preset: 55 inputs, batch 128)
-/// and reports every figure as a positive rate; a missing config is a bad input (exit 2).
+/// and reports every figure as a positive rate, and the measured FMA ceiling; a missing config
+/// is a bad input (exit 2).
 #[test]
 fn bench_json_for_a_config() {
     let cfg = format!("{}/configs/quick.toml", env!("CARGO_MANIFEST_DIR"));
@@ -287,6 +288,13 @@ fn bench_json_for_a_config() {
     ] {
         let v = j[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {j}"));
         assert!(v.is_finite() && v > 0.0, "{key} = {v}");
+    }
+    // the measured ceiling (null on a CPU without FMA vectors): no product runs above it
+    // (margin for the noise between the two measurements)
+    if let Some(peak) = j["fma_peak_gflops"].as_f64() {
+        let frac = j["fraction_of_peak_b256"].as_f64().expect("fraction with a peak");
+        assert!(peak > 0.0 && frac > 0.0 && frac < 1.5, "peak {peak}, fraction {frac}");
+        assert!(j["ceiling_updates_per_s_b256"].as_f64().is_some_and(|c| c > 0.0), "{j}");
     }
     let o = run(&["bench", "--config", "/no/such/bench.toml"]);
     assert_eq!(o.status.code(), Some(2));
