@@ -150,8 +150,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {
         Cmd::Train { config, seed, out, resume, threads } => {
             // the update splits into two independent halves: a third thread has nothing to do
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let threads = threads.map_or(cores.min(2), usize::from);
+            let threads = threads.map_or(crate::rl::cores().min(2), usize::from);
             train(TrainOptions { config, seed, out, resume, progress: true, threads })
         }
         Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm } => {

@@ -104,7 +104,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
             queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
         }
     }
-    let n_jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let n_jobs = jobs.unwrap_or_else(crate::rl::cores).max(1);
     eprintln!(
         "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
         queue.len(),

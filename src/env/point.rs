@@ -44,8 +44,8 @@ impl Env for PointGoal {
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
-        for i in 0..2 {
-            self.x[i] = (self.x[i] + GAIN * action[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
+        for (x, a) in self.x.iter_mut().zip(action) {
+            *x = (*x + GAIN * a.clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
         }
         self.steps += 1;
         self.observe(obs);

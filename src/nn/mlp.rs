@@ -218,12 +218,12 @@ mod tests {
             net.backward(&mut ws, &d_out, Some(&mut grads), true);
             let dx = ws.input_grad().clone();
             let h = 1e-6;
-            for i in 0..net.params.len() {
+            for (i, &g) in grads.iter().enumerate() {
                 let (mut p, mut m) = (net.clone(), net.clone());
                 p.params[i] += h;
                 m.params[i] -= h;
                 let fd = (loss(&p, &x, &mut ws) - loss(&m, &x, &mut ws)) / (2.0 * h);
-                assert!((fd - grads[i]).abs() < 1e-7 * (1.0 + fd.abs()), "param {i}: fd {fd} vs {}", grads[i]);
+                assert!((fd - g).abs() < 1e-7 * (1.0 + fd.abs()), "param {i}: fd {fd} vs {g}");
             }
             for i in 0..x.len() {
                 let (mut xp, mut xm) = (x.clone(), x.clone());

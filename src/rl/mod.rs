@@ -20,3 +20,9 @@ pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Re
     pool.broadcast(|_| crate::nn::gemm::warm_up());
     Ok(pool.install(f))
 }
+
+/// Cores this process may use (1 if the system does not say): the default of `train
+/// --threads` (at most 2) and of `compare --jobs`.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

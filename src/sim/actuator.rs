@@ -112,6 +112,7 @@ impl Hydraulics {
                 }
                 out
             };
+            #[expect(clippy::needless_range_loop, reason = "joint j of six arrays: the maths reads best indexed")]
             for j in 0..N_JOINTS {
                 self.v[j] += self.alpha[j] * (delayed[j] - self.v[j]);
                 let q = self.q[j] + self.v[j] * self.h;
