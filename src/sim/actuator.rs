@@ -101,6 +101,12 @@ impl Hydraulics {
     /// Advance one control period holding the commands `u` (normalised, clipped to [-1, 1]).
     pub fn step(&mut self, u: &[f64; N_JOINTS], substeps: usize) {
         let target: [f64; N_JOINTS] = std::array::from_fn(|j| self.speed_target(j, u[j]));
+        // the state in locals over the sub-steps (kept in registers), and the swing's missing
+        // range as ±∞ (clamping to it changes nothing), so that the four joints run as one
+        // vector loop; the swing is wrapped after it
+        let (mut q, mut v) = (self.q, self.v);
+        let lo: [f64; N_JOINTS] = std::array::from_fn(|j| self.range[j].map_or(f64::NEG_INFINITY, |r| r.0));
+        let hi: [f64; N_JOINTS] = std::array::from_fn(|j| self.range[j].map_or(f64::INFINITY, |r| r.1));
         for _ in 0..substeps {
             let delayed = if self.delay.is_empty() {
                 target
@@ -112,22 +118,18 @@ impl Hydraulics {
                 }
                 out
             };
-            #[expect(clippy::needless_range_loop, reason = "joint j of six arrays: the maths reads best indexed")]
             for j in 0..N_JOINTS {
-                self.v[j] += self.alpha[j] * (delayed[j] - self.v[j]);
-                let q = self.q[j] + self.v[j] * self.h;
-                self.q[j] = match self.range[j] {
-                    None => wrap_angle(q),
-                    Some((lo, hi)) => {
-                        // the cylinder is at its end stop: no further motion outwards
-                        if q <= lo || q >= hi {
-                            self.v[j] = 0.0;
-                        }
-                        q.clamp(lo, hi)
-                    }
-                };
+                v[j] += self.alpha[j] * (delayed[j] - v[j]);
+                let next = q[j] + v[j] * self.h;
+                // at an end stop the cylinder stops: no further motion outwards
+                if next <= lo[j] || next >= hi[j] {
+                    v[j] = 0.0;
+                }
+                q[j] = next.clamp(lo[j], hi[j]);
             }
+            q[0] = wrap_angle(q[0]);
         }
+        (self.q, self.v) = (q, v);
     }
 
     /// Sub-step length h, s.
@@ -213,6 +215,48 @@ mod tests {
                 assert!(h.q[0] > -std::f64::consts::PI && h.q[0] <= std::f64::consts::PI);
             }
         }
+    }
+
+    /// The sub-step loop (the four joints as one vector loop, the swing's range as ±∞) against
+    /// the model written joint by joint: the same angles and speeds bit for bit, over random
+    /// commands that drive every joint into its end stops and the swing around the circle.
+    #[test]
+    fn substeps_agree_with_the_plain_model_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let (mut h, _, exc) = setup();
+        let mut plain = h.clone();
+        let mut delay: std::collections::VecDeque<[f64; N_JOINTS]> = plain.delay.iter().copied().collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut stops, mut wraps) = (0, 0);
+        for k in 0..3000 {
+            let u: [f64; N_JOINTS] = std::array::from_fn(|_| rng.random_range(-1.5..1.5));
+            let u = if k % 500 < 250 { u.map(|x| x.abs()) } else { u }; // long pushes: end stops
+            h.step(&u, 10);
+            let target: [f64; N_JOINTS] = std::array::from_fn(|j| plain.speed_target(j, u[j]));
+            for _ in 0..10 {
+                delay.push_back(target);
+                let d = delay.pop_front().expect("a delay of whole sub-steps");
+                for j in 0..N_JOINTS {
+                    plain.v[j] += plain.alpha[j] * (d[j] - plain.v[j]);
+                    let q = plain.q[j] + plain.v[j] * plain.h;
+                    plain.q[j] = match exc.joint_range(j) {
+                        None => {
+                            wraps += (q.abs() > std::f64::consts::PI) as usize;
+                            wrap_angle(q)
+                        }
+                        Some((lo, hi)) if q <= lo || q >= hi => {
+                            plain.v[j] = 0.0;
+                            stops += 1;
+                            q.clamp(lo, hi)
+                        }
+                        Some(_) => q,
+                    };
+                }
+            }
+            assert_eq!(h.q.map(f64::to_bits), plain.q.map(f64::to_bits), "step {k}");
+            assert_eq!(h.v.map(f64::to_bits), plain.v.map(f64::to_bits), "step {k}");
+        }
+        assert!(stops > 1000 && wraps > 0, "the run exercised {stops} end stops and {wraps} wraps");
     }
 
     #[test]
