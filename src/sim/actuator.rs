@@ -236,8 +236,8 @@ mod tests {
             for _ in 0..10 {
                 delay.push_back(target);
                 let d = delay.pop_front().expect("a delay of whole sub-steps");
-                for j in 0..N_JOINTS {
-                    plain.v[j] += plain.alpha[j] * (d[j] - plain.v[j]);
+                for (j, d_j) in d.into_iter().enumerate() {
+                    plain.v[j] += plain.alpha[j] * (d_j - plain.v[j]);
                     let q = plain.q[j] + plain.v[j] * plain.h;
                     plain.q[j] = match exc.joint_range(j) {
                         None => {
