@@ -215,6 +215,19 @@ fn each_critic(critics: &mut [Net], f: impl Fn(&mut Net) -> f64 + Sync) -> f64 {
     }
 }
 
+/// One half of a critic for a forward pass: the network (online or target) and its workspace.
+type Pass<'a> = (&'a Mlp, &'a mut Workspace);
+
+/// `f` on each present item, two side by side (`rayon::join`), as `each_critic`.
+fn side_by_side(items: &mut [Option<Pass>; 2], f: impl Fn(&mut Pass) + Sync) {
+    match items {
+        [Some(a), Some(b)] => {
+            rayon::join(|| f(a), || f(b));
+        }
+        _ => items.iter_mut().flatten().for_each(f),
+    }
+}
+
 /// Phase 1 of an update: a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target
 /// actor's workspace output (B × act_dim); TD3's smoothing, none for DDPG.
 fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng, p: &AgentParams) {
@@ -304,8 +317,10 @@ impl Agent {
     /// One gradient update from a batch sampled out of `replay`, as four phases whose tasks
     /// are independent (`rayon::join`: side by side in a pool of two threads, in this order
     /// in a pool of one; each task touches its own buffers, so the numbers are the same):
-    /// 1. π'(s') with the smoothing noise ‖ each online critic on (s, a);
-    /// 2. each target critic on (s', a'), then y;
+    /// 1. π'(s') with the smoothing noise, then each target critic on (s', a') ‖ each online
+    ///    critic on (s, a) (one phase, not two: the target critics start as soon as a' is
+    ///    there, beside whatever is left of the online ones; +6 % on two threads);
+    /// 2. y from the target critics;
     /// 3. each critic's backward and Adam step ‖ the online actor on s (and s') if the actor
     ///    is due;
     /// 4. the actor's step through Q_1 (its forward and input gradient on the two halves of
@@ -316,14 +331,26 @@ impl Agent {
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(self.params.delay());
         let (p, batch) = (&self.params, &self.batch);
-        let (actor, critics, rng) = (&mut self.actor, &mut self.critics, &mut self.rng);
+        let (actor, rng) = (&mut self.actor, &mut self.rng);
+        // each critic's online half (net, workspace) and target half, for tasks side by side
+        let (mut online, mut target): ([Option<Pass>; 2], [Option<Pass>; 2]) = Default::default();
+        for (k, c) in self.critics.iter_mut().enumerate() {
+            online[k] = Some((&c.online, &mut c.ws));
+            target[k] = Some((&c.target, &mut c.ws_target));
+        }
         rayon::join(
-            || target_actions(actor, &batch.next_obs, rng, p),
             || {
-                each_critic(critics, |c| {
-                    write_critic_input(&mut c.ws, &batch.obs, &batch.act, 0);
-                    c.online.forward(&mut c.ws);
-                    0.0
+                target_actions(actor, &batch.next_obs, rng, p);
+                let a_next = actor.ws_target.output();
+                side_by_side(&mut target, |(net, ws)| {
+                    write_critic_input(ws, &batch.next_obs, a_next, 0);
+                    net.forward(ws);
+                });
+            },
+            || {
+                side_by_side(&mut online, |(net, ws)| {
+                    write_critic_input(ws, &batch.obs, &batch.act, 0);
+                    net.forward(ws);
                 })
             },
         );
@@ -382,16 +409,10 @@ impl Agent {
         stats
     }
 
-    /// Phase 2: the target critics on (s', a') side by side, then
+    /// Phase 2, from the target critics' outputs on (s', a'):
     /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim), with R and γ^m of
     /// the n-step sample (m = 1 with `n_step = 1`).
     fn compute_targets(&mut self) {
-        let (a_next, next_obs) = (self.actor.ws_target.output(), &self.batch.next_obs);
-        each_critic(&mut self.critics, |c| {
-            write_critic_input(&mut c.ws_target, next_obs, a_next, 0);
-            c.target.forward(&mut c.ws_target);
-            0.0
-        });
         // TD3's clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j (with one
         // output, min_k Q'_k); all of that row's terms come from it
         let (batch, y) = (&self.batch, &mut self.y);
