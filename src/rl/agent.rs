@@ -202,10 +202,11 @@ pub struct Agent {
     q_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
 }
 
-/// `f` on every critic; the twins of TD3 run side by side (`rayon::join`: on two threads
-/// inside a rayon pool of two, one after the other in a pool of one). Each call touches only
-/// its own critic, so the result is the same either way. Returns the sum of `f`'s values.
-fn each_critic(critics: &mut [Net], f: impl Fn(&mut Net) -> f64 + Sync) -> f64 {
+/// `f` on every critic (or on a part of each); the twins of TD3 run side by side
+/// (`rayon::join`: on two threads inside a rayon pool of two, one after the other in a pool
+/// of one). Each call touches only its own critic, so the result is the same either way.
+/// Returns the sum of `f`'s values.
+fn each_critic<T: Send>(critics: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
     match critics {
         [a, b] => {
             let (x, y) = rayon::join(|| f(a), || f(b));
@@ -216,16 +217,15 @@ fn each_critic(critics: &mut [Net], f: impl Fn(&mut Net) -> f64 + Sync) -> f64 {
 }
 
 /// One half of a critic for a forward pass: the network (online or target) and its workspace.
-type Pass<'a> = (&'a Mlp, &'a mut Workspace);
+type Pass<'a> = Option<(&'a Mlp, &'a mut Workspace)>;
 
-/// `f` on each present item, two side by side (`rayon::join`), as `each_critic`.
-fn side_by_side(items: &mut [Option<Pass>; 2], f: impl Fn(&mut Pass) + Sync) {
-    match items {
-        [Some(a), Some(b)] => {
-            rayon::join(|| f(a), || f(b));
-        }
-        _ => items.iter_mut().flatten().for_each(f),
+/// The forward pass of one half of a critic on rows of [s | a].
+fn critic_forward(pass: &mut Pass, s: &DMatrix<f32>, a: &DMatrix<f32>) -> f64 {
+    if let Some((net, ws)) = pass {
+        write_critic_input(ws, s, a, 0);
+        net.forward(ws);
     }
+    0.0
 }
 
 /// Phase 1 of an update: a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target
@@ -333,7 +333,8 @@ impl Agent {
         let (p, batch) = (&self.params, &self.batch);
         let (actor, rng) = (&mut self.actor, &mut self.rng);
         // each critic's online half (net, workspace) and target half, for tasks side by side
-        let (mut online, mut target): ([Option<Pass>; 2], [Option<Pass>; 2]) = Default::default();
+        let (mut online, mut target): ([Pass; 2], [Pass; 2]) = Default::default();
+        let n = self.critics.len();
         for (k, c) in self.critics.iter_mut().enumerate() {
             online[k] = Some((&c.online, &mut c.ws));
             target[k] = Some((&c.target, &mut c.ws_target));
@@ -342,17 +343,9 @@ impl Agent {
             || {
                 target_actions(actor, &batch.next_obs, rng, p);
                 let a_next = actor.ws_target.output();
-                side_by_side(&mut target, |(net, ws)| {
-                    write_critic_input(ws, &batch.next_obs, a_next, 0);
-                    net.forward(ws);
-                });
+                each_critic(&mut target[..n], |c| critic_forward(c, &batch.next_obs, a_next));
             },
-            || {
-                side_by_side(&mut online, |(net, ws)| {
-                    write_critic_input(ws, &batch.obs, &batch.act, 0);
-                    net.forward(ws);
-                })
-            },
+            || each_critic(&mut online[..n], |c| critic_forward(c, &batch.obs, &batch.act)),
         );
         self.compute_targets();
         let (b, batch, y) = (self.params.batch_size as f32, &self.batch, &self.y);
