@@ -3,9 +3,8 @@
 //! `Mlp::backward`), on one thread, against the FMA ceiling `bench` measures. Tells how far
 //! the GEMM kernels themselves are from the ceiling, apart from the rest of the update.
 
-use excavator_rl::bench::fma_peak_gflops;
+use excavator_rl::bench::{fma_peak_gflops, median_rate};
 use excavator_rl::nn::gemm::{MatRef, matmul};
-use std::time::Instant;
 
 /// Median GFLOP/s of `dst (m × n) = a·b` with k inner, `a` stored transposed if `ta` (as Xᵀ
 /// in ∂W = Xᵀ·δ) and `b` if `tb` (as Wᵀ in ∂X = δ·Wᵀ).
@@ -17,24 +16,17 @@ fn gflops(m: usize, k: usize, n: usize, ta: bool, tb: bool) -> f64 {
     let bv = if tb { MatRef::col_major(&b, n, k).t() } else { MatRef::col_major(&b, k, n) };
     let flop = 2.0 * (m * k * n) as f64;
     let reps = (1e9 / flop) as usize + 1; // about 1 GFLOP per timing
-    matmul(&mut c, av, bv, false);
-    let mut rates: Vec<f64> = (0..7)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..reps {
-                matmul(&mut c, av, bv, false);
-            }
-            std::hint::black_box(&c);
-            flop * reps as f64 / t.elapsed().as_secs_f64() / 1e9
-        })
-        .collect();
-    rates.sort_by(f64::total_cmp);
-    rates[3]
+    median_rate(7, flop * reps as f64 / 1e9, || {
+        for _ in 0..reps {
+            matmul(&mut c, av, bv, false);
+        }
+        std::hint::black_box(&c);
+    })
 }
 
 fn main() {
-    let peak = |_: ()| excavator_rl::rl::with_threads(1, || fma_peak_gflops(3)).expect("pool");
-    let before = peak(());
+    let peak = || excavator_rl::rl::with_threads(1, || fma_peak_gflops(3)).expect("pool");
+    let before = peak();
     // (what, m, k, n, a transposed, b transposed); 21 = 17 observations + 4 actions
     let shapes = [
         ("forward X·W, hidden 180 -> 180", 256, 180, 180, false, false),
@@ -51,7 +43,7 @@ fn main() {
         }
     })
     .expect("pool");
-    let after = peak(());
+    let after = peak();
     match before.zip(after) {
         Some((b, a)) => println!("FMA ceiling of one thread, before / after: {b:.1} / {a:.1} GFLOP/s"),
         None => println!("FMA ceiling: not measured on this CPU"),

@@ -29,8 +29,8 @@ fn rates(reps: usize, work: f64, mut f: impl FnMut()) -> Vec<f64> {
     rates
 }
 
-/// The median of `rates`.
-fn median_rate(reps: usize, work: f64, f: impl FnMut()) -> f64 {
+/// The median of `rates` (also used by `benches/gemm_shapes.rs`).
+pub fn median_rate(reps: usize, work: f64, f: impl FnMut()) -> f64 {
     let r = rates(reps, work, f);
     r[r.len() / 2]
 }
@@ -195,7 +195,7 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
     if json {
         let j = serde_json::json!({
             "config": name,
-            "obs_dim": run::env_from(&cfg).obs_dim(),
+            "obs_dim": cfg.env.obs_dim(),
             "batch_size": batch,
             "env_steps_per_s": env,
             "td3_updates_per_s_b256": u256,
