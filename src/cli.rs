@@ -145,6 +145,20 @@ impl From<RunError> for Failure {
     }
 }
 
+/// Gives SIGPIPE back its default action, which Rust's runtime sets to "ignore": a write to
+/// a closed pipe (`excavator-rl eval | head -1`) then ends the process quietly, as it ends
+/// other Unix tools, instead of failing in `println!` with a panic. A stop then, e.g. during
+/// training, cannot leave a half-written model or checkpoint: those are written to a
+/// temporary file and renamed.
+pub fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any other thread exists; SIG_DFL is a
+    // valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 /// Run a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.cmd {

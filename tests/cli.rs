@@ -300,3 +300,21 @@ fn bench_json_for_a_config() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("/no/such/bench.toml"), "{}", stderr(&o));
 }
+
+/// A reader that stops early (`excavator-rl eval | head -1`) closes the pipe before the
+/// results are written: the process ends as Unix tools do, by SIGPIPE, and does not panic.
+#[cfg(unix)]
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = bin()
+        .args(["eval", "--controller", "ik", "--traj", "linear"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(child.stdout.take()); // the reader is gone before anything is written
+    let o = child.wait_with_output().expect("wait");
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    assert_eq!(o.status.signal(), Some(libc::SIGPIPE), "status {:?}: {}", o.status, stderr(&o));
+}
