@@ -76,8 +76,13 @@ impl RewardParams {
         shaping(d) + self.precision(self.precision_weight, d_m)
     }
 
-    /// The precision term -w·ln(1 + d_m/σ) of a length d_m, m.
+    /// The precision term -w·ln(1 + d_m/σ) of a length d_m, m. Off (w = 0, the paper's
+    /// reward) it is a zero with the sign of -w for every d_m ≥ 0, returned without the
+    /// logarithm: four `ln_1p` calls were 13 % of an env step.
     fn precision(&self, w: f64, d_m: f64) -> f64 {
+        if w == 0.0 {
+            return -w * 0.0;
+        }
         -w * (d_m / self.precision_scale_m).ln_1p()
     }
 }
@@ -184,6 +189,19 @@ pub fn evaluate(
 mod tests {
     use super::*;
     use crate::sim::ExcavatorParams;
+
+    /// Off, the precision term skips its logarithm and still gives the bits of -w·ln(1 + d/σ).
+    #[test]
+    fn precision_term_off_is_the_formula_bit_for_bit() {
+        let p = RewardParams::default();
+        for w in [0.0, -0.0] {
+            for i in 0..2000 {
+                let d = if i == 0 { 0.0 } else { 1e-9 * 1.02f64.powi(i) }; // 1e-9 m .. 1e8 m
+                let formula = -w * (d / p.precision_scale_m).ln_1p();
+                assert_eq!(p.precision(w, d).to_bits(), formula.to_bits(), "w {w}, d {d}");
+            }
+        }
+    }
 
     #[test]
     fn shaping_peaks_at_three_and_is_minus_one_at_one_from_both_sides() {
