@@ -23,21 +23,19 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 LIBS = ["ours", "sb3", "sbx", "table1"]
 
 
-def cpus(threads):
-    return "0" if threads == 1 else "0,1"
-
-
 def run(lib, threads, binary):
+    """One figure of `lib` on `threads` threads (pinned to that many CPUs), updates/s."""
     if lib in ("ours", "table1"):
         cmd = [binary, "bench", "--format", "json", "--threads", str(threads)]
         if lib == "ours":
             cmd += ["--config", os.path.join(HERE, "..", "..", "configs", "bench_peers.toml")]
-        out = json.loads(subprocess.run(["taskset", "-c", cpus(threads)] + cmd, check=True,
-                                        capture_output=True, text=True).stdout)
-        return out["td3_updates_per_s_b256"]
-    cmd = [sys.executable, os.path.join(HERE, "td3_update.py"), "--lib", lib, "--threads", str(threads)]
-    out = subprocess.run(["taskset", "-c", cpus(threads)] + cmd, check=True, capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])["updates_per_s"]
+        rate = lambda out: json.loads(out)["td3_updates_per_s_b256"]
+    else:
+        cmd = [sys.executable, os.path.join(HERE, "td3_update.py"), "--lib", lib, "--threads", str(threads)]
+        # its JSON line comes last, after whatever the libraries print
+        rate = lambda out: json.loads(out.strip().splitlines()[-1])["updates_per_s"]
+    cpus = "0" if threads == 1 else "0,1"
+    return rate(subprocess.run(["taskset", "-c", cpus] + cmd, check=True, capture_output=True, text=True).stdout)
 
 
 def main():
