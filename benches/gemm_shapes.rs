@@ -3,7 +3,7 @@
 //! `Mlp::backward`), on one thread, against the FMA ceiling `bench` measures. Tells how far
 //! the GEMM kernels themselves are from the ceiling, apart from the rest of the update.
 
-use excavator_rl::bench::{fma_peak_gflops, median_rate};
+use excavator_rl::cmd::bench::{fma_peak_gflops, median_rate};
 use excavator_rl::nn::gemm::{MatRef, matmul};
 
 /// Median GFLOP/s of `dst (m × n) = a·b` with k inner, `a` stored transposed if `ta` (as Xᵀ

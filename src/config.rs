@@ -1,15 +1,17 @@
 //! The experiment configuration: one TOML file with the sections
-//! `[excavator] [actuator] [env] [reward] [agent] [train] [eval]`. Every key has a documented
-//! default (see each section's struct); unknown keys are errors; `validate` names the key.
+//! `[excavator] [actuator] [env] [reward] [agent] [train] [eval] [randomize]`. Every key has a
+//! default, documented on its struct and in docs/config.md (a test keeps the two in step);
+//! unknown keys are errors; `validate` names the key.
 //! A file may start with `base = "other.toml"` (relative to itself): the other file's keys
 //! become its defaults, so a preset states only what it changes.
 
-use crate::env::excavator::EnvParams;
+use crate::error::Error;
 use crate::eval::EvalParams;
 use crate::nn::AdamParams;
-use crate::reward::RewardParams;
-use crate::rl::{AgentParams, trainer::TrainParams};
+use crate::rl::{agent::AgentParams, trainer::TrainParams};
 use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams};
+use crate::task::env::EnvParams;
+use crate::task::reward::RewardParams;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -32,15 +34,14 @@ pub struct Config {
     pub randomize: RandomizeParams,
 }
 
-/// A config problem: the file and what is wrong (key and reason, or the parser's position).
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
-    #[error("{file}: {message}")]
-    Parse { file: String, message: String },
-    #[error("{file}: [{key}] {reason}")]
-    Invalid { file: String, key: String, reason: String },
+/// A config problem as an input error: the file and what is wrong (the parser's message
+/// with its line, or the key and the reason).
+fn parse_err(file: &str, message: impl std::fmt::Display) -> Error {
+    Error::Input(format!("{file}: {message}"))
+}
+
+fn invalid(file: &str, Bad(key, reason): Bad) -> Error {
+    Error::Input(format!("{file}: [{key}] {reason}"))
 }
 
 /// A failed check: the dotted key inside its section and why.
@@ -75,35 +76,31 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
     positive(a.lr, &format!("{key}.lr"))?;
     check((0.0..1.0).contains(&a.beta1), &format!("{key}.beta1"), format!("must be in [0, 1), got {}", a.beta1))?;
     check((0.0..1.0).contains(&a.beta2), &format!("{key}.beta2"), format!("must be in [0, 1), got {}", a.beta2))?;
-    positive(a.eps, &format!("{key}.eps"))?;
-    non_negative(a.max_grad_norm, &format!("{key}.max_grad_norm"))
+    positive(a.eps, &format!("{key}.eps"))
 }
 
 impl Config {
     /// Read, resolve its `base` chain, parse and validate a config file.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+    pub fn load(path: &Path) -> Result<Self, Error> {
         let file = path.display().to_string();
         let table = Self::load_table(path, &mut Vec::new())?;
-        let cfg: Config = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Parse { file: file.clone(), message: e.to_string() })?;
-        cfg.validate().map_err(|Bad(key, reason)| ConfigError::Invalid { file, key, reason })?;
+        let cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err(&file, e))?;
+        cfg.validate().map_err(|b| invalid(&file, b))?;
         Ok(cfg)
     }
 
     /// A file's keys merged over its base's. Each file is first parsed on its own as a
     /// `Config`, so an unknown key or a wrong type is reported with its file and line.
-    fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, ConfigError> {
+    fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, Error> {
         let file = path.display().to_string();
-        let io = |source| ConfigError::Io { file: file.clone(), source };
+        let io = |e: std::io::Error| Error::Input(format!("{file}: cannot read: {e}"));
         let text = std::fs::read_to_string(path).map_err(io)?;
         let canonical = path.canonicalize().map_err(io)?;
         if chain.contains(&canonical) {
-            let message = format!("`base` chain loops back to {file}");
-            return Err(ConfigError::Parse { file: chain[0].display().to_string(), message });
+            return Err(parse_err(&chain[0].display().to_string(), format!("`base` chain loops back to {file}")));
         }
         chain.push(canonical);
-        let parse = |e: toml::de::Error| ConfigError::Parse { file: file.clone(), message: e.to_string() };
+        let parse = |e: toml::de::Error| parse_err(&file, e);
         let layer: Config = toml::from_str(&text).map_err(parse)?;
         let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
         let Some(base) = layer.base else { return Ok(table) };
@@ -115,12 +112,11 @@ impl Config {
     }
 
     /// Parse and validate a config given as text (a model file's resolved config).
-    pub fn parse(file: &str, text: &str) -> Result<Self, ConfigError> {
-        let cfg: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { file: file.to_string(), message: e.to_string() })?;
-        let invalid = |Bad(key, reason)| ConfigError::Invalid { file: file.to_string(), key, reason };
-        check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here").map_err(invalid)?;
-        cfg.validate().map_err(invalid)?;
+    pub fn parse(file: &str, text: &str) -> Result<Self, Error> {
+        let cfg: Config = toml::from_str(text).map_err(|e| parse_err(file, e))?;
+        check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here")
+            .map_err(|b| invalid(file, b))?;
+        cfg.validate().map_err(|b| invalid(file, b))?;
         Ok(cfg)
     }
 
@@ -189,31 +185,24 @@ impl Config {
                 }
             }
         }
-        non_negative(e.target_max_speed_m_s, "env.target_max_speed_m_s")?;
-        probability(e.static_prob, "env.static_prob")?;
-        positive(e.static_hold_min_s, "env.static_hold_min_s")?;
-        range(e.static_hold_min_s, e.static_hold_max_s + 1e-12, "env.static_hold_min_s", "env.static_hold_max_s")?;
-        positive(e.jump_max_m, "env.jump_max_m")?;
-        probability(e.far_jump_prob, "env.far_jump_prob")?;
+        let g = &e.targets;
+        non_negative(g.max_speed_m_s, "env.targets.max_speed_m_s")?;
+        probability(g.static_prob, "env.targets.static_prob")?;
+        positive(g.static_hold_min_s, "env.targets.static_hold_min_s")?;
+        let (lo, hi) = (g.static_hold_min_s, g.static_hold_max_s + 1e-12);
+        range(lo, hi, "env.targets.static_hold_min_s", "env.targets.static_hold_max_s")?;
+        positive(g.jump_max_m, "env.targets.jump_max_m")?;
         for (j, &a) in e.action_scale.iter().enumerate() {
             check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
         }
-        non_negative(e.obs_fine_error_scale_m, "env.obs_fine_error_scale_m")?;
-        non_negative(e.obs_joint_target_scale_rad, "env.obs_joint_target_scale_rad")?;
-        check(
-            !e.obs_fine_term_errors || e.obs_fine_error_scale_m > 0.0,
-            "env.obs_fine_term_errors",
-            "needs env.obs_fine_error_scale_m > 0 (its scale)",
-        )?;
-        non_negative(e.obs_error_average_scale_m, "env.obs_error_average_scale_m")?;
-        check(e.obs_past_commands <= 16, "env.obs_past_commands", "at most 16")?;
+        if let Some((k, why)) = e.obs.invalid() {
+            return Err(Bad(k.into(), why));
+        }
         non_negative(self.reward.c1, "reward.c1")?;
         non_negative(self.reward.c2, "reward.c2")?;
         non_negative(self.reward.action_cost, "reward.action_cost")?;
-        non_negative(self.reward.action_rate_cost, "reward.action_rate_cost")?;
         non_negative(self.reward.precision_weight, "reward.precision_weight")?;
         positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
-        non_negative(self.reward.tip_precision_weight, "reward.tip_precision_weight")?;
         let v = &self.eval;
         non_negative(v.settle_s, "eval.settle_s")?;
         positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;
@@ -239,8 +228,6 @@ impl Config {
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
         check(a.n_step >= 1, "agent.n_step", "must be >= 1 (1 = one-step targets)")?;
         probability(a.actor_average_tau, "agent.actor_average_tau")?;
-        non_negative(a.critic_huber_delta, "agent.critic_huber_delta")?;
-        non_negative(a.actor_preact_l2, "agent.actor_preact_l2")?;
         non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;
         check(t.total_steps >= 1, "train.total_steps", "must be >= 1")?;
@@ -256,14 +243,6 @@ impl Config {
         )?;
         check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
         non_negative(t.exploration_sigma, "train.exploration_sigma")?;
-        check(
-            (0.0..=1.0).contains(&t.exploration_episode_scale_min),
-            "train.exploration_episode_scale_min",
-            "must be in [0, 1] (1 = off)",
-        )?;
-        if let Some(end) = t.exploration_sigma_end {
-            non_negative(end, "train.exploration_sigma_end")?;
-        }
         if let Some(f) = t.lr_end_factor {
             check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {f}"))?;
         }
@@ -325,10 +304,14 @@ mod tests {
             std::fs::write(dir.join(name), text).unwrap();
             dir.join(name)
         };
-        write("a.toml", "[env]\nepisode_steps = 100\njump_max_m = 0.5\n[agent]\nactor_hidden = [8, 8, 8]\n");
-        let b = write("sub/b.toml", "base = \"../a.toml\"\n[env]\njump_max_m = 2.0\n[agent]\nactor_hidden = [4]\n");
+        write(
+            "a.toml",
+            "[env]\nepisode_steps = 100\n[env.targets]\njump_max_m = 0.5\n[agent]\nactor_hidden = [8, 8, 8]\n",
+        );
+        let b =
+            write("sub/b.toml", "base = \"../a.toml\"\n[env.targets]\njump_max_m = 2.0\n[agent]\nactor_hidden = [4]\n");
         let c = Config::load(&b).unwrap();
-        assert_eq!((c.env.episode_steps, c.env.jump_max_m), (100, 2.0));
+        assert_eq!((c.env.episode_steps, c.env.targets.jump_max_m), (100, 2.0));
         assert_eq!(c.agent.actor_hidden, [4], "arrays replace");
         assert_eq!(c.base, None);
         assert!(!c.to_toml().contains("base"));

@@ -1,12 +1,29 @@
-//! The `excavator-rl` binary: parse the command line, run it, map failures to exit codes.
+//! The `excavator-rl` binary: parse the command line, run the subcommand, map the one error
+//! type to the exit codes (0 success, 1 a threshold of `eval` exceeded, 2 bad input, 3 a
+//! numeric fault in training, 130 interrupted with a checkpoint written).
+
+mod cli;
 
 use clap::Parser;
 
 fn main() {
-    excavator_rl::cli::default_sigpipe();
-    let cli = excavator_rl::cli::Cli::parse();
-    if let Err(f) = excavator_rl::cli::run(cli) {
-        eprintln!("error: {}", f.msg);
-        std::process::exit(f.code);
+    default_sigpipe();
+    if let Err(e) = cli::Cli::parse().run() {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}
+
+/// Gives SIGPIPE back its default action, which Rust's runtime sets to "ignore": a write to
+/// a closed pipe (`excavator-rl eval | head -1`) then ends the process quietly, as it ends
+/// other Unix tools, instead of failing in `println!` with a panic. A stop then, e.g. during
+/// training, cannot leave a half-written model or checkpoint: those are written to a
+/// temporary file and renamed.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any other thread exists; SIG_DFL is a
+    // valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

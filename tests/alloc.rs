@@ -12,7 +12,7 @@
 use excavator_rl::config::Config;
 use excavator_rl::env::Env;
 use excavator_rl::nn::gemm;
-use excavator_rl::run::{env_from, make_trainer};
+use excavator_rl::setup;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -66,7 +66,7 @@ fn steady_state_allocations() {
     std::hint::black_box(Box::new(1u64));
     assert_eq!(allocs() - a0, 1);
     // the simulator with reward and observation: none
-    let mut env = env_from(&Config::default());
+    let mut env = setup::env(&Config::default());
     let mut obs = vec![0.0; 17];
     env.reset(1, &mut obs);
     env.step(&[0.1, 0.2, 0.3, 0.4], &mut obs);
@@ -86,7 +86,7 @@ fn steady_state_allocations() {
         cfg.train.learning_starts = 300;
         cfg.train.buffer_size = 5_000;
         cfg.env.episode_steps = 100_000; // no episode end inside the measured window
-        let mut t = make_trainer(&cfg);
+        let mut t = setup::trainer(&cfg);
         for _ in 0..400 {
             t.step();
         }

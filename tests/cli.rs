@@ -168,13 +168,13 @@ fn train_then_eval_round_trip_and_determinism() {
     assert!(bytes(&run_a.join("best.safetensors")) == bytes(&run_b.join("best.safetensors")), "same seed, best");
     // (a checkpoint also records the wall time; its learner state must agree)
     let ck = |p: &Path| {
-        excavator_rl::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1]
+        excavator_rl::store::checkpoint::load(&p.join("checkpoint.safetensors")).unwrap().1.agent.critics[1]
             .online
             .params
             .clone()
     };
     assert!(ck(&run_a) == ck(&run_b), "same seed, different critic");
-    let weights = |p: &Path| excavator_rl::model::load_policy(p).unwrap().actor.params;
+    let weights = |p: &Path| excavator_rl::store::policy::load_policy(p).unwrap().actor.params;
     let run_c = d.join("c");
     assert!(train_tiny(&run_c, "6").status.success());
     assert!(weights(&model) != weights(&run_c.join("final.safetensors")), "other seed, same weights");

@@ -1,5 +1,7 @@
 //! Interruption, resume, crash safety and numeric faults, through the real binary.
 
+use excavator_rl::store::policy::policy_meta;
+use excavator_rl::tensors::{State, TensorBag};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -29,7 +31,7 @@ fn long_tiny(dir: &Path, agent: &str) -> PathBuf {
 }
 
 fn weights(p: &Path) -> Vec<f32> {
-    excavator_rl::model::load_policy(p).unwrap().actor.params
+    excavator_rl::store::policy::load_policy(p).unwrap().actor.params
 }
 
 fn signal(pid: u32, sig: &str) {
@@ -95,7 +97,7 @@ fn sigkill_at_random_moments_leaves_a_loadable_checkpoint() {
         let _ = child.wait();
         let ck = out.join("checkpoint.safetensors");
         if ck.exists() {
-            let (_, t, _) = excavator_rl::checkpoint::load(&ck).unwrap_or_else(|e| panic!("kill {i}: {e}"));
+            let (_, t, _) = excavator_rl::store::checkpoint::load(&ck).unwrap_or_else(|e| panic!("kill {i}: {e}"));
             assert!(t.step > 0 && t.agent.is_finite());
             loaded += 1;
             // and the run continues from it
@@ -132,9 +134,9 @@ fn numeric_fault_stops_cleanly() {
     assert!(!out.join("final.safetensors").exists());
     let ck = out.join("checkpoint.safetensors");
     assert!(ck.exists(), "the checkpoint before learning started is kept");
-    assert!(excavator_rl::checkpoint::load(&ck).unwrap().1.agent.is_finite());
+    assert!(excavator_rl::store::checkpoint::load(&ck).unwrap().1.agent.is_finite());
     if out.join("best.safetensors").exists() {
-        assert!(excavator_rl::model::load_policy(&out.join("best.safetensors")).is_ok());
+        assert!(excavator_rl::store::policy::load_policy(&out.join("best.safetensors")).is_ok());
     }
 }
 
@@ -156,12 +158,12 @@ fn bad_model_files_are_named() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("trunc.safetensors: not a valid safetensors file"));
     // a policy whose config promises another observation size than its tensors have
-    let p = excavator_rl::model::load_policy(&out.join("final.safetensors")).unwrap();
+    let p = excavator_rl::store::policy::load_policy(&out.join("final.safetensors")).unwrap();
     let mut cfg = p.config.clone();
-    cfg.env.obs_tip_error = true;
+    cfg.env.obs.features.push(excavator_rl::task::obs::FeatureId::by_name("tip_error").unwrap());
     let other = d.join("other.safetensors");
-    let mut bag = excavator_rl::model::TensorBag::with_meta(excavator_rl::model::policy_meta(&cfg, 20, 4));
-    bag.put_mlp("actor", &p.actor);
+    let mut bag = TensorBag::with_meta(policy_meta(&cfg, 20, 4));
+    p.actor.save_state("actor", &mut bag);
     bag.write(&other).unwrap();
     let o = eval(&other);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -173,8 +175,8 @@ fn bad_model_files_are_named() {
     );
     // wrong tensor names
     let renamed = d.join("renamed.safetensors");
-    let mut bag = excavator_rl::model::TensorBag::with_meta(excavator_rl::model::policy_meta(&p.config, 17, 4));
-    bag.put_mlp("policy", &p.actor);
+    let mut bag = TensorBag::with_meta(policy_meta(&p.config, 17, 4));
+    p.actor.save_state("policy", &mut bag);
     bag.write(&renamed).unwrap();
     let err = String::from_utf8_lossy(&eval(&renamed).stderr).into_owned();
     assert!(err.contains("renamed.safetensors") && err.contains("actor"), "{err}");

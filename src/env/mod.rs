@@ -1,6 +1,6 @@
-//! The interface the learner sees — vectors in, vectors out — and the environments behind it.
+//! The interface the learner sees — vectors in, vectors out — and two small environments
+//! that test the learner (the excavator's is `task::env`).
 
-pub mod excavator;
 pub mod pendulum;
 pub mod point;
 

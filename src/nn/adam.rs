@@ -5,6 +5,8 @@
 //! θ ← θ - lr/(1-β1^t) · m / (sqrt(v)/sqrt(1-β2^t) + ε)
 //! ```
 
+use crate::error::Error;
+use crate::tensors::{Loaded, State, TensorBag};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -14,13 +16,11 @@ pub struct AdamParams {
     pub beta1: f64,
     pub beta2: f64,
     pub eps: f64,
-    /// Clip the global gradient norm to this value before the step; 0 = off.
-    pub max_grad_norm: f64,
 }
 
 impl Default for AdamParams {
     fn default() -> Self {
-        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8, max_grad_norm: 0.0 }
+        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
     }
 }
 
@@ -42,15 +42,8 @@ impl Adam {
         Self { p, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
     }
 
-    /// One step on `params` with gradient `grads` (clipped in place if configured).
-    pub fn step(&mut self, params: &mut [f32], grads: &mut [f32]) {
-        if self.p.max_grad_norm > 0.0 {
-            let norm = grads.iter().map(|g| (*g as f64).powi(2)).sum::<f64>().sqrt();
-            if norm > self.p.max_grad_norm {
-                let s = (self.p.max_grad_norm / norm) as f32;
-                grads.iter_mut().for_each(|g| *g *= s);
-            }
-        }
+    /// One step on `params` with gradient `grads`.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
         self.t += 1;
         let (b1, b2) = (self.p.beta1 as f32, self.p.beta2 as f32);
         // 1 - β in f64: 1 - 0.999f32 is off by 5e-5 relative
@@ -72,6 +65,22 @@ impl Adam {
     }
 }
 
+/// The moments as tensors `{prefix}.m`, `{prefix}.v`, the step count as metadata.
+impl State for Adam {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        bag.put_f32(&format!("{prefix}.m"), vec![self.m.len()], &self.m);
+        bag.put_f32(&format!("{prefix}.v"), vec![self.v.len()], &self.v);
+        bag.put_json(&format!("{prefix}.t"), &self.t);
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        self.m = f.f32s(&format!("{prefix}.m"), &[self.m.len()])?;
+        self.v = f.f32s(&format!("{prefix}.v"), &[self.v.len()])?;
+        self.t = f.json(&format!("{prefix}.t"))?;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,11 +91,11 @@ mod tests {
     fn two_steps_match_hand_computation() {
         let mut adam = Adam::new(AdamParams { lr: 0.1, ..Default::default() }, 1);
         let mut th = [1.0f32];
-        adam.step(&mut th, &mut [0.5]);
+        adam.step(&mut th, &[0.5]);
         // m1 = 0.05, v1 = 0.00025; m̂ = 0.5, v̂ = 0.25 → θ1 = 1 - 0.1·0.5/(0.5 + 1e-8)
         let th1 = 1.0 - 0.1 * 0.5 / (0.5 + 1e-8);
         assert!((th[0] as f64 - th1).abs() < 1e-7, "{} vs {th1}", th[0]);
-        adam.step(&mut th, &mut [-0.25]);
+        adam.step(&mut th, &[-0.25]);
         let m2: f64 = 0.9 * 0.05 + 0.1 * -0.25;
         let v2: f64 = 0.999 * 0.00025 + 0.001 * 0.0625;
         let th2 = th1 - 0.1 / (1.0 - 0.81) * m2 / (v2.sqrt() / (1.0 - 0.999f64.powi(2)).sqrt() + 1e-8);
@@ -97,9 +106,9 @@ mod tests {
     fn vanished_gradients_leave_no_subnormal_moments() {
         let mut adam = Adam::new(AdamParams::default(), 1);
         let mut x = [1.0f32];
-        adam.step(&mut x, &mut [1e-3]);
+        adam.step(&mut x, &[1e-3]);
         for _ in 0..200_000 {
-            adam.step(&mut x, &mut [0.0]);
+            adam.step(&mut x, &[0.0]);
             assert!(adam.m[0] == 0.0 || adam.m[0].is_normal());
             assert!(adam.v[0] == 0.0 || adam.v[0].is_normal());
         }
@@ -107,13 +116,12 @@ mod tests {
     }
 
     #[test]
-    fn minimises_a_quadratic_and_clips() {
-        let mut adam = Adam::new(AdamParams { lr: 0.05, max_grad_norm: 1.0, ..Default::default() }, 2);
+    fn minimises_a_quadratic() {
+        let mut adam = Adam::new(AdamParams { lr: 0.05, ..Default::default() }, 2);
         let mut x = [3.0f32, -2.0];
         for _ in 0..2000 {
-            let mut g = [2.0 * x[0], 20.0 * x[1]];
-            adam.step(&mut x, &mut g);
-            assert!((g[0] * g[0] + g[1] * g[1]).sqrt() <= 1.0 + 1e-5);
+            let g = [2.0 * x[0], 20.0 * x[1]];
+            adam.step(&mut x, &g);
         }
         assert!(x[0].abs() < 1e-2 && x[1].abs() < 1e-2, "{x:?}");
     }

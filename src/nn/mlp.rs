@@ -1,6 +1,6 @@
 //! Multi-layer perceptron with hand-written backprop over a batch.
 //!
-//! Layout (shared/perf-notes.md): the batch is the rows of a column-major matrix
+//! Layout (docs/performance.md): the batch is the rows of a column-major matrix
 //! X (B × n_in); layer l has W_l (n_in × n_out) and b_l (n_out), Y = X·W + 1·bᵀ.
 //! Backward, with δ = ∂L/∂Y after the activation derivative:
 //!   ∂L/∂W = Xᵀ·δ,  ∂L/∂b = 1ᵀ·δ,  ∂L/∂X = δ·Wᵀ.
@@ -8,6 +8,8 @@
 //! and model files see one slice. Hidden layers use ReLU; the output is linear or tanh.
 
 use super::gemm::{MatRef, matmul};
+use crate::error::Error;
+use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::{DMatrix, RealField};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -185,6 +187,32 @@ impl<T: Real> Mlp<T> {
 
     pub fn is_finite(&self) -> bool {
         self.params.iter().all(|p| p.is_finite())
+    }
+}
+
+/// A network saves its layers as `{prefix}.{l}.weight` [out, in] and `{prefix}.{l}.bias`
+/// [out] (PyTorch's `nn.Linear` layout) and loads them into its own widths.
+impl State for Mlp {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        for l in 0..self.n_layers() {
+            let (w, b) = self.layer(l);
+            // column-major (in × out) storage is row-major (out × in)
+            bag.put_f32(&format!("{prefix}.{l}.weight"), vec![self.sizes[l + 1], self.sizes[l]], w);
+            bag.put_f32(&format!("{prefix}.{l}.bias"), vec![self.sizes[l + 1]], b);
+        }
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        let mut params = Vec::with_capacity(self.params.len());
+        for (l, w) in self.sizes.windows(2).enumerate() {
+            params.extend(f.f32s(&format!("{prefix}.{l}.weight"), &[w[1], w[0]])?);
+            params.extend(f.f32s(&format!("{prefix}.{l}.bias"), &[w[1]])?);
+        }
+        if !params.iter().all(|p| p.is_finite()) {
+            return Err(f.content_err(format!("`{prefix}` has non-finite weights")));
+        }
+        self.params = params;
+        Ok(())
     }
 }
 

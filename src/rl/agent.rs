@@ -15,8 +15,11 @@
 //! van Seijen et al. 2017): y_j = r_j + γ(1 - terminated)·Q'_{k*, j}(s', a') with k* the twin
 //! of lower total Q' in that row; L_Q sums the terms' squared errors; L_π = -mean Σ_j Q_1j.
 
+use super::parallel::{each_critic, join, on_halves};
+use super::replay::{Batch, Replay};
+use crate::error::Error;
 use crate::nn::{Adam, AdamParams, Mlp, OutAct, Workspace};
-use crate::rl::replay::{Batch, Replay};
+use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -53,9 +56,6 @@ pub struct AgentParams {
     pub noise_clip: f64,
     /// TD3: actor and targets are updated every `policy_delay` critic updates.
     pub policy_delay: u64,
-    /// Opt-in (0 = off): λ of a penalty λ·mean Σ z² on the actor's pre-tanh outputs z,
-    /// added to L_π, which keeps the actor out of tanh saturation (bang-bang commands).
-    pub actor_preact_l2: f64,
     /// Opt-in (0 = off): λ_T of the temporal smoothness term of CAPS (Mysore et al. 2021),
     /// λ_T·mean ||π(s) - π(s')||² over the batch's transitions, added to L_π with π(s') held
     /// fixed. Successive commands that flip sign (bang-bang chatter) cost up to 4λ_T per joint.
@@ -74,10 +74,6 @@ pub struct AgentParams {
     /// averaging of the iterates); exploration still uses the online actor. 1e-4 averages
     /// over about 10,000 actor updates.
     pub actor_average_tau: f64,
-    /// Opt-in (0 = off, the squared TD error): the critics' loss is Huber's with this δ,
-    /// e² for |e| ≤ δ and 2δ|e| - δ² beyond (gradient 2·clamp(e, ±δ)), so the rare, large
-    /// TD errors of unpredictable target jumps do not dominate the centimetre-scale fit.
-    pub critic_huber_delta: f64,
 }
 
 impl Default for AgentParams {
@@ -95,12 +91,10 @@ impl Default for AgentParams {
             policy_noise: 0.2,
             noise_clip: 0.5,
             policy_delay: 2,
-            actor_preact_l2: 0.0,
             actor_smooth_temporal: 0.0,
             critic_per_term: false,
             n_step: 1,
             actor_average_tau: 0.0,
-            critic_huber_delta: 0.0,
         }
     }
 }
@@ -139,8 +133,8 @@ impl AgentParams {
 pub struct Net {
     pub online: Mlp,
     pub target: Mlp,
-    pub adam: Adam,
-    pub grads: Vec<f32>,
+    adam: Adam,
+    grads: Vec<f32>,
     /// Workspace for the online net on a training batch.
     ws: Workspace,
     /// Workspace for the target net on a training batch.
@@ -165,7 +159,23 @@ impl Net {
     }
 
     fn step(&mut self) {
-        self.adam.step(&mut self.online.params, &mut self.grads);
+        self.adam.step(&mut self.online.params, &self.grads);
+    }
+}
+
+/// A net saves its online and target weights and its Adam state: `{prefix}.*` (the online
+/// net, so an actor's checkpoint is a policy file), `{prefix}_target.*`, `{prefix}.adam.*`.
+impl State for Net {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        self.online.save_state(prefix, bag);
+        self.target.save_state(&format!("{prefix}_target"), bag);
+        self.adam.save_state(&format!("{prefix}.adam"), bag);
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        self.online.load_state(prefix, f)?;
+        self.target.load_state(&format!("{prefix}_target"), f)?;
+        self.adam.load_state(&format!("{prefix}.adam"), f)
     }
 }
 
@@ -186,12 +196,12 @@ pub struct Agent {
     pub rew_dim: usize,
     pub actor: Net,
     /// The averaged actor θ̄ (`actor_average_tau` > 0).
-    pub actor_avg: Option<Mlp>,
+    actor_avg: Option<Mlp>,
     pub critics: Vec<Net>,
     /// Drives batch sampling and target smoothing noise.
-    pub rng: ChaCha8Rng,
+    rng: ChaCha8Rng,
     /// Critic updates done.
-    pub updates: u64,
+    updates: u64,
     batch: Batch,
     ws_act: Workspace,
     /// The online actor on the batch's next observations (temporal smoothness).
@@ -200,20 +210,6 @@ pub struct Agent {
     /// Q_1 on (s, π(s)) for the actor step, in two halves of the batch rows side by side:
     /// (first row, workspace, ∂L/∂Q). Row results do not depend on the split.
     q_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
-}
-
-/// `f` on every critic (or on a part of each); the twins of TD3 run side by side
-/// (`rayon::join`: on two threads inside a rayon pool of two, one after the other in a pool
-/// of one). Each call touches only its own critic, so the result is the same either way.
-/// Returns the sum of `f`'s values.
-fn each_critic<T: Send>(critics: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
-    match critics {
-        [a, b] => {
-            let (x, y) = rayon::join(|| f(a), || f(b));
-            x + y
-        }
-        _ => critics.iter_mut().map(f).sum(),
-    }
 }
 
 /// One half of a critic for a forward pass: the network (online or target) and its workspace.
@@ -228,8 +224,8 @@ fn critic_forward(pass: &mut Pass, s: &DMatrix<f32>, a: &DMatrix<f32>) -> f64 {
     0.0
 }
 
-/// Phase 1 of an update: a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target
-/// actor's workspace output (B × act_dim); TD3's smoothing, none for DDPG.
+/// a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target actor's workspace
+/// output (B × act_dim); TD3's smoothing, none for DDPG.
 fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng, p: &AgentParams) {
     actor.ws_target.input_mut().copy_from(next_obs);
     actor.target.forward(&mut actor.ws_target);
@@ -240,6 +236,20 @@ fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng
             *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
         }
     }
+}
+
+/// L_Q = mean_batch Σ_terms (Q - y)² of one critic, its gradient and Adam step; returns L_Q.
+fn critic_step(c: &mut Net, y: &DMatrix<f32>) -> f64 {
+    let b = y.nrows() as f32;
+    let mut loss = 0.0f64;
+    for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
+        let e = q - y;
+        loss += (e * e) as f64;
+        *d = 2.0 * e / b; // ∂L_Q/∂q
+    }
+    c.online.backward(&mut c.ws, &c.d_out, Some(&mut c.grads), false);
+    c.step();
+    loss / b as f64
 }
 
 /// Copy rows r0..r0 + h of [s | a] into a critic input (h × (o + a), h = `ws.batch`): in
@@ -314,22 +324,27 @@ impl Agent {
         }
     }
 
-    /// One gradient update from a batch sampled out of `replay`, as four phases whose tasks
-    /// are independent (`rayon::join`: side by side in a pool of two threads, in this order
-    /// in a pool of one; each task touches its own buffers, so the numbers are the same):
-    /// 1. π'(s') with the smoothing noise, then each target critic on (s', a') ‖ each online
-    ///    critic on (s, a) (one phase, not two: the target critics start as soon as a' is
-    ///    there, beside whatever is left of the online ones; +6 % on two threads);
-    /// 2. y from the target critics;
-    /// 3. each critic's backward and Adam step ‖ the online actor on s (and s') if the actor
-    ///    is due;
-    /// 4. the actor's step through Q_1 (its forward and input gradient on the two halves of
-    ///    the batch side by side), then Polyak averaging of the actor ‖ of each critic (every
-    ///    `policy_delay` updates).
+    /// One gradient update from a batch sampled out of `replay` (module docs: the maths).
+    /// Tasks marked ‖ touch only their own buffers and run side by side in a pool of two
+    /// threads, one after the other in a pool of one: the numbers are the same.
     pub fn update(&mut self, replay: &Replay) -> UpdateStats {
         replay.sample(&mut self.rng, &mut self.batch, self.params.n_step, self.params.gamma as f32);
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(self.params.delay());
+        self.forward_critics();
+        self.compute_targets();
+        let critic_loss = self.critic_steps(actor_due);
+        let actor_loss = actor_due.then(|| {
+            let loss = self.actor_step();
+            self.soft_updates();
+            loss
+        });
+        UpdateStats { critic_loss, actor_loss }
+    }
+
+    /// Q_k(s, a) of each critic ‖ a' (`target_actions`), then Q'_k(s', a') of each target
+    /// critic (the target critics start as soon as a' is there, beside the online ones).
+    fn forward_critics(&mut self) {
         let (p, batch) = (&self.params, &self.batch);
         let (actor, rng) = (&mut self.actor, &mut self.rng);
         // each critic's online half (net, workspace) and target half, for tasks side by side
@@ -339,7 +354,7 @@ impl Agent {
             online[k] = Some((&c.online, &mut c.ws));
             target[k] = Some((&c.target, &mut c.ws_target));
         }
-        rayon::join(
+        join(
             || {
                 target_actions(actor, &batch.next_obs, rng, p);
                 let a_next = actor.ws_target.output();
@@ -347,64 +362,10 @@ impl Agent {
             },
             || each_critic(&mut online[..n], |c| critic_forward(c, &batch.obs, &batch.act)),
         );
-        self.compute_targets();
-        let (b, batch, y) = (self.params.batch_size as f32, &self.batch, &self.y);
-        let delta =
-            if self.params.critic_huber_delta > 0.0 { self.params.critic_huber_delta as f32 } else { f32::INFINITY };
-        let (actor, ws_next) = (&mut self.actor, &mut self.ws_next);
-        let with_next = self.params.actor_smooth_temporal > 0.0;
-        let (critic_loss, ()) = rayon::join(
-            || {
-                each_critic(&mut self.critics, |c| {
-                    let mut loss = 0.0f64;
-                    for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
-                        let e = q - y;
-                        let ec = e.clamp(-delta, delta); // = e without Huber
-                        loss += (ec * (2.0 * e - ec)) as f64; // e² or 2δ|e| - δ²
-                        *d = 2.0 * ec / b; // ∂/∂q of mean_batch Σ_terms (q - y)²
-                    }
-                    c.online.backward(&mut c.ws, &c.d_out, Some(&mut c.grads), false);
-                    c.step();
-                    loss / b as f64
-                })
-            },
-            || {
-                if actor_due {
-                    actor.ws.input_mut().copy_from(&batch.obs);
-                    actor.online.forward(&mut actor.ws);
-                    if with_next {
-                        ws_next.input_mut().copy_from(&batch.next_obs);
-                        actor.online.forward(ws_next);
-                    }
-                }
-            },
-        );
-        let mut stats = UpdateStats { critic_loss: critic_loss / self.critics.len() as f64, actor_loss: None };
-        if actor_due {
-            stats.actor_loss = Some(self.update_actor());
-            let (tau, tau_avg) = (self.params.tau as f32, self.params.actor_average_tau as f32);
-            let (actor, avg) = (&mut self.actor, &mut self.actor_avg);
-            rayon::join(
-                || {
-                    if let Some(avg) = avg {
-                        avg.polyak_from(&actor.online, tau_avg);
-                    }
-                    actor.target.polyak_from(&actor.online, tau);
-                },
-                || {
-                    each_critic(&mut self.critics, |c| {
-                        c.target.polyak_from(&c.online, tau);
-                        0.0
-                    })
-                },
-            );
-        }
-        stats
     }
 
-    /// Phase 2, from the target critics' outputs on (s', a'):
-    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim), with R and γ^m of
-    /// the n-step sample (m = 1 with `n_step = 1`).
+    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim), with R and γ^m
+    /// of the n-step sample (m = 1 with `n_step = 1`).
     fn compute_targets(&mut self) {
         // TD3's clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j (with one
         // output, min_k Q'_k); all of that row's terms come from it
@@ -419,25 +380,41 @@ impl Agent {
         }
     }
 
-    /// Deterministic policy gradient: ∂L/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ, with π(s) (and π(s'))
-    /// already in the actor's workspaces (phase 3). Returns L_π.
-    fn update_actor(&mut self) -> f64 {
+    /// Each critic's step on L_Q ‖ π(s) (and π(s') for the smoothness term) when the actor
+    /// is due. Returns L_Q averaged over the critics.
+    fn critic_steps(&mut self, actor_due: bool) -> f64 {
+        let (batch, y) = (&self.batch, &self.y);
+        let (actor, ws_next) = (&mut self.actor, &mut self.ws_next);
+        let with_next = self.params.actor_smooth_temporal > 0.0;
+        let (loss, ()) = join(
+            || each_critic(&mut self.critics, |c| critic_step(c, y)),
+            || {
+                if actor_due {
+                    actor.ws.input_mut().copy_from(&batch.obs);
+                    actor.online.forward(&mut actor.ws);
+                    if with_next {
+                        ws_next.input_mut().copy_from(&batch.next_obs);
+                        actor.online.forward(ws_next);
+                    }
+                }
+            },
+        );
+        loss / self.critics.len() as f64
+    }
+
+    /// The deterministic policy gradient ∂L_π/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ (plus the CAPS
+    /// term), with π(s) already in the actor's workspace, and the actor's Adam step.
+    /// Q_1 and ∂Q_1/∂a run on the two halves of the batch side by side. Returns L_π.
+    fn actor_step(&mut self) -> f64 {
         let (b, o) = (self.params.batch_size, self.obs_dim);
         let actor = &mut self.actor;
         let (q1, obs, pi) = (&self.critics[0].online, &self.batch.obs, actor.ws.output());
-        // Q_1(s, π(s)) and ∂Q_1/∂a over rows r0..r0 + h
-        let half = |(r0, ws, d): &mut (usize, Workspace, DMatrix<f32>)| {
+        on_halves(&mut self.q_halves, |(r0, ws, d)| {
             write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
             q1.forward(ws);
             d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
             q1.backward(ws, d, None, true);
-        };
-        match &mut self.q_halves[..] {
-            [x, y] => {
-                rayon::join(|| half(x), || half(y));
-            }
-            parts => parts.iter_mut().for_each(half),
-        }
+        });
         // L_π = -mean Σ_j Q_j, summed in the full batch's order; ∂L/∂a: the last act_dim
         // columns of each half's input gradient
         let mut sum = 0.0f64;
@@ -454,14 +431,6 @@ impl Agent {
                 col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
             }
         }
-        let lambda = self.params.actor_preact_l2 as f32;
-        if lambda > 0.0 {
-            // ∂(λ z²/B)/∂a = 2λz/(B·(1 - a²)) with z = atanh(a); backward multiplies by 1 - a²
-            for (d, &a) in d_pi.iter_mut().zip(actor.ws.output().iter()) {
-                let a = a.clamp(-0.999_999, 0.999_999);
-                *d += 2.0 * lambda * a.atanh() / (b as f32 * (1.0 - a * a));
-            }
-        }
         let lambda_t = self.params.actor_smooth_temporal as f32;
         if lambda_t > 0.0 {
             // ∂(λ_T ||π(s) - π(s')||²/B)/∂π(s) = 2λ_T(π(s) - π(s'))/B, π(s') a constant
@@ -473,6 +442,27 @@ impl Agent {
         actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);
         actor.step();
         loss
+    }
+
+    /// Polyak averaging θ' ← θ' + τ(θ - θ') of every target net (and θ̄ of the averaged
+    /// actor by τ̄): the actor's ‖ the critics'.
+    fn soft_updates(&mut self) {
+        let (tau, tau_avg) = (self.params.tau as f32, self.params.actor_average_tau as f32);
+        let (actor, avg) = (&mut self.actor, &mut self.actor_avg);
+        join(
+            || {
+                if let Some(avg) = avg {
+                    avg.polyak_from(&actor.online, tau_avg);
+                }
+                actor.target.polyak_from(&actor.online, tau);
+            },
+            || {
+                each_critic(&mut self.critics, |c| {
+                    c.target.polyak_from(&c.online, tau);
+                    0.0
+                })
+            },
+        );
     }
 
     /// Floating-point operations of the weight products of one update, as executed (averaged
@@ -492,12 +482,8 @@ impl Agent {
     }
 
     /// The actor, then the critics.
-    pub fn nets(&self) -> impl Iterator<Item = &Net> {
+    fn nets(&self) -> impl Iterator<Item = &Net> {
         std::iter::once(&self.actor).chain(&self.critics)
-    }
-
-    pub fn nets_mut(&mut self) -> impl Iterator<Item = &mut Net> {
-        std::iter::once(&mut self.actor).chain(self.critics.iter_mut())
     }
 
     /// Every weight of every network is finite.
@@ -508,6 +494,33 @@ impl Agent {
     /// The targets y of the last update (for tests).
     pub fn last_targets(&self) -> &[f32] {
         self.y.as_slice()
+    }
+}
+
+/// The agent saves its networks (`actor`, `critic0`, `critic1`, `actor_avg`), its sampling
+/// RNG and its update count; it must have been built from the same config.
+impl State for Agent {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        self.actor.save_state(&format!("{prefix}actor"), bag);
+        for (k, c) in self.critics.iter().enumerate() {
+            c.save_state(&format!("{prefix}critic{k}"), bag);
+        }
+        if let Some(avg) = &self.actor_avg {
+            avg.save_state(&format!("{prefix}actor_avg"), bag);
+        }
+        bag.put_json(&format!("{prefix}agent"), &(&self.rng, self.updates));
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        self.actor.load_state(&format!("{prefix}actor"), f)?;
+        for (k, c) in self.critics.iter_mut().enumerate() {
+            c.load_state(&format!("{prefix}critic{k}"), f)?;
+        }
+        if let Some(avg) = &mut self.actor_avg {
+            avg.load_state(&format!("{prefix}actor_avg"), f)?;
+        }
+        (self.rng, self.updates) = f.json(&format!("{prefix}agent"))?;
+        Ok(())
     }
 }
 
@@ -601,34 +614,6 @@ mod tests {
         let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
         c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
         ag
-    }
-
-    /// With ∂Q/∂a = 0 only the pre-activation penalty acts: the actor's outputs move out of
-    /// saturation, and without the penalty they do not move at all.
-    #[test]
-    fn preactivation_penalty_pulls_the_actor_out_of_saturation() {
-        let run = |lambda: f64| {
-            let mut ag = with_blind_critic(AgentParams { actor_preact_l2: lambda, ..tiny(Algo::Td3) });
-            let a = &mut ag.actor.online;
-            let (_, b_off) = a.layer_offsets(a.n_layers() - 1);
-            a.params[b_off] = 3.0; // tanh(3 + ...) ≈ 0.99: saturated
-            let mut rb = Replay::new(8, 2, 1, 1);
-            for k in 0..8 {
-                rb.push(&[k as f32 * 0.1, -0.2], &[0.0], &[0.0], &[0.0, 0.0], false, false);
-            }
-            let mut act = [0.0f32];
-            ag.act(&[0.3, -0.2], &mut act);
-            let before = act[0];
-            for _ in 0..300 {
-                ag.update(&rb);
-            }
-            ag.act(&[0.3, -0.2], &mut act);
-            (before, act[0])
-        };
-        let (before, after) = run(1.0);
-        assert!(before > 0.98 && after < before - 0.02, "{before} -> {after}");
-        let (before, after) = run(0.0);
-        assert_eq!(before, after);
     }
 
     #[test]

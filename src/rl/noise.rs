@@ -18,17 +18,13 @@ pub struct Noise {
     pub kind: NoiseKind,
     pub sigma: f32,
     pub theta: f32,
-    /// Factor on σ for the current episode (`train.exploration_episode_scale_min`; absent
-    /// from checkpoints written before it existed).
-    #[serde(default = "one")]
-    pub episode_scale: f32,
     /// OU state per action dimension.
     pub state: Vec<f32>,
 }
 
 impl Noise {
     pub fn new(kind: NoiseKind, sigma: f32, theta: f32, act_dim: usize) -> Self {
-        Self { kind, sigma, theta, episode_scale: 1.0, state: vec![0.0; act_dim] }
+        Self { kind, sigma, theta, state: vec![0.0; act_dim] }
     }
 
     pub fn reset(&mut self) {
@@ -37,7 +33,7 @@ impl Noise {
 
     /// Add noise to `action` in place and clip to [-1, 1].
     pub fn apply(&mut self, action: &mut [f32], rng: &mut impl Rng) {
-        let sigma = self.sigma * self.episode_scale;
+        let sigma = self.sigma;
         for (a, x) in action.iter_mut().zip(self.state.iter_mut()) {
             let n: f32 = rng.sample(StandardNormal);
             let eps = match self.kind {
@@ -50,10 +46,6 @@ impl Noise {
             *a = (*a + eps).clamp(-1.0, 1.0);
         }
     }
-}
-
-fn one() -> f32 {
-    1.0
 }
 
 #[cfg(test)]

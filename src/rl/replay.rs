@@ -5,6 +5,8 @@
 //! the stored episode, m ≤ n steps, cut at the episode's end; bootstrap factor γ^m, 0 after a
 //! true end.
 
+use crate::error::Error;
+use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
 use rand::Rng;
 
@@ -122,6 +124,45 @@ impl Replay {
             b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
         }
     }
+}
+
+/// The stored transitions as tensors `{prefix}.obs` [len, obs_dim], `.act`, `.rew` ([len]
+/// for one value per transition, else [len, rew_dim]), `.next_obs`, `.terminated` and
+/// `.truncated` (u8), with the ring position in the metadata.
+impl State for Replay {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        let (len, o, a, k) = (self.len, self.obs_dim, self.act_dim, self.rew_dim);
+        bag.put_f32(&format!("{prefix}.obs"), vec![len, o], &self.obs[..len * o]);
+        bag.put_f32(&format!("{prefix}.act"), vec![len, a], &self.act[..len * a]);
+        bag.put_f32(&format!("{prefix}.rew"), rew_shape(len, k), &self.rew[..len * k]);
+        bag.put_f32(&format!("{prefix}.next_obs"), vec![len, o], &self.next_obs[..len * o]);
+        bag.put_u8(&format!("{prefix}.terminated"), self.terminated[..len].iter().map(|&b| b as u8).collect());
+        bag.put_u8(&format!("{prefix}.truncated"), self.truncated[..len].iter().map(|&b| b as u8).collect());
+        bag.put_json(&format!("{prefix}.ring"), &(self.head, self.len));
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        let (head, len): (usize, usize) = f.json(&format!("{prefix}.ring"))?;
+        if len > self.capacity || head >= self.capacity.max(1) {
+            return Err(f.content_err("replay buffer larger than the configured capacity"));
+        }
+        let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
+        let name = |n: &str| format!("{prefix}.{n}");
+        self.obs[..len * o].copy_from_slice(&f.f32s(&name("obs"), &[len, o])?);
+        self.act[..len * a].copy_from_slice(&f.f32s(&name("act"), &[len, a])?);
+        self.rew[..len * k].copy_from_slice(&f.f32s(&name("rew"), &rew_shape(len, k))?);
+        self.next_obs[..len * o].copy_from_slice(&f.f32s(&name("next_obs"), &[len, o])?);
+        for (n, dst) in [("terminated", &mut self.terminated), ("truncated", &mut self.truncated)] {
+            let bytes = f.u8s(&name(n), len)?;
+            dst[..len].iter_mut().zip(bytes).for_each(|(d, b)| *d = b != 0);
+        }
+        (self.head, self.len) = (head, len);
+        Ok(())
+    }
+}
+
+fn rew_shape(len: usize, k: usize) -> Vec<usize> {
+    if k == 1 { vec![len] } else { vec![len, k] }
 }
 
 #[cfg(test)]

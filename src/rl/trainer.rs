@@ -2,9 +2,11 @@
 //! steps, then π(s) + exploration noise), step, store, update.
 
 use crate::env::Env;
+use crate::error::Error;
 use crate::rl::agent::{Agent, AgentParams, UpdateStats};
 use crate::rl::noise::{Noise, NoiseKind};
 use crate::rl::replay::Replay;
+use crate::tensors::{Loaded, State, TensorBag};
 use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -33,15 +35,6 @@ pub struct TrainParams {
     pub exploration: NoiseKind,
     /// Exploration noise σ in the normalised action space.
     pub exploration_sigma: f64,
-    /// Opt-in: σ falls linearly from `exploration_sigma` at `learning_starts` to this value at
-    /// `total_steps` (none = constant). Late training then sees the near-target states and
-    /// small commands the deterministic policy will visit.
-    pub exploration_sigma_end: Option<f64>,
-    /// Opt-in (1 = off): each episode's σ is multiplied by a factor drawn uniformly from
-    /// [this, 1], so some episodes run nearly noise-free and the buffer holds the states the
-    /// deterministic policy visits (at rest on a target, zero commands), which constant
-    /// noise never reaches (OU σ 0.3, θ 0.15 has a stationary std of 0.57).
-    pub exploration_episode_scale_min: f64,
     /// Opt-in: both learning rates fall linearly from their configured values at
     /// `learning_starts` to this fraction of them at `total_steps` (none = constant).
     pub lr_end_factor: Option<f64>,
@@ -62,8 +55,6 @@ impl Default for TrainParams {
             reward_scale: 1.0,
             exploration: NoiseKind::Gaussian,
             exploration_sigma: 0.1,
-            exploration_sigma_end: None,
-            exploration_episode_scale_min: 1.0,
             lr_end_factor: None,
             ou_theta: 0.15,
         }
@@ -76,19 +67,6 @@ impl TrainParams {
     fn progress(&self, step: u64) -> f64 {
         let span = self.total_steps.saturating_sub(self.learning_starts).max(1) as f64;
         (step.saturating_sub(self.learning_starts) as f64 / span).min(1.0)
-    }
-
-    /// Exploration σ at env step `step` (the linear schedule of `exploration_sigma_end`).
-    pub fn sigma_at(&self, step: u64) -> f64 {
-        let end = self.exploration_sigma_end.unwrap_or(self.exploration_sigma);
-        self.exploration_sigma + (end - self.exploration_sigma) * self.progress(step)
-    }
-
-    /// The noise factor of a new episode (`exploration_episode_scale_min`); no draw when off,
-    /// so configs without it keep their random streams.
-    fn draw_episode_scale(&self, rng: &mut impl Rng) -> f32 {
-        let min = self.exploration_episode_scale_min;
-        if min < 1.0 { rng.random_range(min..=1.0) as f32 } else { 1.0 }
     }
 
     /// Learning-rate multiplier at env step `step` (the schedule of `lr_end_factor`).
@@ -150,8 +128,7 @@ impl<E: Env> Trainer<E> {
         let k = if agent_params.critic_per_term { env.reward_terms().len().max(1) } else { 1 };
         let (init, sample) = (rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
         let agent = Agent::new(agent_params, o, a, k, init, sample);
-        let mut noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
-        noise.episode_scale = params.draw_episode_scale(&mut rng);
+        let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
         Self {
             replay: Replay::new(params.buffer_size, o, a, k),
             rew: vec![0.0; k],
@@ -177,7 +154,6 @@ impl<E: Env> Trainer<E> {
             self.action.iter_mut().for_each(|a| *a = self.rng.random_range(-1.0..=1.0));
         } else {
             self.agent.act(&self.obs, &mut self.action);
-            self.noise.sigma = self.params.sigma_at(self.step) as f32;
             self.noise.apply(&mut self.action, &mut self.rng);
         }
         let s = self.env.step(&self.action, &mut self.next_obs);
@@ -212,7 +188,6 @@ impl<E: Env> Trainer<E> {
             self.ep_components.iter_mut().for_each(|c| *c = 0.0);
             self.noise.reset();
             self.env.reset(self.rng.next_u64(), &mut self.obs);
-            self.noise.episode_scale = self.params.draw_episode_scale(&mut self.rng);
         }
         if self.step >= self.params.learning_starts {
             if self.params.lr_end_factor.is_some() {
@@ -223,6 +198,34 @@ impl<E: Env> Trainer<E> {
             }
         }
         out
+    }
+}
+
+/// Step, episode, its return, its length and its summed reward components.
+type Counters = (u64, u64, f64, u64, Vec<f64>);
+
+/// The trainer saves its parts (`agent`, `replay`, the env as `env`) and its own counters,
+/// RNG, exploration noise and the episode in progress, so a resumed run continues bit for bit.
+impl<E: Env + State> State for Trainer<E> {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        self.agent.save_state(prefix, bag);
+        self.replay.save_state(&format!("{prefix}replay"), bag);
+        self.env.save_state(&format!("{prefix}env"), bag);
+        let counters = (self.step, self.episode, self.ep_return, self.ep_len, &self.ep_components);
+        bag.put_json(&format!("{prefix}trainer"), &(counters, &self.obs, &self.rng, &self.noise));
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        self.agent.load_state(prefix, f)?;
+        self.replay.load_state(&format!("{prefix}replay"), f)?;
+        self.env.load_state(&format!("{prefix}env"), f)?;
+        let (counters, obs, rng, noise): (Counters, Vec<f32>, _, _) = f.json(&format!("{prefix}trainer"))?;
+        if obs.len() != self.obs.len() || counters.4.len() != self.ep_components.len() {
+            return Err(f.content_err("the saved episode does not fit the config's observation"));
+        }
+        (self.step, self.episode, self.ep_return, self.ep_len, self.ep_components) = counters;
+        (self.obs, self.rng, self.noise) = (obs, rng, noise);
+        Ok(())
     }
 }
 
@@ -252,21 +255,9 @@ mod tests {
     use crate::rl::agent::Algo;
 
     #[test]
-    fn schedules_are_linear_between_learning_starts_and_the_end() {
-        let p = TrainParams {
-            total_steps: 1100,
-            learning_starts: 100,
-            exploration_sigma: 0.3,
-            exploration_sigma_end: Some(0.1),
-            ..Default::default()
-        };
-        assert_eq!(p.sigma_at(0), 0.3);
-        assert_eq!(p.sigma_at(100), 0.3);
-        assert!((p.sigma_at(600) - 0.2).abs() < 1e-12);
-        assert!((p.sigma_at(1100) - 0.1).abs() < 1e-12);
-        assert!((p.sigma_at(5000) - 0.1).abs() < 1e-12);
-        assert_eq!(TrainParams { exploration_sigma_end: None, ..p.clone() }.sigma_at(600), 0.3);
-        let p = TrainParams { lr_end_factor: Some(0.1), ..p };
+    fn lr_schedule_is_linear_between_learning_starts_and_the_end() {
+        let p = TrainParams { total_steps: 1100, learning_starts: 100, lr_end_factor: Some(0.1), ..Default::default() };
+        assert_eq!(p.lr_factor_at(0), 1.0);
         assert_eq!(p.lr_factor_at(100), 1.0);
         assert!((p.lr_factor_at(600) - 0.55).abs() < 1e-12);
         assert!((p.lr_factor_at(1100) - 0.1).abs() < 1e-12);

@@ -174,13 +174,30 @@ impl ExcavatorParams {
     }
 }
 
-/// Why a tip position cannot be reached with the bucket vertical.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+/// Why a tip position cannot be reached with the bucket vertical (a result of the geometry,
+/// reported inside the crate's errors by its `Display`).
+#[derive(Clone, Debug, PartialEq)]
 pub enum IkError {
-    #[error("bucket pivot is {dist_m:.2} m from the boom foot, outside the reach {min_m:.2}..{max_m:.2} m")]
     OutOfReach { dist_m: f64, min_m: f64, max_m: f64 },
-    #[error("needs {joint} at {:.1}°, outside its range {:.1}°..{:.1}°", angle_rad.to_degrees(), min_rad.to_degrees(), max_rad.to_degrees())]
     JointLimit { joint: &'static str, angle_rad: f64, min_rad: f64, max_rad: f64 },
+}
+
+impl std::fmt::Display for IkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            IkError::OutOfReach { dist_m, min_m, max_m } => write!(
+                f,
+                "bucket pivot is {dist_m:.2} m from the boom foot, outside the reach {min_m:.2}..{max_m:.2} m"
+            ),
+            IkError::JointLimit { joint, angle_rad, min_rad, max_rad } => write!(
+                f,
+                "needs {joint} at {:.1}°, outside its range {:.1}°..{:.1}°",
+                angle_rad.to_degrees(),
+                min_rad.to_degrees(),
+                max_rad.to_degrees()
+            ),
+        }
+    }
 }
 
 #[cfg(test)]

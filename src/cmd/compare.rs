@@ -2,23 +2,23 @@
 //! config on the same budget and seeds (independent runs in parallel), then Table I with
 //! mean ± std over seeds beside the paper's values and the IK reference.
 
-use crate::cli::Failure;
 use crate::config::Config;
+use crate::error::Error;
 use crate::eval::{self, IkController, Metrics};
-use crate::reward::RewardKind;
 use crate::rl::Algo;
-use crate::run::{self, TrainOptions, TrainOutcome};
-use crate::traj::Trajectory;
+use crate::run::{self, Finished, TrainOptions};
+use crate::setup;
+use crate::task::reward::RewardKind;
+use crate::task::traj::Trajectory;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 /// A compared method: name, algorithm, reward, and the paper's Table I (mean, max) cm for
 /// linear and slope.
 pub type Method = (&'static str, Algo, RewardKind, [(f64, f64); 2]);
 
 /// Outcome of one run: method index, seed, run directory, final metrics.
-type RunResult = (usize, u64, PathBuf, Result<Vec<Metrics>, Failure>);
+type RunResult = (usize, u64, PathBuf, Result<Vec<Metrics>, Error>);
 
 pub const METHODS: [Method; 3] = [
     ("DDPG", Algo::Ddpg, RewardKind::Independent, [(9.12, 16.22), (10.76, 22.55)]),
@@ -81,9 +81,9 @@ fn learning_curve(dir: &Path) -> Vec<(f64, f64)> {
         .collect()
 }
 
-pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usize>) -> Result<(), Failure> {
-    let input = |m: String| Failure { code: 2, msg: m };
-    let base = Config::load(config).map_err(|e| input(e.to_string()))?;
+pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usize>) -> Result<(), Error> {
+    let input = Error::Input;
+    let base = Config::load(config)?;
     if seeds == 0 {
         return Err(input("--seeds must be >= 1".into()));
     }
@@ -98,7 +98,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         let path = out.join(format!("{name}.toml"));
         let header =
             format!("# compare: {name}, derived from {} (only agent.algo and reward.kind differ)\n", config.display());
-        std::fs::write(&path, header + &cfg.to_toml()).map_err(|e| input(format!("{}: {e}", path.display())))?;
+        std::fs::write(&path, header + &cfg.to_toml()).map_err(|e| Error::io("write", &path, e))?;
         for s in 0..seeds {
             let seed = base.train.seed + s;
             queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
@@ -111,9 +111,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         METHODS.len(),
         out.display()
     );
-    let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    let _ = ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst));
+    let stop = crate::interrupt::stop_flag();
     let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
         let opts = TrainOptions {
             config: Some(job.config.clone()),
@@ -123,8 +121,8 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
             progress: false,
             threads: 1, // the cores are used by `jobs` runs side by side
         };
-        let r = match run::train(&opts, &stop) {
-            Ok(TrainOutcome::Finished { metrics, wall_s, .. }) => {
+        let r = match run::train(&opts, stop) {
+            Ok(Finished { metrics, wall_s, .. }) => {
                 let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
                 eprintln!(
                     "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
@@ -132,20 +130,17 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
                 );
                 Ok(metrics)
             }
-            Ok(TrainOutcome::Interrupted { dir, .. }) => {
-                Err(Failure { code: 130, msg: format!("interrupted; resume with train --resume {}", dir.display()) })
-            }
-            Err(e) => Err(e.into()),
+            Err(e) => Err(e),
         };
         (job.method, job.seed, job.out, r)
     });
     results.sort_by_key(|r| (r.0, r.1));
-    if let Some((_, _, _, Err(e))) = results.iter().find(|r| r.3.is_err()) {
-        return Err(Failure { code: e.code, msg: e.msg.clone() });
+    if let Some(k) = results.iter().position(|r| r.3.is_err()) {
+        return Err(results.swap_remove(k).3.expect_err("an error"));
     }
     // the model-based reference on the same paths and machine
-    let trajs = Trajectory::resolve("all", &base.excavator).map_err(|e| input(e.to_string()))?;
-    let mut env = run::env_from(&base);
+    let trajs = Trajectory::resolve("all", &base.excavator)?;
+    let mut env = setup::env(&base);
     let ik = eval::scores(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval);
     let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
     let mut row = |name: &str, seed: &str, m: &Metrics| {
@@ -163,7 +158,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         row("IK-reference", "-", m);
     }
     let csv_path = out.join("compare.csv");
-    std::fs::write(&csv_path, csv).map_err(|e| input(format!("{}: {e}", csv_path.display())))?;
+    std::fs::write(&csv_path, csv).map_err(|e| Error::io("write", &csv_path, e))?;
 
     println!("Table I — mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
     println!("{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
@@ -203,14 +198,14 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     }
     let svg = out.join("learning_curve.svg");
     if series.iter().all(|s| !s.1.is_empty()) {
-        crate::plot::curves(
+        eval::plot::curves(
             &svg,
             "validation rmse during training (mean, min-max over seeds)",
             "step",
             "rmse [cm]",
             &series,
         )
-        .map_err(input)?;
+        .map_err(Error::Io)?;
     }
     eprintln!("wrote {} and {}", csv_path.display(), svg.display());
     Ok(())
@@ -219,7 +214,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::AtomicUsize;
+    use std::sync::atomic::{AtomicUsize, Ordering};
     use std::time::Duration;
 
     /// Two workers run two jobs at once (a lock held across a job would serialise them),

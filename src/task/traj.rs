@@ -1,6 +1,7 @@
 //! Tip trajectories: CSV `t,x,y,z` (s, m, world frame), `#` comments, linear interpolation.
 //! The shipped files are compiled into the binary so `--traj linear` works from anywhere.
 
+use crate::error::Error;
 use crate::sim::ExcavatorParams;
 use nalgebra::Vector3;
 use rand::Rng;
@@ -18,33 +19,22 @@ pub struct Trajectory {
     pub p: Vec<Vector3<f64>>,
 }
 
-/// What is wrong with a trajectory file, and where.
-#[derive(Debug, thiserror::Error)]
-pub enum TrajError {
-    #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
-    #[error("{file}: line {line}: {reason}")]
-    Bad { file: String, line: u64, reason: String },
-    #[error("{file}: {reason}")]
-    File { file: String, reason: String },
-}
-
 /// Shipped trajectories, in evaluation order.
 pub const SHIPPED: [(&str, &str); 7] = [
-    ("linear_lv0", include_str!("../trajectories/linear_lv0.csv")),
-    ("linear_lv1", include_str!("../trajectories/linear_lv1.csv")),
-    ("linear_lv2", include_str!("../trajectories/linear_lv2.csv")),
-    ("linear_lv3", include_str!("../trajectories/linear_lv3.csv")),
-    ("slope_lv0", include_str!("../trajectories/slope_lv0.csv")),
-    ("slope_lv1", include_str!("../trajectories/slope_lv1.csv")),
-    ("slope_lv2", include_str!("../trajectories/slope_lv2.csv")),
+    ("linear_lv0", include_str!("../../trajectories/linear_lv0.csv")),
+    ("linear_lv1", include_str!("../../trajectories/linear_lv1.csv")),
+    ("linear_lv2", include_str!("../../trajectories/linear_lv2.csv")),
+    ("linear_lv3", include_str!("../../trajectories/linear_lv3.csv")),
+    ("slope_lv0", include_str!("../../trajectories/slope_lv0.csv")),
+    ("slope_lv1", include_str!("../../trajectories/slope_lv1.csv")),
+    ("slope_lv2", include_str!("../../trajectories/slope_lv2.csv")),
 ];
 
 impl Trajectory {
     /// Parse CSV text; `file` names the source in errors. Every point must be reachable by
     /// `exc` with the bucket vertical.
-    pub fn parse(file: &str, text: &str, exc: &ExcavatorParams) -> Result<Self, TrajError> {
-        let bad = |line: u64, reason: String| TrajError::Bad { file: file.to_string(), line, reason };
+    pub fn parse(file: &str, text: &str, exc: &ExcavatorParams) -> Result<Self, Error> {
+        let bad = |line: u64, reason: String| Error::Input(format!("{file}: line {line}: {reason}"));
         let mut rdr = csv::ReaderBuilder::new()
             .comment(Some(b'#'))
             .flexible(true)
@@ -88,24 +78,21 @@ impl Trajectory {
             p.push(pt);
         }
         if t.len() < 2 {
-            return Err(TrajError::File {
-                file: file.to_string(),
-                reason: format!("needs at least 2 rows, found {}", t.len()),
-            });
+            return Err(Error::Input(format!("{file}: needs at least 2 rows, found {}", t.len())));
         }
         let name = Path::new(file).file_stem().map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
         Ok(Self { name, t, p })
     }
 
-    pub fn load(path: &Path, exc: &ExcavatorParams) -> Result<Self, TrajError> {
+    pub fn load(path: &Path, exc: &ExcavatorParams) -> Result<Self, Error> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TrajError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{file}: cannot read: {e}")))?;
         Self::parse(&file, &text, exc)
     }
 
     /// Resolve a `--traj` argument: `linear`, `slope`, `all`, a shipped name, or a CSV path.
-    pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, TrajError> {
-        let pick = |prefix: &str| -> Result<Vec<Self>, TrajError> {
+    pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
+        let pick = |prefix: &str| -> Result<Vec<Self>, Error> {
             SHIPPED
                 .iter()
                 .filter(|(n, _)| n.starts_with(prefix))

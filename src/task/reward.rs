@@ -1,8 +1,7 @@
-//! Rewards of the point-chasing task (paper eqs. 7-14, in the frame of design.md).
+//! Rewards of the point-chasing task (paper eqs. 7-14, in the frame of docs/architecture.md):
+//! the paper's independent per-joint terms, or its Euclidean baseline on the tip distance.
 
-use crate::sim::Pose;
-use crate::sim::kinematics::wrap_angle;
-use nalgebra::Vector3;
+use super::terms::TermErrors;
 use serde::{Deserialize, Serialize};
 
 /// Which reward the environment gives.
@@ -35,16 +34,6 @@ pub struct RewardParams {
     pub precision_weight: f64,
     /// σ of the precision term, m.
     pub precision_scale_m: f64,
-    /// Opt-in (not in the paper; 0 = off): weight of a precision term -w·ln(1 + ||P̂ - P||/σ)
-    /// on the tip distance itself, added to the independent reward (the Euclidean reward's
-    /// own term is that distance already). The per-joint terms reach zero together only at
-    /// the target, but their sum need not be steepest towards it.
-    pub tip_precision_weight: f64,
-    /// Opt-in (not in the paper; 0 = off): cost λ_Δ·Σ (a_j - a_j,prev)² on the change of the
-    /// actor's actions since the last step, added to r_act. Chatter then costs reward, which
-    /// the critic sees (the last action is in the observation), instead of being held down
-    /// by a smoothness term on the actor's loss (CAPS), which also damps its feedback gain.
-    pub action_rate_cost: f64,
 }
 
 impl Default for RewardParams {
@@ -56,8 +45,6 @@ impl Default for RewardParams {
             action_cost: 0.0,
             precision_weight: 0.0,
             precision_scale_m: 0.02,
-            tip_precision_weight: 0.0,
-            action_rate_cost: 0.0,
         }
     }
 }
@@ -101,12 +88,8 @@ pub struct RewardTerms {
     pub r_bkt: f64,
     /// ||P̂ - P||, m.
     pub d_tip: f64,
-    /// -λ·Σ u² - λ_Δ·Σ Δa², the opt-in action and action-rate costs.
+    /// -λ·Σ u², the opt-in action cost.
     pub r_act: f64,
-    /// The opt-in tip precision term of the independent reward (0 otherwise; absent from
-    /// checkpoints written before it existed).
-    #[serde(default)]
-    pub r_tip: f64,
     /// The reward the agent receives.
     pub reward: f64,
 }
@@ -117,78 +100,47 @@ impl RewardTerms {
     /// have 4 outputs), Euclidean [r(d_tip), r_act]. Returns the array and how many are used.
     pub fn split(&self, p: &RewardParams) -> ([f64; 4], usize) {
         match p.kind {
-            RewardKind::Independent => {
-                ([p.c1 * self.r_swg, p.c2 * self.r_bmarm, self.r_bkt, self.r_act + self.r_tip], 4)
-            }
+            RewardKind::Independent => ([p.c1 * self.r_swg, p.c2 * self.r_bmarm, self.r_bkt, self.r_act], 4),
             RewardKind::Euclidean => ([self.reward - self.r_act, self.r_act, 0.0, 0.0], 2),
         }
     }
 }
 
-/// Target of the bucket pivot: the target's horizontal reach l̂_xy along the CURRENT swing
-/// direction, lifted by the bucket length (eq. 8): (l̂_xy cos θ, l̂_xy sin θ, p̂_z + l^bkt).
-pub fn arm_tip_target(target: &Vector3<f64>, swing_rad: f64, bucket_m: f64) -> Vector3<f64> {
-    let l_xy = target.x.hypot(target.y); // eq. (7)
-    let (s, c) = swing_rad.sin_cos();
-    Vector3::new(l_xy * c, l_xy * s, target.z + bucket_m)
-}
-
-/// The signed errors the independent reward's terms measure; their sizes are d^swg,
-/// d^{bm·arm} and d^bkt (eqs. 10-12).
-pub struct TermErrors {
-    /// wrap(θ̂^swg - θ^swg), rad: the target's azimuth minus the swing, on the circle.
-    pub swing_rad: f64,
-    /// p̂^{bm·arm} - p^{bm·arm}, m.
-    pub arm_tip_m: Vector3<f64>,
-    /// p̂^bkt - P, m, with p̂^bkt straight below the ACTUAL bucket pivot (eq. 9).
-    pub bucket_m: Vector3<f64>,
-}
-
-pub fn term_errors(swing_rad: f64, pose: &Pose, target: &Vector3<f64>, bucket_m: f64) -> TermErrors {
-    let swing_target = target.y.atan2(target.x); // θ̂^swg, azimuth of the target
-    let bkt_target = Vector3::new(pose.arm_tip.x, pose.arm_tip.y, pose.arm_tip.z - bucket_m);
-    TermErrors {
-        swing_rad: wrap_angle(swing_target - swing_rad),
-        arm_tip_m: arm_tip_target(target, swing_rad, bucket_m) - pose.arm_tip,
-        bucket_m: bkt_target - pose.tip,
-    }
-}
-
-/// Evaluate the reward selected by `p.kind` for a pose reached under the commands `u`; `da`
-/// is the change of the actor's actions since the previous step (the action-rate cost).
-pub fn evaluate(
-    p: &RewardParams,
-    swing_rad: f64,
-    pose: &Pose,
-    target: &Vector3<f64>,
-    bucket_m: f64,
-    u: &[f64; 4],
-    da: &[f64; 4],
-) -> RewardTerms {
-    let e = term_errors(swing_rad, pose, target, bucket_m);
+/// The reward selected by `p.kind` for a pose reached under the commands `u`: `e` are the
+/// pose's term errors, `d_tip` = ||P̂ - P|| and `reach_m` = l̂_xy (eq. 7), m.
+pub fn evaluate(p: &RewardParams, e: &TermErrors, d_tip: f64, reach_m: f64, u: &[f64; 4]) -> RewardTerms {
     let d_swg = e.swing_rad.abs(); // eq. (10), on the circle
     let d_bmarm = e.arm_tip_m.norm(); // eq. (11)
     let d_bkt = e.bucket_m.norm(); // eq. (12)
-    let d_tip = (target - pose.tip).norm();
-    let reach_m = target.x.hypot(target.y); // l̂_xy, eq. (7)
     let (r_swg, r_bmarm, r_bkt) = (p.term(d_swg, d_swg * reach_m), p.term(d_bmarm, d_bmarm), p.term(d_bkt, d_bkt));
-    let sq = |v: &[f64; 4]| v.iter().map(|x| x * x).sum::<f64>();
-    let r_act = -p.action_cost * sq(u) - p.action_rate_cost * sq(da);
-    let (r_tip, r_task) = match p.kind {
-        RewardKind::Independent => {
-            let r_tip = p.precision(p.tip_precision_weight, d_tip);
-            (r_tip, p.c1 * r_swg + p.c2 * r_bmarm + r_bkt + r_tip) // eq. (14) (+ the opt-in tip term)
-        }
-        RewardKind::Euclidean => (0.0, p.term(d_tip, d_tip)),
+    let r_act = -p.action_cost * u.iter().map(|x| x * x).sum::<f64>();
+    let r_task = match p.kind {
+        RewardKind::Independent => p.c1 * r_swg + p.c2 * r_bmarm + r_bkt, // eq. (14)
+        RewardKind::Euclidean => p.term(d_tip, d_tip),
     };
     let reward = r_act + r_task;
-    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, r_tip, reward }
+    RewardTerms { d_swg, d_bmarm, d_bkt, r_swg, r_bmarm, r_bkt, d_tip, r_act, reward }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::ExcavatorParams;
+    use crate::sim::{ExcavatorParams, Pose};
+    use crate::task::terms::arm_tip_target;
+    use nalgebra::Vector3;
+
+    /// `evaluate` of a pose and target as the env has them (swing angle, bucket length in m).
+    fn of_pose(
+        p: &RewardParams,
+        swing_rad: f64,
+        pose: &Pose,
+        target: &Vector3<f64>,
+        bucket_m: f64,
+        u: &[f64; 4],
+    ) -> RewardTerms {
+        let e = TermErrors::new(swing_rad, pose, target, bucket_m);
+        evaluate(p, &e, (target - pose.tip).norm(), target.x.hypot(target.y), u)
+    }
 
     /// Off, the precision term skips its logarithm and still gives the bits of -w·ln(1 + d/σ).
     #[test]
@@ -227,7 +179,7 @@ mod tests {
         let pose = exc.forward(&q);
         let th = 359f64.to_radians();
         let target = Vector3::new(6.0 * th.cos(), 6.0 * th.sin(), 0.0);
-        let t = evaluate(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m, &[0.0; 4], &[0.0; 4]);
+        let t = of_pose(&RewardParams::default(), q[0], &pose, &target, exc.bucket_m, &[0.0; 4]);
         assert!((t.d_swg - 2f64.to_radians()).abs() < 1e-12);
     }
 
@@ -238,7 +190,7 @@ mod tests {
             Pose { boom_tip: Vector3::zeros(), arm_tip: Vector3::new(6.0, 0.0, 1.0), tip: Vector3::new(6.5, 0.0, 0.0) };
         let target = Vector3::new(0.0, 5.0, -0.2);
         let p = RewardParams { kind: RewardKind::Independent, c1: 2.0, c2: 0.5, ..Default::default() };
-        let t = evaluate(&p, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
+        let t = of_pose(&p, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         // p̂^{bm·arm} = (5, 0, 1.3): reach 5 along the CURRENT swing direction +x
         assert_eq!(arm_tip_target(&target, 0.0, 1.5), Vector3::new(5.0, 0.0, 1.3));
         assert!((t.d_swg - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -247,34 +199,14 @@ mod tests {
         assert!((t.d_bkt - (0.25f64 + 0.25).sqrt()).abs() < 1e-12);
         let want = 2.0 * shaping(std::f64::consts::FRAC_PI_2) + 0.5 * shaping(1.09f64.sqrt()) + shaping(0.5f64.sqrt());
         assert!((t.reward - want).abs() < 1e-12);
-        let e = evaluate(
-            &RewardParams { kind: RewardKind::Euclidean, ..p },
-            0.0,
-            &pose,
-            &target,
-            1.5,
-            &[0.0; 4],
-            &[0.0; 4],
-        );
+        let e = of_pose(&RewardParams { kind: RewardKind::Euclidean, ..p }, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         assert!((e.reward - shaping((6.5f64.powi(2) + 25.0 + 0.04).sqrt())).abs() < 1e-12);
         // the opt-in action cost: -λ Σ u²
-        let c = evaluate(
-            &RewardParams { action_cost: 0.5, ..p },
-            0.0,
-            &pose,
-            &target,
-            1.5,
-            &[1.0, -0.5, 0.0, 0.2],
-            &[0.0; 4],
-        );
+        let c = of_pose(&RewardParams { action_cost: 0.5, ..p }, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2]);
         assert!((c.reward - (want - 0.5 * 1.29)).abs() < 1e-12 && (c.r_act + 0.645).abs() < 1e-12);
-        // the opt-in action-rate cost: -λ_Δ Σ Δa², on top of it in r_act
-        let r = RewardParams { action_cost: 0.5, action_rate_cost: 2.0, ..p };
-        let d = evaluate(&r, 0.0, &pose, &target, 1.5, &[1.0, -0.5, 0.0, 0.2], &[0.1, 0.0, -0.2, 0.0]);
-        assert!((d.r_act - (-0.645 - 2.0 * 0.05)).abs() < 1e-12 && (d.reward - (c.reward - 0.1)).abs() < 1e-12);
         // the opt-in precision term: -w ln(1 + d/σ) per distance, the swing's as an arc at reach 5
         let q = RewardParams { precision_weight: 0.5, precision_scale_m: 0.1, ..p };
-        let t2 = evaluate(&q, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
+        let t2 = of_pose(&q, 0.0, &pose, &target, 1.5, &[0.0; 4]);
         let prec = |d: f64| -0.5 * (1.0 + d / 0.1).ln();
         assert!(
             (t2.r_swg - (shaping(std::f64::consts::FRAC_PI_2) + prec(5.0 * std::f64::consts::FRAC_PI_2))).abs() < 1e-12
@@ -282,15 +214,9 @@ mod tests {
         assert!((t2.r_bkt - (shaping(0.5f64.sqrt()) + prec(0.5f64.sqrt()))).abs() < 1e-12);
         let want2 = 2.0 * t2.r_swg + 0.5 * (shaping(1.09f64.sqrt()) + prec(1.09f64.sqrt())) + t2.r_bkt;
         assert!((t2.reward - want2).abs() < 1e-12);
-        // the opt-in tip term: -w ln(1 + ||P̂ - P||/σ) on top, in the last critic slot
-        let t3 =
-            evaluate(&RewardParams { tip_precision_weight: 3.0, ..q }, 0.0, &pose, &target, 1.5, &[0.0; 4], &[0.0; 4]);
-        let r_tip = -3.0 * (1.0 + t3.d_tip / 0.1).ln();
-        assert!(t3.d_tip > 1.0 && (t3.r_tip - r_tip).abs() < 1e-12 && (t3.reward - (want2 + r_tip)).abs() < 1e-12);
-        assert!((t3.split(&q).0[3] - r_tip).abs() < 1e-12 && t2.r_tip == 0.0);
     }
 
-    /// Reference values computed from the paper's equations in our frame (shared/golden).
+    /// Reference values computed independently from the paper's equations in our frame.
     #[test]
     fn matches_golden_independent_reward() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/golden_independent_reward.csv");
@@ -305,20 +231,12 @@ mod tests {
             };
             let target = Vector3::new(v[7], v[8], v[9]);
             let p = RewardParams { kind: RewardKind::Independent, c1: v[11], c2: v[12], ..Default::default() };
-            let t = evaluate(&p, v[0], &pose, &target, v[10], &[0.0; 4], &[0.0; 4]);
+            let t = of_pose(&p, v[0], &pose, &target, v[10], &[0.0; 4]);
             let got = [t.d_swg, t.d_bmarm, t.d_bkt, t.r_swg, t.r_bmarm, t.r_bkt, t.reward, t.d_tip];
             for (g, w) in got.iter().zip(&v[13..21]) {
                 assert!((g - w).abs() < 1e-6 * (1.0 + w.abs()), "row {rows}: {got:?} vs {:?}", &v[13..]);
             }
-            let e = evaluate(
-                &RewardParams { kind: RewardKind::Euclidean, ..p },
-                v[0],
-                &pose,
-                &target,
-                v[10],
-                &[0.0; 4],
-                &[0.0; 4],
-            );
+            let e = of_pose(&RewardParams { kind: RewardKind::Euclidean, ..p }, v[0], &pose, &target, v[10], &[0.0; 4]);
             assert!((e.reward - v[21]).abs() < 1e-6 * (1.0 + v[21].abs()));
             rows += 1;
         }

@@ -5,12 +5,12 @@
 //! environment, observation, nets and batch size. The ceiling the update is compared with is
 //! measured too (`fma_peak_gflops`): the clock of these machines varies from day to day.
 
-use crate::cli::Failure;
 use crate::config::Config;
 use crate::env::Env;
-use crate::env::excavator::ExcavatorEnv;
+use crate::error::Error;
 use crate::rl::Trainer;
-use crate::run;
+use crate::setup;
+use crate::task::env::ExcavatorEnv;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -37,7 +37,7 @@ pub fn median_rate(reps: usize, work: f64, f: impl FnMut()) -> f64 {
 
 /// Control steps of the simulator (sub-steps, kinematics, reward, observation) per second.
 pub fn env_steps_per_s(cfg: &Config, reps: usize) -> f64 {
-    let mut env = run::env_from(cfg);
+    let mut env = setup::env(cfg);
     let mut obs = vec![0.0f32; env.obs_dim()];
     env.reset(0, &mut obs);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -130,7 +130,7 @@ fn warm_trainer(cfg: &Config, batch: Option<usize>) -> Trainer<ExcavatorEnv> {
     }
     cfg.train.learning_starts = cfg.agent.batch_size.max(1_000) as u64;
     cfg.train.buffer_size = 100_000;
-    let mut t = run::make_trainer(&cfg);
+    let mut t = setup::trainer(&cfg);
     for _ in 0..cfg.train.learning_starts {
         t.step();
     }
@@ -161,9 +161,8 @@ pub fn train_steps_per_s(cfg: &Config, reps: usize) -> f64 {
 }
 
 /// `config`: the file the figures are for (`None`: the default config, Table I nets).
-pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path::Path>) -> Result<(), Failure> {
-    let input = |msg: String| Failure { code: 2, msg };
-    let cfg = config.map(Config::load).transpose().map_err(|e| input(e.to_string()))?.unwrap_or_default();
+pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path::Path>) -> Result<(), Error> {
+    let cfg = config.map(Config::load).transpose()?.unwrap_or_default();
     let batch = cfg.agent.batch_size;
     let env = env_steps_per_s(&cfg, reps);
     let ((u256, flops256), (u100, _), (u_cfg, flops_cfg), train, peak) = crate::rl::with_threads(threads, || {
@@ -180,7 +179,7 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
         let peak = peak_before.zip(fma_peak_gflops(reps)).map(|(a, b)| a.max(b));
         (u256, u100, u_cfg, train, peak)
     })
-    .map_err(input)?;
+    .map_err(Error::Input)?;
     let gflops = u256 * flops256 / 1e9;
     // the update at batch 256 against the measured ceiling of the same threads
     let ceiling = peak.map(|p| p * 1e9 / flops256);
@@ -195,7 +194,7 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
     if json {
         let j = serde_json::json!({
             "config": name,
-            "obs_dim": cfg.env.obs_dim(),
+            "obs_dim": cfg.env.obs.obs_dim(),
             "batch_size": batch,
             "env_steps_per_s": env,
             "td3_updates_per_s_b256": u256,

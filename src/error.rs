@@ -1,0 +1,56 @@
+//! The one error type of the crate; `main` maps it to the exit codes.
+
+use std::path::PathBuf;
+
+/// Why a command failed.
+#[derive(Debug)]
+pub enum Error {
+    /// Bad input: a config, trajectory or model file, a flag, an output directory (exit 2).
+    /// The message names the file, line or key and the problem.
+    Input(String),
+    /// A gate of `eval` failed: an rmse or max error above its threshold (exit 1).
+    Threshold(String),
+    /// Training met a non-finite loss or weight (exit 3); the last good checkpoint is kept.
+    Numeric { step: u64, what: String, dir: PathBuf },
+    /// Ctrl-C or SIGTERM (exit 130); the run was checkpointed and can be resumed.
+    Interrupted { step: u64, dir: PathBuf },
+    /// Writing an output failed (exit 2).
+    Io(String),
+}
+
+impl Error {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Threshold(_) => 1,
+            Error::Input(_) | Error::Io(_) => 2,
+            Error::Numeric { .. } => 3,
+            Error::Interrupted { .. } => 130,
+        }
+    }
+
+    /// `what` failed on `path`: an output error naming the file.
+    pub fn io(what: &str, path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        Error::Io(format!("{}: cannot {what}: {e}", path.display()))
+    }
+}
+
+impl std::fmt::Display for Error {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Error::Input(m) | Error::Threshold(m) | Error::Io(m) => f.write_str(m),
+            Error::Numeric { step, what, dir } => write!(
+                f,
+                "training stopped at step {step}: {what}; the last good checkpoint is kept in {}",
+                dir.display()
+            ),
+            Error::Interrupted { step, dir } => write!(
+                f,
+                "interrupted at step {step}; checkpoint written to {}; continue with: excavator-rl train --resume {}",
+                dir.join("checkpoint.safetensors").display(),
+                dir.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for Error {}

@@ -1,0 +1,51 @@
+//! Resumable training checkpoints: the trainer's whole state (every network online and
+//! target, the Adam moments, the replay buffer, every RNG, the exploration noise, the
+//! environment mid-episode, the counters; each component saves its own) plus the run's
+//! bookkeeping, so `train --resume` continues bit for bit. One safetensors file, written
+//! atomically. Its `actor.*` tensors (the online actor) make it a valid policy file too.
+
+use super::policy::{self, policy_meta};
+use super::{CHECKPOINT, CHECKPOINT_V1};
+use crate::config::Config;
+use crate::error::Error;
+use crate::rl::Trainer;
+use crate::setup;
+use crate::task::env::ExcavatorEnv;
+use crate::tensors::{Loaded, State, TensorBag};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Product-level bookkeeping of a run, saved with the learner's state.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// Best validation rmse so far, cm (model selection); none before the first evaluation.
+    pub best_val_rmse_cm: Option<f64>,
+    /// Training wall time accumulated over all sessions of the run, s.
+    pub wall_s: f64,
+    pub next_eval_step: u64,
+    pub next_checkpoint_step: u64,
+}
+
+/// Write the full training state to `path` atomically.
+pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState) -> std::io::Result<()> {
+    let mut bag = TensorBag::with_meta(policy_meta(cfg, t.agent.obs_dim, t.agent.act_dim));
+    bag.meta.insert("format".into(), CHECKPOINT.into());
+    t.save_state("", &mut bag);
+    bag.put_json("run", run);
+    bag.write(path)
+}
+
+/// Restore a trainer saved by `save`, with the config stored in it and the run's bookkeeping.
+pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Error> {
+    let f = Loaded::read(path)?;
+    if f.meta("format")? == CHECKPOINT_V1 {
+        return Err(f.content_err(
+            "a checkpoint of an earlier version (format v1): it cannot be resumed here; \
+             its actor still evaluates (eval --model)",
+        ));
+    }
+    let cfg = policy::file_config(&f, &[CHECKPOINT])?;
+    let mut t = setup::trainer(&cfg);
+    t.load_state("", &f)?;
+    Ok((cfg, t, f.json("run")?))
+}

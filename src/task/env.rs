@@ -1,0 +1,481 @@
+//! Point chasing (the paper's environment): the bucket tip chases a target point P̂. Training
+//! targets come from `targets`; evaluation drives the target along a path (`step_driven`).
+//! Each step computes the reward's term errors once, for the reward and the observation.
+
+use super::obs::{ObsParams, View};
+use super::reward::{self, RewardParams, RewardTerms};
+use super::targets::{Target, TargetParams};
+use super::terms::TermErrors;
+use super::traj::WorkRegion;
+use crate::env::{Env, Step};
+use crate::error::Error;
+use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams};
+use crate::tensors::{Loaded, State, TensorBag};
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The `[env]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvParams {
+    /// Control period, s (20 Hz).
+    pub control_dt_s: f64,
+    /// Steps per training episode before truncation (the paper's 2,048).
+    pub episode_steps: usize,
+    /// Full command the actor's ±1 maps to, per joint (swing, boom, arm, bucket), as a
+    /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
+    /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke.
+    pub action_scale: [f64; N_JOINTS],
+    /// Invert the valve deadband δ of the machine driven, as a calibrated valve map would:
+    /// |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is proportional to the
+    /// action with no dead zone (a = 0 still gives u = 0).
+    pub deadband_compensation: bool,
+    /// Where targets and episode starts live.
+    pub region: WorkRegion,
+    pub targets: TargetParams,
+    pub obs: ObsParams,
+}
+
+impl Default for EnvParams {
+    fn default() -> Self {
+        Self {
+            control_dt_s: 0.05,
+            episode_steps: 2048,
+            action_scale: [1.0; N_JOINTS],
+            deadband_compensation: false,
+            region: WorkRegion::default(),
+            targets: TargetParams::default(),
+            obs: ObsParams::default(),
+        }
+    }
+}
+
+/// Names of the logged reward components (columns of progress.csv).
+pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_m"];
+
+/// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
+#[derive(Clone, Serialize, Deserialize)]
+pub struct ExcavatorEnv {
+    pub params: EnvParams,
+    pub reward: RewardParams,
+    machine: Excavator,
+    /// The configured machine; training episodes may draw variants of it (`randomize`).
+    nominal: (ExcavatorParams, ActuatorParams),
+    randomize: RandomizeParams,
+    /// The geometry the `joint_target` feature's IK assumes; none = the configured
+    /// machine's, never a randomised episode's variant (`set_ik_geometry`: a policy
+    /// evaluated on another machine than it was trained for).
+    ik_geometry: Option<ExcavatorParams>,
+    target: Target,
+    rng: ChaCha8Rng,
+    steps: usize,
+    /// The current action U, actor units.
+    action: [f64; N_JOINTS],
+    /// The actions before U, newest first (`obs.past_commands` of them).
+    past: Vec<[f64; N_JOINTS]>,
+    errors: TermErrors,
+    terms: RewardTerms,
+    comps: [f64; 5],
+    /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
+    parts: ([f64; 4], usize),
+}
+
+impl ExcavatorEnv {
+    pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
+        let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
+        let target = Target::at(machine.pose().tip);
+        let n_past = if params.obs.has("past_commands") { params.obs.past_commands } else { 0 };
+        Self {
+            params,
+            machine,
+            ik_geometry: None,
+            nominal: (exc, act),
+            randomize: RandomizeParams::default(),
+            target,
+            action: [0.0; N_JOINTS],
+            past: vec![[0.0; N_JOINTS]; n_past],
+            rng: ChaCha8Rng::seed_from_u64(0),
+            steps: 0,
+            errors: TermErrors::default(),
+            parts: RewardTerms::default().split(&reward),
+            terms: RewardTerms::default(),
+            comps: [0.0; 5],
+            reward,
+        }
+    }
+
+    /// Draw a new machine around the nominal one at every training episode (`reset`).
+    pub fn with_randomize(mut self, r: RandomizeParams) -> Self {
+        self.randomize = r;
+        self
+    }
+
+    /// The geometry the IK view assumes (default: the configured machine's).
+    pub fn set_ik_geometry(&mut self, geometry: ExcavatorParams) {
+        self.ik_geometry = Some(geometry);
+    }
+
+    pub fn machine(&self) -> &Excavator {
+        &self.machine
+    }
+
+    pub fn target(&self) -> &Vector3<f64> {
+        &self.target.pos
+    }
+
+    pub fn terms(&self) -> &RewardTerms {
+        &self.terms
+    }
+
+    /// Put the machine at rest at `q` with the target at `target` (evaluation start).
+    pub fn reset_to(&mut self, q: [f64; N_JOINTS], target: Vector3<f64>, obs: &mut [f32]) {
+        if !self.randomize.is_off() {
+            // evaluation always runs on the configured machine
+            self.machine = Excavator::new(self.nominal.0.clone(), self.nominal.1.clone(), self.params.control_dt_s);
+        }
+        self.machine.reset(q);
+        self.clear_past();
+        self.target = Target::at(target);
+        self.steps = 0;
+        self.update_terms();
+        self.observe(obs);
+    }
+
+    /// One step with the target given by the caller (evaluation along a path).
+    pub fn step_driven(
+        &mut self,
+        action: &[f32],
+        target: Vector3<f64>,
+        target_vel: Vector3<f64>,
+        obs: &mut [f32],
+    ) -> Step {
+        self.apply(action);
+        self.target.pos = target;
+        self.target.vel = target_vel;
+        self.finish(obs)
+    }
+
+    fn apply(&mut self, action: &[f32]) {
+        if !self.past.is_empty() {
+            self.past.rotate_right(1);
+            self.past[0] = self.action;
+        }
+        self.action = std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0));
+        let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
+        self.machine.step(&u);
+        self.steps += 1;
+    }
+
+    fn finish(&mut self, obs: &mut [f32]) -> Step {
+        self.update_terms();
+        self.observe(obs);
+        let tip = self.machine.pose().tip;
+        let finite = tip.iter().all(|x| x.is_finite()) && self.terms.reward.is_finite();
+        Step {
+            reward: if finite { self.terms.reward } else { 0.0 },
+            // no early end on leaving the region: the shaped reward is negative far from the
+            // target, so an early end would reward failing; a non-finite state always ends
+            terminated: !finite,
+            truncated: self.steps >= self.params.episode_steps,
+        }
+    }
+
+    fn update_terms(&mut self) {
+        let (m, target) = (&self.machine, &self.target.pos);
+        self.errors = TermErrors::new(m.q()[0], m.pose(), target, m.params.bucket_m);
+        let (d_tip, reach_m) = ((target - m.pose().tip).norm(), target.x.hypot(target.y));
+        self.terms = reward::evaluate(&self.reward, &self.errors, d_tip, reach_m, &m.u);
+        let t = &self.terms;
+        self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
+        self.parts = t.split(&self.reward);
+    }
+
+    /// Clear the command history (a fresh start at rest).
+    fn clear_past(&mut self) {
+        self.action = [0.0; N_JOINTS];
+        self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
+    }
+
+    /// Deadband δ the action map inverts (0 without `deadband_compensation`).
+    fn compensated_deadband(&self) -> f64 {
+        if self.params.deadband_compensation { self.machine.actuator.deadband } else { 0.0 }
+    }
+
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
+    pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
+        let (db, a) = (self.compensated_deadband(), a * self.params.action_scale[j]);
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * a.abs()) }
+    }
+
+    /// The action that gives valve command `u` (the inverse map, saturating at ±1).
+    pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
+        let db = self.compensated_deadband();
+        let mag = ((u.abs() - db) / (1.0 - db)).max(0.0) / self.params.action_scale[j];
+        (u.signum() * mag).clamp(-1.0, 1.0)
+    }
+
+    /// Write the observation (`params.obs`: its features in order).
+    pub fn observe(&self, obs: &mut [f32]) {
+        let view = View {
+            machine: &self.machine,
+            target: &self.target.pos,
+            target_vel: &self.target.vel,
+            errors: &self.errors,
+            action: &self.action,
+            past: &self.past,
+            ik_geometry: self.ik_geometry.as_ref().unwrap_or(&self.nominal.0),
+        };
+        self.params.obs.write(&view, obs);
+    }
+}
+
+impl Env for ExcavatorEnv {
+    fn obs_dim(&self) -> usize {
+        self.params.obs.obs_dim()
+    }
+
+    fn act_dim(&self) -> usize {
+        N_JOINTS
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        if !self.randomize.is_off() {
+            let (e, a) = self.randomize.sample(&self.nominal.0, &self.nominal.1, &mut self.rng);
+            self.machine = Excavator::new(e, a, self.params.control_dt_s);
+        }
+        // the region is validated reachable for the nominal and the extreme machines; a
+        // variant that still misses a point gets another start point
+        let region = &self.params.region;
+        let (start, q) = loop {
+            let p = region.sample(&mut self.rng);
+            if let Ok(q) = self.machine.params.inverse_vertical(&p) {
+                break (p, q);
+            }
+        };
+        let other = region.sample(&mut self.rng);
+        self.target = Target::at(if self.params.targets.start_on_tip { start } else { other });
+        self.machine.reset(q);
+        self.clear_past();
+        self.steps = 0;
+        self.update_terms();
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        self.apply(action);
+        let p = &self.params;
+        self.target.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+        self.finish(obs)
+    }
+
+    fn component_names(&self) -> &'static [&'static str] {
+        &COMPONENTS
+    }
+
+    fn components(&self) -> &[f64] {
+        &self.comps
+    }
+
+    fn reward_terms(&self) -> &[f64] {
+        &self.parts.0[..self.parts.1]
+    }
+}
+
+/// The whole episode state (machine, target, commands, RNG) as JSON metadata `{prefix}`.
+impl State for ExcavatorEnv {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        bag.put_json(prefix, self);
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        let saved: Self = f.json(prefix)?;
+        if saved.params != self.params || saved.reward != self.reward {
+            return Err(f.content_err("the saved environment differs from the config's [env] or [reward]"));
+        }
+        *self = saved;
+        Ok(())
+    }
+}
+
+/// Env params whose observation holds the named features (test helper).
+#[cfg(test)]
+pub(crate) fn with_features(names: &[&str]) -> EnvParams {
+    use super::obs::FeatureId;
+    let mut p = EnvParams::default();
+    p.obs.features = names.iter().map(|n| FeatureId::by_name(n).expect("a feature")).collect();
+    p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
+
+    fn env(params: EnvParams) -> ExcavatorEnv {
+        ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), params, RewardParams::default())
+    }
+
+    /// `reset_to` a fixed pose and target, both returned (to drive and reset again with).
+    fn at_rest(e: &mut ExcavatorEnv, obs: &mut [f32]) -> ([f64; N_JOINTS], Vector3<f64>) {
+        let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
+        e.reset_to(q, tgt, obs);
+        (q, tgt)
+    }
+
+    #[test]
+    fn action_scale_joint_speeds_and_past_commands() {
+        let mut p = with_features(&[&TABLE_I[..], &["joint_speeds", "past_commands"]].concat());
+        (p.obs.past_commands, p.action_scale) = (2, [0.5, 0.25, 1.0, 1.0]);
+        let mut e = env(p);
+        assert_eq!(e.obs_dim(), 17 + 4 + 8);
+        let mut obs = vec![0.0f32; 29];
+        let (q, tgt) = at_rest(&mut e, &mut obs);
+        assert_eq!(&obs[17..29], &[0.0; 12]);
+        let a1 = [1.0f32, 1.0, -0.5, 0.0];
+        e.step_driven(&a1, tgt, Vector3::zeros(), &mut obs);
+        // the machine gets the scaled command; U and the history are in actor units
+        assert_eq!(e.machine().u, [0.5, 0.25, -0.5, 0.0]);
+        assert_eq!(&obs[6..10], &a1);
+        assert_eq!(&obs[21..29], &[0.0; 8]);
+        let a2 = [0.0f32, -1.0, 0.0, 0.5];
+        for _ in 0..10 {
+            e.step_driven(&a2, tgt, Vector3::zeros(), &mut obs);
+        }
+        assert_eq!(&obs[21..25], &a2, "newest past command first");
+        let exc = ExcavatorParams::default();
+        let boom_speed = e.machine().qdot()[1] / exc.boom_raise_speed_rad_s;
+        assert!((obs[18] as f64 - boom_speed).abs() < 1e-6 && boom_speed < -0.2, "{boom_speed}");
+        e.reset_to(q, tgt, &mut obs);
+        assert_eq!(&obs[17..29], &[0.0; 12], "a reset clears speeds and history");
+    }
+
+    #[test]
+    fn deadband_compensation_makes_speed_proportional_to_the_action() {
+        let params = EnvParams { deadband_compensation: true, action_scale: [0.5; 4], ..Default::default() };
+        let mut e = env(params);
+        let mut obs = vec![0.0f32; 17];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        let m = |e: &ExcavatorEnv, a: f64| e.machine().speed_target(2, e.command_for_action(2, a));
+        let full = m(&e, 1.0);
+        assert!((full - 0.5 * ExcavatorParams::default().arm_speed_rad_s).abs() < 1e-12);
+        for a in [-0.7, -0.01, 0.01, 0.3] {
+            assert!((m(&e, a) - a * full).abs() < 1e-12, "a = {a}");
+            let u = e.command_for_action(2, a);
+            assert!((e.action_for_command(2, u) - a).abs() < 1e-12);
+        }
+        assert_eq!(e.command_for_action(2, 0.0), 0.0);
+        // a small action moves the joint (without compensation it would sit in the deadband)
+        e.reset_to(q, tgt, &mut obs);
+        for _ in 0..20 {
+            e.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+        }
+        assert!(e.machine().q()[2] > -1.7 + 0.01, "{}", e.machine().q()[2]);
+        let mut plain = env(EnvParams { action_scale: [0.5; 4], ..Default::default() });
+        plain.reset_to(q, tgt, &mut obs);
+        for _ in 0..20 {
+            plain.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+        }
+        assert_eq!(plain.machine().q()[2], -1.7);
+    }
+
+    #[test]
+    fn reward_terms_sum_to_the_reward() {
+        for (kind, n) in [(reward::RewardKind::Independent, 4), (reward::RewardKind::Euclidean, 2)] {
+            let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5, ..Default::default() };
+            let mut e =
+                ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
+            let mut obs = vec![0.0f32; 17];
+            e.reset(4, &mut obs);
+            assert_eq!(e.reward_terms().len(), n, "{kind:?}: fixed from the start");
+            for k in 0..50 {
+                let a = (k as f32 * 0.3).sin();
+                let s = e.step(&[a, -a, 0.4, 0.2], &mut obs);
+                let t = e.reward_terms();
+                assert_eq!(t.len(), n);
+                assert!((t.iter().sum::<f64>() - s.reward).abs() < 1e-12, "{kind:?}: {t:?} vs {}", s.reward);
+                assert_eq!(t[n - 1], e.terms().r_act);
+                assert!(t[n - 1] < 0.0, "action cost is the last term");
+            }
+        }
+    }
+
+    #[test]
+    fn training_targets_stay_in_region() {
+        let mut e = env(EnvParams::default());
+        let mut obs = vec![0.0f32; 17];
+        e.reset(3, &mut obs);
+        for k in 0..20_000 {
+            if e.step(&[0.0; 4], &mut obs).truncated {
+                e.reset(k, &mut obs);
+            }
+            assert!(e.params.region.contains(e.target()), "{:?}", e.target());
+        }
+    }
+
+    #[test]
+    fn same_seed_same_episode() {
+        let run = |seed| {
+            let mut e = env(EnvParams::default());
+            let mut obs = vec![0.0f32; 17];
+            e.reset(seed, &mut obs);
+            let mut sum = 0.0;
+            for k in 0..500 {
+                let a = [(k as f32 * 0.1).sin(), 0.3, -0.2, 0.1];
+                sum += e.step(&a, &mut obs).reward;
+            }
+            (sum, obs)
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5).0, run(6).0);
+    }
+
+    #[test]
+    fn truncates_after_episode_steps() {
+        let mut e = env(EnvParams { episode_steps: 10, ..Default::default() });
+        let mut obs = vec![0.0f32; 17];
+        e.reset(1, &mut obs);
+        for k in 1..=10 {
+            let s = e.step(&[0.0; 4], &mut obs);
+            assert_eq!(s.truncated, k == 10);
+            assert!(!s.terminated);
+        }
+    }
+
+    #[test]
+    fn randomized_episodes_draw_machines_and_evaluation_uses_the_nominal_one() {
+        let r = RandomizeParams { link_factor: [0.97, 1.03], dead_time_factor: [1.0, 2.0], ..Default::default() };
+        let mut e = env(EnvParams::default()).with_randomize(r);
+        let mut obs = vec![0.0f32; 17];
+        let mut booms = Vec::new();
+        for seed in 0..5 {
+            e.reset(seed, &mut obs);
+            booms.push(e.machine().params.boom_m);
+            assert!((5.7 * 0.97..=5.7 * 1.03).contains(&e.machine().params.boom_m));
+        }
+        booms.dedup();
+        assert_eq!(booms.len(), 5, "each episode its own machine");
+        let q = ExcavatorParams::default().inverse_vertical(&Vector3::new(6.0, 0.0, 0.0)).unwrap();
+        e.reset_to(q, Vector3::new(6.0, 0.0, 0.0), &mut obs);
+        assert_eq!(e.machine().params, ExcavatorParams::default());
+        assert_eq!(e.machine().actuator, ActuatorParams::default());
+    }
+
+    #[test]
+    fn region_corners_are_reachable() {
+        let r = WorkRegion::default();
+        let exc = ExcavatorParams::default();
+        for reach in [r.reach_min_m, r.reach_max_m] {
+            for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
+                for z in [r.z_min_m, r.z_max_m] {
+                    let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
+                    assert!(exc.inverse_vertical(&p).is_ok(), "{p:?}");
+                }
+            }
+        }
+    }
+}

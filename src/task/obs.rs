@@ -1,0 +1,449 @@
+//! The observation, declared once: each feature's name, width, scale and the code that
+//! writes it. `obs_dim`, the model file's `obs_layout`, config validation and the feature
+//! table of docs/config.md all derive from `FEATURES`.
+//!
+//! A config lists the features its observation holds (`[env.obs] features`); the observation
+//! is their values in that order. Table I's 17 inputs are the first five features.
+
+use super::terms::TermErrors;
+use crate::sim::kinematics::wrap_angle;
+use crate::sim::{Excavator, ExcavatorParams, N_JOINTS};
+use nalgebra::Vector3;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::f64::consts::PI;
+
+/// Observation scale of positions, m (positions are divided by it).
+pub const POS_SCALE_M: f64 = 5.0;
+/// Observation scale of angles, rad.
+pub const ANGLE_SCALE_RAD: f64 = PI;
+/// Observation scale of target velocities, m/s.
+pub const VEL_SCALE_M_S: f64 = 0.5;
+/// Observation scale of the tip error P̂ - P, m: finer than `POS_SCALE_M` (1 cm → 0.02).
+pub const ERR_SCALE_M: f64 = 0.5;
+
+/// The `[env.obs]` config section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObsParams {
+    /// The features, in order (names of `FEATURES`).
+    pub features: Vec<FeatureId>,
+    /// tanh scale of `fine_error` and `term_errors`, m: tanh(e / scale).
+    pub fine_error_scale_m: f64,
+    /// tanh scale of the joint errors of `joint_target`, rad.
+    pub joint_target_scale_rad: f64,
+    /// How many past commands `past_commands` holds.
+    pub past_commands: usize,
+}
+
+impl Default for ObsParams {
+    fn default() -> Self {
+        Self {
+            features: FEATURES[..5].iter().map(|f| FeatureId::by_name(f.name).expect("declared")).collect(),
+            fine_error_scale_m: 0.05,
+            joint_target_scale_rad: 0.01,
+            past_commands: 3,
+        }
+    }
+}
+
+impl ObsParams {
+    pub fn obs_dim(&self) -> usize {
+        self.features.iter().map(|f| (f.feature().width)(self)).sum()
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.features.iter().any(|f| f.feature().name == name)
+    }
+
+    /// The layout a model file carries: one entry per feature, widths summing to `obs_dim`.
+    pub fn layout(&self) -> Vec<LayoutEntry> {
+        self.features
+            .iter()
+            .map(|id| {
+                let f = id.feature();
+                LayoutEntry { name: f.name, width: (f.width)(self), scale: (f.scale)(self), unit: f.unit, doc: f.doc }
+            })
+            .collect()
+    }
+
+    /// Write the observation of `v` into `obs` (`obs_dim` values).
+    pub fn write(&self, v: &View, obs: &mut [f32]) {
+        let mut k = 0;
+        for id in &self.features {
+            let f = id.feature();
+            let w = (f.width)(self);
+            (f.write)(v, self, &mut obs[k..k + w]);
+            k += w;
+        }
+    }
+
+    /// A problem with the list: (key, reason).
+    pub fn invalid(&self) -> Option<(&'static str, String)> {
+        if self.features.is_empty() {
+            return Some(("env.obs.features", "needs at least one feature".into()));
+        }
+        for (i, f) in self.features.iter().enumerate() {
+            if self.features[..i].contains(f) {
+                return Some(("env.obs.features", format!("lists `{}` twice", f.feature().name)));
+            }
+        }
+        let positive = |x: f64| x > 0.0 && x.is_finite();
+        if !positive(self.fine_error_scale_m) {
+            return Some(("env.obs.fine_error_scale_m", format!("must be > 0, got {}", self.fine_error_scale_m)));
+        }
+        if !positive(self.joint_target_scale_rad) {
+            let got = self.joint_target_scale_rad;
+            return Some(("env.obs.joint_target_scale_rad", format!("must be > 0, got {got}")));
+        }
+        if !(1..=16).contains(&self.past_commands) {
+            return Some(("env.obs.past_commands", format!("must be in 1..=16, got {}", self.past_commands)));
+        }
+        None
+    }
+}
+
+/// What the features read: the machine, the target and the commands, after a step.
+pub struct View<'a> {
+    pub machine: &'a Excavator,
+    pub target: &'a Vector3<f64>,
+    pub target_vel: &'a Vector3<f64>,
+    /// The reward's term errors of this pose (computed once per step by the env).
+    pub errors: &'a TermErrors,
+    /// The current action U, actor units.
+    pub action: &'a [f64; N_JOINTS],
+    /// The actions before U, newest first (`past_commands` of them).
+    pub past: &'a [[f64; N_JOINTS]],
+    /// The geometry the joint-space view's IK assumes.
+    pub ik_geometry: &'a ExcavatorParams,
+}
+
+/// One feature of the observation.
+pub struct Feature {
+    /// Its name in configs (`env.obs.features`) and in the model file's `obs_layout`.
+    pub name: &'static str,
+    /// What it holds and how it is scaled.
+    pub doc: &'static str,
+    /// The unit of `scale`.
+    pub unit: &'static str,
+    pub width: fn(&ObsParams) -> usize,
+    /// The one number the values are divided by (inside the tanh, for the fine views).
+    pub scale: fn(&ObsParams) -> Option<f64>,
+    pub write: fn(&View, &ObsParams, &mut [f32]),
+}
+
+fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
+    o.iter_mut().zip(vals).for_each(|(o, v)| *o = v as f32);
+}
+
+/// Every feature there is, in the order of the recommended preset's observation.
+pub const FEATURES: [Feature; 12] = [
+    Feature {
+        name: "tip",
+        doc: "bucket tip position P (x, y, z) / scale",
+        unit: "m",
+        width: |_| 3,
+        scale: |_| Some(POS_SCALE_M),
+        write: |v, _, o| put(o, v.machine.pose().tip.iter().map(|x| x / POS_SCALE_M)),
+    },
+    Feature {
+        name: "target",
+        doc: "target P̂ (x, y, z) / scale",
+        unit: "m",
+        width: |_| 3,
+        scale: |_| Some(POS_SCALE_M),
+        write: |v, _, o| put(o, v.target.iter().map(|x| x / POS_SCALE_M)),
+    },
+    Feature {
+        name: "commands",
+        doc: "current commands U (swing, boom, arm, bucket), actor units in [-1, 1]",
+        unit: "",
+        width: |_| N_JOINTS,
+        scale: |_| None,
+        write: |v, _, o| put(o, v.action.iter().copied()),
+    },
+    Feature {
+        name: "joint_angles",
+        doc: "joint angles q (swing, boom, arm, bucket) / scale",
+        unit: "rad",
+        width: |_| N_JOINTS,
+        scale: |_| Some(ANGLE_SCALE_RAD),
+        write: |v, _, o| put(o, v.machine.q().iter().map(|q| q / ANGLE_SCALE_RAD)),
+    },
+    Feature {
+        name: "arm_tip",
+        doc: "arm tip (bucket pivot) p^{bm·arm} (x, y, z) / scale",
+        unit: "m",
+        width: |_| 3,
+        scale: |_| Some(POS_SCALE_M),
+        write: |v, _, o| put(o, v.machine.pose().arm_tip.iter().map(|x| x / POS_SCALE_M)),
+    },
+    Feature {
+        name: "target_velocity",
+        doc: "target velocity (x, y, z) / scale",
+        unit: "m/s",
+        width: |_| 3,
+        scale: |_| Some(VEL_SCALE_M_S),
+        write: |v, _, o| put(o, v.target_vel.iter().map(|x| x / VEL_SCALE_M_S)),
+    },
+    Feature {
+        name: "tip_error",
+        doc: "tip error P̂ - P (x, y, z) / scale",
+        unit: "m",
+        width: |_| 3,
+        scale: |_| Some(ERR_SCALE_M),
+        write: |v, _, o| put(o, (v.target - v.machine.pose().tip).iter().map(|x| x / ERR_SCALE_M)),
+    },
+    Feature {
+        name: "fine_error",
+        doc: "fine view of the tip error, tanh((P̂ - P) / scale) (x, y, z)",
+        unit: "m",
+        width: |_| 3,
+        scale: |p| Some(p.fine_error_scale_m),
+        write: |v, p, o| {
+            let e = v.target - v.machine.pose().tip;
+            put(o, e.iter().map(|x| (x / p.fine_error_scale_m).tanh()))
+        },
+    },
+    Feature {
+        name: "term_errors",
+        doc: "the reward terms' own errors, each tanh(e / scale): the swing's arc \
+              wrap(θ̂ - θ)·l̂_xy, the bucket pivot's error to p̂^{bm·arm} along the reach and in \
+              height, the tip's error to p̂^{bkt} along the reach and in height",
+        unit: "m",
+        width: |_| 5,
+        scale: |p| Some(p.fine_error_scale_m),
+        write: |v, p, o| {
+            let (e, swing) = (v.errors, v.machine.q()[0]);
+            let radial = Vector3::new(swing.cos(), swing.sin(), 0.0); // current swing direction
+            let arc = e.swing_rad * v.target.xy().norm(); // d^swg · l̂_xy, signed
+            let (arm, bkt) = (e.arm_tip_m, e.bucket_m);
+            let vals = [arc, arm.dot(&radial), arm.z, bkt.dot(&radial), bkt.z];
+            put(o, vals.map(|x| (x / p.fine_error_scale_m).tanh()))
+        },
+    },
+    Feature {
+        name: "joint_target",
+        doc: "the target in joint space through the analytic IK with the bucket vertical, \
+              q̂ = IK(P̂): the joint errors tanh(wrap(q̂ - q) / scale), then the joint speeds \
+              that follow the target (IK(P̂ + v̂·dt) - q̂)/dt / the raising speed limit; zero \
+              for a target out of reach",
+        unit: "rad",
+        width: |_| 2 * N_JOINTS,
+        scale: |p| Some(p.joint_target_scale_rad),
+        write: |v, p, o| {
+            let (m, exc) = (v.machine, v.ik_geometry);
+            let dt = m.control_dt_s;
+            let ahead = v.target + v.target_vel * dt;
+            let (err, vel) = match (exc.vertical_angles(v.target), exc.vertical_angles(&ahead)) {
+                (Ok(qt), Ok(qa)) => {
+                    let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
+                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], m.q()[j], j));
+                    let vel: [f64; N_JOINTS] =
+                        std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / m.params.speed_limits(j).0);
+                    (err, vel)
+                }
+                _ => ([0.0; N_JOINTS], [0.0; N_JOINTS]),
+            };
+            put(&mut o[..N_JOINTS], err.map(|e| (e / p.joint_target_scale_rad).tanh()));
+            put(&mut o[N_JOINTS..], vel);
+        },
+    },
+    Feature {
+        name: "joint_speeds",
+        doc: "joint speeds q̇, the state of the actuator lag, each / its raising speed limit",
+        unit: "",
+        width: |_| N_JOINTS,
+        scale: |_| None,
+        write: |v, _, o| {
+            let m = v.machine;
+            put(o, (0..N_JOINTS).map(|j| m.qdot()[j] / m.params.speed_limits(j).0))
+        },
+    },
+    Feature {
+        name: "past_commands",
+        doc: "the last `past_commands` commands before U, newest first, actor units: with \
+              the dead time, the commands still in flight",
+        unit: "",
+        width: |p| N_JOINTS * p.past_commands,
+        scale: |_| None,
+        write: |v, _, o| put(o, v.past.iter().flatten().copied()),
+    },
+];
+
+/// A feature of `FEATURES`, written in configs by its name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FeatureId(usize);
+
+impl FeatureId {
+    pub fn by_name(name: &str) -> Option<Self> {
+        FEATURES.iter().position(|f| f.name == name).map(Self)
+    }
+
+    pub fn feature(self) -> &'static Feature {
+        &FEATURES[self.0]
+    }
+}
+
+impl Serialize for FeatureId {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.feature().name)
+    }
+}
+
+impl<'de> Deserialize<'de> for FeatureId {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Self::by_name(&name).ok_or_else(|| {
+            let names: Vec<&str> = FEATURES.iter().map(|f| f.name).collect();
+            let shown: String = name.chars().take(40).collect();
+            serde::de::Error::custom(format!("unknown observation feature `{shown}`, expected one of {names:?}"))
+        })
+    }
+}
+
+/// One entry of a model file's `obs_layout` (JSON).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LayoutEntry {
+    pub name: &'static str,
+    pub width: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
+    #[serde(skip_serializing_if = "str::is_empty")]
+    pub unit: &'static str,
+    pub doc: &'static str,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::ActuatorParams;
+    use crate::task::env::{ExcavatorEnv, with_features};
+    use crate::task::reward::RewardParams;
+
+    const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
+
+    fn env(names: &[&str]) -> ExcavatorEnv {
+        let p = with_features(&[&TABLE_I[..], names].concat());
+        ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default())
+    }
+
+    /// Every feature written alone equals its slice of the observation with all of them, at
+    /// the offset the layout gives; the layout's widths sum to `obs_dim`.
+    #[test]
+    fn each_feature_fills_its_slice_of_the_layout() {
+        let all: Vec<&str> = FEATURES.iter().map(|f| f.name).collect();
+        let mut e = env(&all[5..]);
+        let p = e.params.obs.clone();
+        let layout = p.layout();
+        assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
+        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12);
+        let mut obs = vec![f32::NAN; p.obs_dim()];
+        let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
+        e.reset_to(q, tgt, &mut obs);
+        for k in 0..30 {
+            let a = [(k as f32 * 0.3).sin(), 0.5, -0.4, 0.2];
+            e.step_driven(&a, tgt + Vector3::new(0.0, 0.01 * k as f64, 0.0), Vector3::new(0.0, 0.2, 0.0), &mut obs);
+        }
+        assert!(obs.iter().all(|v| v.is_finite()));
+        let mut k = 0;
+        for entry in &layout {
+            let mut alone = e.clone();
+            alone.params.obs.features = vec![FeatureId::by_name(entry.name).unwrap()];
+            let mut part = vec![f32::NAN; entry.width];
+            alone.observe(&mut part);
+            assert_eq!(&obs[k..k + entry.width], &part[..], "{}", entry.name);
+            assert!(part.iter().any(|&v| v != 0.0), "{} is all zeros here", entry.name);
+            k += entry.width;
+        }
+    }
+
+    #[test]
+    fn names_parse_and_unknown_names_list_the_known_ones() {
+        let p: ObsParams = toml::from_str("features = [\"tip\", \"fine_error\"]").unwrap();
+        assert_eq!(p.obs_dim(), 6);
+        let e = toml::from_str::<ObsParams>("features = [\"tip\", \"tipp\"]").unwrap_err().to_string();
+        assert!(e.contains("unknown observation feature `tipp`") && e.contains("\"joint_speeds\""), "{e}");
+        let twice = ObsParams { features: vec![FeatureId(0), FeatureId(0)], ..Default::default() };
+        assert!(twice.invalid().is_some_and(|(_, why)| why.contains("twice")));
+    }
+
+    #[test]
+    fn observation_layout_and_scaling() {
+        let mut e = env(&["target_velocity", "tip_error"]);
+        assert_eq!(e.params.obs.obs_dim(), 23);
+        let mut obs = vec![0.0f32; 23];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tgt = Vector3::new(6.0, 1.0, -0.5);
+        e.reset_to(q, tgt, &mut obs);
+        let pose = *e.machine().pose();
+        assert!((obs[0] as f64 - pose.tip.x / 5.0).abs() < 1e-6);
+        assert!((obs[5] as f64 - -0.1).abs() < 1e-7);
+        assert_eq!(&obs[6..10], &[0.0; 4]);
+        assert!((obs[12] as f64 - -1.7 / PI).abs() < 1e-6);
+        assert!((obs[16] as f64 - pose.arm_tip.z / 5.0).abs() < 1e-6);
+        assert!((obs[20] as f64 - (tgt.x - pose.tip.x) / ERR_SCALE_M).abs() < 1e-6);
+        e.step_driven(&[0.5, 0.0, 0.0, -0.2], tgt, Vector3::new(0.25, 0.0, 0.0), &mut obs);
+        assert_eq!(&obs[6..10], &[0.5, 0.0, 0.0, -0.2]);
+        assert_eq!(obs[17], 0.5);
+    }
+
+    #[test]
+    fn fine_error_is_a_saturating_magnified_tip_error() {
+        let mut e = env(&["tip_error", "fine_error"]);
+        let mut obs = vec![0.0f32; 23];
+        let q = [0.2, 0.3, -1.7, 0.1];
+        let tip = ExcavatorParams::default().forward(&q).tip;
+        e.reset_to(q, tip + Vector3::new(0.01, -0.5, 0.0), &mut obs);
+        assert!((obs[17] - 0.02).abs() < 1e-6 && (obs[20] - 0.2f64.tanh() as f32).abs() < 1e-6);
+        assert!(obs[21] < -0.999 && obs[22].abs() < 1e-6);
+    }
+
+    #[test]
+    fn joint_target_view_is_the_ik_error_and_the_ik_speed() {
+        let mut e = env(&["joint_target"]);
+        let mut obs = vec![0.0f32; 25];
+        let exc = ExcavatorParams::default();
+        let target = Vector3::new(6.0, 0.5, -0.6);
+        let q = exc.inverse_vertical(&target).unwrap();
+        e.reset_to(q, target, &mut obs);
+        assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
+        // an IK that assumes another geometry sees an error where there is none
+        let mut e2 = e.clone();
+        e2.set_ik_geometry(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() });
+        e2.reset_to(q, target, &mut obs);
+        assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
+        // the boom 5 mrad low and the target moving at 0.3 m/s along -y
+        let vel = Vector3::new(0.0, -0.3, 0.0);
+        e.reset_to([q[0], q[1] - 0.005, q[2], q[3]], target, &mut obs);
+        e.step_driven(&[0.0; 4], target, vel, &mut obs);
+        assert!((obs[18] as f64 - 0.5f64.tanh()).abs() < 1e-3, "boom error {}", obs[18]);
+        let ahead = exc.inverse_vertical(&(target + vel * 0.05)).unwrap();
+        let swing_speed = (ahead[0] - q[0]) / 0.05 / exc.speed_limits(0).0;
+        assert!(swing_speed < -0.01 && (obs[21] as f64 - swing_speed).abs() < 1e-6, "{} {swing_speed}", obs[21]);
+    }
+
+    #[test]
+    fn fine_term_errors_vanish_only_on_the_terms_own_targets() {
+        let mut e = env(&["fine_error", "term_errors"]);
+        let mut obs = vec![0.0f32; 25];
+        let exc = ExcavatorParams::default();
+        let target = Vector3::new(6.0, 0.5, -0.6);
+        let q = exc.inverse_vertical(&target).unwrap(); // bucket vertical, tip on the target
+        e.reset_to(q, target, &mut obs);
+        assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "{:?}", &obs[17..25]);
+        // the bucket tilted: the tip error is small, the bucket term's error is large
+        let tilted = [q[0], q[1], q[2], q[3] + 0.02];
+        e.reset_to(tilted, target, &mut obs);
+        let p = exc.forward(&tilted);
+        let bkt = (p.arm_tip - Vector3::new(0.0, 0.0, exc.bucket_m) - p.tip) / 0.05;
+        let radial = Vector3::new(q[0].cos(), q[0].sin(), 0.0);
+        assert!(obs[20..23].iter().all(|v| v.abs() < 1e-6), "pivot and swing unchanged");
+        assert!((obs[23] as f64 - bkt.dot(&radial).tanh()).abs() < 1e-6 && obs[23].abs() > 0.3);
+        assert!((obs[24] as f64 - bkt.z.tanh()).abs() < 1e-6);
+        // the swing 1 cm of arc short of the target's azimuth (positive = turn left)
+        let reach = target.xy().norm();
+        let turned = [q[0] - 0.01 / reach, q[1], q[2], q[3]];
+        e.reset_to(turned, target, &mut obs);
+        assert!((obs[20] as f64 - 0.2f64.tanh()).abs() < 1e-5, "{}", obs[20]);
+    }
+}

@@ -1,0 +1,164 @@
+//! Files in safetensors: named tensors plus string metadata, gathered in a `TensorBag` by
+//! each component that saves its own state (`State`) and read back from a `Loaded` file.
+//! Policy files and training checkpoints (`store`) are such files. Every file is written to
+//! a temporary file in the same directory, synced and renamed, so a crash never leaves a
+//! half-written file under the final name.
+
+use crate::error::Error;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::Path;
+
+/// Named f32/u8 tensors on their way to or from a file.
+#[derive(Default)]
+pub struct TensorBag {
+    tensors: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
+    pub meta: HashMap<String, String>,
+}
+
+impl TensorBag {
+    pub fn with_meta(meta: HashMap<String, String>) -> Self {
+        Self { tensors: Vec::new(), meta }
+    }
+
+    pub fn put_f32(&mut self, name: &str, shape: Vec<usize>, data: &[f32]) {
+        assert_eq!(shape.iter().product::<usize>(), data.len(), "{name}");
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.tensors.push((name.to_string(), Dtype::F32, shape, bytes));
+    }
+
+    pub fn put_u8(&mut self, name: &str, data: Vec<u8>) {
+        self.tensors.push((name.to_string(), Dtype::U8, vec![data.len()], data));
+    }
+
+    /// A value as JSON metadata under `key`.
+    pub fn put_json(&mut self, key: &str, value: &impl Serialize) {
+        self.meta.insert(key.to_string(), serde_json::to_string(value).expect("state serialises"));
+    }
+
+    /// Write atomically: temp file in the same directory, fsync, rename.
+    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        let views: Vec<(String, TensorView<'_>)> = self
+            .tensors
+            .iter()
+            .map(|(n, dt, shape, data)| (n.clone(), TensorView::new(*dt, shape.clone(), data).expect("consistent")))
+            .collect();
+        let mut bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(std::io::Error::other)?;
+        sort_header(&mut bytes)?;
+        write_atomic(path, &bytes)
+    }
+}
+
+/// The safetensors crate writes `__metadata__` in `HashMap` order, which changes from run to
+/// run, so two writes of the same weights differed byte for byte. Re-emitting the JSON header
+/// through serde_json's sorted map makes the file a function of its content; only the key
+/// order changes, so the header keeps its length, padding and data offsets.
+fn sort_header(bytes: &mut [u8]) -> std::io::Result<()> {
+    let bad = |what: &str| std::io::Error::other(format!("safetensors header: {what}"));
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let header = &mut bytes[8..8 + n];
+    let json_len = header.iter().rposition(|&b| b != b' ').map_or(0, |i| i + 1);
+    let value: serde_json::Value = serde_json::from_slice(&header[..json_len]).map_err(|e| bad(&e.to_string()))?;
+    let sorted = serde_json::to_vec(&value).map_err(|e| bad(&e.to_string()))?;
+    if sorted.len() != json_len {
+        return Err(bad("length changed when sorted"));
+    }
+    header[..json_len].copy_from_slice(&sorted);
+    Ok(())
+}
+
+/// Write `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    // make the rename itself durable
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// A parsed safetensors file held in memory, with errors that name the file.
+pub struct Loaded {
+    pub file: String,
+    bytes: Vec<u8>,
+}
+
+impl Loaded {
+    pub fn read(path: &Path) -> Result<Self, Error> {
+        let file = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| Error::Input(format!("{file}: cannot read: {e}")))?;
+        SafeTensors::deserialize(&bytes)
+            .map_err(|e| Error::Input(format!("{file}: not a valid safetensors file: {e}")))?;
+        Ok(Self { file, bytes })
+    }
+
+    fn st(&self) -> SafeTensors<'_> {
+        SafeTensors::deserialize(&self.bytes).expect("validated in read")
+    }
+
+    /// A problem with the file's content, naming the file.
+    pub fn content_err(&self, reason: impl std::fmt::Display) -> Error {
+        Error::Input(format!("{}: {reason}", self.file))
+    }
+
+    pub fn meta(&self, key: &str) -> Result<String, Error> {
+        let (_, m) = SafeTensors::read_metadata(&self.bytes).expect("validated in read");
+        m.metadata()
+            .as_ref()
+            .and_then(|m| m.get(key).cloned())
+            .ok_or_else(|| self.content_err(format!("metadata key `{key}` missing")))
+    }
+
+    /// A tensor's raw bytes after checking its dtype and shape.
+    fn raw(&self, name: &str, dtype: Dtype, shape: &[usize]) -> Result<Vec<u8>, Error> {
+        let st = self.st();
+        let t = st.tensor(name).map_err(|_| self.content_err(format!("tensor `{name}` missing")))?;
+        if t.dtype() != dtype || t.shape() != shape {
+            return Err(self.content_err(format!(
+                "tensor `{name}` is {:?} {:?}, expected {dtype:?} {shape:?}",
+                t.dtype(),
+                t.shape()
+            )));
+        }
+        Ok(t.data().to_vec())
+    }
+
+    pub fn f32s(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, Error> {
+        let raw = self.raw(name, Dtype::F32, shape)?;
+        Ok(raw.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    pub fn u8s(&self, name: &str, len: usize) -> Result<Vec<u8>, Error> {
+        self.raw(name, Dtype::U8, &[len])
+    }
+
+    /// The JSON metadata under `key`.
+    pub fn json<T: DeserializeOwned>(&self, key: &str) -> Result<T, Error> {
+        serde_json::from_str(&self.meta(key)?).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
+    }
+
+    /// The number of `{prefix}.{l}.weight` tensors.
+    pub fn n_layers(&self, prefix: &str) -> usize {
+        let st = self.st();
+        (0..).take_while(|l| st.tensor(&format!("{prefix}.{l}.weight")).is_ok()).count()
+    }
+}
+
+/// A component that saves its own state into a bag under a name prefix and restores it from
+/// a file. The component restoring is built from the same config as the one that saved, so
+/// it knows the shapes to expect and checks them.
+pub trait State {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag);
+    fn load_state(&mut self, prefix: &str, file: &Loaded) -> Result<(), Error>;
+}
