@@ -289,6 +289,41 @@ mod tests {
         assert!(n >= 10, "{n} presets");
     }
 
+    /// docs/config.md lists every key with the code's default: a file setting a key to its
+    /// documented default parses to the default config, and no key of the code is missing.
+    #[test]
+    fn reference_doc_matches_the_code() {
+        let doc = include_str!("../docs/config.md");
+        let keys = doc.split("## Keys").nth(1).and_then(|s| s.split("\n## ").next()).expect("a Keys section");
+        let mut documented = Vec::new();
+        for row in keys.lines().filter(|l| l.starts_with("| `")) {
+            let cells: Vec<&str> = row.split(" | ").collect();
+            let key = cells[0].trim_start_matches("| `").trim_end_matches('`');
+            let (section, name) = key.rsplit_once('.').expect("section.key");
+            let value = if cells[1] == "none" { "1.0" } else { cells[1] };
+            let text = format!("[{section}]\n{name} = {value}\n");
+            let cfg = Config::parse("doc.toml", &text).unwrap_or_else(|e| panic!("{key}: {e}"));
+            if cells[1] != "none" {
+                assert_eq!(cfg, Config::default(), "{key}: the documented default {} is not the code's", cells[1]);
+            }
+            documented.push(key.to_string());
+        }
+        fn leaves(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+            for (k, v) in t {
+                match v {
+                    toml::Value::Table(sub) => leaves(sub, &format!("{prefix}{k}."), out),
+                    _ => out.push(format!("{prefix}{k}")),
+                }
+            }
+        }
+        let mut code = Vec::new();
+        leaves(&toml::from_str(&Config::default().to_toml()).unwrap(), "", &mut code);
+        for key in &code {
+            assert!(documented.contains(key), "docs/config.md does not document `{key}`");
+        }
+        assert_eq!(documented.len(), code.len() + 1, "documented keys: {documented:?}"); // + lr_end_factor (none)
+    }
+
     #[test]
     fn defaults_are_valid_and_round_trip() {
         let c = Config::parse("c.toml", "").unwrap();

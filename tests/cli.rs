@@ -307,14 +307,15 @@ fn bench_json_for_a_config() {
 #[test]
 fn closed_stdout_is_not_a_panic() {
     use std::os::unix::process::ExitStatusExt;
-    let mut child = bin()
+    // the reader is gone before the process starts, so no write can beat it
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = bin()
         .args(["eval", "--controller", "ik", "--traj", "linear"])
-        .stdout(std::process::Stdio::piped())
+        .stdout(writer)
         .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    drop(child.stdout.take()); // the reader is gone before anything is written
-    let o = child.wait_with_output().expect("wait");
+        .output()
+        .expect("run");
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
     assert_eq!(o.status.signal(), Some(libc::SIGPIPE), "status {:?}: {}", o.status, stderr(&o));
 }

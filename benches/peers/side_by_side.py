@@ -3,7 +3,7 @@ Stable-Baselines3 (PyTorch) and SBX (JAX), with the same nets (actor 17-180-180-
 critics 21-180-180-180-1; configs/bench_peers.toml), on one thread (`taskset -c 0`) and two
 (`taskset -c 0,1`), in ROUNDS interleaved rounds, so that all of them see the same state of a
 machine whose speed changes within minutes; last in each round, excavator-rl with Table I's
-nets (critic 2 64-180-180: the issue's 400 updates/s figure). Prints a Markdown table:
+nets (critic 2 64-180-180). Prints a Markdown table:
 medians (range) of the rounds and the median of the per-round ratios.
 
     pip install -r benches/peers/requirements.txt    # in a virtual environment
@@ -19,7 +19,7 @@ import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# "table1": excavator-rl with Table I's nets (critic 2 64-180-180), the 400/s figure
+# "table1": excavator-rl with Table I's nets (critic 2 64-180-180)
 LIBS = ["ours", "sb3", "sbx", "table1"]
 
 

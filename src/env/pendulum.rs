@@ -76,7 +76,7 @@ impl Env for Pendulum {
 mod tests {
     use super::*;
 
-    /// gymnasium 1.4.0 rollout (shared/golden/pendulum_v1.csv): state before the step, the
+    /// gymnasium 1.4.0 rollout (tests/data/golden_pendulum_v1.csv): state before the step, the
     /// torque, the reward and the observation after it.
     #[test]
     fn matches_gymnasium_rollout() {

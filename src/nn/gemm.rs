@@ -1,7 +1,7 @@
 //! Matrix products on column-major storage (nalgebra's layout), transposes as stride swaps.
 //!
 //! nalgebra's own `tr_mul`/`gemm_tr` are loops of dot products about 10x slower, and its
-//! small-dimension fallback mis-handles strided operands (shared/perf-notes.md), so products
+//! small-dimension fallback mis-handles strided operands, so products
 //! go to one of two AVX-512 GEMMs by the same author, on the same storage, with no copy made
 //! for a transposed operand:
 //! - matrix · matrix: `private-gemm-x86` (faer's x86-64 kernels). It packs into one buffer per
@@ -11,7 +11,7 @@
 //! - a row or a column (m = 1 or n = 1: the acting forward pass, a width-1 output layer,
 //!   bias gradients): the `gemm` crate's gemv paths, which allocate nothing and ran at 0.8x
 //!   (a width-1 layer's forward pass) to 9x (bias gradients) the speed of `private-gemm-x86`
-//!   on these shapes (a scratch benchmark of the Table I shapes; README "Performance").
+//!   on these shapes (a scratch benchmark of the Table I shapes; docs/performance.md).
 //!
 //! Both run on one thread here; the second core is used by splitting the update into
 //! independent tasks (`Agent::update`).

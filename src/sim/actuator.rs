@@ -1,4 +1,4 @@
-//! Hydraulic actuator model, one channel per joint (design.md):
+//! Hydraulic actuator model, one channel per joint:
 //!
 //! ```text
 //! u ∈ [-1, 1] → deadband → speed target v* = u'·v_max(sign) → dead time T_d

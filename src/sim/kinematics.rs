@@ -1,6 +1,6 @@
 //! Forward and inverse kinematics of the 4-DOF excavator arm.
 //!
-//! Frame (design.md): origin on the swing axis at ground level, z up; at swing angle 0 the
+//! Frame: origin on the swing axis at ground level, z up; at swing angle 0 the
 //! boom points along +x, y to the left. Joint vector `q = [swing, boom, arm, bucket]` (rad):
 //!
 //! * `swing`  θ^swg — rotation about z, from +x towards +y (wrapped to (-π, π]);
@@ -22,7 +22,7 @@ pub const N_JOINTS: usize = 4;
 pub const JOINT_NAMES: [&str; N_JOINTS] = ["swing", "boom", "arm", "bucket"];
 
 /// Machine geometry, joint ranges and speed limits: the `[excavator]` config section.
-/// Defaults: a 20-22 t class machine (DX225LC / Cat 320 spec-sheet figures, design.md).
+/// Defaults: a 20-22 t class machine (DX225LC / Cat 320 spec-sheet figures).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExcavatorParams {

@@ -20,7 +20,7 @@ use std::path::Path;
 pub struct RunState {
     /// Best validation rmse so far, cm (model selection); none before the first evaluation.
     pub best_val_rmse_cm: Option<f64>,
-    /// Training wall time accumulated over all sessions of the run, s.
+    /// Training wall time accumulated over the run and its resumes, s.
     pub wall_s: f64,
     pub next_eval_step: u64,
     pub next_checkpoint_step: u64,

@@ -25,7 +25,7 @@ pub struct RewardParams {
     pub c2: f64,
     /// Opt-in (not in the paper; 0 = off): cost λ·Σ u_j² on the normalised commands, added
     /// to either reward. It makes Q concave in the action, so the actor settles on small
-    /// commands near the target instead of saturating into bang-bang (see README).
+    /// commands near the target instead of saturating into bang-bang (docs/results.md).
     pub action_cost: f64,
     /// Opt-in (not in the paper; 0 = off): weight w of a precision term -w·ln(1 + d/σ) added
     /// to each distance's shaping (the swing's as the arc d^swg·l̂_xy at the target's reach).

@@ -238,7 +238,7 @@ pub fn random_lines(
 
 /// Seed of the validation set (model selection during training).
 pub const VALIDATION_SEED: u64 = 1;
-/// Seed of the unseen test set reported in the README (never used in training).
+/// Seed of the unseen test set of docs/results.md (never used in training).
 pub const UNSEEN_SEED: u64 = 2026;
 
 /// 8 random lines at 0.1-0.4 m/s used to pick the best model during training: not the
