@@ -2,6 +2,7 @@
 //! Generic over `env::Env`; nothing here knows about excavators.
 
 pub mod agent;
+pub mod net;
 pub mod noise;
 pub mod parallel;
 pub mod replay;

@@ -1,0 +1,293 @@
+//! Tests of the TD3/DDPG update: targets by hand, regularisers, the optimised update against
+//! a plain f64 reference, and determinism over one and two threads.
+
+use super::*;
+
+fn tiny(algo: Algo) -> AgentParams {
+    AgentParams {
+        algo,
+        actor_hidden: vec![8],
+        critic1_hidden: vec![8],
+        critic2_hidden: vec![6],
+        batch_size: 4,
+        ..Default::default()
+    }
+}
+
+/// Terminal masking and no masking on truncation, for both algorithms.
+#[test]
+fn target_masks_terminal_but_not_truncated() {
+    for algo in [Algo::Td3, Algo::Ddpg] {
+        let mut ag = Agent::new(tiny(algo), 2, 1, 1, 1, 2);
+        let mut rb = Replay::new(4, 2, 1, 1);
+        // two rows: the first terminated, the second truncated only
+        rb.push(&[0.1, 0.2], &[0.5], &[1.0], &[0.3, -0.4], true, false);
+        rb.push(&[0.5, 0.6], &[-0.5], &[-2.0], &[0.7, 0.8], false, true);
+        ag.params.policy_noise = 0.3;
+        ag.params.noise_clip = 0.1;
+        ag.update(&rb);
+        let y = ag.last_targets().to_vec();
+        for (row, &idx) in ag.batch.idx.iter().enumerate() {
+            let r = rb.rew[idx];
+            if rb.terminated[idx] {
+                assert_eq!(y[row], r, "terminal: no bootstrap");
+            } else {
+                assert_ne!(y[row], r, "truncated: bootstrapped");
+            }
+        }
+    }
+}
+
+/// Exact numbers: with zeroed last layers every Q' is its bias, so y is known by hand.
+#[test]
+fn target_uses_min_of_twins_and_clipped_smoothing() {
+    let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
+    for (k, bias) in [(0, 3.0f32), (1, -1.5)] {
+        let t = &mut ag.critics[k].target;
+        let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
+        t.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+        t.params[b_off] = bias;
+    }
+    let mut rb = Replay::new(2, 2, 1, 1);
+    rb.push(&[0.0, 0.0], &[0.0], &[0.5], &[0.0, 0.0], false, true);
+    ag.update(&rb);
+    let want = 0.5 + 0.99 * -1.5; // min(3, -1.5)
+    assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
+}
+
+/// Per-term critics: every term bootstraps from the twin of lower TOTAL Q' (not the
+/// element-wise minimum), and each term keeps its own reward.
+#[test]
+fn per_term_targets_take_all_terms_from_the_twin_of_lower_total() {
+    let p = AgentParams { critic_per_term: true, ..tiny(Algo::Td3) };
+    let mut ag = Agent::new(p, 2, 1, 2, 1, 2);
+    for (k, bias) in [(0, [3.0f32, -1.0]), (1, [-2.0, 1.5])] {
+        let t = &mut ag.critics[k].target;
+        assert_eq!(*t.sizes.last().unwrap(), 2);
+        let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
+        t.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+        t.params[b_off..b_off + 2].copy_from_slice(&bias);
+    }
+    let mut rb = Replay::new(2, 2, 1, 2);
+    rb.push(&[0.0, 0.0], &[0.0], &[0.5, -0.25], &[0.0, 0.0], false, true);
+    ag.update(&rb);
+    // totals 2 and -0.5: twin 2 gives both terms (element-wise min would give -2, -1)
+    let want = [0.5 + 0.99 * -2.0, -0.25 + 0.99 * 1.5];
+    let b = ag.params.batch_size;
+    for (j, w) in want.iter().enumerate() {
+        assert!(ag.last_targets()[j * b..(j + 1) * b].iter().all(|&y| (y - w).abs() < 1e-6), "{:?}", ag.y);
+    }
+}
+
+/// An agent (2 inputs, 1 action) whose critic is frozen (negligible learning rate) and
+/// blind to the action (zero output weights, ∂Q/∂a = 0), its actor updated every step:
+/// only the actor's own regularisers move it.
+fn with_blind_critic(p: AgentParams) -> Agent {
+    let frozen = AdamParams { lr: 1e-30, ..Default::default() };
+    let mut ag = Agent::new(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 1, 2);
+    let c = &mut ag.critics[0].online;
+    let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
+    c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
+    ag
+}
+
+#[test]
+fn temporal_smoothness_pulls_successive_actions_together() {
+    // only the CAPS term moves the actor
+    let run = |lambda: f64| {
+        let mut ag = with_blind_critic(AgentParams { actor_smooth_temporal: lambda, ..tiny(Algo::Td3) });
+        let (s, s_next) = ([0.8f32, -0.5], [-0.8f32, 0.5]);
+        let mut rb = Replay::new(4, 2, 1, 1);
+        for _ in 0..4 {
+            rb.push(&s, &[0.0], &[0.0], &s_next, false, false);
+            rb.push(&s_next, &[0.0], &[0.0], &s, false, false);
+        }
+        let gap = |ag: &mut Agent| {
+            let (mut a, mut b) = ([0.0f32], [0.0f32]);
+            ag.act(&s, &mut a);
+            ag.act(&s_next, &mut b);
+            (a[0] - b[0]).abs()
+        };
+        let before = gap(&mut ag);
+        for _ in 0..300 {
+            ag.update(&rb);
+        }
+        (before, gap(&mut ag))
+    };
+    let (before, after) = run(1.0);
+    assert!(before > 0.05 && after < 0.5 * before, "{before} -> {after}");
+    let (before, after) = run(0.0);
+    assert_eq!(before, after);
+}
+
+/// θ̄ follows the online actor by τ̄ per actor update: with τ̄ = 1 it is the actor, with
+/// τ̄ = 0.5 it lies strictly between its old value and the actor; it never explores.
+#[test]
+fn averaged_actor_follows_the_online_actor() {
+    let run = |tau: f64| {
+        let mut ag =
+            Agent::new(AgentParams { actor_average_tau: tau, policy_delay: 1, ..tiny(Algo::Td3) }, 2, 1, 1, 1, 2);
+        let mut rb = Replay::new(8, 2, 1, 1);
+        for k in 0..8 {
+            rb.push(&[k as f32 * 0.1, -0.2], &[0.3], &[k as f32], &[0.1, 0.0], false, false);
+        }
+        let before = ag.policy().params.clone();
+        ag.update(&rb);
+        (before, ag.policy().params.clone(), ag.actor.online.params.clone())
+    };
+    let (_, avg, online) = run(1.0);
+    assert_eq!(avg, online);
+    let (before, avg, online) = run(0.5);
+    let mut moved = 0;
+    for ((b, a), o) in before.iter().zip(&avg).zip(&online) {
+        assert!((a - 0.5 * (b + o)).abs() < 1e-6);
+        moved += (b != o) as usize;
+    }
+    assert!(moved > 0);
+    let ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
+    assert!(ag.actor_avg.is_none() && std::ptr::eq(ag.policy(), &ag.actor.online), "off by default");
+}
+
+/// A plain f64 forward pass: every layer's activation, Z = A·W + 1·bᵀ, ReLU / output act.
+fn plain_forward(net: &Mlp, x: &DMatrix<f64>) -> Vec<DMatrix<f64>> {
+    let mut acts = vec![x.clone()];
+    for l in 0..net.n_layers() {
+        let (w, b) = net.layer(l);
+        let w = DMatrix::from_iterator(net.sizes[l], net.sizes[l + 1], w.iter().map(|&v| v as f64));
+        let mut z = acts[l].clone() * w;
+        for (j, mut col) in z.column_iter_mut().enumerate() {
+            col.add_scalar_mut(b[j] as f64);
+        }
+        let last = l + 1 == net.n_layers();
+        acts.push(z.map(|v| match (last, net.out_act) {
+            (false, _) => v.max(0.0),
+            (true, OutAct::Tanh) => v.tanh(),
+            (true, OutAct::Linear) => v,
+        }));
+    }
+    acts
+}
+
+/// The plain backward pass of `plain_forward`: flat ∂L/∂params and ∂L/∂input.
+fn plain_backward(net: &Mlp, acts: &[DMatrix<f64>], d_out: &DMatrix<f64>) -> (Vec<f64>, DMatrix<f64>) {
+    let n = net.n_layers();
+    let mut delta = match net.out_act {
+        OutAct::Tanh => d_out.component_mul(&acts[n].map(|y| 1.0 - y * y)),
+        OutAct::Linear => d_out.clone(),
+    };
+    let mut grads = vec![0.0; net.params.len()];
+    for l in (0..n).rev() {
+        let (w_off, b_off) = net.layer_offsets(l);
+        let gw = acts[l].transpose() * &delta;
+        grads[w_off..b_off].copy_from_slice(gw.as_slice());
+        for j in 0..net.sizes[l + 1] {
+            grads[b_off + j] = delta.column(j).sum();
+        }
+        let w = DMatrix::from_iterator(net.sizes[l], net.sizes[l + 1], net.layer(l).0.iter().map(|&v| v as f64));
+        let dx = &delta * w.transpose();
+        delta = if l > 0 { dx.zip_map(&acts[l], |d, a| if a > 0.0 { d } else { 0.0 }) } else { dx };
+    }
+    (grads, delta)
+}
+
+fn close(got: &[f32], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len());
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        assert!((g as f64 - w).abs() < 1e-4 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
+    }
+}
+
+/// The optimised update (GEMM kernels, transposes as strides, the batch halves, tasks
+/// side by side on two threads) against the same maths written plainly in f64: TD3's
+/// targets with smoothing noise, both critics' gradients, the actor's gradient through
+/// the updated Q_1, and Polyak averaging.
+#[test]
+fn update_agrees_with_a_plain_f64_reference() {
+    let p = AgentParams { policy_delay: 1, batch_size: 7, policy_noise: 0.3, noise_clip: 0.4, ..tiny(Algo::Td3) };
+    let (o, a) = (3, 2);
+    let mut ag = Agent::new(p, o, a, 1, 5, 6);
+    let mut rb = Replay::new(40, o, a, 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for k in 0..40 {
+        let s: Vec<f32> = (0..o).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let u: Vec<f32> = (0..a).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let s2: Vec<f32> = (0..o).map(|_| rng.random_range(-1.0..1.0)).collect();
+        rb.push(&s, &u, &[rng.random_range(-2.0..3.0)], &s2, k % 13 == 12, false);
+    }
+    let (before, mut rng0) = ((ag.actor.target.clone(), ag.actor.online.clone()), ag.rng.clone());
+    let critics: Vec<(Mlp, Mlp)> = ag.critics.iter().map(|c| (c.online.clone(), c.target.clone())).collect();
+    crate::rl::with_threads(2, || ag.update(&rb)).expect("pool");
+
+    let mut batch = Batch::new(7, o, a, 1);
+    rb.sample(&mut rng0, &mut batch, 1, 0.99);
+    let f64m = |m: &DMatrix<f32>| m.map(|v| v as f64);
+    let (s, u, s2) = (f64m(&batch.obs), f64m(&batch.act), f64m(&batch.next_obs));
+    let mut a2 = plain_forward(&before.0, &s2).pop().unwrap();
+    for v in a2.iter_mut() {
+        let n: f32 = rng0.sample(StandardNormal);
+        *v = (*v + ((0.3 * n).clamp(-0.4, 0.4)) as f64).clamp(-1.0, 1.0);
+    }
+    let cat = |x: &DMatrix<f64>, y: &DMatrix<f64>| DMatrix::from_iterator(7, o + a, x.iter().chain(y.iter()).copied());
+    let q_next: Vec<DMatrix<f64>> =
+        critics.iter().map(|c| plain_forward(&c.1, &cat(&s2, &a2)).pop().unwrap()).collect();
+    let y = DMatrix::from_fn(7, 1, |i, _| {
+        batch.rew[(i, 0)] as f64 + batch.discount[i] as f64 * q_next[0][i].min(q_next[1][i])
+    });
+    for (k, c) in critics.iter().enumerate() {
+        let acts = plain_forward(&c.0, &cat(&s, &u));
+        let d = (acts.last().unwrap() - &y) * (2.0 / 7.0); // ∂ mean (Q - y)²
+        close(&ag.critics[k].grads, &plain_backward(&c.0, &acts, &d).0, &format!("critic {k} grads"));
+    }
+    let pi = plain_forward(&before.1, &s);
+    let q1 = &ag.critics[0].online; // after its step, as TD3 uses it
+    let qa = plain_forward(q1, &cat(&s, pi.last().unwrap()));
+    let (_, dx) = plain_backward(q1, &qa, &DMatrix::from_element(7, 1, -1.0 / 7.0));
+    let d_pi = dx.columns(o, a).into_owned();
+    close(&ag.actor.grads, &plain_backward(&before.1, &pi, &d_pi).0, "actor grads");
+    let polyak = |t: &Mlp, on: &Mlp| -> Vec<f64> {
+        t.params.iter().zip(&on.params).map(|(&t, &o)| t as f64 + 0.005 * (o as f64 - t as f64)).collect()
+    };
+    close(&ag.actor.target.params, &polyak(&before.0, &ag.actor.online), "actor target");
+    close(&ag.critics[1].target.params, &polyak(&critics[1].1, &ag.critics[1].online), "critic 1 target");
+}
+
+#[test]
+fn smoothing_noise_is_clipped() {
+    // a' must lie within ±noise_clip of π'(s') (before the [-1, 1] clip)
+    let mut ag = Agent::new(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 1, 3, 4);
+    let mut rb = Replay::new(2, 2, 1, 1);
+    rb.push(&[0.0, 0.0], &[0.0], &[0.0], &[0.2, 0.1], false, false);
+    ag.batch.next_obs.fill(0.0);
+    let mut ws = ag.actor.target.workspace(1);
+    ws.input_mut().copy_from_slice(&[0.2, 0.1]);
+    ag.actor.target.forward(&mut ws);
+    let clean = ws.output()[0];
+    rb.sample(&mut ag.rng, &mut ag.batch, 1, 0.99);
+    target_actions(&mut ag.actor, &ag.batch.next_obs, &mut ag.rng, &ag.params);
+    for &a in ag.actor.ws_target.output().iter() {
+        assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
+    }
+}
+
+#[test]
+fn same_seed_same_weights_different_seed_different() {
+    let run = |seed: u64| {
+        let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, seed, seed + 100);
+        let mut rb = Replay::new(50, 2, 1, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for _ in 0..50 {
+            let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0]], &[s[1], s[0]], false, false);
+        }
+        for _ in 0..20 {
+            ag.update(&rb);
+        }
+        (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
+    };
+    assert_eq!(run(1), run(1));
+    assert_ne!(run(1), run(2));
+    // the twin critics on two threads or one: the same weights, bit for bit
+    let on = |threads| crate::rl::with_threads(threads, || run(1)).expect("pool");
+    assert_eq!(on(2), on(1));
+    assert_eq!(on(2), run(1));
+}
