@@ -37,15 +37,21 @@ pub enum Cmd {
         /// Experiment config (TOML; see configs/).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Master seed (overrides [train] seed).
-        #[arg(long)]
+        /// Master seed (overrides [train] seed; 0 to 2^63 - 1, what TOML can hold).
+        #[arg(long, value_parser = seed_arg)]
         seed: Option<u64>,
         /// Run directory (default runs/<config stem>-s<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue the interrupted run in DIR.
-        #[arg(long, conflicts_with_all = ["config", "seed", "out"])]
+        #[arg(long, conflicts_with_all = ["config", "seed", "out", "force"])]
         resume: Option<PathBuf>,
+        /// Start over in an --out directory that already holds a run (its files are replaced).
+        #[arg(long)]
+        force: bool,
+        /// With --resume: train to this many steps instead of the run's train.total_steps.
+        #[arg(long, requires = "resume", value_parser = clap::value_parser!(u64).range(1..))]
+        total_steps: Option<u64>,
         /// Threads per update: 2 runs its independent tasks side by side (same results;
         /// default 2 when the machine has two cores or more, else 1).
         #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64))]
@@ -70,10 +76,10 @@ pub enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Exit 1 when any trajectory's rmse exceeds this, cm.
-        #[arg(long)]
+        #[arg(long, value_parser = threshold_arg)]
         max_rmse_cm: Option<f64>,
         /// Exit 1 when any trajectory's max error exceeds this, cm.
-        #[arg(long)]
+        #[arg(long, value_parser = threshold_arg)]
         max_err_cm: Option<f64>,
     },
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
@@ -82,22 +88,22 @@ pub enum Cmd {
         #[arg(long)]
         config: PathBuf,
         /// Seeds per method ([train] seed, seed + 1, ...).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
         seeds: u64,
         /// Output directory (default runs/compare-<config stem>).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Runs trained at the same time (default: the number of cores).
-        #[arg(long)]
-        jobs: Option<usize>,
+        #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+        jobs: Option<u16>,
     },
     /// Throughput: env steps/s, TD3 updates/s, training-loop steps/s, GFLOP/s.
     Bench {
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
         /// Timed repetitions per figure (the median is reported).
-        #[arg(long, default_value_t = 5)]
-        reps: usize,
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(1..=1000))]
+        reps: u16,
         /// Threads for the update and training-loop figures (2: the update split in two).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
         threads: u16,
@@ -124,10 +130,19 @@ impl Cli {
     /// Run the parsed command line.
     pub fn run(self) -> Result<(), Error> {
         match self.cmd {
-            Cmd::Train { config, seed, out, resume, threads } => {
+            Cmd::Train { config, seed, out, resume, force, total_steps, threads } => {
                 // the update splits into two independent halves: a third thread has nothing to do
                 let threads = threads.map_or(rl::cores().min(2), usize::from);
-                cmd::train::train(TrainOptions { config, seed, out, resume, progress: true, threads })
+                cmd::train::train(TrainOptions {
+                    config,
+                    seed,
+                    out,
+                    resume,
+                    force,
+                    total_steps,
+                    progress: true,
+                    threads,
+                })
             }
             Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm } => {
                 let controller = match controller {
@@ -137,15 +152,29 @@ impl Cli {
                 let format = format.into();
                 cmd::eval::eval(EvalOptions { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm })
             }
-            Cmd::Compare { config, seeds, out, jobs } => cmd::compare::compare(&config, seeds, out, jobs),
+            Cmd::Compare { config, seeds, out, jobs } => {
+                cmd::compare::compare(&config, seeds, out, jobs.map(usize::from))
+            }
             Cmd::Bench { format, reps, threads, config } => {
-                cmd::bench::bench(format == FormatArg::Json, reps, threads.into(), config.as_deref())
+                cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())
             }
             Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => {
                 cmd::paths::paths(seed, n, min_speed_m_s, max_speed_m_s, &out)
             }
         }
     }
+}
+
+/// A seed TOML can hold (an i64): what `train` writes into config.toml must read back.
+fn seed_arg(s: &str) -> Result<u64, String> {
+    let n: u64 = s.parse().map_err(|e| format!("{e}"))?;
+    if n > i64::MAX as u64 { Err(format!("must be at most {} (2^63 - 1)", i64::MAX)) } else { Ok(n) }
+}
+
+/// A threshold in cm: a finite number >= 0 (NaN would turn the gate off).
+fn threshold_arg(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if x.is_finite() && x >= 0.0 { Ok(x) } else { Err(format!("must be a finite number >= 0 cm, got {x}")) }
 }
 
 impl From<FormatArg> for Format {

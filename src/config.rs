@@ -7,6 +7,7 @@
 
 use crate::error::Error;
 use crate::eval::EvalParams;
+use crate::limits;
 use crate::nn::AdamParams;
 use crate::rl::{agent::AgentParams, trainer::TrainParams};
 use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams};
@@ -52,30 +53,51 @@ fn check(ok: bool, key: &str, reason: impl Into<String>) -> Result<(), Bad> {
 }
 
 fn positive(x: f64, key: &str) -> Result<(), Bad> {
-    check(x > 0.0 && x.is_finite(), key, format!("must be > 0, got {x}"))
+    check(x > 0.0 && x.is_finite(), key, format!("must be > 0, got {}", limits::num(x)))
 }
 
 fn non_negative(x: f64, key: &str) -> Result<(), Bad> {
-    check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {x}"))
+    check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {}", limits::num(x)))
 }
 
 fn probability(x: f64, key: &str) -> Result<(), Bad> {
-    check((0.0..=1.0).contains(&x), key, format!("must be in [0, 1], got {x}"))
+    check((0.0..=1.0).contains(&x), key, format!("must be in [0, 1], got {}", limits::num(x)))
 }
 
 fn range(lo: f64, hi: f64, key_lo: &str, key_hi: &str) -> Result<(), Bad> {
-    check(lo < hi, key_lo, format!("{key_lo} = {lo} must be below {key_hi} = {hi} (empty range)"))
+    let (a, b) = (limits::num(lo), limits::num(hi));
+    check(lo < hi, key_lo, format!("{key_lo} = {a} must be below {key_hi} = {b} (empty range)"))
 }
 
 fn hidden(h: &[usize], key: &str) -> Result<(), Bad> {
     check(!h.is_empty(), key, "needs at least one hidden layer")?;
-    check(h.iter().all(|&n| n > 0), key, format!("layer sizes must be > 0, got {h:?}"))
+    let n = h.len();
+    check(n <= limits::MAX_HIDDEN_LAYERS, key, format!("{n} layers, at most {} allowed", limits::MAX_HIDDEN_LAYERS))?;
+    let widths = (1..=limits::MAX_WIDTH).contains(&h.iter().copied().max().unwrap_or(1)) && h.iter().all(|&w| w > 0);
+    check(
+        widths,
+        key,
+        format!("layer sizes must be in 1..={}, got {}", limits::MAX_WIDTH, limits::quote(&format!("{h:?}"))),
+    )
+}
+
+/// An integer key in 1..=max.
+fn count(n: usize, max: usize, key: &str) -> Result<(), Bad> {
+    check((1..=max).contains(&n), key, format!("must be in 1..={max}, got {n}"))
 }
 
 fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
     positive(a.lr, &format!("{key}.lr"))?;
-    check((0.0..1.0).contains(&a.beta1), &format!("{key}.beta1"), format!("must be in [0, 1), got {}", a.beta1))?;
-    check((0.0..1.0).contains(&a.beta2), &format!("{key}.beta2"), format!("must be in [0, 1), got {}", a.beta2))?;
+    check(
+        (0.0..1.0).contains(&a.beta1),
+        &format!("{key}.beta1"),
+        format!("must be in [0, 1), got {}", limits::num(a.beta1)),
+    )?;
+    check(
+        (0.0..1.0).contains(&a.beta2),
+        &format!("{key}.beta2"),
+        format!("must be in [0, 1), got {}", limits::num(a.beta2)),
+    )?;
     positive(a.eps, &format!("{key}.eps"))
 }
 
@@ -93,11 +115,16 @@ impl Config {
     /// `Config`, so an unknown key or a wrong type is reported with its file and line.
     fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, Error> {
         let file = path.display().to_string();
-        let io = |e: std::io::Error| Error::Input(format!("{file}: cannot read: {e}"));
-        let text = std::fs::read_to_string(path).map_err(io)?;
-        let canonical = path.canonicalize().map_err(io)?;
+        let text = limits::read_text_bounded(path, limits::MAX_CONFIG_BYTES, "config")?;
+        // the file as it resolves, to find loops; as given where it cannot be resolved (a
+        // working directory longer than PATH_MAX): the depth bound ends any chain then
+        let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
         if chain.contains(&canonical) {
             return Err(parse_err(&chain[0].display().to_string(), format!("`base` chain loops back to {file}")));
+        }
+        if chain.len() == limits::MAX_BASE_DEPTH {
+            let why = format!("`base` chain longer than {} files (at {file})", limits::MAX_BASE_DEPTH);
+            return Err(parse_err(&chain[0].display().to_string(), why));
         }
         chain.push(canonical);
         let parse = |e: toml::de::Error| parse_err(&file, e);
@@ -149,11 +176,34 @@ impl Config {
             positive(v, &format!("excavator.{k}"))?;
         }
         let a = &self.actuator;
-        check((0.0..1.0).contains(&a.deadband), "actuator.deadband", format!("must be in [0, 1), got {}", a.deadband))?;
+        check(
+            (0.0..1.0).contains(&a.deadband),
+            "actuator.deadband",
+            format!("must be in [0, 1), got {}", limits::num(a.deadband)),
+        )?;
         non_negative(a.dead_time_s, "actuator.dead_time_s")?;
         non_negative(a.lag_s, "actuator.lag_s")?;
         non_negative(a.swing_lag_s, "actuator.swing_lag_s")?;
-        check(a.substeps >= 1, "actuator.substeps", "must be >= 1")
+        count(a.substeps, limits::MAX_SUBSTEPS, "actuator.substeps")?;
+        let (lo, hi) = limits::CONTROL_DT_S;
+        let dt = self.env.control_dt_s;
+        check(
+            (lo..=hi).contains(&dt),
+            "env.control_dt_s",
+            format!("must be in [{lo}, {hi}] s, got {}", limits::num(dt)),
+        )?;
+        // the dead-time line holds one slot per sub-step of the dead time
+        let slots = a.dead_time_s / (dt / a.substeps as f64);
+        check(
+            slots <= limits::MAX_DELAY_SLOTS,
+            "actuator.dead_time_s",
+            format!(
+                "{} s is {slots:.3e} sub-steps of {:.3e} s to hold in the dead-time line, at most {:.0e}",
+                a.dead_time_s,
+                dt / a.substeps as f64,
+                limits::MAX_DELAY_SLOTS
+            ),
+        )
     }
 
     fn validate_env(&self) -> Result<(), Bad> {
@@ -193,7 +243,11 @@ impl Config {
         range(lo, hi, "env.targets.static_hold_min_s", "env.targets.static_hold_max_s")?;
         positive(g.jump_max_m, "env.targets.jump_max_m")?;
         for (j, &a) in e.action_scale.iter().enumerate() {
-            check(a > 0.0 && a <= 1.0, "env.action_scale", format!("entry {j} must be in (0, 1], got {a}"))?;
+            check(
+                a > 0.0 && a <= 1.0,
+                "env.action_scale",
+                format!("entry {j} must be in (0, 1], got {}", limits::num(a)),
+            )?;
         }
         if let Some((k, why)) = e.obs.invalid() {
             return Err(Bad(k.into(), why));
@@ -205,6 +259,16 @@ impl Config {
         positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
         let v = &self.eval;
         non_negative(v.settle_s, "eval.settle_s")?;
+        let settle = v.settle_s / e.control_dt_s;
+        check(
+            settle <= limits::MAX_EVAL_STEPS,
+            "eval.settle_s",
+            format!(
+                "{} s is {settle:.3e} control steps, at most {:.0e} per rollout",
+                v.settle_s,
+                limits::MAX_EVAL_STEPS
+            ),
+        )?;
         positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;
         let home = Vector3::from(v.home_tip_m);
         self.excavator
@@ -220,17 +284,26 @@ impl Config {
         hidden(&a.critic2_hidden, "agent.critic2_hidden")?;
         adam(&a.actor_adam, "agent.actor_adam")?;
         adam(&a.critic_adam, "agent.critic_adam")?;
-        check((0.0..=1.0).contains(&a.gamma), "agent.gamma", format!("must be in [0, 1], got {}", a.gamma))?;
-        check(a.tau > 0.0 && a.tau <= 1.0, "agent.tau", format!("must be in (0, 1], got {}", a.tau))?;
-        check(a.batch_size >= 1, "agent.batch_size", "must be >= 1")?;
+        check(
+            (0.0..=1.0).contains(&a.gamma),
+            "agent.gamma",
+            format!("must be in [0, 1], got {}", limits::num(a.gamma)),
+        )?;
+        check(a.tau > 0.0 && a.tau <= 1.0, "agent.tau", format!("must be in (0, 1], got {}", limits::num(a.tau)))?;
+        count(a.batch_size, limits::MAX_BATCH, "agent.batch_size")?;
         non_negative(a.policy_noise, "agent.policy_noise")?;
         non_negative(a.noise_clip, "agent.noise_clip")?;
         check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
-        check(a.n_step >= 1, "agent.n_step", "must be >= 1 (1 = one-step targets)")?;
+        count(a.n_step, limits::MAX_N_STEP, "agent.n_step")?;
         probability(a.actor_average_tau, "agent.actor_average_tau")?;
         non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
         let t = &self.train;
-        check(t.total_steps >= 1, "train.total_steps", "must be >= 1")?;
+        let max = limits::MAX_TOTAL_STEPS;
+        check(
+            (1..=max).contains(&t.total_steps),
+            "train.total_steps",
+            format!("must be in 1..={max}, got {}", t.total_steps),
+        )?;
         check(
             t.buffer_size >= a.batch_size,
             "train.buffer_size",
@@ -241,10 +314,10 @@ impl Config {
             "train.learning_starts",
             format!("must be >= agent.batch_size = {} (a batch needs that many transitions)", a.batch_size),
         )?;
-        check(t.updates_per_step >= 1, "train.updates_per_step", "must be >= 1")?;
+        count(t.updates_per_step, limits::MAX_UPDATES_PER_STEP, "train.updates_per_step")?;
         non_negative(t.exploration_sigma, "train.exploration_sigma")?;
         if let Some(f) = t.lr_end_factor {
-            check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {f}"))?;
+            check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {}", limits::num(f)))?;
         }
         positive(t.reward_scale, "train.reward_scale")?;
         probability(t.ou_theta, "train.ou_theta")?;
@@ -370,14 +443,14 @@ mod tests {
         assert!(err("[env]\nepisode_steps = \"a\"\n").contains("line 2"));
         assert!(err("[actuator]\ndead_time_s = -0.1\n").contains("c.toml: [actuator.dead_time_s] must be >= 0"));
         assert!(err("[actuator]\nlag_s = -1\n").contains("[actuator.lag_s]"));
-        assert!(err("[env]\ncontrol_dt_s = 0\n").contains("[env.control_dt_s] must be > 0"));
+        assert!(err("[env]\ncontrol_dt_s = 0\n").contains("[env.control_dt_s] must be in [0.001, 1] s, got 0"));
         assert!(err("[excavator]\narm_speed_rad_s = 0\n").contains("[excavator.arm_speed_rad_s]"));
         assert!(err("[excavator]\nboom_min_rad = 1.2\n").contains("[excavator.boom_min_rad]"));
         assert!(err("[agent]\nactor_hidden = [180, 0]\n").contains("[agent.actor_hidden]"));
         assert!(err("[agent]\ncritic2_hidden = []\n").contains("[agent.critic2_hidden]"));
         assert!(err("[agent.actor_adam]\nlr = 0\n").contains("[agent.actor_adam.lr]"));
         assert!(err("[train]\nbuffer_size = 100\n").contains("[train.buffer_size] must be >= agent.batch_size"));
-        assert!(err("[agent]\nn_step = 0\n").contains("[agent.n_step] must be >= 1"));
+        assert!(err("[agent]\nn_step = 0\n").contains("[agent.n_step] must be in 1..=1000"));
         assert!(err("[reward]\nc1 = -1\n").contains("[reward.c1]"));
         assert!(err("[env]\nepisode_steps = 0\n").contains("[env.episode_steps]"));
         assert!(err("[env.region]\nreach_max_m = 12\n").contains("[env.region] region corner"));

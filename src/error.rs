@@ -10,8 +10,9 @@ pub enum Error {
     Input(String),
     /// A gate of `eval` failed: an rmse or max error above its threshold (exit 1).
     Threshold(String),
-    /// Training met a non-finite loss or weight (exit 3); the last good checkpoint is kept.
-    Numeric { step: u64, what: String, dir: PathBuf },
+    /// Training met a non-finite loss or weight (exit 3); the last good checkpoint, if one
+    /// was written, is kept in `checkpoint`'s directory.
+    Numeric { step: u64, what: String, checkpoint: Option<PathBuf> },
     /// Ctrl-C or SIGTERM (exit 130); the run was checkpointed and can be resumed.
     Interrupted { step: u64, dir: PathBuf },
     /// Writing an output failed (exit 2).
@@ -38,11 +39,14 @@ impl std::fmt::Display for Error {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Error::Input(m) | Error::Threshold(m) | Error::Io(m) => f.write_str(m),
-            Error::Numeric { step, what, dir } => write!(
+            Error::Numeric { step, what, checkpoint: Some(dir) } => write!(
                 f,
                 "training stopped at step {step}: {what}; the last good checkpoint is kept in {}",
                 dir.display()
             ),
+            Error::Numeric { step, what, checkpoint: None } => {
+                write!(f, "training stopped at step {step}: {what}; no checkpoint had been written yet")
+            }
             Error::Interrupted { step, dir } => write!(
                 f,
                 "interrupted at step {step}; checkpoint written to {}; continue with: excavator-rl train --resume {}",

@@ -11,6 +11,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub mod interrupt;
+pub mod limits;
 pub mod nn;
 pub mod rl;
 pub mod run;

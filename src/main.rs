@@ -5,11 +5,14 @@
 mod cli;
 
 use clap::Parser;
+use std::io::Write;
 
 fn main() {
     default_sigpipe();
     if let Err(e) = cli::Cli::parse().run() {
-        eprintln!("error: {e}");
+        // a full or closed stderr cannot take the message; the exit code still tells
+        let msg = excavator_rl::limits::clip_message(&e.to_string());
+        let _ = writeln!(std::io::stderr(), "error: {msg}");
         std::process::exit(e.exit_code());
     }
 }

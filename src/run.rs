@@ -32,6 +32,10 @@ pub struct TrainOptions {
     pub seed: Option<u64>,
     pub out: Option<PathBuf>,
     pub resume: Option<PathBuf>,
+    /// Start over in an `out` that already holds a run (its files are replaced).
+    pub force: bool,
+    /// On resume: train to this many steps instead of the checkpoint's `train.total_steps`.
+    pub total_steps: Option<u64>,
     /// Draw a progress bar (only when stderr is a terminal).
     pub progress: bool,
     /// Threads of the run's pool (`rl::with_threads`); results do not depend on it.
@@ -79,26 +83,71 @@ fn truncate_progress(path: &Path, step: u64) -> Result<(), Error> {
     std::fs::write(path, keep).map_err(|e| Error::io("write", path, e))
 }
 
-/// Fail before training if the run directory cannot be written.
-fn ensure_writable(dir: &Path) -> Result<(), Error> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| Error::Input(format!("{}: cannot create output directory: {e}", dir.display())))?;
-    let probe = dir.join(".write-test");
-    std::fs::write(&probe, b"ok")
-        .map_err(|e| Error::Input(format!("{}: output directory not writable: {e}", dir.display())))?;
-    std::fs::remove_file(&probe).map_err(|e| Error::io("clean up", &probe, e))
+/// The files a run writes into its directory.
+const RUN_FILES: [&str; 6] =
+    ["config.toml", "progress.csv", "checkpoint.safetensors", "best.safetensors", "final.safetensors", "eval.json"];
+
+/// Take the run directory for this process: create it, check it can be written, lock it for
+/// the run's life (a second process on it is refused), and remove temporary files an
+/// interrupted write left behind. The returned file holds the lock.
+fn claim(dir: &Path) -> Result<std::fs::File, Error> {
+    let d = dir.display();
+    std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{d}: cannot create output directory: {e}")))?;
+    let lock_path = dir.join(".lock");
+    let lock = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(|e| Error::Input(format!("{d}: output directory not writable: {e}")))?;
+    lock.try_lock().map_err(|e| match e {
+        std::fs::TryLockError::WouldBlock => {
+            Error::Input(format!("{d}: another excavator-rl process is training in this run directory"))
+        }
+        std::fs::TryLockError::Error(e) => Error::Input(format!("{d}: cannot lock the run directory: {e}")),
+    })?;
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::Input(format!("{d}: cannot read: {e}")))?;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.contains(".tmp") {
+            let p = entry.path();
+            std::fs::remove_file(&p).map_err(|e| Error::io("remove the stale temporary file", &p, e))?;
+        }
+    }
+    Ok(lock)
 }
 
 /// A new run directory for `opts.config` (config.toml and the progress header written).
-fn start(opts: &TrainOptions) -> Result<(Config, Trainer<ExcavatorEnv>, RunState, PathBuf), Error> {
+fn start(opts: &TrainOptions) -> Result<Opened, Error> {
     let path = opts.config.as_ref().ok_or_else(|| Error::Input("train needs --config FILE or --resume DIR".into()))?;
+    if opts.total_steps.is_some() {
+        return Err(Error::Input(
+            "--total-steps changes the budget of a run resumed with --resume DIR; a new run \
+                                 takes it from [train] total_steps"
+                .into(),
+        ));
+    }
     let mut cfg = Config::load(path)?;
     if let Some(s) = opts.seed {
         cfg.train.seed = s;
     }
+    setup::check_memory(&cfg, 1, &path.display().to_string())?;
     let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
     let dir = opts.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{stem}-s{}", cfg.train.seed)));
-    ensure_writable(&dir)?;
+    let lock = claim(&dir)?;
+    let existing: Vec<&str> = RUN_FILES.into_iter().filter(|f| dir.join(f).exists()).collect();
+    if !existing.is_empty() && !opts.force {
+        let d = dir.display();
+        return Err(Error::Input(format!(
+            "{d}: already holds a run ({}); continue it with `excavator-rl train --resume {d}`, or start \
+             over in it with --force",
+            existing.join(", ")
+        )));
+    }
+    for f in existing {
+        let p = dir.join(f);
+        std::fs::remove_file(&p).map_err(|e| Error::io("remove", &p, e))?;
+    }
     let cfg_path = dir.join("config.toml");
     std::fs::write(&cfg_path, cfg.to_toml()).map_err(|e| Error::io("write", &cfg_path, e))?;
     let prog = dir.join("progress.csv");
@@ -110,15 +159,60 @@ fn start(opts: &TrainOptions) -> Result<(Config, Trainer<ExcavatorEnv>, RunState
         next_checkpoint_step: cfg.train.checkpoint_every_steps,
     };
     let t = setup::trainer(&cfg);
-    Ok((cfg, t, run, dir))
+    Ok((cfg, t, run, dir, lock))
 }
 
-/// The interrupted run in `dir`, from its checkpoint.
-fn resume(dir: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState, PathBuf), Error> {
-    let (cfg, t, run) = checkpoint::load(&dir.join("checkpoint.safetensors"))?;
-    ensure_writable(dir)?;
+/// The interrupted run in `dir`, from its checkpoint. Its config.toml must still be the
+/// config the checkpoint was trained with; `total_steps` extends (or shortens) the run.
+fn resume(dir: &Path, total_steps: Option<u64>) -> Result<Opened, Error> {
+    let lock = claim(dir)?;
+    let (mut cfg, mut t, run) = checkpoint::load(&dir.join("checkpoint.safetensors"))?;
+    let cfg_path = dir.join("config.toml");
+    if cfg_path.exists() {
+        let edited = Config::load(&cfg_path)?;
+        let changed = config_changes(&cfg, &edited);
+        if !changed.is_empty() {
+            let d = dir.display();
+            return Err(Error::Input(format!(
+                "{}: differs from the config the checkpoint was trained with ({}); restore it, or start \
+                 a new run (`train --resume {d} --total-steps N` changes the budget)",
+                cfg_path.display(),
+                changed.join(", ")
+            )));
+        }
+    }
+    if let Some(n) = total_steps {
+        if n < t.step {
+            return Err(Error::Input(format!("--total-steps {n}: the run is already at step {}", t.step)));
+        }
+        cfg.train.total_steps = n;
+        Config::parse("--total-steps", &cfg.to_toml())?;
+        t.params.total_steps = n;
+        std::fs::write(&cfg_path, cfg.to_toml()).map_err(|e| Error::io("write", &cfg_path, e))?;
+    }
     truncate_progress(&dir.join("progress.csv"), t.step)?;
-    Ok((cfg, t, run, dir.to_path_buf()))
+    Ok((cfg, t, run, dir.to_path_buf(), lock))
+}
+
+/// What `start` and `resume` hand on: the config, trainer, bookkeeping, directory and lock.
+type Opened = (Config, Trainer<ExcavatorEnv>, RunState, PathBuf, std::fs::File);
+
+/// The dotted keys whose values differ between two configs.
+fn config_changes(a: &Config, b: &Config) -> Vec<String> {
+    fn walk(a: &toml::Table, b: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, va) in a {
+            match (va, b.get(k)) {
+                (toml::Value::Table(ta), Some(toml::Value::Table(tb))) => walk(ta, tb, &format!("{prefix}{k}."), out),
+                (va, vb) if vb != Some(va) => out.push(format!("{prefix}{k}")),
+                _ => {}
+            }
+        }
+        out.extend(b.keys().filter(|k| !a.contains_key(*k)).map(|k| format!("{prefix}{k}")));
+    }
+    let table = |c: &Config| toml::from_str::<toml::Table>(&c.to_toml()).expect("a config is a table");
+    let mut out = Vec::new();
+    walk(&table(a), &table(b), "", &mut out);
+    out
 }
 
 /// A run in progress: its directory, config, trainer and bookkeeping.
@@ -144,7 +238,8 @@ impl Run {
     }
 
     fn numeric(&self, what: String) -> Error {
-        Error::Numeric { step: self.t.step, what, dir: self.dir.clone() }
+        let checkpoint = self.dir.join("checkpoint.safetensors").exists().then(|| self.dir.clone());
+        Error::Numeric { step: self.t.step, what, checkpoint }
     }
 
     /// Mean rmse of the policy on each evaluation set, cm; a new best on validation is saved.
@@ -186,8 +281,8 @@ fn progress_bar(show: bool, total: u64, pos: u64) -> ProgressBar {
 
 /// `train` on the calling thread (inside the run's pool).
 fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error> {
-    let (cfg, t, state, dir) = match &opts.resume {
-        Some(dir) => resume(dir)?,
+    let (cfg, t, state, dir, _lock) = match &opts.resume {
+        Some(dir) => resume(dir, opts.total_steps)?,
         None => start(opts)?,
     };
     let sets = [
@@ -218,9 +313,8 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
         if let Some(u) = update {
             losses = (u.critic_loss, u.actor_loss.unwrap_or(losses.1));
             if !u.critic_loss.is_finite() || u.actor_loss.is_some_and(|a| !a.is_finite()) {
-                return Err(
-                    run.numeric(format!("non-finite loss (critic {}, actor {:?})", u.critic_loss, u.actor_loss))
-                );
+                let actor = u.actor_loss.map_or("not updated".into(), |a| a.to_string());
+                return Err(run.numeric(format!("non-finite loss (critic {}, actor {actor})", u.critic_loss)));
             }
         }
         if run.t.step.is_multiple_of(64) {

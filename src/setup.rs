@@ -1,7 +1,10 @@
 //! From a config to the objects it describes: the excavator env and its trainer.
 
 use crate::config::Config;
+use crate::error::Error;
+use crate::nn::Mlp;
 use crate::rl::Trainer;
+use crate::sim::N_JOINTS;
 use crate::task::env::ExcavatorEnv;
 
 /// The env of a config; training episodes draw machines per `[randomize]`, evaluation
@@ -16,9 +19,61 @@ pub fn trainer(cfg: &Config) -> Trainer<ExcavatorEnv> {
     Trainer::new(env(cfg), cfg.agent.clone(), cfg.train.clone(), cfg.train.seed)
 }
 
+/// Bytes a training run of `cfg` holds at its peak: the replay (observation, next
+/// observation, action and reward terms as f32, two flags per transition) three times while
+/// a checkpoint is written (the live buffer, its tensors and the file's bytes), and each
+/// network with its target, Adam moments, gradients and batch workspaces.
+pub fn memory_estimate_bytes(cfg: &Config) -> f64 {
+    let (o, a) = (cfg.env.obs.obs_dim() as f64, N_JOINTS as f64);
+    let k = if cfg.agent.critic_per_term { 4.0 } else { 1.0 };
+    let replay = cfg.train.buffer_size as f64 * (4.0 * (2.0 * o + a + k) + 2.0);
+    let p = &cfg.agent;
+    let (obs, act, rew) = (o as usize, N_JOINTS, k as usize);
+    let mut nets = vec![p.actor_sizes(obs, act)];
+    nets.extend((0..p.n_critics()).map(|c| p.critic_sizes(c, obs, act, rew)));
+    let net_bytes: f64 = nets
+        .iter()
+        .map(|s| {
+            let params = Mlp::<f32>::count(s) as f64;
+            let units: f64 = s.iter().map(|&n| n as f64).sum();
+            4.0 * (5.0 * params + 6.0 * p.batch_size as f64 * units)
+        })
+        .sum();
+    3.0 * replay + net_bytes
+}
+
+/// Refuse, before any work, `runs` training runs of `cfg` at once that the machine's memory
+/// cannot hold; `file` names the config in the message.
+pub fn check_memory(cfg: &Config, runs: usize, file: &str) -> Result<(), Error> {
+    let need = memory_estimate_bytes(cfg) * runs as f64;
+    match crate::limits::available_memory_bytes() {
+        Some(have) if need > have => Err(Error::Input(format!(
+            "{file}: {} training run(s) of this config need about {:.1} GiB ({} transitions of replay, \
+             [train] buffer_size, and the networks), this machine has {:.1} GiB available",
+            runs,
+            need / 2f64.powi(30),
+            cfg.train.buffer_size,
+            have / 2f64.powi(30)
+        ))),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn memory_estimate_counts_the_replay_and_the_nets() {
+        let mut cfg = Config::default();
+        cfg.train.buffer_size = 1_000_000;
+        let est = memory_estimate_bytes(&cfg);
+        // 17 inputs: 4·(34 + 4 + 1) + 2 = 158 bytes per transition, three times over
+        assert!((est - 3.0 * 158e6).abs() < 0.1 * est, "{est}");
+        cfg.train.buffer_size = 1_000_000_000_000;
+        let e = check_memory(&cfg, 1, "big.toml").unwrap_err().to_string();
+        assert!(e.contains("big.toml") && e.contains("GiB") && e.contains("buffer_size"), "{e}");
+    }
 
     /// `agent.critic_per_term` on the excavator: critics with Table I's 4 outputs, a replay of
     /// the 4 terms summing to the logged reward, finite updates.

@@ -97,7 +97,7 @@ pub struct Loaded {
 impl Loaded {
     pub fn read(path: &Path) -> Result<Self, Error> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| Error::Input(format!("{file}: cannot read: {e}")))?;
+        let bytes = crate::limits::read_bounded(path, crate::limits::MAX_MODEL_BYTES, "model file")?;
         SafeTensors::deserialize(&bytes)
             .map_err(|e| Error::Input(format!("{file}: not a valid safetensors file: {e}")))?;
         Ok(Self { file, bytes })

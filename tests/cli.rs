@@ -199,12 +199,12 @@ fn bad_configs_and_trajectories_table() {
     let d = tmp("table");
     let configs = [
         ("[env]\nepisode_steps = \"many\"\n", "line 2"),
-        ("[env]\ncontrol_dt_s = -0.05\n", "[env.control_dt_s] must be > 0"),
+        ("[env]\ncontrol_dt_s = -0.05\n", "[env.control_dt_s] must be in [0.001, 1] s, got -0.05"),
         ("[actuator]\nlag_s = -0.1\n", "[actuator.lag_s] must be >= 0"),
         ("[actuator]\ndead_time_s = -0.2\n", "[actuator.dead_time_s] must be >= 0"),
         ("[excavator]\nswing_speed_rad_s = 0\n", "[excavator.swing_speed_rad_s] must be > 0"),
         ("[excavator]\narm_min_rad = -0.5\narm_max_rad = -0.6\n", "[excavator.arm_min_rad]"),
-        ("[agent]\ncritic1_hidden = [180, 0, 180]\n", "[agent.critic1_hidden] layer sizes must be > 0"),
+        ("[agent]\ncritic1_hidden = [180, 0, 180]\n", "[agent.critic1_hidden] layer sizes must be in 1..=4096"),
         ("[agent]\nbatch_size = 512\n[train]\nbuffer_size = 256\n", "[train.buffer_size] must be >= agent.batch_size"),
         ("[agent.critic_adam]\nlr = -1e-3\n", "[agent.critic_adam.lr] must be > 0"),
         ("[reward]\nc2 = -0.5\n", "[reward.c2] must be >= 0"),

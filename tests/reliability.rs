@@ -131,6 +131,7 @@ fn numeric_fault_stops_cleanly() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(err.contains("training stopped at step") && err.contains("non-finite"), "{err}");
+    assert!(err.contains("the last good checkpoint is kept in") && !err.contains("Some("), "{err}");
     assert!(!out.join("final.safetensors").exists());
     let ck = out.join("checkpoint.safetensors");
     assert!(ck.exists(), "the checkpoint before learning started is kept");
@@ -138,6 +139,24 @@ fn numeric_fault_stops_cleanly() {
     if out.join("best.safetensors").exists() {
         assert!(excavator_rl::store::policy::load_policy(&out.join("best.safetensors")).is_ok());
     }
+}
+
+/// A fault before the first checkpoint says so, and claims no checkpoint.
+#[test]
+fn numeric_fault_before_any_checkpoint_claims_none() {
+    let d = tmp("nan-early");
+    let cfg = d.join("nan.toml");
+    let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    let text = base
+        .replace("[train]", "[agent.critic_adam]\nlr = 1e30\n\n[train]\nreward_scale = 1e30")
+        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 100000");
+    std::fs::write(&cfg, text).unwrap();
+    let out = d.join("run");
+    let o = bin().args(["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("no checkpoint had been written yet") && !err.contains("Some("), "{err}");
+    assert!(!out.join("checkpoint.safetensors").exists());
 }
 
 /// Model files with the wrong content are rejected by name, exit 2, no panic.

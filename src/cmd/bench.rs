@@ -5,6 +5,7 @@
 //! environment, observation, nets and batch size. The ceiling the update is compared with is
 //! measured too (`fma_peak_gflops`): the clock of these machines varies from day to day.
 
+use super::line;
 use crate::config::Config;
 use crate::env::Env;
 use crate::error::Error;
@@ -209,27 +210,30 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
             "reps": reps,
             "threads": threads,
         });
-        println!("{}", serde_json::to_string_pretty(&j).expect("json"));
+        super::out(&(serde_json::to_string_pretty(&j).expect("json") + "\n"))?;
     } else {
-        println!("{name}: {nets}; median of {reps} repetitions; env on one thread, updates on {threads}");
-        println!("{:<40} {:>14.0}", "env control steps/s", env);
-        println!("{:<40} {:>14.1}", "updates/s, batch 256", u256);
-        println!("{:<40} {:>14.1}", "updates/s, batch 100", u100);
-        println!("{:<40} {:>14.1}", format!("updates/s, batch {batch} (the config's)"), u_cfg);
-        println!("{:<40} {:>14.1}", format!("training loop steps/s (batch {batch})"), train);
-        println!("{:<40} {:>14.1}   ({:.0} MFLOP/update)", "GFLOP/s of the update, batch 256", gflops, flops256 / 1e6);
+        let mut s = String::new();
+        line!(s, "{name}: {nets}; median of {reps} repetitions; env on one thread, updates on {threads}");
+        line!(s, "{:<40} {:>14.0}", "env control steps/s", env);
+        line!(s, "{:<40} {:>14.1}", "updates/s, batch 256", u256);
+        line!(s, "{:<40} {:>14.1}", "updates/s, batch 100", u100);
+        line!(s, "{:<40} {:>14.1}", format!("updates/s, batch {batch} (the config's)"), u_cfg);
+        line!(s, "{:<40} {:>14.1}", format!("training loop steps/s (batch {batch})"), train);
+        line!(s, "{:<40} {:>14.1}   ({:.0} MFLOP/update)", "GFLOP/s of the update, batch 256", gflops, flops256 / 1e6);
         match (peak, ceiling) {
             (Some(p), Some(c)) => {
-                println!("{:<40} {:>14.1}", format!("FMA peak GFLOP/s, {threads} thread(s)"), p);
-                println!(
+                line!(s, "{:<40} {:>14.1}", format!("FMA peak GFLOP/s, {threads} thread(s)"), p);
+                line!(
+                    s,
                     "{:<40} {:>14.0}   ({:.0} % of it reached)",
                     "ceiling: updates/s at batch 256",
                     c,
                     100.0 * u256 / c
                 );
             }
-            _ => println!("FMA peak: not measured (no AVX2/AVX-512 FMA on this CPU)"),
+            _ => line!(s, "FMA peak: not measured (no AVX2/AVX-512 FMA on this CPU)"),
         }
+        super::out(&s)?;
     }
     Ok(())
 }

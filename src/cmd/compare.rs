@@ -2,6 +2,7 @@
 //! config on the same budget and seeds (independent runs in parallel), then Table I with
 //! mean ± std over seeds beside the paper's values and the IK reference.
 
+use super::line;
 use crate::config::Config;
 use crate::error::Error;
 use crate::eval::{self, IkController, Metrics};
@@ -104,13 +105,14 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
             queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
         }
     }
-    let n_jobs = jobs.unwrap_or_else(crate::rl::cores).max(1);
-    eprintln!(
+    let n_jobs = jobs.unwrap_or_else(crate::rl::cores).clamp(1, queue.len());
+    setup::check_memory(&base, n_jobs.min(queue.len()), &config.display().to_string())?;
+    super::note(&format!(
         "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
         queue.len(),
         METHODS.len(),
         out.display()
-    );
+    ))?;
     let stop = crate::interrupt::stop_flag();
     let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
         let opts = TrainOptions {
@@ -118,16 +120,18 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
             seed: Some(job.seed),
             out: Some(job.out.clone()),
             resume: None,
+            force: false,
+            total_steps: None,
             progress: false,
             threads: 1, // the cores are used by `jobs` runs side by side
         };
         let r = match run::train(&opts, stop) {
             Ok(Finished { metrics, wall_s, .. }) => {
                 let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
-                eprintln!(
+                let _ = super::note(&format!(
                     "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
                     METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
-                );
+                ));
                 Ok(metrics)
             }
             Err(e) => Err(e),
@@ -160,22 +164,32 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
     let csv_path = out.join("compare.csv");
     std::fs::write(&csv_path, csv).map_err(|e| Error::io("write", &csv_path, e))?;
 
-    println!("Table I — mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
-    println!("{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
+    let mut table = String::new();
+    line!(table, "Table I — mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
+    line!(table, "{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
     for (t, task) in ["linear", "slope"].iter().enumerate() {
         for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
             let per_seed: Vec<(f64, f64)> =
                 results.iter().filter(|r| r.0 == k).map(|r| group(r.3.as_ref().expect("checked"), task)).collect();
             let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
             let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
-            println!(
+            line!(
+                table,
                 "{:<8} {:<16} {:>8.2} ± {:<5.2} {:>8.2} ± {:<5.2}   {:>6.2} / {:<6.2}",
-                task, name, rm, rs, mm, ms, paper[t].0, paper[t].1
+                task,
+                name,
+                rm,
+                rs,
+                mm,
+                ms,
+                paper[t].0,
+                paper[t].1
             );
         }
         let (ir, im) = group(&ik, task);
-        println!("{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
+        line!(table, "{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
     }
+    super::out(&table)?;
     // learning curves: validation rmse, mean and min-max over seeds, aligned by evaluation index
     let mut series = Vec::new();
     for (k, (name, ..)) in METHODS.iter().enumerate() {
@@ -207,8 +221,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
         )
         .map_err(Error::Io)?;
     }
-    eprintln!("wrote {} and {}", csv_path.display(), svg.display());
-    Ok(())
+    super::note(&format!("wrote {} and {}", csv_path.display(), svg.display()))
 }
 
 #[cfg(test)]

@@ -64,6 +64,7 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
         "unseen" => traj::unseen_set(&traj::WorkRegion::default()),
         spec => Trajectory::resolve(spec, &cfg.excavator)?,
     };
+    eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
     cfg.excavator
         .inverse_vertical(&home)
@@ -86,13 +87,13 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
             w.flush().map_err(|e| Error::io("write", &p, e))?;
             eval::plot::tracking(dir, &m.trajectory, rec).map_err(Error::Io)?;
         }
-        eprintln!("per-step CSV and SVG plots written to {}", dir.display());
+        super::note(&format!("per-step CSV and SVG plots written to {}", dir.display()))?;
     }
     match a.format {
-        Format::Table => print!("{}", eval::table(&format!("controller: {who}"), &metrics)),
+        Format::Table => super::out(&eval::table(&format!("controller: {who}"), &metrics))?,
         Format::Json => {
             let json = serde_json::json!({ "controller": who, "results": metrics });
-            println!("{}", serde_json::to_string_pretty(&json).expect("json"));
+            super::out(&(serde_json::to_string_pretty(&json).expect("json") + "\n"))?;
         }
     }
     check_thresholds(&metrics, a.max_rmse_cm, a.max_err_cm)

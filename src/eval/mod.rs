@@ -10,6 +10,8 @@ pub mod plot;
 
 pub use ik::IkController;
 
+use crate::error::Error;
+use crate::limits::MAX_EVAL_STEPS;
 use crate::nn::{Mlp, Workspace};
 use crate::sim::N_JOINTS;
 use crate::task::env::ExcavatorEnv;
@@ -113,6 +115,23 @@ impl Controller for PolicyController {
         self.actor.forward(&mut self.ws);
         std::array::from_fn(|j| self.ws.output()[j])
     }
+}
+
+/// Refuse, before any work, a rollout of more than `MAX_EVAL_STEPS` control steps of `dt_s`
+/// (the settle phase and the path).
+pub fn check_budget(trajs: &[Trajectory], dt_s: f64, p: &EvalParams) -> Result<(), Error> {
+    for tr in trajs {
+        let steps = (p.settle_s + tr.duration_s()) / dt_s;
+        if steps.is_nan() || steps > MAX_EVAL_STEPS {
+            return Err(Error::Input(format!(
+                "{}: {:.4e} s of path and settling is {steps:.3e} control steps of {dt_s} s, at most {MAX_EVAL_STEPS:.0e} \
+                 per rollout",
+                tr.name,
+                p.settle_s + tr.duration_s()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Score `ctl` on each path with a fresh env of the given machine; returns metrics and records.

@@ -45,6 +45,7 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Er
         ));
     }
     let cfg = policy::file_config(&f, &[CHECKPOINT])?;
+    setup::check_memory(&cfg, 1, &f.file)?;
     let mut t = setup::trainer(&cfg);
     t.load_state("", &f)?;
     Ok((cfg, t, f.json("run")?))

@@ -70,6 +70,15 @@ pub fn file_config(f: &Loaded, formats: &[&str]) -> Result<Config, Error> {
     if number("act_dim")? != N_JOINTS {
         return Err(f.content_err(format!("metadata act_dim must be {N_JOINTS} (swing, boom, arm, bucket)")));
     }
+    if !v1 {
+        // what a deployment reads: each entry's name, width and scale (the docs may be reworded)
+        let key = |e: &serde_json::Value| (e["name"].clone(), e["width"].clone(), e["scale"].clone());
+        let want: Vec<_> = config.env.obs.layout().iter().map(|l| key(&serde_json::json!(l))).collect();
+        let got: Option<Vec<serde_json::Value>> = serde_json::from_str(&f.meta("obs_layout")?).ok();
+        if got.map(|g| g.iter().map(key).collect::<Vec<_>>()) != Some(want) {
+            return Err(f.content_err("metadata `obs_layout` disagrees with its config's [env.obs]"));
+        }
+    }
     for (key, want) in [("hidden_activation", "relu"), ("output_activation", "tanh")] {
         if f.meta(key)? != want {
             return Err(f.content_err(format!("metadata `{key}` must be `{want}`")));

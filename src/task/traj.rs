@@ -2,6 +2,7 @@
 //! The shipped files are compiled into the binary so `--traj linear` works from anywhere.
 
 use crate::error::Error;
+use crate::limits::{self, quote};
 use crate::sim::ExcavatorParams;
 use nalgebra::Vector3;
 use rand::Rng;
@@ -44,21 +45,25 @@ impl Trajectory {
         let names: Vec<&str> = header.iter().collect();
         if names != ["t", "x", "y", "z"] {
             let line = header.position().map_or(1, |p| p.line());
-            return Err(bad(line, format!("header must be `t,x,y,z`, found `{}`", names.join(","))));
+            return Err(bad(line, format!("header must be `t,x,y,z`, found `{}`", quote(&names.join(",")))));
         }
         let (mut t, mut p) = (Vec::new(), Vec::new());
         for rec in rdr.records() {
             let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
             let line = rec.position().map_or(0, |p| p.line());
+            if t.len() == limits::MAX_TRAJECTORY_ROWS {
+                return Err(bad(line, format!("more than {} rows", limits::MAX_TRAJECTORY_ROWS)));
+            }
             if rec.len() != 4 {
                 return Err(bad(line, format!("expected 4 columns t,x,y,z, found {}", rec.len())));
             }
             let mut v = [0.0; 4];
             for (i, (field, col)) in rec.iter().zip(["t", "x", "y", "z"]).enumerate() {
-                let x: f64 =
-                    field.parse().map_err(|_| bad(line, format!("column {col}: `{field}` is not a number")))?;
+                let x: f64 = field
+                    .parse()
+                    .map_err(|_| bad(line, format!("column {col}: `{}` is not a number", quote(field))))?;
                 if !x.is_finite() {
-                    return Err(bad(line, format!("column {col}: `{field}` is not finite")));
+                    return Err(bad(line, format!("column {col}: `{}` is not finite", quote(field))));
                 }
                 v[i] = x;
             }
@@ -86,7 +91,7 @@ impl Trajectory {
 
     pub fn load(path: &Path, exc: &ExcavatorParams) -> Result<Self, Error> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{file}: cannot read: {e}")))?;
+        let text = limits::read_text_bounded(path, limits::MAX_TRAJECTORY_BYTES, "trajectory file")?;
         Self::parse(&file, &text, exc)
     }
 

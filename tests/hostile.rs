@@ -1,0 +1,417 @@
+//! Hostile input through the real binary, under a memory limit: every row must exit with its
+//! code, name the problem, print no panic and keep stderr small. docs/limits.md lists the
+//! bounds these rows cross.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_excavator-rl");
+/// Virtual memory the binary may map, KiB: an allocation of terabytes aborts the process
+/// (and fails its row) instead of the machine.
+const ULIMIT_KB: u64 = 8 << 20;
+/// The most stderr any row may print, bytes.
+const MAX_STDERR: usize = 4096;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("exrl-hostile-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The binary with `args` in `dir`, under `ulimit -v`, stdout to `stdout` (a file path).
+fn run_in(dir: &Path, args: &[&str], stdout: &str) -> Output {
+    let quoted: Vec<String> = args.iter().map(|a| format!("'{}'", a.replace('\'', "'\\''"))).collect();
+    let script = format!("ulimit -v {ULIMIT_KB}; exec '{BIN}' {} > {stdout}", quoted.join(" "));
+    Command::new("sh").arg("-c").arg(script).current_dir(dir).stdin(Stdio::null()).output().expect("sh runs")
+}
+
+fn tiny() -> String {
+    std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+fn check(name: &str, o: &Output, code: i32, want: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(code), "{name}: status {:?}, stderr: {}", o.status, &err[..err.len().min(2000)]);
+    assert!(err.contains(want), "{name}: stderr lacks `{want}`: {}", &err[..err.len().min(2000)]);
+    assert!(!err.contains("panicked") && !err.contains("RUST_BACKTRACE"), "{name}: {err}");
+    assert!(o.stderr.len() <= MAX_STDERR, "{name}: {} bytes of stderr", o.stderr.len());
+}
+
+/// (name, files to write, arguments, exit code, text the message must hold)
+type Row = (&'static str, Vec<(&'static str, String)>, Vec<&'static str>, i32, &'static str);
+
+fn rows() -> Vec<Row> {
+    let csv = |rows: &str| format!("t,x,y,z\n0,6,0,0\n{rows}\n");
+    let cfg = |text: &str| text.to_string();
+    let deep_base: Vec<(&'static str, String)> = (0..40)
+        .map(|i| {
+            let name: &'static str = Box::leak(format!("b{i}.toml").into_boxed_str());
+            (name, format!("base = \"b{}.toml\"\n", i + 1))
+        })
+        .chain([("b40.toml", String::new())])
+        .collect();
+    vec![
+        // trajectories
+        (
+            "t 1e9 s",
+            vec![("p.csv", csv("1e9,6,0,0"))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "at most 2e6 per rollout",
+        ),
+        (
+            "t 1e308 s",
+            vec![("p.csv", csv("1e308,6,0,0"))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "control steps",
+        ),
+        (
+            "t inf",
+            vec![("p.csv", csv("inf,6,0,0"))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "p.csv: line 3: column t: `inf` is not finite",
+        ),
+        (
+            "t backwards",
+            vec![("p.csv", csv("-1,6,0,0"))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "line 3: time must increase",
+        ),
+        (
+            "one row",
+            vec![("p.csv", "t,x,y,z\n0,6,0,0\n".into())],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "needs at least 2 rows",
+        ),
+        (
+            "long field",
+            vec![("p.csv", csv(&format!("1,6,0,{}", "9".repeat(2_000_000) + "x")))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "column z: `99999",
+        ),
+        (
+            "bad header",
+            vec![("p.csv", format!("{}\n0,6,0,0\n", "h".repeat(100_000)))],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "header must be `t,x,y,z`",
+        ),
+        (
+            "not utf-8",
+            vec![("p.csv", "t,x,y,z\n0,6,0,\u{FFFD}\n".into())],
+            vec!["eval", "--controller", "ik", "--traj", "p.csv"],
+            2,
+            "p.csv: line 2",
+        ),
+        ("traj a directory", vec![], vec!["eval", "--controller", "ik", "--traj", "."], 2, "is a directory"),
+        ("traj a device", vec![], vec!["eval", "--controller", "ik", "--traj", "/dev/zero"], 2, "not a regular file"),
+        // configs that size memory or time
+        (
+            "dead time 1e5 s",
+            vec![("c.toml", cfg("[actuator]\ndead_time_s = 1e5\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[actuator.dead_time_s] 100000 s is 2.000e7 sub-steps",
+        ),
+        (
+            "control period 1e-9 s",
+            vec![("c.toml", cfg("[env]\ncontrol_dt_s = 1e-9\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[env.control_dt_s] must be in [0.001, 1] s",
+        ),
+        (
+            "1e9 sub-steps",
+            vec![("c.toml", cfg("[actuator]\nsubsteps = 1000000000\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[actuator.substeps] must be in 1..=1000",
+        ),
+        (
+            "replay 1e12",
+            vec![("c.toml", cfg("[train]\nbuffer_size = 1000000000000\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "GiB (1000000000000 transitions of replay",
+        ),
+        (
+            "hidden 100000",
+            vec![("c.toml", cfg("[agent]\nactor_hidden = [100000]\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[agent.actor_hidden] layer sizes must be in 1..=4096",
+        ),
+        (
+            "100 layers",
+            vec![("c.toml", format!("[agent]\ncritic1_hidden = [{}]\n", vec!["8"; 100].join(", ")))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[agent.critic1_hidden] 100 layers, at most 16",
+        ),
+        (
+            "batch 1e9",
+            vec![("c.toml", cfg("[agent]\nbatch_size = 1000000000\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[agent.batch_size] must be in 1..=65536",
+        ),
+        (
+            "n-step 1e9",
+            vec![("c.toml", cfg("[agent]\nn_step = 1000000000\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[agent.n_step] must be in 1..=1000",
+        ),
+        (
+            "settle 1e12 s",
+            vec![("c.toml", cfg("[eval]\nsettle_s = 1e12\n"))],
+            vec!["eval", "--controller", "ik", "--config", "c.toml"],
+            2,
+            "[eval.settle_s]",
+        ),
+        (
+            "total steps 1e15",
+            vec![("c.toml", cfg("[train]\ntotal_steps = 1000000000000000\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[train.total_steps] must be in 1..=10000000000",
+        ),
+        (
+            "NaN gamma",
+            vec![("c.toml", cfg("[agent]\ngamma = nan\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[agent.gamma] must be in [0, 1]",
+        ),
+        ("base chain 40 deep", deep_base, vec!["train", "--config", "b0.toml"], 2, "`base` chain longer than 32 files"),
+        (
+            "base loop",
+            vec![("l1.toml", cfg("base = \"l2.toml\"\n")), ("l2.toml", cfg("base = \"l1.toml\"\n"))],
+            vec!["train", "--config", "l1.toml"],
+            2,
+            "`base` chain loops back",
+        ),
+        (
+            "config 2 MiB",
+            vec![("c.toml", format!("# {}\n", "x".repeat(2 << 20)))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "larger than the 1 MiB a config may have",
+        ),
+        ("config a device", vec![], vec!["train", "--config", "/dev/zero"], 2, "not a regular file"),
+        (
+            "long bad value",
+            vec![("c.toml", format!("[env]\nepisode_steps = \"{}\"\n", "a".repeat(900_000)))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "c.toml: TOML parse error",
+        ),
+        (
+            "unknown feature",
+            vec![("c.toml", format!("[env.obs]\nfeatures = [\"{}\"]\n", "f".repeat(100_000)))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "unknown observation feature `ffff",
+        ),
+        (
+            "feature twice",
+            vec![("c.toml", cfg("[env.obs]\nfeatures = [\"tip\", \"tip\"]\n"))],
+            vec!["train", "--config", "c.toml"],
+            2,
+            "[env.obs.features] lists `tip` twice",
+        ),
+        // models
+        ("model a device", vec![], vec!["eval", "--model", "/dev/zero"], 2, "not a regular file"),
+        (
+            "model junk",
+            vec![("m.safetensors", "\u{1}".repeat(64))],
+            vec!["eval", "--model", "m.safetensors"],
+            2,
+            "m.safetensors: not a valid safetensors file",
+        ),
+        (
+            "model huge header",
+            vec![("m.safetensors", "\u{7f}".repeat(8) + "{}")],
+            vec!["eval", "--model", "m.safetensors"],
+            2,
+            "not a valid safetensors file",
+        ),
+        // flags
+        (
+            "seed 2^63",
+            vec![],
+            vec!["train", "--config", "c.toml", "--seed", "9223372036854775808"],
+            2,
+            "must be at most 9223372036854775807",
+        ),
+        (
+            "threshold NaN",
+            vec![],
+            vec!["eval", "--controller", "ik", "--max-rmse-cm", "NaN"],
+            2,
+            "must be a finite number >= 0 cm",
+        ),
+        (
+            "threshold inf",
+            vec![],
+            vec!["eval", "--controller", "ik", "--max-err-cm", "inf"],
+            2,
+            "must be a finite number >= 0 cm",
+        ),
+        ("bench reps 0", vec![], vec!["bench", "--reps", "0"], 2, "0 is not in 1..=1000"),
+        (
+            "compare seeds 1e18",
+            vec![],
+            vec!["compare", "--config", "c.toml", "--seeds", "1000000000000000000"],
+            2,
+            "not in 1..=1000",
+        ),
+        (
+            "paths speed inf",
+            vec![],
+            vec!["paths", "--out", "p", "--max-speed-m-s", "inf"],
+            2,
+            "must satisfy 0.01 <= min <= max <= 10",
+        ),
+        (
+            "paths speed tiny",
+            vec![],
+            vec!["paths", "--out", "p", "--min-speed-m-s", "1e-300"],
+            2,
+            "must satisfy 0.01 <= min",
+        ),
+        (
+            "paths n 1e11",
+            vec![],
+            vec!["paths", "--out", "p", "--n", "100000000000"],
+            2,
+            "--n 100000000000 must be in 1..=10000",
+        ),
+        (
+            "resume nothing",
+            vec![],
+            vec!["train", "--resume", "nowhere"],
+            2,
+            "nowhere/checkpoint.safetensors: cannot read",
+        ),
+        (
+            "total steps without resume",
+            vec![],
+            vec!["train", "--config", "c.toml", "--total-steps", "5"],
+            2,
+            "--resume",
+        ),
+    ]
+}
+
+#[test]
+fn hostile_inputs_exit_2_with_a_short_message_naming_the_problem() {
+    let rows = rows();
+    for (i, (name, files, args, code, want)) in rows.iter().enumerate() {
+        let d = tmp(&format!("row{i}"));
+        for (f, text) in files {
+            std::fs::write(d.join(f), text).unwrap();
+        }
+        let o = run_in(&d, args, "/dev/null");
+        check(name, &o, *code, want);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    assert!(rows.len() >= 40, "{} rows", rows.len());
+}
+
+/// A full stdout or stderr ends each command with a message or a non-zero exit, no panic.
+#[test]
+fn full_output_is_an_error_not_a_panic() {
+    let d = tmp("full");
+    std::fs::write(d.join("tiny.toml"), tiny().replace("total_steps = 3000", "total_steps = 1200")).unwrap();
+    let commands: [&[&str]; 3] = [
+        &["eval", "--controller", "ik", "--traj", "linear"],
+        &["train", "--config", "tiny.toml", "--out", "run"],
+        &["bench", "--reps", "1", "--config", "tiny.toml"],
+    ];
+    for args in commands {
+        let o = run_in(&d, args, "/dev/full");
+        check(args[0], &o, 2, "stdout: cannot write: No space left on device");
+        let _ = std::fs::remove_dir_all(d.join("run"));
+        // stderr full too: nothing can be said, the exit code still tells
+        let quoted: Vec<String> = args.iter().map(|a| format!("'{a}'")).collect();
+        let script = format!("exec '{BIN}' {} > /dev/full 2> /dev/full", quoted.join(" "));
+        let s = Command::new("sh").arg("-c").arg(&script).current_dir(&d).status().unwrap();
+        assert_eq!(s.code(), Some(2), "{}: {s:?}", args[0]);
+        let _ = std::fs::remove_dir_all(d.join("run"));
+    }
+}
+
+/// A run directory is never shared, overwritten silently, resumed against an edited config,
+/// or left with temporary files.
+#[test]
+fn run_directories_are_guarded() {
+    let d = tmp("rundir");
+    let long = tiny().replace("total_steps = 3000", "total_steps = 400000");
+    std::fs::write(d.join("long.toml"), long).unwrap();
+    std::fs::write(d.join("tiny.toml"), tiny()).unwrap();
+    // a second process on the same directory
+    let mut first = Command::new(BIN)
+        .args(["train", "--config", "long.toml", "--out", "busy"])
+        .current_dir(&d)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !d.join("busy/progress.csv").exists() && started.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let o = run_in(&d, &["train", "--config", "long.toml", "--out", "busy", "--force"], "/dev/null");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    check("second process", &o, 2, "busy: another excavator-rl process is training in this run directory");
+    // an existing run is not overwritten without --force
+    let o = run_in(&d, &["train", "--config", "tiny.toml", "--out", "r"], "/dev/null");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_in(&d, &["train", "--config", "tiny.toml", "--out", "r"], "/dev/null");
+    check("existing run", &o, 2, "r: already holds a run");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("excavator-rl train --resume r"));
+    let o = run_in(&d, &["train", "--config", "tiny.toml", "--out", "r", "--force"], "/dev/null");
+    assert!(o.status.success(), "--force: {}", String::from_utf8_lossy(&o.stderr));
+    // --resume refuses an edited config.toml, names the key, and accepts --total-steps
+    let cfg_path = d.join("r/config.toml");
+    let text = std::fs::read_to_string(&cfg_path).unwrap();
+    std::fs::write(&cfg_path, text.replace("gamma = 0.99", "gamma = 0.9")).unwrap();
+    let o = run_in(&d, &["train", "--resume", "r"], "/dev/null");
+    check("edited config", &o, 2, "differs from the config the checkpoint was trained with (agent.gamma)");
+    std::fs::write(&cfg_path, &text).unwrap();
+    // stale temporary files go on resume
+    std::fs::write(d.join("r/.final.safetensors.tmp4242"), b"half").unwrap();
+    let o = run_in(&d, &["train", "--resume", "r", "--total-steps", "3200"], "/dev/null");
+    assert!(o.status.success(), "resume: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(!d.join("r/.final.safetensors.tmp4242").exists());
+    assert!(std::fs::read_to_string(&cfg_path).unwrap().contains("total_steps = 3200"));
+    let o = run_in(&d, &["train", "--resume", "r", "--total-steps", "100"], "/dev/null");
+    check("shorter than done", &o, 2, "--total-steps 100: the run is already at step 3200");
+}
+
+/// A relative `--config` from a working directory whose path is longer than PATH_MAX.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_working_directory_longer_than_path_max() {
+    let d = tmp("deep");
+    let name = "d".repeat(200);
+    // bash with physical cd (`set -P`): each cd is a chdir into one short component
+    let mut script = String::from("set -eP; ");
+    for _ in 0..25 {
+        script += &format!("mkdir {name}; cd {name}; ");
+    }
+    script += &format!(
+        "printf '[eval]\\nsettle_s = 4.0\\n' > c.toml; exec '{BIN}' eval --controller ik --traj linear_lv0 --config c.toml"
+    );
+    let o = Command::new("bash").arg("-c").arg(&script).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("linear_lv0"));
+    let _ = Command::new("rm").arg("-rf").arg(&d).status();
+}
