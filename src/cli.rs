@@ -34,7 +34,9 @@ pub enum ControllerArg {
 pub enum Cmd {
     /// Train a policy; writes a run directory.
     Train {
-        /// Experiment config (TOML; see configs/).
+        /// Experiment config (TOML), or an embedded preset by name: td3_independent,
+        /// td3_euclidean, ddpg_independent, td3_independent_17, td3_independent_randomize,
+        /// paper, quick (a file wins over a name)
         #[arg(long)]
         config: Option<PathBuf>,
         /// Master seed (overrides [train] seed; 0 to 2^63 - 1, what TOML can hold).
@@ -49,6 +51,9 @@ pub enum Cmd {
         /// Start over in an --out directory that already holds a run (its files are replaced).
         #[arg(long)]
         force: bool,
+        /// Override a config key, repeatable: --set agent.gamma=0.9 (recorded in config.toml)
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE", conflicts_with = "resume")]
+        sets: Vec<String>,
         /// With --resume: train to this many steps instead of the run's train.total_steps.
         #[arg(long, requires = "resume", value_parser = clap::value_parser!(u64).range(1..))]
         total_steps: Option<u64>,
@@ -59,14 +64,16 @@ pub enum Cmd {
     },
     /// Evaluate a policy (or the IK reference) along trajectories.
     Eval {
-        /// Policy file (safetensors) written by train (final/best/checkpoint).
-        #[arg(long, required_unless_present = "controller")]
+        /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
+        /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent
+        #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "policy")]
         controller: ControllerArg,
-        /// linear | slope | all | unseen | a shipped name (linear_lv0) | FILE.csv
+        /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
+        /// slope, all, unseen, linear_lv0..3, slope_lv0..2 (a file wins over a name)
         #[arg(long, default_value = "all")]
-        traj: String,
+        traj: Vec<String>,
         /// Machine/actuator/eval sections to evaluate on (another excavator).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -81,12 +88,18 @@ pub enum Cmd {
         /// Exit 1 when any trajectory's max error exceeds this, cm.
         #[arg(long, value_parser = threshold_arg)]
         max_err_cm: Option<f64>,
+        /// Override a machine or protocol key, repeatable: --set actuator.dead_time_s=0.3
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
     Compare {
-        /// Base config; compare sets agent.algo and reward.kind per method.
+        /// Base config (file or preset name); compare sets agent.algo and reward.kind per method.
         #[arg(long)]
         config: PathBuf,
+        /// Override a config key of every run, repeatable: --set train.total_steps=100000
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        sets: Vec<String>,
         /// Seeds per method ([train] seed, seed + 1, ...).
         #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
         seeds: u64,
@@ -130,7 +143,7 @@ impl Cli {
     /// Run the parsed command line.
     pub fn run(self) -> Result<(), Error> {
         match self.cmd {
-            Cmd::Train { config, seed, out, resume, force, total_steps, threads } => {
+            Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads } => {
                 // the update splits into two independent halves: a third thread has nothing to do
                 let threads = threads.map_or(rl::cores().min(2), usize::from);
                 cmd::train::train(TrainOptions {
@@ -140,20 +153,31 @@ impl Cli {
                     resume,
                     force,
                     total_steps,
+                    sets,
                     progress: true,
                     threads,
                 })
             }
-            Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm } => {
+            Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm, sets } => {
                 let controller = match controller {
                     ControllerArg::Policy => ControllerKind::Policy,
                     ControllerArg::Ik => ControllerKind::Ik,
                 };
                 let format = format.into();
-                cmd::eval::eval(EvalOptions { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm })
+                cmd::eval::eval(EvalOptions {
+                    model,
+                    controller,
+                    traj,
+                    config,
+                    format,
+                    out,
+                    max_rmse_cm,
+                    max_err_cm,
+                    sets,
+                })
             }
-            Cmd::Compare { config, seeds, out, jobs } => {
-                cmd::compare::compare(&config, seeds, out, jobs.map(usize::from))
+            Cmd::Compare { config, sets, seeds, out, jobs } => {
+                cmd::compare::compare(&config, &sets, seeds, out, jobs.map(usize::from))
             }
             Cmd::Bench { format, reps, threads, config } => {
                 cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())

@@ -101,8 +101,33 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
     positive(a.eps, &format!("{key}.eps"))
 }
 
+/// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
+/// them when no such file exists, so the binary works outside the repository.
+pub const PRESETS: [(&str, &str); 11] = [
+    ("td3_independent", include_str!("../configs/td3_independent.toml")),
+    ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
+    ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
+    ("td3_independent_17", include_str!("../configs/td3_independent_17.toml")),
+    ("td3_independent_randomize", include_str!("../configs/td3_independent_randomize.toml")),
+    ("paper", include_str!("../configs/paper.toml")),
+    ("quick", include_str!("../configs/quick.toml")),
+    ("robust_links_plus10", include_str!("../configs/robust_links_plus10.toml")),
+    ("robust_lag_x2", include_str!("../configs/robust_lag_x2.toml")),
+    ("robust_dead_time_x2", include_str!("../configs/robust_dead_time_x2.toml")),
+    ("bench_peers", include_str!("../configs/bench_peers.toml")),
+];
+
+/// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) that is
+/// no file on disk. A file always wins.
+fn preset(spec: &Path) -> Option<&'static str> {
+    let bare = spec.parent().is_none_or(|p| p.as_os_str().is_empty());
+    let name = spec.to_str()?.trim_end_matches(".toml");
+    (bare && !spec.exists()).then(|| PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t))?
+}
+
 impl Config {
-    /// Read, resolve its `base` chain, parse and validate a config file.
+    /// Read, resolve its `base` chain, parse and validate a config file, or an embedded
+    /// preset by name (`PRESETS`).
     pub fn load(path: &Path) -> Result<Self, Error> {
         let file = path.display().to_string();
         let table = Self::load_table(path, &mut Vec::new())?;
@@ -115,7 +140,10 @@ impl Config {
     /// `Config`, so an unknown key or a wrong type is reported with its file and line.
     fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, Error> {
         let file = path.display().to_string();
-        let text = limits::read_text_bounded(path, limits::MAX_CONFIG_BYTES, "config")?;
+        let text = match preset(path) {
+            Some(text) => text.to_string(),
+            None => limits::read_text_bounded(path, limits::MAX_CONFIG_BYTES, "config")?,
+        };
         // the file as it resolves, to find loops; as given where it cannot be resolved (a
         // working directory longer than PATH_MAX): the depth bound ends any chain then
         let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
@@ -132,7 +160,9 @@ impl Config {
         let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
         let Some(base) = layer.base else { return Ok(table) };
         table.remove("base");
-        let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(&base);
+        // a bare base name that is no file beside this one is an embedded preset
+        let base_path = if !base_path.exists() && preset(Path::new(&base)).is_some() { base.into() } else { base_path };
         let mut merged = Self::load_table(&base_path, chain)?;
         merge(&mut merged, table);
         Ok(merged)
@@ -144,6 +174,46 @@ impl Config {
         check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here")
             .map_err(|b| invalid(file, b))?;
         cfg.validate().map_err(|b| invalid(file, b))?;
+        Ok(cfg)
+    }
+
+    /// This config with `--set section.key=value` overrides applied (the value is TOML: a
+    /// number, `true`, `[1, 2]`, `"text"`; a bare word is a string), validated like a file.
+    pub fn with_overrides(&self, sets: &[String]) -> Result<Self, Error> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut table: toml::Table = toml::from_str(&self.to_toml()).expect("a config is a table");
+        for set in sets {
+            let what = format!("--set {}", limits::quote(set));
+            let (key, value) =
+                set.split_once('=').ok_or_else(|| Error::Input(format!("{what}: expected section.key=value")))?;
+            let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t.remove("v").expect("the key v"),
+                Err(_) => toml::Value::String(value.to_string()),
+            };
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            if parts.len() < 2 || parts.iter().any(|p| p.is_empty()) {
+                return Err(Error::Input(format!("{what}: the key must be section.key, as in docs/config.md")));
+            }
+            let mut layer = toml::Table::new();
+            let mut t = &mut layer;
+            for p in &parts[..parts.len() - 1] {
+                t = t
+                    .entry(p.to_string())
+                    .or_insert_with(|| toml::Table::new().into())
+                    .as_table_mut()
+                    .expect("a table");
+            }
+            t.insert(parts[parts.len() - 1].to_string(), value);
+            // the override alone first, so an unknown key or a wrong type is named as such
+            toml::Value::Table(layer.clone())
+                .try_into::<Config>()
+                .map_err(|e| Error::Input(format!("{what}: {}", e.message())))?;
+            merge(&mut table, layer);
+        }
+        let cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err("--set", e))?;
+        cfg.validate().map_err(|b| invalid("--set", b))?;
         Ok(cfg)
     }
 
@@ -395,6 +465,43 @@ mod tests {
             assert!(documented.contains(key), "docs/config.md does not document `{key}`");
         }
         assert_eq!(documented.len(), code.len() + 1, "documented keys: {documented:?}"); // + lr_end_factor (none)
+    }
+
+    /// The embedded presets are the files of configs/, and a bare name finds them.
+    #[test]
+    fn presets_are_embedded_and_found_by_name() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let files = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "toml"));
+        assert_eq!(files.count(), PRESETS.len(), "every preset file is embedded");
+        for (name, text) in PRESETS {
+            assert_eq!(std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap(), text);
+            let by_name = Config::load(Path::new(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(by_name, Config::load(&dir.join(format!("{name}.toml"))).unwrap(), "{name}");
+        }
+        assert!(Config::load(Path::new("no_such_preset")).is_err());
+    }
+
+    #[test]
+    fn overrides_set_keys_and_are_validated() {
+        let set = |s: &[&str]| Config::default().with_overrides(&s.iter().map(|x| x.to_string()).collect::<Vec<_>>());
+        let c = set(&["agent.gamma=0.9", "reward.kind=euclidean", "env.obs.features=[\"tip\", \"target\"]"]).unwrap();
+        assert_eq!(
+            (c.agent.gamma, c.reward.kind, c.env.obs.obs_dim()),
+            (0.9, crate::task::reward::RewardKind::Euclidean, 6)
+        );
+        assert_eq!(set(&["agent.actor_adam.lr=1e-4"]).unwrap().agent.actor_adam.lr, 1e-4);
+        let e = |s: &str| set(&[s]).unwrap_err().to_string();
+        assert!(e("agent.gama=0.9").contains("--set agent.gama=0.9: unknown field `gama`"), "{}", e("agent.gama=0.9"));
+        assert!(e("agent.gamma").contains("expected section.key=value"));
+        assert!(e("gamma=0.9").contains("the key must be section.key"));
+        assert!(e("agent.gamma=2").contains("--set: [agent.gamma] must be in [0, 1], got 2"), "{}", e("agent.gamma=2"));
+        assert!(
+            e("agent.batch_size=many").contains("--set agent.batch_size=many: invalid type"),
+            "{}",
+            e("agent.batch_size=many")
+        );
     }
 
     #[test]

@@ -13,6 +13,8 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 pub const MAX_BASE_DEPTH: usize = 32;
 /// A trajectory CSV file, bytes.
 pub const MAX_TRAJECTORY_BYTES: u64 = 256 << 20;
+/// Trajectory files of one `--traj` folder.
+pub const MAX_TRAJECTORY_FILES: usize = 10_000;
 /// Rows of a trajectory.
 pub const MAX_TRAJECTORY_ROWS: usize = 4_000_000;
 /// Control steps of one evaluation rollout (settle + path): 27 h at 20 Hz, 290 MB of records.

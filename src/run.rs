@@ -36,6 +36,8 @@ pub struct TrainOptions {
     pub force: bool,
     /// On resume: train to this many steps instead of the checkpoint's `train.total_steps`.
     pub total_steps: Option<u64>,
+    /// `--set section.key=value` overrides of the config (a new run only).
+    pub sets: Vec<String>,
     /// Draw a progress bar (only when stderr is a terminal).
     pub progress: bool,
     /// Threads of the run's pool (`rl::with_threads`); results do not depend on it.
@@ -127,7 +129,7 @@ fn start(opts: &TrainOptions) -> Result<Opened, Error> {
                 .into(),
         ));
     }
-    let mut cfg = Config::load(path)?;
+    let mut cfg = Config::load(path)?.with_overrides(&opts.sets)?;
     if let Some(s) = opts.seed {
         cfg.train.seed = s;
     }

@@ -96,8 +96,12 @@ pub struct Loaded {
 
 impl Loaded {
     pub fn read(path: &Path) -> Result<Self, Error> {
-        let file = path.display().to_string();
         let bytes = crate::limits::read_bounded(path, crate::limits::MAX_MODEL_BYTES, "model file")?;
+        Self::from_bytes(path.display().to_string(), bytes)
+    }
+
+    /// A file's bytes already in memory; `file` names it in messages.
+    pub fn from_bytes(file: String, bytes: Vec<u8>) -> Result<Self, Error> {
         SafeTensors::deserialize(&bytes)
             .map_err(|e| Error::Input(format!("{file}: not a valid safetensors file: {e}")))?;
         Ok(Self { file, bytes })

@@ -109,7 +109,7 @@ fn rows() -> Vec<Row> {
             2,
             "p.csv: line 2",
         ),
-        ("traj a directory", vec![], vec!["eval", "--controller", "ik", "--traj", "."], 2, "is a directory"),
+        ("traj an empty folder", vec![], vec!["eval", "--controller", "ik", "--traj", "."], 2, ".: no .csv trajectory files in this folder"),
         ("traj a device", vec![], vec!["eval", "--controller", "ik", "--traj", "/dev/zero"], 2, "not a regular file"),
         // configs that size memory or time
         (

@@ -82,9 +82,15 @@ fn learning_curve(dir: &Path) -> Vec<(f64, f64)> {
         .collect()
 }
 
-pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usize>) -> Result<(), Error> {
+pub fn compare(
+    config: &Path,
+    sets: &[String],
+    seeds: u64,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+) -> Result<(), Error> {
     let input = Error::Input;
-    let base = Config::load(config)?;
+    let base = Config::load(config)?.with_overrides(sets)?;
     if seeds == 0 {
         return Err(input("--seeds must be >= 1".into()));
     }
@@ -122,6 +128,7 @@ pub fn compare(config: &Path, seeds: u64, out: Option<PathBuf>, jobs: Option<usi
             resume: None,
             force: false,
             total_steps: None,
+            sets: Vec::new(),
             progress: false,
             threads: 1, // the cores are used by `jobs` runs side by side
         };

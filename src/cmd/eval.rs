@@ -7,7 +7,7 @@ use crate::error::Error;
 use crate::eval::{self, Controller, IkController, Metrics, PolicyController};
 use crate::setup;
 use crate::store::policy;
-use crate::task::traj::{self, Trajectory};
+use crate::task::traj::Trajectory;
 use std::path::PathBuf;
 
 /// Who drives the machine.
@@ -22,24 +22,29 @@ pub enum ControllerKind {
 pub struct EvalOptions {
     pub model: Option<PathBuf>,
     pub controller: ControllerKind,
-    pub traj: String,
+    /// `--traj` arguments: files, folders or names (`Trajectory::resolve`).
+    pub traj: Vec<String>,
     pub config: Option<PathBuf>,
     pub format: Format,
     pub out: Option<PathBuf>,
     pub max_rmse_cm: Option<f64>,
     pub max_err_cm: Option<f64>,
+    /// `--set` overrides of the machine and protocol: [excavator], [actuator], [eval],
+    /// env.control_dt_s.
+    pub sets: Vec<String>,
 }
 
 pub fn eval(a: EvalOptions) -> Result<(), Error> {
     let over = a.config.as_deref().map(Config::load).transpose()?;
-    let (mut cfg, mut ctl, who): (Config, Box<dyn Controller>, String) = match (a.controller, &a.model) {
+    // no --model: the recommended shipped policy, embedded in the binary
+    let recommended = PathBuf::from(policy::SHIPPED_MODELS[0].0);
+    let model = a.model.as_ref().or((a.controller == ControllerKind::Policy).then_some(&recommended));
+    let (mut cfg, mut ctl, who): (Config, Box<dyn Controller>, String) = match (a.controller, model) {
         (ControllerKind::Policy, Some(path)) => {
             let p = policy::load_policy(path)?;
             (p.config, Box::new(PolicyController::new(p.actor)), path.display().to_string())
         }
-        (ControllerKind::Policy, None) => {
-            return Err(Error::Input("eval needs --model FILE or --controller ik".into()));
-        }
+        (ControllerKind::Policy, None) => unreachable!("the recommended policy stands in"),
         (ControllerKind::Ik, Some(_)) => {
             return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
         }
@@ -59,11 +64,24 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
         cfg.eval = o.eval;
         cfg.env.control_dt_s = o.env.control_dt_s;
     }
-    let trajs = match a.traj.as_str() {
-        // the default working region, whatever region the policy trained in: one fixed set
-        "unseen" => traj::unseen_set(&traj::WorkRegion::default()),
-        spec => Trajectory::resolve(spec, &cfg.excavator)?,
-    };
+    let mut trajs = Vec::new();
+    for spec in &a.traj {
+        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
+    }
+    if !a.sets.is_empty() {
+        let new = cfg.with_overrides(&a.sets)?;
+        let mut rest = new.clone();
+        (rest.excavator, rest.actuator, rest.eval) = (cfg.excavator.clone(), cfg.actuator.clone(), cfg.eval.clone());
+        rest.env.control_dt_s = cfg.env.control_dt_s;
+        if rest != cfg {
+            return Err(Error::Input(
+                "eval --set changes the machine and the protocol only: [excavator], [actuator], [eval] and \
+                 env.control_dt_s (a policy keeps the settings it was trained with)"
+                    .into(),
+            ));
+        }
+        cfg = new;
+    }
     eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
     cfg.excavator
@@ -74,19 +92,23 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
     }
     let mut env = setup::env(&cfg);
     env.set_ik_geometry(trained_geometry);
-    let results = eval::evaluate(ctl.as_mut(), &trajs, &mut env, &cfg.eval);
-    let metrics: Vec<Metrics> = results.iter().map(|r| r.0.clone()).collect();
-    if let Some(dir) = &a.out {
-        for (m, rec) in &results {
-            let p = dir.join(format!("{}.csv", m.trajectory));
+    // one rollout at a time: only its records are held
+    let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
+    for tr in &trajs {
+        let rec = eval::rollout(&mut env, ctl.as_mut(), tr, &cfg.eval);
+        metrics.push(Metrics::from_records(&tr.name, &rec));
+        if let Some(dir) = &a.out {
+            let p = dir.join(format!("{}.csv", tr.name));
             let fail = |e: csv::Error| Error::io("write", &p, e);
             let mut w = csv::Writer::from_path(&p).map_err(fail)?;
-            for r in rec {
+            for r in &rec {
                 w.serialize(r).map_err(fail)?;
             }
             w.flush().map_err(|e| Error::io("write", &p, e))?;
-            eval::plot::tracking(dir, &m.trajectory, rec).map_err(Error::Io)?;
+            eval::plot::tracking(dir, &tr.name, &rec).map_err(Error::Io)?;
         }
+    }
+    if let Some(dir) = &a.out {
         super::note(&format!("per-step CSV and SVG plots written to {}", dir.display()))?;
     }
     match a.format {

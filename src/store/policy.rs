@@ -87,9 +87,28 @@ pub fn file_config(f: &Loaded, formats: &[&str]) -> Result<Config, Error> {
     Ok(config)
 }
 
-/// Load a policy (or the actor of a training checkpoint).
+/// The shipped models of `models/`, compiled in: `--model NAME` finds them when no such file
+/// exists, so the binary works outside the repository. The first is the recommended policy.
+pub const SHIPPED_MODELS: [(&str, &[u8]); 3] = [
+    ("td3_independent", include_bytes!("../../models/td3_independent.safetensors")),
+    ("td3_euclidean", include_bytes!("../../models/td3_euclidean.safetensors")),
+    ("ddpg_independent", include_bytes!("../../models/ddpg_independent.safetensors")),
+];
+
+/// The embedded model a `--model` argument names: `NAME`, `NAME.safetensors` or
+/// `models/NAME.safetensors` that is no file on disk. A file always wins.
+pub fn shipped_model(spec: &Path) -> Option<&'static [u8]> {
+    let dir_ok = spec.parent().is_none_or(|p| p.as_os_str().is_empty() || p == Path::new("models"));
+    let name = spec.file_name()?.to_str()?.trim_end_matches(".safetensors");
+    (dir_ok && !spec.exists()).then(|| SHIPPED_MODELS.iter().find(|(n, _)| *n == name).map(|(_, b)| *b))?
+}
+
+/// Load a policy (or the actor of a training checkpoint), from a file or a shipped name.
 pub fn load_policy(path: &Path) -> Result<Policy, Error> {
-    let f = Loaded::read(path)?;
+    let f = match shipped_model(path) {
+        Some(bytes) => Loaded::from_bytes(path.display().to_string(), bytes.to_vec())?,
+        None => Loaded::read(path)?,
+    };
     let config = file_config(&f, &[POLICY, POLICY_V1, CHECKPOINT, CHECKPOINT_V1])?;
     let sizes = config.agent.actor_sizes(config.env.obs.obs_dim(), N_JOINTS);
     if f.n_layers("actor") != sizes.len() - 1 {

@@ -95,8 +95,17 @@ impl Trajectory {
         Self::parse(&file, &text, exc)
     }
 
-    /// Resolve a `--traj` argument: `linear`, `slope`, `all`, a shipped name, or a CSV path.
+    /// Resolve a `--traj` argument: a CSV file, a folder of them (every `*.csv`, by name),
+    /// or a name: `linear`, `slope`, `all`, `unseen`, a shipped path (`linear_lv0`). A file
+    /// wins over a name.
     pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
+        let path = Path::new(spec);
+        if path.is_dir() {
+            return Self::load_dir(path, exc);
+        }
+        if path.exists() {
+            return Ok(vec![Self::load(path, exc)?]);
+        }
         let pick = |prefix: &str| -> Result<Vec<Self>, Error> {
             SHIPPED
                 .iter()
@@ -107,11 +116,39 @@ impl Trajectory {
         match spec {
             "linear" | "slope" => pick(spec),
             "all" => pick(""),
+            // the default working region, whatever region a policy trained in: one fixed set
+            "unseen" => Ok(unseen_set(&WorkRegion::default())),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
-                None => Ok(vec![Self::load(Path::new(s), exc)?]),
+                None => {
+                    let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+                    Err(Error::Input(format!(
+                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, {}",
+                        quote(s),
+                        names.join(", ")
+                    )))
+                }
             },
         }
+    }
+
+    /// Every `*.csv` file of a folder, in name order.
+    fn load_dir(dir: &Path, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
+        let d = dir.display();
+        let entries = std::fs::read_dir(dir).map_err(|e| Error::Input(format!("{d}: cannot read: {e}")))?;
+        let mut files: Vec<std::path::PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "csv") && p.is_file())
+            .collect();
+        if files.is_empty() {
+            return Err(Error::Input(format!("{d}: no .csv trajectory files in this folder")));
+        }
+        if files.len() > limits::MAX_TRAJECTORY_FILES {
+            let n = files.len();
+            return Err(Error::Input(format!("{d}: {n} trajectory files, at most {}", limits::MAX_TRAJECTORY_FILES)));
+        }
+        files.sort();
+        files.iter().map(|p| Self::load(p, exc)).collect()
     }
 
     /// Duration, s.

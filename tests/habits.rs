@@ -1,0 +1,105 @@
+//! What users of RL tools expect, through the real binary: the mission's commands from an
+//! empty directory (embedded presets and models), batch evaluation, `--set` overrides.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_excavator-rl"))
+}
+
+/// A fresh empty directory to run in: no configs/, models/ or trajectories/ beside it.
+fn empty(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("exrl-habits-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run_in(dir: &PathBuf, args: &[&str]) -> Output {
+    bin().args(args).current_dir(dir).output().expect("binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn names(o: &Output) -> Vec<String> {
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    v["results"].as_array().unwrap().iter().map(|r| r["trajectory"].as_str().unwrap().to_string()).collect()
+}
+
+#[test]
+fn mission_commands_work_from_an_empty_directory() {
+    let d = empty("mission");
+    // no --model: the recommended policy, embedded; the same numbers as the file in models/
+    let o = run_in(&d, &["eval", "--traj", "slope", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names(&o), ["slope_lv0", "slope_lv1", "slope_lv2"]);
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/models/td3_independent.safetensors");
+    let from_file = bin().args(["eval", "--model", file, "--traj", "slope", "--format", "json"]).output().unwrap();
+    let results = |o: &Output| serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["results"].clone();
+    assert_eq!(results(&o), results(&from_file));
+    // shipped models and presets by name, and the README's own paths
+    for model in ["ddpg_independent", "models/td3_independent.safetensors", "td3_euclidean.safetensors"] {
+        let o = run_in(&d, &["eval", "--model", model, "--traj", "linear_lv0"]);
+        assert!(o.status.success(), "{model}: {}", stderr(&o));
+    }
+    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("0.93"), "the doubled lags: {}", String::from_utf8_lossy(&o.stdout));
+    // a file wins over a name
+    std::fs::write(d.join("robust_lag_x2.toml"), "[eval]\nsettle_s = 4.0\n").unwrap();
+    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2.toml"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("0.36"), "{}", String::from_utf8_lossy(&o.stdout));
+    // a preset by name trains (quick's keys with a tiny budget)
+    let o = run_in(
+        &d,
+        &["train", "--config", "quick", "--set", "train.total_steps=600", "--set", "train.learning_starts=500"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cfg = std::fs::read_to_string(d.join("runs/quick-s0/config.toml")).unwrap();
+    assert!(cfg.contains("total_steps = 600") && cfg.contains("learning_starts = 500"), "--set is recorded");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn eval_takes_several_paths_and_folders() {
+    let d = empty("batch");
+    let o = run_in(&d, &["paths", "--out", "lines", "--n", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "lines", "--traj", "linear_lv0", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names(&o), ["random_00", "random_01", "random_02", "linear_lv0"]);
+    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "slopee"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(err.contains("--traj `slopee`: no such file or folder, and not a name: linear, slope, all, unseen"), "{err}");
+    assert!(err.contains("slope_lv2"), "{err}");
+    std::fs::create_dir_all(d.join("none")).unwrap();
+    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "none"]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("no .csv trajectory files"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn set_overrides_are_validated_and_limited_where_they_must_be() {
+    let d = empty("set");
+    // eval: the machine may change, the policy's training settings may not
+    let o = run_in(&d, &["eval", "--traj", "linear_lv0", "--set", "actuator.dead_time_s=0.3", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["results"][0]["rmse_cm"].as_f64().unwrap() > 3.0, "twice the dead time costs centimetres: {v}");
+    let o = run_in(&d, &["eval", "--traj", "linear_lv0", "--set", "agent.gamma=0.5"]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("eval --set changes the machine"), "{}", stderr(&o));
+    for (set, want) in [
+        ("agent.gama=0.9", "--set agent.gama=0.9: unknown field `gama`"),
+        ("agent.gamma=7", "--set: [agent.gamma] must be in [0, 1], got 7"),
+        ("nokey", "--set nokey: expected section.key=value"),
+    ] {
+        let o = run_in(&d, &["train", "--config", "quick", "--set", set]);
+        assert_eq!(o.status.code(), Some(2), "{set}");
+        assert!(stderr(&o).contains(want), "{set}: {}", stderr(&o));
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
