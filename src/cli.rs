@@ -124,6 +124,18 @@ pub enum Cmd {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Drive the policy from another program: observations in on stdin, actions out on stdout.
+    ///
+    /// One observation per line, a JSON array of obs_dim numbers laid out as the model's
+    /// obs_layout metadata; one action per line, a JSON array of 4 numbers in [-1, 1] (swing,
+    /// boom, arm, bucket), flushed after each line.
+    ///
+    /// Example: echo '[0.1, ...]' | excavator-rl act --model td3_independent
+    Act {
+        /// Policy file, or a shipped model by name (default td3_independent)
+        #[arg(long, default_value = "td3_independent")]
+        model: PathBuf,
+    },
     /// Write random straight paths in the working region as CSV files (seeded).
     Paths {
         #[arg(long, default_value_t = traj::UNSEEN_SEED)]
@@ -182,6 +194,7 @@ impl Cli {
             Cmd::Bench { format, reps, threads, config } => {
                 cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())
             }
+            Cmd::Act { model } => cmd::act::act(&model),
             Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => {
                 cmd::paths::paths(seed, n, min_speed_m_s, max_speed_m_s, &out)
             }

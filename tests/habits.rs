@@ -47,7 +47,11 @@ fn mission_commands_work_from_an_empty_directory() {
     }
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("0.93"), "the doubled lags: {}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("0.93"),
+        "the doubled lags: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     // a file wins over a name
     std::fs::write(d.join("robust_lag_x2.toml"), "[eval]\nsettle_s = 4.0\n").unwrap();
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2.toml"]);
@@ -74,7 +78,10 @@ fn eval_takes_several_paths_and_folders() {
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "slopee"]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
-    assert!(err.contains("--traj `slopee`: no such file or folder, and not a name: linear, slope, all, unseen"), "{err}");
+    assert!(
+        err.contains("--traj `slopee`: no such file or folder, and not a name: linear, slope, all, unseen"),
+        "{err}"
+    );
     assert!(err.contains("slope_lv2"), "{err}");
     std::fs::create_dir_all(d.join("none")).unwrap();
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "none"]);
@@ -102,4 +109,33 @@ fn set_overrides_are_validated_and_limited_where_they_must_be() {
         assert!(stderr(&o).contains(want), "{set}: {}", stderr(&o));
     }
     let _ = std::fs::remove_dir_all(&d);
+}
+
+/// `act` answers each observation line at once with the action `eval` would take, and names
+/// a bad line.
+#[test]
+fn act_drives_the_policy_line_by_line() {
+    use std::io::{BufRead, BufReader, Write};
+    let mut child = bin()
+        .args(["act", "--model", "td3_independent"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (mut input, mut output) = (child.stdin.take().unwrap(), BufReader::new(child.stdout.take().unwrap()));
+    for k in 0..3 {
+        let obs: Vec<f64> = (0..55).map(|i| ((i + k) as f64 * 0.37).sin() * 0.5).collect();
+        writeln!(input, "{}", serde_json::to_string(&obs).unwrap()).unwrap();
+        input.flush().unwrap();
+        let mut line = String::new();
+        output.read_line(&mut line).unwrap(); // answered before the next line is sent
+        let a: Vec<f64> = serde_json::from_str(&line).unwrap();
+        assert!(a.len() == 4 && a.iter().all(|x| x.abs() <= 1.0), "{line}");
+    }
+    writeln!(input, "[1, 2, 3]").unwrap();
+    drop(input);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("stdin line 4: expected 55 finite numbers"), "{}", stderr(&o));
 }

@@ -109,7 +109,13 @@ fn rows() -> Vec<Row> {
             2,
             "p.csv: line 2",
         ),
-        ("traj an empty folder", vec![], vec!["eval", "--controller", "ik", "--traj", "."], 2, ".: no .csv trajectory files in this folder"),
+        (
+            "traj an empty folder",
+            vec![],
+            vec!["eval", "--controller", "ik", "--traj", "."],
+            2,
+            ".: no .csv trajectory files in this folder",
+        ),
         ("traj a device", vec![], vec!["eval", "--controller", "ik", "--traj", "/dev/zero"], 2, "not a regular file"),
         // configs that size memory or time
         (

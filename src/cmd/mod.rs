@@ -1,6 +1,7 @@
 //! The subcommands, one module each, over the library. Each takes plain options (the
 //! binary's command-line parser fills them) and returns the crate's one `Error`.
 
+pub mod act;
 pub mod bench;
 pub mod compare;
 pub mod eval;
