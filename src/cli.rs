@@ -54,6 +54,13 @@ pub enum Cmd {
         /// Override a config key, repeatable: --set agent.gamma=0.9 (recorded in config.toml)
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE", conflicts_with = "resume")]
         sets: Vec<String>,
+        /// No progress on stderr: no bar, no log lines
+        #[arg(long)]
+        quiet: bool,
+        /// When stderr is not a terminal (nohup, a batch job): a progress line every this many
+        /// seconds (0: none)
+        #[arg(long, default_value_t = 10.0, value_parser = seconds_arg)]
+        log_every_s: f64,
         /// With --resume: train to this many steps instead of the run's train.total_steps.
         #[arg(long, requires = "resume", value_parser = clap::value_parser!(u64).range(1..))]
         total_steps: Option<u64>,
@@ -155,7 +162,7 @@ impl Cli {
     /// Run the parsed command line.
     pub fn run(self) -> Result<(), Error> {
         match self.cmd {
-            Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads } => {
+            Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads, quiet, log_every_s } => {
                 // the update splits into two independent halves: a third thread has nothing to do
                 let threads = threads.map_or(rl::cores().min(2), usize::from);
                 cmd::train::train(TrainOptions {
@@ -166,7 +173,8 @@ impl Cli {
                     force,
                     total_steps,
                     sets,
-                    progress: true,
+                    quiet,
+                    log_every_s,
                     threads,
                 })
             }
@@ -206,6 +214,12 @@ impl Cli {
 fn seed_arg(s: &str) -> Result<u64, String> {
     let n: u64 = s.parse().map_err(|e| format!("{e}"))?;
     if n > i64::MAX as u64 { Err(format!("must be at most {} (2^63 - 1)", i64::MAX)) } else { Ok(n) }
+}
+
+/// A period in seconds: finite, >= 0.
+fn seconds_arg(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if x.is_finite() && x >= 0.0 { Ok(x) } else { Err(format!("must be a finite number >= 0 s, got {x}")) }
 }
 
 /// A threshold in cm: a finite number >= 0 (NaN would turn the gate off).

@@ -38,8 +38,10 @@ pub struct TrainOptions {
     pub total_steps: Option<u64>,
     /// `--set section.key=value` overrides of the config (a new run only).
     pub sets: Vec<String>,
-    /// Draw a progress bar (only when stderr is a terminal).
-    pub progress: bool,
+    /// Show no progress (no bar, no log lines).
+    pub quiet: bool,
+    /// When stderr is not a terminal: a plain progress line every this many seconds (0: none).
+    pub log_every_s: f64,
     /// Threads of the run's pool (`rl::with_threads`); results do not depend on it.
     pub threads: usize,
 }
@@ -257,6 +259,35 @@ impl Run {
     }
 }
 
+/// The (step, value) points of one column of a run's progress.csv (its evaluation rows).
+pub fn eval_curve(dir: &Path, column: &str) -> Vec<(f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = header.iter().position(|h| *h == column);
+    lines
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let v = f.get(col?)?.parse().ok()?;
+            Some((f[0].parse().ok()?, v))
+        })
+        .collect()
+}
+
+/// The run's learning_curve.svg: the evaluation rmse so far (linear, slope, validation).
+fn learning_curve(dir: &Path) -> Result<(), Error> {
+    let series: Vec<eval::plot::Series> = [
+        ("linear paths", "eval_linear_rmse_cm"),
+        ("slope paths", "eval_slope_rmse_cm"),
+        ("validation lines", "eval_val_rmse_cm"),
+    ]
+    .into_iter()
+    .map(|(label, col)| (label, eval_curve(dir, col), None))
+    .collect();
+    let svg = dir.join("learning_curve.svg");
+    eval::plot::curves(&svg, "evaluation rmse during training", "step", "rmse [cm]", &series).map_err(Error::Io)
+}
+
 /// One progress.csv row.
 fn progress_row(step: u64, ep: &EpisodeStats, losses: (f64, f64), evals: &[String; 3], wall: f64, sps: f64) -> String {
     let mut row = vec![step.to_string(), ep.episode.to_string(), format!("{:.3}", ep.ret)];
@@ -267,18 +298,52 @@ fn progress_row(step: u64, ep: &EpisodeStats, losses: (f64, f64), evals: &[Strin
     row.join(",")
 }
 
-fn progress_bar(show: bool, total: u64, pos: u64) -> ProgressBar {
-    let bar = if show && std::io::stderr().is_terminal() {
-        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
-            .expect("valid template"),
-    );
-    bar.set_position(pos);
-    bar
+/// What the user sees while a run trains: a bar on a terminal (it fits 80 columns), else a
+/// plain line every `log_every_s` (for nohup and batch schedulers); nothing when quiet.
+struct Monitor {
+    bar: ProgressBar,
+    /// Seconds between plain lines; none on a terminal or when quiet.
+    plain_every_s: Option<f64>,
+    total: u64,
+    started: (Instant, u64),
+    last_line: Instant,
+    /// The last episode's return and evaluation, for the lines.
+    status: String,
+}
+
+impl Monitor {
+    fn new(opts: &TrainOptions, total: u64, step: u64) -> Self {
+        let terminal = !opts.quiet && std::io::stderr().is_terminal();
+        let bar = if terminal {
+            ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(ProgressStyle::with_template("{bar:20} {pos}/{len} {msg}").expect("valid template"));
+        bar.set_position(step);
+        let plain_every_s = (!opts.quiet && !terminal && opts.log_every_s > 0.0).then_some(opts.log_every_s);
+        let now = Instant::now();
+        Self { bar, plain_every_s, total, started: (now, step), last_line: now, status: String::new() }
+    }
+
+    /// Steps per second over this session and the time left, as text.
+    fn rate_eta(&self, step: u64) -> String {
+        let rate = (step - self.started.1) as f64 / self.started.0.elapsed().as_secs_f64().max(1e-9);
+        let left = (self.total - step.min(self.total)) as f64 / rate.max(1e-9);
+        let (m, s) = ((left / 60.0) as u64, (left % 60.0) as u64);
+        format!("{rate:.0} steps/s ETA {m}m{s:02}s")
+    }
+
+    fn tick(&mut self, step: u64) -> Result<(), Error> {
+        self.bar.set_position(step);
+        self.bar.set_message(format!("{} {}", self.rate_eta(step), self.status));
+        if self.plain_every_s.is_some_and(|every| self.last_line.elapsed().as_secs_f64() >= every) {
+            self.last_line = Instant::now();
+            let line = format!("step {step}/{} {} {}", self.total, self.rate_eta(step), self.status);
+            crate::cmd::note(line.trim_end())?;
+        }
+        Ok(())
+    }
 }
 
 /// `train` on the calling thread (inside the run's pool).
@@ -299,7 +364,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
         std::fs::OpenOptions::new().append(true).open(&prog_path).map_err(|e| Error::io("open", &prog_path, e))?;
 
     let total = run.cfg.train.total_steps;
-    let bar = progress_bar(opts.progress, total, run.t.step);
+    let mut monitor = Monitor::new(opts, total, run.t.step);
     let (start, wall0) = (Instant::now(), run.state.wall_s);
     let (mut seg_start, mut seg_step) = (Instant::now(), run.t.step);
     let mut losses = (f64::NAN, f64::NAN);
@@ -308,7 +373,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
         if stop.load(Ordering::SeqCst) {
             run.state.wall_s = wall0 + start.elapsed().as_secs_f64();
             run.save_checkpoint()?;
-            bar.finish_and_clear();
+            monitor.bar.finish_and_clear();
             return Err(Error::Interrupted { step: run.t.step, dir: run.dir });
         }
         let StepOutcome { episode, update } = run.t.step();
@@ -320,7 +385,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
             }
         }
         if run.t.step.is_multiple_of(64) {
-            bar.set_position(run.t.step);
+            monitor.tick(run.t.step)?;
         }
         let Some(ep) = episode else { continue };
         if !run.t.agent.is_finite() {
@@ -338,14 +403,18 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
         }
         let row = progress_row(run.t.step, &ep, losses, &evals, wall, sps);
         writeln!(progress, "{row}").map_err(|e| Error::io("write", &prog_path, e))?;
-        bar.set_message(format!("return {:.0}  {last_eval}", ep.ret));
+        if !evals[0].is_empty() {
+            progress.flush().map_err(|e| Error::io("write", &prog_path, e))?;
+            learning_curve(&run.dir)?;
+        }
+        monitor.status = format!("return {:.0} {last_eval}", ep.ret);
         if run.t.step >= run.state.next_checkpoint_step {
             run.state.next_checkpoint_step = run.t.step + run.cfg.train.checkpoint_every_steps;
             run.state.wall_s = wall;
             run.save_checkpoint()?;
         }
     }
-    bar.finish_and_clear();
+    monitor.bar.finish_and_clear();
     run.state.wall_s = wall0 + start.elapsed().as_secs_f64();
     finish(run)
 }

@@ -139,3 +139,23 @@ fn act_drives_the_policy_line_by_line() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("stdin line 4: expected 55 finite numbers"), "{}", stderr(&o));
 }
+
+/// Without a terminal a run prints a plain progress line every --log-every-s; --quiet prints
+/// nothing; every run draws its own learning curve.
+#[test]
+fn runs_report_progress_without_a_terminal() {
+    let d = empty("monitor");
+    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml")).unwrap();
+    std::fs::write(d.join("t.toml"), tiny.replace("total_steps = 3000", "total_steps = 12000")).unwrap();
+    let o = run_in(&d, &["train", "--config", "t.toml", "--out", "a", "--log-every-s", "0.01"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("step ")).collect();
+    assert!(!lines.is_empty(), "{err}");
+    assert!(lines.iter().all(|l| l.contains("/12000") && l.contains("steps/s ETA")), "{lines:?}");
+    let svg = std::fs::read_to_string(d.join("a/learning_curve.svg")).unwrap();
+    assert!(svg.contains("validation lines") && svg.contains("10k"), "k ticks and the three curves");
+    let o = run_in(&d, &["train", "--config", "t.toml", "--out", "b", "--quiet"]);
+    assert!(o.status.success() && o.stderr.is_empty(), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&d);
+}

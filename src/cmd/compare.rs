@@ -67,21 +67,6 @@ fn group(ms: &[Metrics], prefix: &str) -> (f64, f64) {
     eval::summarize(&eval::group(ms, prefix))
 }
 
-/// Validation-rmse learning curve of one run: (step, rmse cm) from its progress.csv.
-fn learning_curve(dir: &Path) -> Vec<(f64, f64)> {
-    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = header.iter().position(|h| *h == "eval_val_rmse_cm");
-    lines
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let v = f.get(col?)?.parse().ok()?;
-            Some((f[0].parse().ok()?, v))
-        })
-        .collect()
-}
-
 pub fn compare(
     config: &Path,
     sets: &[String],
@@ -129,7 +114,8 @@ pub fn compare(
             force: false,
             total_steps: None,
             sets: Vec::new(),
-            progress: false,
+            quiet: true,
+            log_every_s: 0.0,
             threads: 1, // the cores are used by `jobs` runs side by side
         };
         let r = match run::train(&opts, stop) {
@@ -200,7 +186,8 @@ pub fn compare(
     // learning curves: validation rmse, mean and min-max over seeds, aligned by evaluation index
     let mut series = Vec::new();
     for (k, (name, ..)) in METHODS.iter().enumerate() {
-        let curves: Vec<Vec<(f64, f64)>> = results.iter().filter(|r| r.0 == k).map(|r| learning_curve(&r.2)).collect();
+        let curves: Vec<Vec<(f64, f64)>> =
+            results.iter().filter(|r| r.0 == k).map(|r| run::eval_curve(&r.2, "eval_val_rmse_cm")).collect();
         let n = curves.iter().map(|c| c.len()).min().unwrap_or(0);
         let line: Vec<(f64, f64)> = (0..n)
             .map(|i| {

@@ -70,24 +70,48 @@ pub fn tracking(dir: &Path, stem: &str, rec: &[StepRecord]) -> PlotResult {
 /// A series: label, (x, y) mean curve, optional (x, lo, hi) band.
 pub type Series = (&'static str, Vec<(f64, f64)>, Option<Vec<(f64, f64, f64)>>);
 
-/// Line plot of several series with optional min-max bands.
+/// Okabe & Ito's colour-blind-safe palette (blue, vermillion, bluish green, orange).
+const SAFE: [RGBColor; 4] = [RGBColor(0, 114, 178), RGBColor(213, 94, 0), RGBColor(0, 158, 115), RGBColor(230, 159, 0)];
+
+/// Steps as ticks: 500000 → "500k".
+fn steps_tick(x: &f64) -> String {
+    if x.abs() >= 1000.0 { format!("{:.0}k", x / 1000.0) } else { format!("{x:.0}") }
+}
+
+/// Line plot of several series with optional min-max bands, on a log y axis (errors fall by
+/// orders of magnitude), written atomically (a run directory refreshes it while training).
 pub fn curves(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -> PlotResult {
-    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    let mut svg = String::new();
+    draw_curves(&mut svg, path, title, xl, yl, series)?;
+    crate::tensors::write_atomic(path, svg.as_bytes()).map_err(|e| err(path, e))
+}
+
+fn draw_curves(svg: &mut String, path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -> PlotResult {
+    let root = SVGBackend::with_string(svg, (720, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let pts = || series.iter().flat_map(|s| s.1.iter().copied());
     let band_y = || series.iter().flat_map(|s| s.2.iter().flatten().flat_map(|b| [b.1, b.2]));
     let (x0, x1) = bounds(pts().map(|p| p.0));
-    let (y0, y1) = bounds(pts().map(|p| p.1).chain(band_y()));
+    let ys = pts().map(|p| p.1).chain(band_y()).filter(|y| *y > 0.0 && y.is_finite());
+    let (lo, hi) = (ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max));
+    let (y0, y1) = if lo <= hi { (lo / 1.2, hi * 1.2) } else { (0.1, 10.0) };
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
         .map_err(|e| err(path, e))?;
-    chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(xl)
+        .y_desc(yl)
+        .x_label_formatter(&steps_tick)
+        .y_label_formatter(&|y| format!("{y}"))
+        .draw()
+        .map_err(|e| err(path, e))?;
     for (i, (label, line, band)) in series.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
+        let color = SAFE[i % SAFE.len()].to_rgba();
         if let Some(b) = band {
             let poly: Vec<(f64, f64)> =
                 b.iter().map(|p| (p.0, p.2)).chain(b.iter().rev().map(|p| (p.0, p.1))).collect();
