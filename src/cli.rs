@@ -2,6 +2,7 @@
 //! its `excavator_rl::cmd` module.
 
 use clap::{Parser, Subcommand, ValueEnum};
+use excavator_rl::cmd::compare::Mode;
 use excavator_rl::cmd::eval::{ControllerKind, EvalOptions};
 use excavator_rl::cmd::{self, Format};
 use excavator_rl::run::TrainOptions;
@@ -102,8 +103,8 @@ pub enum Cmd {
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
     Compare {
         /// Base config (file or preset name); compare sets agent.algo and reward.kind per method.
-        #[arg(long)]
-        config: PathBuf,
+        #[arg(long, required_unless_present = "from")]
+        config: Option<PathBuf>,
         /// Override a config key of every run, repeatable: --set train.total_steps=100000
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         sets: Vec<String>,
@@ -116,6 +117,13 @@ pub enum Cmd {
         /// Runs trained at the same time (default: the number of cores).
         #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
         jobs: Option<u16>,
+        /// Print each run's train command, one per line, instead of training (for xargs -P,
+        /// GNU parallel or a Slurm array); the derived configs are written to --out
+        #[arg(long, conflicts_with = "jobs")]
+        plan: bool,
+        /// Table I from finished run directories (e.g. a plan's runs, wherever they ran)
+        #[arg(long, num_args = 1.., value_name = "DIR", conflicts_with_all = ["config", "plan", "jobs", "sets"])]
+        from: Vec<PathBuf>,
     },
     /// Throughput: env steps/s, TD3 updates/s, training-loop steps/s, GFLOP/s.
     Bench {
@@ -196,9 +204,13 @@ impl Cli {
                     sets,
                 })
             }
-            Cmd::Compare { config, sets, seeds, out, jobs } => {
-                cmd::compare::compare(&config, &sets, seeds, out, jobs.map(usize::from))
-            }
+            Cmd::Compare { config, sets, seeds, out, jobs, plan, from } => match config {
+                None => cmd::compare::merge(&from, out),
+                Some(config) => {
+                    let mode = if plan { Mode::Plan } else { Mode::Run { jobs: jobs.map(usize::from) } };
+                    cmd::compare::compare(&config, &sets, seeds, out, mode)
+                }
+            },
             Cmd::Bench { format, reps, threads, config } => {
                 cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())
             }

@@ -159,3 +159,36 @@ fn runs_report_progress_without_a_terminal() {
     assert!(o.status.success() && o.stderr.is_empty(), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// compare --plan prints independent train commands; run anywhere and merged with
+/// compare --from, they give compare's own Table I.
+#[test]
+fn plan_run_merge_equals_compare() {
+    let d = empty("plan");
+    let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+    let o = run_in(&d, &["compare", "--config", tiny, "--seeds", "2", "--out", "planned", "--plan"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan = String::from_utf8(o.stdout).unwrap();
+    let lines: Vec<&str> = plan.lines().collect();
+    assert_eq!(lines.len(), 6, "3 methods x 2 seeds: {plan}");
+    let mut dirs = Vec::new();
+    for line in &lines {
+        let args: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(args[0], "excavator-rl");
+        let o = run_in(&d, &args[1..]);
+        assert!(o.status.success(), "{line}: {}", stderr(&o));
+        dirs.push(args[args.iter().position(|a| *a == "--out").unwrap() + 1].to_string());
+    }
+    let mut from = vec!["compare", "--out", "merged", "--from"];
+    from.extend(dirs.iter().map(|s| s.as_str()));
+    let merged = run_in(&d, &from);
+    assert!(merged.status.success(), "{}", stderr(&merged));
+    let direct = run_in(&d, &["compare", "--config", tiny, "--seeds", "2", "--out", "direct", "--jobs", "2"]);
+    assert!(direct.status.success(), "{}", stderr(&direct));
+    assert_eq!(String::from_utf8_lossy(&merged.stdout), String::from_utf8_lossy(&direct.stdout));
+    assert!(String::from_utf8_lossy(&merged.stdout).contains("TD3-independent"));
+    let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    assert_eq!(read("merged/compare.csv"), read("direct/compare.csv"));
+    assert!(d.join("merged/learning_curve.svg").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}

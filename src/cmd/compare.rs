@@ -67,13 +67,15 @@ fn group(ms: &[Metrics], prefix: &str) -> (f64, f64) {
     eval::summarize(&eval::group(ms, prefix))
 }
 
-pub fn compare(
-    config: &Path,
-    sets: &[String],
-    seeds: u64,
-    out: Option<PathBuf>,
-    jobs: Option<usize>,
-) -> Result<(), Error> {
+/// What `compare` does with its runs.
+pub enum Mode {
+    /// Train every run here, `jobs` at a time (default: the cores), then report.
+    Run { jobs: Option<usize> },
+    /// Print each run's `train` command, one per line, for another engine to run.
+    Plan,
+}
+
+pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>, mode: Mode) -> Result<(), Error> {
     let input = Error::Input;
     let base = Config::load(config)?.with_overrides(sets)?;
     if seeds == 0 {
@@ -96,6 +98,18 @@ pub fn compare(
             queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
         }
     }
+    let jobs = match mode {
+        Mode::Plan => {
+            // each run an independent, deterministic train command
+            let mut plan = String::new();
+            for j in &queue {
+                let (c, o) = (j.config.display(), j.out.display());
+                line!(plan, "excavator-rl train --config {c} --seed {} --out {o} --quiet --threads 1", j.seed);
+            }
+            return super::out(&plan);
+        }
+        Mode::Run { jobs } => jobs,
+    };
     let n_jobs = jobs.unwrap_or_else(crate::rl::cores).clamp(1, queue.len());
     setup::check_memory(&base, n_jobs.min(queue.len()), &config.display().to_string())?;
     super::note(&format!(
@@ -135,9 +149,55 @@ pub fn compare(
     if let Some(k) = results.iter().position(|r| r.3.is_err()) {
         return Err(results.swap_remove(k).3.expect_err("an error"));
     }
+    let done = results.into_iter().map(|(k, seed, dir, r)| (k, seed, dir, r.expect("checked"))).collect();
+    report(&base, done, &out)
+}
+
+/// Table I from finished run directories, wherever they ran: each one's config.toml names
+/// its method and seed, its eval.json holds the final model's scores.
+pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
+    let mut done = Vec::new();
+    let mut base: Option<Config> = None;
+    for dir in dirs {
+        let cfg = Config::load(&dir.join("config.toml"))?;
+        let d = dir.display();
+        let k = METHODS.iter().position(|m| m.1 == cfg.agent.algo && m.2 == cfg.reward.kind).ok_or_else(|| {
+            Error::Input(format!("{d}: its agent.algo and reward.kind are none of the compared methods"))
+        })?;
+        let ej = dir.join("eval.json");
+        let text = crate::limits::read_text_bounded(&ej, 1 << 20, "eval.json")
+            .map_err(|e| Error::Input(format!("{e} (has the run finished?)")))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", ej.display())))?;
+        let metrics: Vec<Metrics> = serde_json::from_value(v["results"].clone())
+            .map_err(|e| Error::Input(format!("{}: `results`: {e}", ej.display())))?;
+        // one budget and machine: the runs may differ only in method and seed
+        let mut same = cfg.clone();
+        if let Some(b) = &base {
+            (same.agent.algo, same.reward.kind, same.train.seed) = (b.agent.algo, b.reward.kind, b.train.seed);
+            if &same != b {
+                return Err(Error::Input(format!(
+                    "{d}: its config differs from the first run's beyond method and seed"
+                )));
+            }
+        }
+        base.get_or_insert(cfg.clone());
+        done.push((k, cfg.train.seed, dir.clone(), metrics));
+    }
+    let base = base.ok_or_else(|| Error::Input("compare --from needs at least one run directory".into()))?;
+    done.sort_by_key(|r| (r.0, r.1));
+    let out = out.unwrap_or_else(|| PathBuf::from("runs/compare-merged"));
+    std::fs::create_dir_all(&out).map_err(|e| Error::Input(format!("{}: cannot create: {e}", out.display())))?;
+    report(&base, done, &out)
+}
+
+/// Table I, compare.csv and the learning curves of finished runs (method, seed, directory,
+/// final metrics), sorted by method and seed.
+fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out: &Path) -> Result<(), Error> {
+    let seeds = (0..METHODS.len()).map(|k| results.iter().filter(|r| r.0 == k).count()).max().unwrap_or(0);
     // the model-based reference on the same paths and machine
     let trajs = Trajectory::resolve("all", &base.excavator)?;
-    let mut env = setup::env(&base);
+    let mut env = setup::env(base);
     let ik = eval::scores(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval);
     let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
     let mut row = |name: &str, seed: &str, m: &Metrics| {
@@ -147,7 +207,7 @@ pub fn compare(
         )
     };
     for (k, seed, _, r) in &results {
-        for m in r.as_ref().expect("checked") {
+        for m in r {
             row(METHODS[*k].0, &seed.to_string(), m);
         }
     }
@@ -162,8 +222,7 @@ pub fn compare(
     line!(table, "{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
     for (t, task) in ["linear", "slope"].iter().enumerate() {
         for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
-            let per_seed: Vec<(f64, f64)> =
-                results.iter().filter(|r| r.0 == k).map(|r| group(r.3.as_ref().expect("checked"), task)).collect();
+            let per_seed: Vec<(f64, f64)> = results.iter().filter(|r| r.0 == k).map(|r| group(&r.3, task)).collect();
             let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
             let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
             line!(
