@@ -1,7 +1,7 @@
 //! The command line (clap types only): each subcommand's flags, turned into the options of
 //! its `excavator_rl::cmd` module.
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use excavator_rl::cmd::compare::Mode;
 use excavator_rl::cmd::eval::{ControllerKind, EvalOptions};
 use excavator_rl::cmd::{self, Format};
@@ -34,6 +34,12 @@ pub enum ControllerArg {
 #[derive(Subcommand)]
 pub enum Cmd {
     /// Train a policy; writes a run directory.
+    #[command(after_help = "Examples:
+  excavator-rl train --config td3_independent            the recommended setting, about 4 min
+  excavator-rl train --config quick --seed 3 --out runs/q3
+  excavator-rl train --config my.toml --set agent.gamma=0.9
+  excavator-rl train --resume runs/q3                    after Ctrl-C
+  excavator-rl train --resume runs/q3 --total-steps 200000")]
     Train {
         /// Experiment config (TOML), or an embedded preset by name: td3_independent,
         /// td3_euclidean, ddpg_independent, td3_independent_17, td3_independent_randomize,
@@ -71,11 +77,18 @@ pub enum Cmd {
         threads: Option<u16>,
     },
     /// Evaluate a policy (or the IK reference) along trajectories.
+    #[command(after_help = "Examples:
+  excavator-rl eval --traj slope                          the shipped recommended policy
+  excavator-rl eval --model runs/q3/final.safetensors --traj all --format json
+  excavator-rl eval --controller ik --traj my_paths/ --traj linear_lv0
+  excavator-rl eval --model td3_independent --config robust_dead_time_x2
+  excavator-rl eval --traj all --max-rmse-cm 1.55 --max-err-cm 5.88   a regression gate")]
     Eval {
         /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
         /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent
         #[arg(long)]
         model: Option<PathBuf>,
+        /// policy: the trained actor of --model; ik: the model-based reference
         #[arg(long, value_enum, default_value = "policy")]
         controller: ControllerArg,
         /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
@@ -85,6 +98,7 @@ pub enum Cmd {
         /// Machine/actuator/eval sections to evaluate on (another excavator).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// table: aligned text; json: one JSON document on stdout
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
         /// Write per-step CSVs and SVG plots here.
@@ -101,6 +115,10 @@ pub enum Cmd {
         sets: Vec<String>,
     },
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
+    #[command(after_help = "Examples:
+  excavator-rl compare --config td3_independent --seeds 3 --jobs 2
+  excavator-rl compare --config td3_independent --seeds 5 --out sweep --plan > plan.txt
+  excavator-rl compare --out sweep --from sweep/*-s*")]
     Compare {
         /// Base config (file or preset name); compare sets agent.algo and reward.kind per method.
         #[arg(long, required_unless_present = "from")]
@@ -126,7 +144,11 @@ pub enum Cmd {
         from: Vec<PathBuf>,
     },
     /// Throughput: env steps/s, TD3 updates/s, training-loop steps/s, GFLOP/s.
+    #[command(after_help = "Examples:
+  excavator-rl bench --reps 5 --threads 2
+  excavator-rl bench --config td3_independent --format json")]
     Bench {
+        /// table: aligned text; json: one JSON document on stdout
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
         /// Timed repetitions per figure (the median is reported).
@@ -144,26 +166,44 @@ pub enum Cmd {
     /// One observation per line, a JSON array of obs_dim numbers laid out as the model's
     /// obs_layout metadata; one action per line, a JSON array of 4 numbers in [-1, 1] (swing,
     /// boom, arm, bucket), flushed after each line.
-    ///
-    /// Example: echo '[0.1, ...]' | excavator-rl act --model td3_independent
+    #[command(after_help = "Example:
+  python my_robot.py | excavator-rl act --model runs/q3/final.safetensors | python my_valves.py")]
     Act {
         /// Policy file, or a shipped model by name (default td3_independent)
         #[arg(long, default_value = "td3_independent")]
         model: PathBuf,
     },
     /// Write random straight paths in the working region as CSV files (seeded).
+    #[command(after_help = "Example:
+  excavator-rl paths --out lines --n 50 && excavator-rl eval --traj lines")]
     Paths {
-        #[arg(long, default_value_t = traj::UNSEEN_SEED)]
-        seed: u64,
-        #[arg(long, default_value_t = 20)]
-        n: usize,
-        #[arg(long, default_value_t = 0.1)]
-        min_speed_m_s: f64,
-        #[arg(long, default_value_t = 0.4)]
-        max_speed_m_s: f64,
+        /// Folder to write random_00.csv, random_01.csv, ... into
         #[arg(long)]
         out: PathBuf,
+        /// Seed of the paths (the default gives eval's `unseen` set)
+        #[arg(long, default_value_t = traj::UNSEEN_SEED)]
+        seed: u64,
+        /// How many paths (1 to 10,000)
+        #[arg(long, default_value_t = 20)]
+        n: usize,
+        /// Slowest path speed, m/s (0.01 to 10)
+        #[arg(long, default_value_t = 0.1)]
+        min_speed_m_s: f64,
+        /// Fastest path speed, m/s (0.01 to 10)
+        #[arg(long, default_value_t = 0.4)]
+        max_speed_m_s: f64,
     },
+    /// Shell completions on stdout.
+    #[command(after_help = "Example:
+  excavator-rl completions bash > ~/.local/share/bash-completion/completions/excavator-rl")]
+    Completions {
+        /// The shell to complete for
+        shell: clap_complete::Shell,
+    },
+    /// The manual page (roff) on stdout.
+    #[command(after_help = "Example:
+  excavator-rl man > excavator-rl.1 && man ./excavator-rl.1")]
+    Man,
 }
 
 impl Cli {
@@ -215,6 +255,18 @@ impl Cli {
                 cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())
             }
             Cmd::Act { model } => cmd::act::act(&model),
+            Cmd::Completions { shell } => {
+                let mut buf = Vec::new();
+                clap_complete::generate(shell, &mut Cli::command(), "excavator-rl", &mut buf);
+                cmd::out(&String::from_utf8_lossy(&buf))
+            }
+            Cmd::Man => {
+                let mut buf = Vec::new();
+                clap_mangen::Man::new(Cli::command())
+                    .render(&mut buf)
+                    .map_err(|e| Error::Io(format!("man page: {e}")))?;
+                cmd::out(&String::from_utf8_lossy(&buf))
+            }
             Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => {
                 cmd::paths::paths(seed, n, min_speed_m_s, max_speed_m_s, &out)
             }
@@ -245,6 +297,25 @@ impl From<FormatArg> for Format {
         match f {
             FormatArg::Table => Format::Table,
             FormatArg::Json => Format::Json,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every flag of every subcommand is described, and every subcommand's help has examples.
+    #[test]
+    fn help_describes_every_flag_and_shows_examples() {
+        let cli = Cli::command();
+        cli.clone().debug_assert();
+        for sub in cli.get_subcommands().filter(|s| s.get_name() != "help") {
+            for arg in sub.get_arguments().filter(|a| !["help", "version"].contains(&a.get_id().as_str())) {
+                assert!(arg.get_help().is_some(), "{} --{} has no description", sub.get_name(), arg.get_id());
+            }
+            let after = sub.get_after_help().map(|h| h.to_string()).unwrap_or_default();
+            assert!(after.contains("excavator-rl"), "{} has no example", sub.get_name());
         }
     }
 }

@@ -192,3 +192,22 @@ fn plan_run_merge_equals_compare() {
     assert!(d.join("merged/learning_curve.svg").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Completions for the usual shells and a man page, from clap's own generators.
+#[test]
+fn completions_and_man_page() {
+    let d = empty("help");
+    for (shell, want) in
+        [("bash", "_excavator__rl()"), ("zsh", "#compdef excavator-rl"), ("fish", "complete -c excavator-rl")]
+    {
+        let o = run_in(&d, &["completions", shell]);
+        assert!(o.status.success(), "{shell}: {}", stderr(&o));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains(want) && text.contains("max-rmse-cm"), "{shell}");
+    }
+    let o = run_in(&d, &["man"]);
+    let man = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && man.contains(".TH excavator-rl 1") && man.contains("compare"), "{man}");
+    let o = run_in(&d, &["eval", "--help"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Examples:"));
+}
