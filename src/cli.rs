@@ -104,6 +104,10 @@ pub enum Cmd {
         /// Write per-step CSVs and SVG plots here.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// With --out: the per-step CSVs also hold each step's observation, obs_0 .. obs_{n-1}
+        /// (the policy's raw action is always there, action_0 .. action_3)
+        #[arg(long, requires = "out")]
+        log_obs: bool,
         /// Exit 1 when any trajectory's rmse exceeds this, cm.
         #[arg(long, value_parser = threshold_arg)]
         max_rmse_cm: Option<f64>,
@@ -226,7 +230,7 @@ impl Cli {
                     threads,
                 })
             }
-            Cmd::Eval { model, controller, traj, config, format, out, max_rmse_cm, max_err_cm, sets } => {
+            Cmd::Eval { model, controller, traj, config, format, out, log_obs, max_rmse_cm, max_err_cm, sets } => {
                 let controller = match controller {
                     ControllerArg::Policy => ControllerKind::Policy,
                     ControllerArg::Ik => ControllerKind::Ik,
@@ -239,6 +243,7 @@ impl Cli {
                     config,
                     format,
                     out,
+                    log_obs,
                     max_rmse_cm,
                     max_err_cm,
                     sets,

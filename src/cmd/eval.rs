@@ -29,6 +29,8 @@ pub struct EvalOptions {
     pub out: Option<PathBuf>,
     pub max_rmse_cm: Option<f64>,
     pub max_err_cm: Option<f64>,
+    /// With `out`: the per-step CSVs also hold the observation, `obs_0 .. obs_{n-1}`.
+    pub log_obs: bool,
     /// `--set` overrides of the machine and protocol: [excavator], [actuator], [eval],
     /// env.control_dt_s.
     pub sets: Vec<String>,
@@ -95,16 +97,17 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
     for tr in &trajs {
-        let rec = eval::rollout(&mut env, ctl.as_mut(), tr, &cfg.eval);
+        let mut observed: Vec<f32> = Vec::new();
+        let keep = a.out.is_some() && a.log_obs;
+        let rec = eval::rollout_observed(&mut env, ctl.as_mut(), tr, &cfg.eval, |o| {
+            if keep {
+                observed.extend_from_slice(o);
+            }
+        });
         metrics.push(Metrics::from_records(&tr.name, &rec));
         if let Some(dir) = &a.out {
             let p = dir.join(format!("{}.csv", tr.name));
-            let fail = |e: csv::Error| Error::io("write", &p, e);
-            let mut w = csv::Writer::from_path(&p).map_err(fail)?;
-            for r in &rec {
-                w.serialize(r).map_err(fail)?;
-            }
-            w.flush().map_err(|e| Error::io("write", &p, e))?;
+            write_steps(&p, &rec, &observed, cfg.env.obs.obs_dim())?;
             eval::plot::tracking(dir, &tr.name, &rec).map_err(Error::Io)?;
         }
     }
@@ -119,6 +122,30 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
         }
     }
     check_thresholds(&metrics, a.max_rmse_cm, a.max_err_cm)
+}
+
+/// The per-step CSV: the records' columns, then `obs_0..` when observations were kept
+/// (`obs` holds `obs_dim` values per record, or nothing).
+fn write_steps(path: &std::path::Path, rec: &[eval::StepRecord], obs: &[f32], obs_dim: usize) -> Result<(), Error> {
+    let fail = |e: csv::Error| Error::io("write", path, e);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rec {
+        w.serialize(r).map_err(fail)?;
+    }
+    let text = String::from_utf8(w.into_inner().map_err(|e| Error::io("write", path, e))?).expect("CSV of numbers");
+    let mut out = String::with_capacity(text.len() + obs.len() * 12);
+    for (i, line) in text.lines().enumerate() {
+        out += line;
+        if !obs.is_empty() {
+            if i == 0 {
+                (0..obs_dim).for_each(|j| out += &format!(",obs_{j}"));
+            } else {
+                obs[(i - 1) * obs_dim..i * obs_dim].iter().for_each(|v| out += &format!(",{v}"));
+            }
+        }
+        out += "\n";
+    }
+    crate::tensors::write_atomic(path, out.as_bytes()).map_err(|e| Error::io("write", path, e))
 }
 
 fn check_thresholds(ms: &[Metrics], max_rmse: Option<f64>, max_err: Option<f64>) -> Result<(), Error> {

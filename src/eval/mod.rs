@@ -56,6 +56,11 @@ pub struct StepRecord {
     pub u_boom: f64,
     pub u_arm: f64,
     pub u_bucket: f64,
+    /// The controller's raw action (actor units, before the valve map) of this step.
+    pub action_0: f32,
+    pub action_1: f32,
+    pub action_2: f32,
+    pub action_3: f32,
     pub err_m: f64,
     pub scored: bool,
 }
@@ -188,6 +193,17 @@ pub fn summarize(ms: &[Metrics]) -> (f64, f64) {
 
 /// Roll out `ctl` along `traj` and return every step; the env's own machine is used.
 pub fn rollout(env: &mut ExcavatorEnv, ctl: &mut dyn Controller, traj: &Trajectory, p: &EvalParams) -> Vec<StepRecord> {
+    rollout_observed(env, ctl, traj, p, |_| {})
+}
+
+/// `rollout`, handing `seen` each observation the controller acts on, in step order.
+pub fn rollout_observed(
+    env: &mut ExcavatorEnv,
+    ctl: &mut dyn Controller,
+    traj: &Trajectory,
+    p: &EvalParams,
+    mut seen: impl FnMut(&[f32]),
+) -> Vec<StepRecord> {
     let dt = env.params.control_dt_s;
     let home = Vector3::from(p.home_tip_m);
     let q0 = env.machine().params.inverse_vertical(&home).expect("home pose is reachable (validated)");
@@ -199,6 +215,7 @@ pub fn rollout(env: &mut ExcavatorEnv, ctl: &mut dyn Controller, traj: &Trajecto
     ctl.reset();
     for k in -n_settle..n_track {
         let t = k as f64 * dt;
+        seen(&obs);
         let u = ctl.act(env, &obs, traj, t);
         let t_next = t + dt;
         let target = traj.at(t_next);
@@ -227,6 +244,10 @@ pub fn rollout(env: &mut ExcavatorEnv, ctl: &mut dyn Controller, traj: &Trajecto
             u_boom: m.u[1],
             u_arm: m.u[2],
             u_bucket: m.u[3],
+            action_0: u[0],
+            action_1: u[1],
+            action_2: u[2],
+            action_3: u[3],
             err_m: (target - tip).norm(),
             scored: t_next >= -1e-9,
         });
@@ -267,6 +288,10 @@ mod tests {
             u_boom: 0.0,
             u_arm: 0.0,
             u_bucket: 0.0,
+            action_0: 0.0,
+            action_1: 0.0,
+            action_2: 0.0,
+            action_3: 0.0,
             err_m: err,
             scored,
         }
