@@ -17,15 +17,24 @@ fn bounds(vals: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Axis ranges widened so that a metre spans as many pixels on both axes of the 640 x 480
+/// figure's plotting area (about 570 x 400): a 1.6 cm offset is drawn as what it is.
+fn equal_scales(x: (f64, f64), y: (f64, f64)) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = (570.0, 400.0);
+    let per_px = ((x.1 - x.0) / w).max((y.1 - y.0) / h);
+    let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
+    ((cx - per_px * w / 2.0, cx + per_px * w / 2.0), (cy - per_px * h / 2.0, cy + per_px * h / 2.0))
+}
+
 /// Target vs tip in two coordinates of the scored part (top view: x-y; side view: reach-z).
 fn xy_plot(path: &Path, title: &str, xl: &str, yl: &str, target: &[(f64, f64)], tip: &[(f64, f64)]) -> PlotResult {
     let root = SVGBackend::new(path, (640, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let all = target.iter().chain(tip);
-    let (x0, x1) = bounds(all.clone().map(|p| p.0));
-    let (y0, y1) = bounds(all.map(|p| p.1));
+    let ((x0, x1), (y0, y1)) = equal_scales(bounds(all.clone().map(|p| p.0)), bounds(all.map(|p| p.1)));
+    let title = format!("{title} (equal scales)");
     let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
+        .caption(&title, ("sans-serif", 20))
         .margin(10)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -33,15 +42,15 @@ fn xy_plot(path: &Path, title: &str, xl: &str, yl: &str, target: &[(f64, f64)], 
         .map_err(|e| err(path, e))?;
     chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(|e| err(path, e))?;
     chart
-        .draw_series(LineSeries::new(target.iter().copied(), BLUE.stroke_width(2)))
+        .draw_series(LineSeries::new(target.iter().copied(), SAFE[0].stroke_width(2)))
         .map_err(|e| err(path, e))?
         .label("target")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SAFE[0]));
     chart
-        .draw_series(LineSeries::new(tip.iter().copied(), RED))
+        .draw_series(LineSeries::new(tip.iter().copied(), SAFE[1]))
         .map_err(|e| err(path, e))?
         .label("tip")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], SAFE[1]));
     chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(|e| err(path, e))?;
     root.present().map_err(|e| err(path, e))
 }
@@ -127,4 +136,15 @@ fn draw_curves(svg: &mut String, path: &Path, title: &str, xl: &str, yl: &str, s
     }
     chart.configure_series_labels().border_style(BLACK).background_style(WHITE).draw().map_err(|e| err(path, e))?;
     root.present().map_err(|e| err(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    /// A flat path and a tip 2 cm above it: the z range is widened to the reach's scale.
+    #[test]
+    fn tracking_views_have_equal_scales() {
+        let ((x0, x1), (y0, y1)) = super::equal_scales((4.5, 7.5), (-0.61, -0.59));
+        assert!(((x1 - x0) / 570.0 - (y1 - y0) / 400.0).abs() < 1e-12);
+        assert!((x0, x1) == (4.5, 7.5) && y1 - y0 > 2.0);
+    }
 }
