@@ -111,23 +111,30 @@ fn sigkill_at_random_moments_leaves_a_loadable_checkpoint() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// A diverging run stops with exit 3 naming the step, keeps its last good checkpoint and
-/// writes no model with NaNs.
-#[test]
-fn numeric_fault_stops_cleanly() {
-    let d = tmp("nan");
+/// Train the tiny config made to diverge (absurd learning rates and reward scale blow the
+/// critic up within a few updates), checkpointing every `every` steps: the run directory
+/// and what the process printed.
+fn diverging_run(name: &str, every: u64) -> (PathBuf, std::process::Output) {
+    let d = tmp(name);
     let cfg = d.join("nan.toml");
     let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    // an absurd learning rate and reward scale blow the critic up within a few updates
     let text = base
         .replace(
             "[train]",
             "[agent.critic_adam]\nlr = 1e30\n\n[agent.actor_adam]\nlr = 1e30\n\n[train]\nreward_scale = 1e30",
         )
-        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 500");
+        .replace("checkpoint_every_steps = 1000", &format!("checkpoint_every_steps = {every}"));
     std::fs::write(&cfg, text).unwrap();
     let out = d.join("run");
     let o = bin().args(["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    (out, o)
+}
+
+/// A diverging run stops with exit 3 naming the step, keeps its last good checkpoint and
+/// writes no model with NaNs.
+#[test]
+fn numeric_fault_stops_cleanly() {
+    let (out, o) = diverging_run("nan", 500);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(err.contains("training stopped at step") && err.contains("non-finite"), "{err}");
@@ -144,15 +151,7 @@ fn numeric_fault_stops_cleanly() {
 /// A fault before the first checkpoint says so, and claims no checkpoint.
 #[test]
 fn numeric_fault_before_any_checkpoint_claims_none() {
-    let d = tmp("nan-early");
-    let cfg = d.join("nan.toml");
-    let base = std::fs::read_to_string(format!("{}/tests/data/tiny.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    let text = base
-        .replace("[train]", "[agent.critic_adam]\nlr = 1e30\n\n[train]\nreward_scale = 1e30")
-        .replace("checkpoint_every_steps = 1000", "checkpoint_every_steps = 100000");
-    std::fs::write(&cfg, text).unwrap();
-    let out = d.join("run");
-    let o = bin().args(["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]).output().unwrap();
+    let (out, o) = diverging_run("nan-early", 100_000);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(err.contains("no checkpoint had been written yet") && !err.contains("Some("), "{err}");
