@@ -92,24 +92,37 @@ impl Replay {
         let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
         let newest = (self.head + self.capacity - 1) % self.capacity;
         let n = n_step.max(1);
-        for r in 0..b.idx.len() {
-            let i = rng.random_range(0..self.len);
-            b.idx[r] = i;
-            for j in 0..o {
-                b.obs[(r, j)] = self.obs[i * o + j];
+        let rows = b.idx.len();
+        // the indices first (the same draws in the same order), then the rows' cache lines
+        // requested all at once: a large buffer does not fit the caches, and copying row by
+        // row waited on one miss after another
+        for r in 0..rows {
+            b.idx[r] = rng.random_range(0..self.len);
+        }
+        for &i in &b.idx {
+            prefetch(&self.obs[i * o..(i + 1) * o]);
+            let last = (i + n - 1).min(self.capacity - 1);
+            prefetch(&self.next_obs[last * o..(last + 1) * o]);
+        }
+        let (obs, act, rew, next) =
+            (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
+        for (r, &i) in b.idx.iter().enumerate() {
+            // column-major batches: element (r, j) is at j·rows + r
+            for (j, &v) in self.obs[i * o..(i + 1) * o].iter().enumerate() {
+                obs[j * rows + r] = v;
             }
-            for j in 0..a {
-                b.act[(r, j)] = self.act[i * a + j];
+            for (j, &v) in self.act[i * a..(i + 1) * a].iter().enumerate() {
+                act[j * rows + r] = v;
             }
             // walk the episode forward from slot i: R = Σ γ^m r, until n steps, its end or
             // the newest transition
             let (mut slot, mut g) = (i, 1.0f32);
             for j in 0..k {
-                b.rew[(r, j)] = 0.0;
+                rew[j * rows + r] = 0.0;
             }
             for m in 0..n {
                 for j in 0..k {
-                    b.rew[(r, j)] += g * self.rew[slot * k + j];
+                    rew[j * rows + r] += g * self.rew[slot * k + j];
                 }
                 g *= gamma;
                 let end = self.terminated[slot] || self.truncated[slot];
@@ -118,12 +131,24 @@ impl Replay {
                 }
                 slot = (slot + 1) % self.capacity;
             }
-            for j in 0..o {
-                b.next_obs[(r, j)] = self.next_obs[slot * o + j];
+            for (j, &v) in self.next_obs[slot * o..(slot + 1) * o].iter().enumerate() {
+                next[j * rows + r] = v;
             }
             b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
         }
     }
+}
+
+/// Ask for the cache lines of `row` ahead of their use (a hint; no effect on results).
+#[inline]
+fn prefetch(row: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in row.chunks(16) {
+        // SAFETY: a prefetch of a valid address; it neither reads nor faults
+        unsafe { std::arch::x86_64::_mm_prefetch(line.as_ptr() as *const i8, std::arch::x86_64::_MM_HINT_T0) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
 }
 
 /// The stored transitions as tensors `{prefix}.obs` [len, obs_dim], `.act`, `.rew` ([len]
