@@ -88,8 +88,15 @@ fn truncate_progress(path: &Path, step: u64) -> Result<(), Error> {
 }
 
 /// The files a run writes into its directory.
-const RUN_FILES: [&str; 6] =
-    ["config.toml", "progress.csv", "checkpoint.safetensors", "best.safetensors", "final.safetensors", "eval.json"];
+const RUN_FILES: [&str; 7] = [
+    "config.toml",
+    "progress.csv",
+    "checkpoint.safetensors",
+    "best.safetensors",
+    "final.safetensors",
+    "eval.json",
+    "learning_curve.svg",
+];
 
 /// Take the run directory for this process: create it, check it can be written, lock it for
 /// the run's life (a second process on it is refused), and remove temporary files an
