@@ -160,7 +160,7 @@ fn start(opts: &TrainOptions) -> Result<Opened, Error> {
         std::fs::remove_file(&p).map_err(|e| Error::io("remove", &p, e))?;
     }
     let cfg_path = dir.join("config.toml");
-    std::fs::write(&cfg_path, cfg.to_toml()).map_err(|e| Error::io("write", &cfg_path, e))?;
+    crate::tensors::write_atomic(&cfg_path, cfg.to_toml().as_bytes()).map_err(|e| Error::io("write", &cfg_path, e))?;
     let prog = dir.join("progress.csv");
     std::fs::write(&prog, progress_header()).map_err(|e| Error::io("write", &prog, e))?;
     let run = RunState {
@@ -199,7 +199,8 @@ fn resume(dir: &Path, total_steps: Option<u64>) -> Result<Opened, Error> {
         cfg.train.total_steps = n;
         Config::parse("--total-steps", &cfg.to_toml())?;
         t.params.total_steps = n;
-        std::fs::write(&cfg_path, cfg.to_toml()).map_err(|e| Error::io("write", &cfg_path, e))?;
+        crate::tensors::write_atomic(&cfg_path, cfg.to_toml().as_bytes())
+            .map_err(|e| Error::io("write", &cfg_path, e))?;
     }
     truncate_progress(&dir.join("progress.csv"), t.step)?;
     Ok((cfg, t, run, dir.to_path_buf(), lock))
@@ -440,7 +441,7 @@ fn finish(mut run: Run) -> Result<Finished, Error> {
     let fin = run.dir.join("final.safetensors");
     let json = serde_json::json!({ "model": fin.display().to_string(), "results": metrics });
     let ej = run.dir.join("eval.json");
-    std::fs::write(&ej, serde_json::to_string_pretty(&json).expect("json") + "\n")
-        .map_err(|e| Error::io("write", &ej, e))?;
+    let text = serde_json::to_string_pretty(&json).expect("json") + "\n";
+    crate::tensors::write_atomic(&ej, text.as_bytes()).map_err(|e| Error::io("write", &ej, e))?;
     Ok(Finished { dir: run.dir, metrics, steps: run.t.step, wall_s: run.state.wall_s })
 }
