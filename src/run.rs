@@ -267,31 +267,31 @@ impl Run {
     }
 }
 
-/// The (step, value) points of one column of a run's progress.csv (its evaluation rows).
-pub fn eval_curve(dir: &Path, column: &str) -> Vec<(f64, f64)> {
+/// The (step, value) points of each of `columns` of a run's progress.csv (its evaluation
+/// rows), the file read once.
+pub fn eval_curves(dir: &Path, columns: &[&str]) -> Vec<Vec<(f64, f64)>> {
     let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = header.iter().position(|h| *h == column);
-    lines
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let v = f.get(col?)?.parse().ok()?;
-            Some((f[0].parse().ok()?, v))
-        })
-        .collect()
+    let cols: Vec<Option<usize>> = columns.iter().map(|c| header.iter().position(|h| h == c)).collect();
+    let mut curves = vec![Vec::new(); columns.len()];
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let Some(step) = f[0].parse::<f64>().ok() else { continue };
+        for (curve, col) in curves.iter_mut().zip(&cols) {
+            if let Some(v) = col.and_then(|c| f.get(c)?.parse().ok()) {
+                curve.push((step, v));
+            }
+        }
+    }
+    curves
 }
 
 /// The run's learning_curve.svg: the evaluation rmse so far (linear, slope, validation).
 fn learning_curve(dir: &Path) -> Result<(), Error> {
-    let series: Vec<eval::plot::Series> = [
-        ("linear paths", "eval_linear_rmse_cm"),
-        ("slope paths", "eval_slope_rmse_cm"),
-        ("validation lines", "eval_val_rmse_cm"),
-    ]
-    .into_iter()
-    .map(|(label, col)| (label, eval_curve(dir, col), None))
-    .collect();
+    let curves = eval_curves(dir, &["eval_linear_rmse_cm", "eval_slope_rmse_cm", "eval_val_rmse_cm"]);
+    let labels = ["linear paths", "slope paths", "validation lines"];
+    let series: Vec<eval::plot::Series> = labels.into_iter().zip(curves).map(|(l, c)| (l, c, None)).collect();
     let svg = dir.join("learning_curve.svg");
     eval::plot::curves(&svg, "evaluation rmse during training", "step", "rmse [cm]", &series).map_err(Error::Io)
 }

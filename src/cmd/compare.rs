@@ -111,7 +111,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
         Mode::Run { jobs } => jobs,
     };
     let n_jobs = jobs.unwrap_or_else(crate::rl::cores).clamp(1, queue.len());
-    setup::check_memory(&base, n_jobs.min(queue.len()), &config.display().to_string())?;
+    setup::check_memory(&base, n_jobs, &config.display().to_string())?;
     super::note(&format!(
         "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
         queue.len(),
@@ -245,8 +245,11 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
     // learning curves: validation rmse, mean and min-max over seeds, aligned by evaluation index
     let mut series = Vec::new();
     for (k, (name, ..)) in METHODS.iter().enumerate() {
-        let curves: Vec<Vec<(f64, f64)>> =
-            results.iter().filter(|r| r.0 == k).map(|r| run::eval_curve(&r.2, "eval_val_rmse_cm")).collect();
+        let curves: Vec<Vec<(f64, f64)>> = results
+            .iter()
+            .filter(|r| r.0 == k)
+            .map(|r| run::eval_curves(&r.2, &["eval_val_rmse_cm"]).remove(0))
+            .collect();
         let n = curves.iter().map(|c| c.len()).min().unwrap_or(0);
         let line: Vec<(f64, f64)> = (0..n)
             .map(|i| {

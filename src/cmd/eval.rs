@@ -66,10 +66,6 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
         cfg.eval = o.eval;
         cfg.env.control_dt_s = o.env.control_dt_s;
     }
-    let mut trajs = Vec::new();
-    for spec in &a.traj {
-        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
-    }
     if !a.sets.is_empty() {
         let new = cfg.with_overrides(&a.sets)?;
         let mut rest = new.clone();
@@ -83,6 +79,11 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
             ));
         }
         cfg = new;
+    }
+    // the paths must be reachable by the machine evaluated, overrides included
+    let mut trajs = Vec::new();
+    for spec in &a.traj {
+        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
     }
     eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
