@@ -139,25 +139,9 @@ pub fn check_budget(trajs: &[Trajectory], dt_s: f64, p: &EvalParams) -> Result<(
     Ok(())
 }
 
-/// Score `ctl` on each path with a fresh env of the given machine; returns metrics and records.
-pub fn evaluate(
-    ctl: &mut dyn Controller,
-    trajs: &[Trajectory],
-    env: &mut ExcavatorEnv,
-    p: &EvalParams,
-) -> Vec<(Metrics, Vec<StepRecord>)> {
-    trajs
-        .iter()
-        .map(|tr| {
-            let rec = rollout(env, ctl, tr, p);
-            (Metrics::from_records(&tr.name, &rec), rec)
-        })
-        .collect()
-}
-
-/// `evaluate` without the per-step records.
+/// Score `ctl` on each path, one rollout at a time (only its records are held).
 pub fn scores(ctl: &mut dyn Controller, trajs: &[Trajectory], env: &mut ExcavatorEnv, p: &EvalParams) -> Vec<Metrics> {
-    evaluate(ctl, trajs, env, p).into_iter().map(|(m, _)| m).collect()
+    trajs.iter().map(|tr| Metrics::from_records(&tr.name, &rollout(env, ctl, tr, p))).collect()
 }
 
 /// The per-trajectory table of `eval` and `train`, with the group means.
