@@ -164,6 +164,10 @@ pub enum Cmd {
         /// Measure this config's env, observation, nets and batch (default: Table I nets).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// With --config: also time the real `train` loop for this many steps (its evaluations
+        /// and checkpoints at the config's intervals) in a temporary run directory; 0: skip it
+        #[arg(long, default_value_t = 100_000, requires = "config", value_parser = clap::value_parser!(u64).range(0..=10_000_000))]
+        loop_steps: u64,
     },
     /// Drive the policy from another program: observations in on stdin, actions out on stdout.
     ///
@@ -256,9 +260,12 @@ impl Cli {
                     cmd::compare::compare(&config, &sets, seeds, out, mode)
                 }
             },
-            Cmd::Bench { format, reps, threads, config } => {
-                cmd::bench::bench(format == FormatArg::Json, reps.into(), threads.into(), config.as_deref())
-            }
+            Cmd::Bench { format, reps, threads, config, loop_steps } => cmd::bench::bench(
+                format == FormatArg::Json,
+                reps.into(),
+                threads.into(),
+                config.as_deref().map(|c| (c, loop_steps)),
+            ),
             Cmd::Act { model } => cmd::act::act(&model),
             Cmd::Completions { shell } => {
                 let mut buf = Vec::new();

@@ -53,6 +53,25 @@ pub struct Finished {
     pub metrics: Vec<Metrics>,
     pub steps: u64,
     pub wall_s: f64,
+    /// Where this process's share of `wall_s` went besides the training steps.
+    pub phases: Phases,
+}
+
+/// Wall time of a run's periodic work, s (what is left of the wall time is the steps).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Phases {
+    pub eval_s: f64,
+    pub checkpoint_s: f64,
+    /// progress.csv flushes and learning_curve.svg.
+    pub curve_s: f64,
+}
+
+/// `f`, its time added to `acc`.
+fn timed<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = Instant::now();
+    let out = f();
+    *acc += t.elapsed().as_secs_f64();
+    out
 }
 
 /// Train as `opts` says; a stop request (`stop`) checkpoints and ends in `Error::Interrupted`.
@@ -377,6 +396,7 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
     let (mut seg_start, mut seg_step) = (Instant::now(), run.t.step);
     let mut losses = (f64::NAN, f64::NAN);
     let mut last_eval = String::new();
+    let mut phases = Phases::default();
     while run.t.step < total {
         if stop.load(Ordering::SeqCst) {
             run.state.wall_s = wall0 + start.elapsed().as_secs_f64();
@@ -405,30 +425,32 @@ fn train_here(opts: &TrainOptions, stop: &AtomicBool) -> Result<Finished, Error>
         let mut evals = [String::new(), String::new(), String::new()];
         if run.t.step >= run.state.next_eval_step || run.t.step >= total {
             run.state.next_eval_step = run.t.step + run.cfg.train.eval_every_steps;
-            let [lin, slo, val] = run.evaluate()?;
+            let [lin, slo, val] = timed(&mut phases.eval_s, || run.evaluate())?;
             evals = [format!("{lin:.3}"), format!("{slo:.3}"), format!("{val:.3}")];
             last_eval = format!("rmse lin {lin:.1} slope {slo:.1} val {val:.1} cm");
         }
         let row = progress_row(run.t.step, &ep, losses, &evals, wall, sps);
         writeln!(progress, "{row}").map_err(|e| Error::io("write", &prog_path, e))?;
         if !evals[0].is_empty() {
-            progress.flush().map_err(|e| Error::io("write", &prog_path, e))?;
-            learning_curve(&run.dir)?;
+            timed(&mut phases.curve_s, || {
+                progress.flush().map_err(|e| Error::io("write", &prog_path, e))?;
+                learning_curve(&run.dir)
+            })?;
         }
         monitor.status = format!("return {:.0} {last_eval}", ep.ret);
         if run.t.step >= run.state.next_checkpoint_step {
             run.state.next_checkpoint_step = run.t.step + run.cfg.train.checkpoint_every_steps;
             run.state.wall_s = wall;
-            run.save_checkpoint()?;
+            timed(&mut phases.checkpoint_s, || run.save_checkpoint())?;
         }
     }
     monitor.bar.finish_and_clear();
     run.state.wall_s = wall0 + start.elapsed().as_secs_f64();
-    finish(run)
+    finish(run, phases)
 }
 
 /// The final and (if no evaluation chose one) best models, the last checkpoint and eval.json.
-fn finish(mut run: Run) -> Result<Finished, Error> {
+fn finish(mut run: Run, phases: Phases) -> Result<Finished, Error> {
     run.save_actor("final.safetensors")?;
     if !run.dir.join("best.safetensors").exists() {
         run.save_actor("best.safetensors")?;
@@ -443,5 +465,5 @@ fn finish(mut run: Run) -> Result<Finished, Error> {
     let ej = run.dir.join("eval.json");
     let text = serde_json::to_string_pretty(&json).expect("json") + "\n";
     crate::tensors::write_atomic(&ej, text.as_bytes()).map_err(|e| Error::io("write", &ej, e))?;
-    Ok(Finished { dir: run.dir, metrics, steps: run.t.step, wall_s: run.state.wall_s })
+    Ok(Finished { dir: run.dir, metrics, steps: run.t.step, wall_s: run.state.wall_s, phases })
 }

@@ -268,12 +268,13 @@ fn quick_preset_learns() {
 }
 
 /// `bench --config` measures that config's env and nets (the preset: 55 inputs, batch 128)
-/// and reports every figure as a positive rate, and the measured FMA ceiling; a missing config
-/// is a bad input (exit 2).
+/// and its real train loop, and reports every figure as a positive rate, and the measured FMA
+/// ceiling; a missing config is a bad input (exit 2).
 #[test]
 fn bench_json_for_a_config() {
     let cfg = format!("{}/configs/quick.toml", env!("CARGO_MANIFEST_DIR"));
-    let o = run(&["bench", "--reps", "1", "--format", "json", "--config", &cfg]);
+    // 12,000 steps: past learning_starts and the first evaluation (10,240)
+    let o = run(&["bench", "--reps", "1", "--format", "json", "--config", &cfg, "--loop-steps", "12000"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
     assert_eq!(j["obs_dim"], 55);
@@ -285,10 +286,15 @@ fn bench_json_for_a_config() {
         "updates_per_s_config_batch",
         "train_steps_per_s",
         "gflops_b256",
+        "real_loop_steps_per_s",
+        "real_loop_over_update",
+        "real_loop_eval_s",
     ] {
         let v = j[key].as_f64().unwrap_or_else(|| panic!("{key} missing: {j}"));
         assert!(v.is_finite() && v > 0.0, "{key} = {v}");
     }
+    assert_eq!(j["real_loop_steps"], 12000);
+    assert!(j["real_loop_checkpoint_s"].as_f64().is_some_and(|c| c >= 0.0), "{j}");
     // the measured ceiling (null on a CPU without FMA vectors): no product runs above it
     // (margin for the noise between the two measurements)
     if let Some(peak) = j["fma_peak_gflops"].as_f64() {

@@ -339,7 +339,7 @@ fn full_output_is_an_error_not_a_panic() {
     let commands: [&[&str]; 3] = [
         &["eval", "--controller", "ik", "--traj", "linear"],
         &["train", "--config", "tiny.toml", "--out", "run"],
-        &["bench", "--reps", "1", "--config", "tiny.toml"],
+        &["bench", "--reps", "1", "--config", "tiny.toml", "--loop-steps", "1200"],
     ];
     for args in commands {
         let o = run_in(&d, args, "/dev/full");

@@ -1,10 +1,12 @@
-"""Side by side on this machine: TD3 updates/s at batch 256 of `excavator-rl bench` and of
-Stable-Baselines3 (PyTorch) and SBX (JAX), with the same nets (actor 17-180-180-180-4, two
-critics 21-180-180-180-1; configs/bench_peers.toml), on one thread (`taskset -c 0`) and two
-(`taskset -c 0,1`), in ROUNDS interleaved rounds, so that all of them see the same state of a
-machine whose speed changes within minutes; last in each round, excavator-rl with Table I's
-nets (critic 2 64-180-180). Prints a Markdown table:
-medians (range) of the rounds and the median of the per-round ratios.
+"""Side by side on this machine: TD3 updates/s of `excavator-rl bench` and of
+Stable-Baselines3 (PyTorch) and SBX (JAX), with the same nets and batch, for two shapes:
+- table1: actor 17-180-180-180-4, two critics 21-180-180-180-1, batch 256
+  (configs/bench_peers.toml); with it, excavator-rl with Table I's nets (critic 2 64-180-180);
+- recommended: actor 55-64-64-4, critics 59-64-64, batch 128 (configs/td3_independent.toml,
+  whose update also carries its recipe: per-term critic outputs, 3-step targets, CAPS);
+on one thread (`taskset -c 0`) and two (`taskset -c 0,1`), in ROUNDS interleaved rounds, so
+that all of them see the same state of a machine whose speed changes within minutes. Prints
+a Markdown table: medians (range) of the rounds and the median of the per-round ratios.
 
     pip install -r benches/peers/requirements.txt    # in a virtual environment
     cargo build --release
@@ -19,19 +21,24 @@ import subprocess
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# "table1": excavator-rl with Table I's nets (critic 2 64-180-180)
-LIBS = ["ours", "sb3", "sbx", "table1"]
+# "table1": excavator-rl with Table I's nets (critic 2 64-180-180), for the table1 shape only
+LIBS = {"table1": ["ours", "sb3", "sbx", "table1"], "recommended": ["ours", "sb3", "sbx"]}
+CONFIGS = os.path.join(HERE, "..", "..", "configs")
 
 
-def run(lib, threads, binary):
-    """One figure of `lib` on `threads` threads (pinned to that many CPUs), updates/s."""
+def run(lib, shape, threads, binary):
+    """One figure of `lib` for `shape` on `threads` threads (pinned to that many CPUs), updates/s."""
     if lib in ("ours", "table1"):
         cmd = [binary, "bench", "--format", "json", "--threads", str(threads)]
-        if lib == "ours":
-            cmd += ["--config", os.path.join(HERE, "..", "..", "configs", "bench_peers.toml")]
-        rate = lambda out: json.loads(out)["td3_updates_per_s_b256"]
+        if lib == "ours" and shape == "table1":
+            cmd += ["--config", os.path.join(CONFIGS, "bench_peers.toml"), "--loop-steps", "0"]
+        if lib == "ours" and shape == "recommended":
+            cmd += ["--config", os.path.join(CONFIGS, "td3_independent.toml"), "--loop-steps", "0"]
+        key = "td3_updates_per_s_b256" if shape == "table1" else "updates_per_s_config_batch"
+        rate = lambda out: json.loads(out)[key]
     else:
-        cmd = [sys.executable, os.path.join(HERE, "td3_update.py"), "--lib", lib, "--threads", str(threads)]
+        cmd = [sys.executable, os.path.join(HERE, "td3_update.py"), "--lib", lib, "--shape", shape,
+               "--threads", str(threads)]
         # its JSON line comes last, after whatever the libraries print
         rate = lambda out: json.loads(out.strip().splitlines()[-1])["updates_per_s"]
     cpus = "0" if threads == 1 else "0,1"
@@ -42,25 +49,29 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--bin", default="target/release/excavator-rl")
+    ap.add_argument("--shapes", nargs="+", choices=sorted(LIBS), default=["table1", "recommended"])
     args = ap.parse_args()
-    rates = {(lib, t): [] for lib in LIBS for t in (1, 2)}
+    rates = {(lib, s, t): [] for s in args.shapes for lib in LIBS[s] for t in (1, 2)}
     for r in range(args.rounds):
-        for t in (1, 2):
-            for lib in LIBS:
-                rates[(lib, t)].append(run(lib, t, args.bin))
-                print(f"round {r + 1} threads {t} {lib}: {rates[(lib, t)][-1]:.1f} updates/s", file=sys.stderr)
+        for s in args.shapes:
+            for t in (1, 2):
+                for lib in LIBS[s]:
+                    rates[(lib, s, t)].append(run(lib, s, t, args.bin))
+                    print(f"round {r + 1} {s} threads {t} {lib}: {rates[(lib, s, t)][-1]:.1f} updates/s",
+                          file=sys.stderr)
 
     def fmt(xs):
-        return f"{statistics.median(xs):.0f} ({min(xs):.0f}-{max(xs):.0f})"
+        return f"{statistics.median(xs):.0f} ({min(xs):.0f}-{max(xs):.0f})" if xs else "-"
 
-    print("| threads | excavator-rl | Stable-Baselines3 | SBX | ours / SB3 | ours / SBX | excavator-rl, Table I nets |")
-    print("|---|---|---|---|---|---|---|")
-    for t in (1, 2):
-        ours = rates[("ours", t)]
-        ratio = {lib: [o / x for o, x in zip(ours, rates[(lib, t)])] for lib in ("sb3", "sbx")}
-        print(f"| {t} | {fmt(ours)} | {fmt(rates[('sb3', t)])} | {fmt(rates[('sbx', t)])} | "
-              f"{statistics.median(ratio['sb3']):.2f}x | {statistics.median(ratio['sbx']):.2f}x | "
-              f"{fmt(rates[('table1', t)])} |")
+    print("| shape | threads | excavator-rl | Stable-Baselines3 | SBX | ours / SB3 | ours / SBX | excavator-rl, Table I nets |")
+    print("|---|---|---|---|---|---|---|---|")
+    for s in args.shapes:
+        for t in (1, 2):
+            ours = rates[("ours", s, t)]
+            ratio = {lib: [o / x for o, x in zip(ours, rates[(lib, s, t)])] for lib in ("sb3", "sbx")}
+            print(f"| {s} | {t} | {fmt(ours)} | {fmt(rates[('sb3', s, t)])} | {fmt(rates[('sbx', s, t)])} | "
+                  f"{statistics.median(ratio['sb3']):.2f}x | {statistics.median(ratio['sbx']):.2f}x | "
+                  f"{fmt(rates.get(('table1', s, t), []))} |")
 
 
 if __name__ == "__main__":

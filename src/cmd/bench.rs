@@ -2,18 +2,23 @@
 //! after a warm-up. The environment runs on one thread; the update and training-loop figures
 //! in a pool of `--threads` (2: the update's independent tasks side by side, `Agent::update`).
 //! Without `--config` the nets are Table I's (the default config); with it, the config's
-//! environment, observation, nets and batch size. The ceiling the update is compared with is
-//! measured too (`fma_peak_gflops`): the clock of these machines varies from day to day.
+//! environment, observation, nets and batch size, and the real `train` loop of that config
+//! (`real_loop`), so that the loop's rate is read against the update's in one command. The
+//! ceiling the update is compared with is measured too (`fma_peak_gflops`): the clock of these
+//! machines varies from day to day.
 
 use super::line;
 use crate::config::Config;
 use crate::env::Env;
 use crate::error::Error;
 use crate::rl::Trainer;
+use crate::run::{self, Phases, TrainOptions};
 use crate::setup;
 use crate::task::env::ExcavatorEnv;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 /// `reps` timings of `f` as `work / seconds` per run, sorted; one untimed warm-up first.
@@ -150,19 +155,64 @@ pub fn updates_per_s(cfg: &Config, batch: usize, reps: usize) -> (f64, f64) {
     (rate, t.agent.flops_per_update())
 }
 
-/// Full training-loop steps per second (act + env step + store + one update), the config's batch.
-pub fn train_steps_per_s(cfg: &Config, reps: usize) -> f64 {
-    let mut t = warm_trainer(cfg, None);
+/// Updates per second at the config's batch and steps per second of the training step (act +
+/// env step + store + one update), timed in alternation (update, step, update, ...) so that
+/// the machine's drift falls on both alike; and FLOP per update.
+pub fn update_and_step_per_s(cfg: &Config, reps: usize) -> (f64, f64, f64) {
+    let (mut u, mut l) = (warm_trainer(cfg, None), warm_trainer(cfg, None));
     let n = 200;
-    median_rate(reps, n as f64, || {
-        for _ in 0..n {
-            std::hint::black_box(t.step());
+    let time = |f: &mut dyn FnMut()| {
+        let t = Instant::now();
+        (0..n).for_each(|_| f());
+        n as f64 / t.elapsed().as_secs_f64()
+    };
+    let (mut ur, mut lr) = (Vec::new(), Vec::new());
+    for rep in 0..=reps.max(1) {
+        let a = time(&mut || {
+            std::hint::black_box(u.agent.update(&u.replay));
+        });
+        let b = time(&mut || {
+            std::hint::black_box(l.step());
+        });
+        if rep > 0 {
+            // rep 0 warms up
+            ur.push(a);
+            lr.push(b);
         }
-    })
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (median(ur), median(lr), u.agent.flops_per_update())
 }
 
-/// `config`: the file the figures are for (`None`: the default config, Table I nets).
-pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path::Path>) -> Result<(), Error> {
+/// The real `train` loop of `config` for `steps` steps, its evaluations and checkpoints at
+/// their configured intervals, in a temporary run directory: steps/s and where the time went.
+pub fn real_loop(config: &Path, steps: u64, threads: usize) -> Result<(f64, Phases), Error> {
+    let dir = std::env::temp_dir().join(format!("excavator-rl-bench-{}", std::process::id()));
+    let opts = TrainOptions {
+        config: Some(config.into()),
+        seed: Some(0),
+        out: Some(dir.clone()),
+        resume: None,
+        force: true,
+        total_steps: None,
+        sets: vec![format!("train.total_steps={steps}")],
+        quiet: true,
+        log_every_s: 0.0,
+        threads,
+    };
+    let done = run::train(&opts, &AtomicBool::new(false));
+    let _ = std::fs::remove_dir_all(&dir);
+    let done = done?;
+    Ok((done.steps as f64 / done.wall_s, done.phases))
+}
+
+/// `config`: the file the figures are for and the real loop's steps (`None`: the default
+/// config, Table I nets, no real loop).
+pub fn bench(json: bool, reps: usize, threads: usize, config: Option<(&Path, u64)>) -> Result<(), Error> {
+    let (config, loop_steps) = (config.map(|c| c.0), config.map_or(0, |c| c.1));
     let cfg = config.map(Config::load).transpose()?.unwrap_or_default();
     let batch = cfg.agent.batch_size;
     let env = env_steps_per_s(&cfg, reps);
@@ -171,16 +221,23 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
         let peak_before = fma_peak_gflops(reps);
         let u256 = updates_per_s(&cfg, 256, reps);
         let u100 = updates_per_s(&cfg, 100, reps);
-        let u_cfg = match batch {
-            256 => u256,
-            100 => u100,
-            b => updates_per_s(&cfg, b, reps),
-        };
-        let train = train_steps_per_s(&cfg, reps);
+        let (u_cfg, train, flops_cfg) = update_and_step_per_s(&cfg, reps);
+        let u_cfg = (u_cfg, flops_cfg);
         let peak = peak_before.zip(fma_peak_gflops(reps)).map(|(a, b)| a.max(b));
         (u256, u100, u_cfg, train, peak)
     })
     .map_err(Error::Input)?;
+    // after the update figures, so that a failed run (e.g. no room in the temp dir) costs
+    // little; the update rate again right after it, and the loop read against the mean of both
+    let real = match config {
+        Some(c) if loop_steps > 0 => {
+            let (sps, phases) = real_loop(c, loop_steps, threads)?;
+            let after =
+                crate::rl::with_threads(threads, || update_and_step_per_s(&cfg, reps).0).map_err(Error::Input)?;
+            Some((sps, phases, after))
+        }
+        _ => None,
+    };
     let gflops = u256 * flops256 / 1e9;
     // the update at batch 256 against the measured ceiling of the same threads
     let ceiling = peak.map(|p| p * 1e9 / flops256);
@@ -202,6 +259,13 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
             "td3_updates_per_s_b100": u100,
             "updates_per_s_config_batch": u_cfg,
             "train_steps_per_s": train,
+            "real_loop_steps": real.map(|_| loop_steps),
+            "real_loop_steps_per_s": real.map(|r| r.0),
+            "updates_per_s_config_batch_after_real_loop": real.map(|r| r.2),
+            "real_loop_over_update": real.map(|r| r.0 / (0.5 * (u_cfg + r.2))),
+            "real_loop_eval_s": real.map(|r| r.1.eval_s),
+            "real_loop_checkpoint_s": real.map(|r| r.1.checkpoint_s),
+            "real_loop_curve_s": real.map(|r| r.1.curve_s),
             "gflops_b256": gflops,
             "gflops_config_batch": u_cfg * flops_cfg / 1e9,
             "fma_peak_gflops": peak,
@@ -218,7 +282,28 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<&std::path:
         line!(s, "{:<40} {:>14.1}", "updates/s, batch 256", u256);
         line!(s, "{:<40} {:>14.1}", "updates/s, batch 100", u100);
         line!(s, "{:<40} {:>14.1}", format!("updates/s, batch {batch} (the config's)"), u_cfg);
-        line!(s, "{:<40} {:>14.1}", format!("training loop steps/s (batch {batch})"), train);
+        line!(s, "{:<40} {:>14.1}", format!("act+step+store+update /s (batch {batch})"), train);
+        if let Some((sps, p, after)) = real {
+            let wall = loop_steps as f64 / sps;
+            line!(
+                s,
+                "{:<40} {:>14.1}   ({:.2} of the update rate, {:.1} before it and {:.1} after)",
+                format!("real train loop steps/s ({loop_steps} steps)"),
+                sps,
+                sps / (0.5 * (u_cfg + after)),
+                u_cfg,
+                after
+            );
+            line!(
+                s,
+                "{:<40} {:>14}   evaluation {:.1} s, checkpoints {:.1} s, curve {:.1} s",
+                format!("  of its {wall:.1} s"),
+                "",
+                p.eval_s,
+                p.checkpoint_s,
+                p.curve_s
+            );
+        }
         line!(s, "{:<40} {:>14.1}   ({:.0} MFLOP/update)", "GFLOP/s of the update, batch 256", gflops, flops256 / 1e6);
         match (peak, ceiling) {
             (Some(p), Some(c)) => {
