@@ -98,6 +98,11 @@ pub enum Cmd {
         /// Machine/actuator/eval sections to evaluate on (another excavator).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// With --controller ik: design it on this config's [excavator] and [actuator]
+        /// (file or preset name) instead of the plant's own, as a model-based controller
+        /// whose model is wrong
+        #[arg(long, value_name = "FILE")]
+        controller_machine: Option<PathBuf>,
         /// table: aligned text; json: one JSON document on stdout
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
@@ -181,6 +186,25 @@ pub enum Cmd {
         #[arg(long, default_value = "td3_independent")]
         model: PathBuf,
     },
+    /// Replay actions in one training episode of a config's environment, as CSV.
+    ///
+    /// Actions on stdin, one JSON array of 4 numbers in [-1, 1] per line (swing, boom, arm,
+    /// bucket); on stdout a header, the reset's observation as step 0, then per step
+    /// step,reward,terminated,truncated,obs_0..obs_{n-1}, each number in its shortest exact
+    /// form. More actions than the episode has steps is an error.
+    #[command(after_help = "Example:
+  python3 -c 'for _ in range(3): print([0.5, 0, 0, 0])' | excavator-rl rollout --config td3_independent --seed 7")]
+    Rollout {
+        /// Config file, or an embedded preset by name
+        #[arg(long, default_value = "td3_independent")]
+        config: PathBuf,
+        /// Override a config key, section.key=value (repeatable)
+        #[arg(long = "set", value_name = "K=V")]
+        sets: Vec<String>,
+        /// Seed of the episode (its target and start), as the environment's reset(seed)
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Write random straight paths in the working region as CSV files (seeded).
     #[command(after_help = "Example:
   excavator-rl paths --out lines --n 50 && excavator-rl eval --traj lines")]
@@ -234,7 +258,19 @@ impl Cli {
                     threads,
                 })
             }
-            Cmd::Eval { model, controller, traj, config, format, out, log_obs, max_rmse_cm, max_err_cm, sets } => {
+            Cmd::Eval {
+                model,
+                controller,
+                traj,
+                config,
+                controller_machine,
+                format,
+                out,
+                log_obs,
+                max_rmse_cm,
+                max_err_cm,
+                sets,
+            } => {
                 let controller = match controller {
                     ControllerArg::Policy => ControllerKind::Policy,
                     ControllerArg::Ik => ControllerKind::Ik,
@@ -251,6 +287,7 @@ impl Cli {
                     max_rmse_cm,
                     max_err_cm,
                     sets,
+                    controller_machine,
                 })
             }
             Cmd::Compare { config, sets, seeds, out, jobs, plan, from } => match config {
@@ -267,6 +304,7 @@ impl Cli {
                 config.as_deref().map(|c| (c, loop_steps)),
             ),
             Cmd::Act { model } => cmd::act::act(&model),
+            Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
             Cmd::Completions { shell } => {
                 let mut buf = Vec::new();
                 clap_complete::generate(shell, &mut Cli::command(), "excavator-rl", &mut buf);

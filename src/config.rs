@@ -103,7 +103,7 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 11] = [
+pub const PRESETS: [(&str, &str); 15] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
@@ -114,6 +114,10 @@ pub const PRESETS: [(&str, &str); 11] = [
     ("robust_links_plus10", include_str!("../configs/robust_links_plus10.toml")),
     ("robust_lag_x2", include_str!("../configs/robust_lag_x2.toml")),
     ("robust_dead_time_x2", include_str!("../configs/robust_dead_time_x2.toml")),
+    ("robust_deadband_x2", include_str!("../configs/robust_deadband_x2.toml")),
+    ("robust_speeds_plus20", include_str!("../configs/robust_speeds_plus20.toml")),
+    ("robust_speeds_minus20", include_str!("../configs/robust_speeds_minus20.toml")),
+    ("robust_combined", include_str!("../configs/robust_combined.toml")),
     ("bench_peers", include_str!("../configs/bench_peers.toml")),
 ];
 
@@ -287,6 +291,12 @@ impl Config {
         if let Some((k, why)) = self.randomize.invalid() {
             return Err(Bad(format!("randomize.{k}"), why));
         }
+        let widest = self.actuator.deadband * self.randomize.deadband_factor[1];
+        check(
+            widest < 1.0,
+            "randomize.deadband_factor",
+            format!("gives a deadband of {}, not below 1", limits::num(widest)),
+        )?;
         // every corner of the region must be reachable with the bucket vertical, by the
         // nominal machine and by the smallest and largest randomised ones
         let [lo, hi] = self.randomize.link_factor;

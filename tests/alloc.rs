@@ -94,7 +94,11 @@ fn steady_state_allocations() {
         for threads in [1, 2] {
             excavator_rl::rl::with_threads(threads, || {
                 rayon::broadcast(|_| track_this_thread()); // every thread of the pool
-                t.step();
+                // a new pool's first steps may allocate once per worker (the pool's per-thread
+                // state, set up whenever timing first makes a worker steal): not steady state
+                for _ in 0..20 {
+                    t.step();
+                }
                 let (a0, g0) = (allocs(), gemm::calls());
                 for _ in 0..200 {
                     std::hint::black_box(t.step());

@@ -73,6 +73,27 @@ fn ik_reference_json_and_thresholds() {
     assert!(stderr(&o).contains("either --model FILE or --controller ik"));
 }
 
+/// The IK reference designed on the nominal machine (`--controller-machine`) and run on
+/// another: on the nominal plant it is the reference itself; with links +10 % its joint-space
+/// plan misses the tip by tens of cm, where the reference handed the truth does not.
+#[test]
+fn ik_designed_on_another_machine() {
+    let rmse = |args: &[&str]| {
+        let mut a = vec!["eval", "--controller", "ik", "--traj", "linear_lv1", "--format", "json"];
+        a.extend_from_slice(args);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        results(&json(&o))[0].1
+    };
+    let nominal = ["--controller-machine", "td3_independent"];
+    assert_eq!(rmse(&nominal), rmse(&[]), "the nominal model on the nominal plant is the reference");
+    let longer = ["--config", "robust_links_plus10"];
+    let (truth, wrong) = (rmse(&longer), rmse(&[&nominal[..], &longer[..]].concat()));
+    assert!(truth < 1.0 && wrong > 20.0, "true model {truth} cm, nominal model {wrong} cm");
+    let o = run(&["eval", "--traj", "linear_lv1", "--controller-machine", "td3_independent"]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("give --controller ik"), "{}", stderr(&o));
+}
+
 #[test]
 fn bad_input_exits_2_naming_file_and_place() {
     let d = tmp("bad");

@@ -140,6 +140,39 @@ fn act_drives_the_policy_line_by_line() {
     assert!(stderr(&o).contains("stdin line 4: expected 55 finite numbers"), "{}", stderr(&o));
 }
 
+/// `rollout` replays actions in one episode: the same CSV for the same seed, another for
+/// another seed, the time-out flagged, and actions past the episode's end refused.
+#[test]
+fn rollout_replays_actions_in_one_episode() {
+    use std::io::Write;
+    let rollout = |seed: &str, lines: &str| {
+        let mut child = bin()
+            .args(["rollout", "--config", "td3_independent", "--set", "env.episode_steps=3", "--seed", seed])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        child.stdin.take().unwrap().write_all(lines.as_bytes()).unwrap();
+        child.wait_with_output().unwrap()
+    };
+    let actions = "[0.5, -0.2, 0.1, 0]\n[0, 0, 0, 0]\n[-1, 1, -1, 1]\n";
+    let (a, b, c) = (rollout("7", actions), rollout("7", actions), rollout("8", actions));
+    assert!(a.status.success(), "{}", stderr(&a));
+    assert_eq!(a.stdout, b.stdout);
+    assert_ne!(a.stdout, c.stdout, "the seed picks the episode");
+    let text = String::from_utf8(a.stdout).unwrap();
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 5, "header, the reset, 3 steps");
+    assert!(rows[0].starts_with("step,reward,terminated,truncated,obs_0,") && rows[0].ends_with(",obs_54"));
+    assert!(rows[4].starts_with("3,") && rows[4].split(',').nth(3) == Some("1"), "truncated at the end: {}", rows[4]);
+    let o = rollout("7", &(actions.to_string() + "[0, 0, 0, 0]\n"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("stdin line 4: the episode ended at step 3"), "{}", stderr(&o));
+    let o = rollout("7", "[0, 0]\n");
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("stdin line 1: expected 4 finite numbers"));
+}
+
 /// Without a terminal a run prints a plain progress line every --log-every-s; --quiet prints
 /// nothing; every run draws its own learning curve.
 #[test]

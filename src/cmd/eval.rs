@@ -34,9 +34,26 @@ pub struct EvalOptions {
     /// `--set` overrides of the machine and protocol: [excavator], [actuator], [eval],
     /// env.control_dt_s.
     pub sets: Vec<String>,
+    /// With the IK controller: the config whose [excavator] and [actuator] it is designed
+    /// on (`None`: the plant's own, the truth).
+    pub controller_machine: Option<PathBuf>,
 }
 
 pub fn eval(a: EvalOptions) -> Result<(), Error> {
+    let (who, metrics) = evaluate(&a)?;
+    match a.format {
+        Format::Table => super::out(&eval::table(&format!("controller: {who}"), &metrics))?,
+        Format::Json => {
+            let json = serde_json::json!({ "controller": who, "results": metrics });
+            super::out(&(serde_json::to_string_pretty(&json).expect("json") + "\n"))?;
+        }
+    }
+    check_thresholds(&metrics, a.max_rmse_cm, a.max_err_cm)
+}
+
+/// What `eval` prints, without printing it: who drove and the metrics of each path (and,
+/// with `out`, the per-step CSVs and plots written).
+pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
     let over = a.config.as_deref().map(Config::load).transpose()?;
     // no --model: the recommended shipped policy, embedded in the binary
     let recommended = PathBuf::from(policy::SHIPPED_MODELS[0].0);
@@ -56,8 +73,12 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
             (c, Box::new(IkController::new(g)), "ik".to_string())
         }
     };
-    // the geometry the policy was trained on: its IK view keeps it on another machine
-    let trained_geometry = cfg.excavator.clone();
+    if a.controller_machine.is_some() && a.controller != ControllerKind::Ik {
+        return Err(Error::Input("--controller-machine designs the IK controller: give --controller ik".into()));
+    }
+    // the machine the policy was trained on: on another, its IK view keeps that geometry and
+    // its action map that deadband (a controller keeps its nominal model)
+    let trained = (cfg.excavator.clone(), cfg.actuator.deadband);
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own
         // observation and reward settings stay those it was trained with
@@ -94,7 +115,15 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
         std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
     }
     let mut env = setup::env(&cfg);
-    env.set_ik_geometry(trained_geometry);
+    env.set_assumed(trained.0, trained.1);
+    let mut who = who;
+    if let Some(file) = &a.controller_machine {
+        // designed on another machine, run on this plant at the plant's control period
+        let m = Config::load(file)?;
+        let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
+        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model));
+        who = format!("ik designed on {}", file.display());
+    }
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
     for tr in &trajs {
@@ -115,14 +144,7 @@ pub fn eval(a: EvalOptions) -> Result<(), Error> {
     if let Some(dir) = &a.out {
         super::note(&format!("per-step CSV and SVG plots written to {}", dir.display()))?;
     }
-    match a.format {
-        Format::Table => super::out(&eval::table(&format!("controller: {who}"), &metrics))?,
-        Format::Json => {
-            let json = serde_json::json!({ "controller": who, "results": metrics });
-            super::out(&(serde_json::to_string_pretty(&json).expect("json") + "\n"))?;
-        }
-    }
-    check_thresholds(&metrics, a.max_rmse_cm, a.max_err_cm)
+    Ok((who, metrics))
 }
 
 /// The per-step CSV: the records' columns, then `obs_0..` when observations were kept

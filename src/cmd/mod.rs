@@ -6,6 +6,7 @@ pub mod bench;
 pub mod compare;
 pub mod eval;
 pub mod paths;
+pub mod rollout;
 pub mod train;
 
 use crate::error::Error;
@@ -40,4 +41,52 @@ pub enum Format {
     Table,
     /// One JSON document.
     Json,
+}
+
+/// The longest stdin line of `act` and `rollout`, bytes.
+const MAX_LINE: u64 = 1 << 20;
+
+/// Feed `f` each non-blank stdin line as `width` finite numbers (a JSON array), with its
+/// line number, until the input ends or `f` says stop (`Ok(false)`). `what` names a line's
+/// content in errors.
+pub fn json_rows(
+    width: usize,
+    what: &str,
+    mut f: impl FnMut(usize, &[f32]) -> Result<bool, Error>,
+) -> Result<(), Error> {
+    use std::io::{BufRead, Read};
+    let stdin = std::io::stdin();
+    let mut input = stdin.lock();
+    let mut line = Vec::new();
+    for n in 1.. {
+        line.clear();
+        let read = input.by_ref().take(MAX_LINE + 1).read_until(b'\n', &mut line);
+        match read.map_err(|e| Error::Io(format!("stdin: cannot read: {e}")))? {
+            0 => return Ok(()),
+            len if len as u64 > MAX_LINE => {
+                return Err(Error::Input(format!("stdin line {n}: longer than {MAX_LINE} bytes")));
+            }
+            _ => {}
+        }
+        let text = String::from_utf8_lossy(&line);
+        if text.trim().is_empty() {
+            continue;
+        }
+        let row: Vec<f32> = serde_json::from_str(text.trim()).map_err(|e| {
+            Error::Input(format!(
+                "stdin line {n}: expected a JSON array of {width} numbers ({e}): {}",
+                crate::limits::quote(&text)
+            ))
+        })?;
+        if row.len() != width || !row.iter().all(|x| x.is_finite()) {
+            return Err(Error::Input(format!(
+                "stdin line {n}: expected {width} finite numbers ({what}), got {}",
+                row.len()
+            )));
+        }
+        if !f(n, &row)? {
+            return Ok(());
+        }
+    }
+    Ok(())
 }

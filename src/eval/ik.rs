@@ -2,8 +2,8 @@
 //! against, and the floor of Table I when the model is right.
 
 use super::Controller;
-use crate::sim::N_JOINTS;
 use crate::sim::kinematics::wrap_angle;
+use crate::sim::{Excavator, N_JOINTS};
 use crate::task::env::ExcavatorEnv;
 use crate::task::traj::Trajectory;
 
@@ -18,15 +18,25 @@ use crate::task::traj::Trajectory;
 ///
 /// It acts only through the same commands as a policy: q̇_cmd is inverted through the speed
 /// limits and the deadband. Unlike a policy it sees the path ahead (preview).
+///
+/// It is designed on a model of the machine: the plant itself (`new`, the truth handed over)
+/// or another machine (`with_model`: geometry, dead time, lags, deadband and speed limits
+/// as assumed; only the joint angles and speeds are read off the plant, as sensors would).
 pub struct IkController {
     pub gain_per_s: f64,
+    /// The machine it was designed on; `None`: the plant.
+    model: Option<Excavator>,
     /// Speed commands of the last dead-time steps (rad/s), newest last.
     pipeline: Vec<[f64; N_JOINTS]>,
 }
 
 impl IkController {
     pub fn new(gain_per_s: f64) -> Self {
-        Self { gain_per_s, pipeline: Vec::new() }
+        Self { gain_per_s, model: None, pipeline: Vec::new() }
+    }
+
+    pub fn with_model(gain_per_s: f64, model: Excavator) -> Self {
+        Self { model: Some(model), ..Self::new(gain_per_s) }
     }
 }
 
@@ -36,9 +46,10 @@ impl Controller for IkController {
     }
 
     fn act(&mut self, env: &ExcavatorEnv, _obs: &[f32], traj: &Trajectory, t_s: f64) -> [f32; N_JOINTS] {
-        let m = env.machine();
+        let plant = env.machine();
+        let m = self.model.as_ref().unwrap_or(plant);
         let (dt, act) = (m.control_dt_s, &m.actuator);
-        let (q, v) = (*m.q(), *m.qdot());
+        let (q, v) = (*plant.q(), *plant.qdot());
         let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
         let n_dead = (act.dead_time_s / dt).round() as usize;
         let db = act.deadband;

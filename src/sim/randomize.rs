@@ -18,11 +18,19 @@ pub struct RandomizeParams {
     pub lag_factor: [f64; 2],
     /// All joint speed limits (one common factor).
     pub speed_factor: [f64; 2],
+    /// The valve deadband (the action map keeps inverting the nominal one).
+    pub deadband_factor: [f64; 2],
 }
 
 impl Default for RandomizeParams {
     fn default() -> Self {
-        Self { link_factor: [1.0; 2], dead_time_factor: [1.0; 2], lag_factor: [1.0; 2], speed_factor: [1.0; 2] }
+        Self {
+            link_factor: [1.0; 2],
+            dead_time_factor: [1.0; 2],
+            lag_factor: [1.0; 2],
+            speed_factor: [1.0; 2],
+            deadband_factor: [1.0; 2],
+        }
     }
 }
 
@@ -31,12 +39,13 @@ impl RandomizeParams {
         *self == Self::default()
     }
 
-    fn ranges(&self) -> [(&'static str, [f64; 2]); 4] {
+    fn ranges(&self) -> [(&'static str, [f64; 2]); 5] {
         [
             ("link_factor", self.link_factor),
             ("dead_time_factor", self.dead_time_factor),
             ("lag_factor", self.lag_factor),
             ("speed_factor", self.speed_factor),
+            ("deadband_factor", self.deadband_factor),
         ]
     }
 
@@ -69,10 +78,14 @@ impl RandomizeParams {
         e.boom_lower_speed_rad_s *= fs;
         e.arm_speed_rad_s *= fs;
         e.bucket_speed_rad_s *= fs;
+        // drawn last: a range of [1, 1] draws nothing, so the other factors' draws are those
+        // of a config without it
+        let fb = draw(self.deadband_factor);
         let a = ActuatorParams {
             dead_time_s: act.dead_time_s * fd,
             lag_s: act.lag_s * fg,
             swing_lag_s: act.swing_lag_s * fg,
+            deadband: act.deadband * fb,
             ..act.clone()
         };
         (e, a)
@@ -100,6 +113,9 @@ mod tests {
             assert_eq!(a.lag_s, act.lag_s);
         }
         assert!(lo < 1.05 && hi > 1.95, "{lo} {hi}");
+        let r = RandomizeParams { deadband_factor: [1.0, 2.0], ..Default::default() };
+        let (_, a) = r.sample(&exc, &act, &mut rng);
+        assert!(a.deadband > act.deadband && a.deadband <= 2.0 * act.deadband && a.lag_s == act.lag_s);
         assert!(RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.invalid().is_some());
     }
 }

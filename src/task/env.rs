@@ -64,10 +64,11 @@ pub struct ExcavatorEnv {
     /// The configured machine; training episodes may draw variants of it (`randomize`).
     nominal: (ExcavatorParams, ActuatorParams),
     randomize: RandomizeParams,
-    /// The geometry the `joint_target` feature's IK assumes; none = the configured
-    /// machine's, never a randomised episode's variant (`set_ik_geometry`: a policy
-    /// evaluated on another machine than it was trained for).
-    ik_geometry: Option<ExcavatorParams>,
+    /// What the controller side assumes of the machine when it is not the configured one
+    /// (`set_assumed`: a policy evaluated on another machine than it was trained for): the
+    /// geometry of the `joint_target` feature's IK and the deadband the action map inverts.
+    /// None: the configured machine's, never a randomised episode's variant.
+    assumed: Option<(ExcavatorParams, f64)>,
     target: Target,
     rng: ChaCha8Rng,
     steps: usize,
@@ -90,7 +91,7 @@ impl ExcavatorEnv {
         Self {
             params,
             machine,
-            ik_geometry: None,
+            assumed: None,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
             target,
@@ -112,9 +113,10 @@ impl ExcavatorEnv {
         self
     }
 
-    /// The geometry the IK view assumes (default: the configured machine's).
-    pub fn set_ik_geometry(&mut self, geometry: ExcavatorParams) {
-        self.ik_geometry = Some(geometry);
+    /// The geometry the IK view and the deadband the action map assume (default: the
+    /// configured machine's).
+    pub fn set_assumed(&mut self, geometry: ExcavatorParams, deadband: f64) {
+        self.assumed = Some((geometry, deadband));
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -200,7 +202,9 @@ impl ExcavatorEnv {
 
     /// Deadband δ the action map inverts (0 without `deadband_compensation`).
     fn compensated_deadband(&self) -> f64 {
-        if self.params.deadband_compensation { self.machine.actuator.deadband } else { 0.0 }
+        // the configured machine's, never a randomised episode's variant
+        let assumed = self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1);
+        if self.params.deadband_compensation { assumed } else { 0.0 }
     }
 
     /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
@@ -225,7 +229,7 @@ impl ExcavatorEnv {
             errors: &self.errors,
             action: &self.action,
             past: &self.past,
-            ik_geometry: self.ik_geometry.as_ref().unwrap_or(&self.nominal.0),
+            ik_geometry: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
         };
         self.params.obs.write(&view, obs);
     }

@@ -428,7 +428,7 @@ mod tests {
         assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
         // an IK that assumes another geometry sees an error where there is none
         let mut e2 = e.clone();
-        e2.set_ik_geometry(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() });
+        e2.set_assumed(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() }, e.machine().actuator.deadband);
         e2.reset_to(q, target, &mut obs);
         assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
         // the boom 5 mrad low and the target moving at 0.3 m/s along -y
