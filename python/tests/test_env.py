@@ -1,0 +1,118 @@
+"""The gymnasium binding against the CLI: the same episodes bit for bit, the same evaluation,
+gymnasium's own checks, the vector env's autoreset and errors that name what is wrong.
+
+    pip install ./python pytest && cargo build --release && pytest python/tests
+"""
+
+import csv
+import io
+import json
+import os
+import pathlib
+import subprocess
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import excavator_rl
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
+
+
+def cli(*args, stdin=None):
+    return subprocess.run([BIN, *args], input=stdin, text=True, check=True, capture_output=True).stdout
+
+
+def test_gymnasium_check_env():
+    env = excavator_rl.ExcavatorEnv(overrides=["env.episode_steps=64"], render_mode="rgb_array")
+    check_env(env, skip_render_check=False)
+    assert env.observation_space.shape == (sum(e["width"] for e in env.obs_layout),)
+
+
+def test_fixed_actions_give_the_cli_rollout_bit_for_bit():
+    steps, seed = 40, 7
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, 4)).astype(np.float32)
+    sets = ["env.episode_steps=40"]
+    text = cli("rollout", "--config", "td3_independent", "--set", sets[0], "--seed", str(seed),
+               stdin="".join(json.dumps([float(a) for a in row]) + "\n" for row in actions))
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert len(rows) == steps + 1
+    n_obs = sum(c.startswith("obs_") for c in rows[0])
+    want_obs = lambda r: np.array([float(r[f"obs_{j}"]) for j in range(n_obs)], np.float32)
+
+    env = excavator_rl.ExcavatorEnv(config="td3_independent", overrides=sets)
+    obs, _ = env.reset(seed=seed)
+    assert obs.dtype == np.float32 and np.array_equal(obs, want_obs(rows[0]))
+    for k, a in enumerate(actions, start=1):
+        obs, reward, terminated, truncated, info = env.step(a)
+        r = rows[k]
+        assert np.array_equal(obs, want_obs(r)), f"step {k}"
+        assert reward == float(r["reward"]), f"step {k}"
+        assert (terminated, truncated) == (r["terminated"] == "1", r["truncated"] == "1"), f"step {k}"
+        assert sum(info["reward_terms"]) == pytest.approx(reward, rel=1e-12, abs=1e-12)
+    # the paper's time-out, not a failure: kept apart
+    assert truncated and not terminated
+
+
+def test_config_as_toml_text_and_overrides_are_validated():
+    text = (ROOT / "configs" / "td3_independent.toml").read_text()
+    env = excavator_rl.ExcavatorEnv(config=text, overrides=["env.episode_steps=8"])
+    assert "episode_steps = 8" in env.config
+    with pytest.raises(ValueError, match="no_such_key"):
+        excavator_rl.ExcavatorEnv(overrides=["env.no_such_key=1"])
+    with pytest.raises(ValueError, match="episode_steps"):
+        excavator_rl.ExcavatorEnv(overrides=["env.episode_steps=-3"])
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        env.step(np.array([np.nan, 0, 0, 0], np.float32))
+
+
+def test_render():
+    assert excavator_rl.ExcavatorEnv().render() is None
+    env = excavator_rl.ExcavatorEnv(render_mode="rgb_array")
+    env.reset(seed=3)
+    img = env.render()
+    assert img.shape == (256, 256, 3) and img.dtype == np.uint8
+    assert (img != 255).any(), "the arm is drawn"
+
+
+def test_vector_env_autoresets_and_returns_final_obs():
+    n, length = 3, 5
+    v = excavator_rl.VectorEnv(n, overrides=[f"env.episode_steps={length}"])
+    assert isinstance(v, gym.vector.VectorEnv)
+    obs, _ = v.reset(seed=11)
+    assert obs.shape == (n, v.single_observation_space.shape[0])
+    first = obs.copy()
+    act = np.zeros((n, 4), np.float32)
+    for k in range(1, length + 1):
+        obs, rew, term, trunc, info = v.step(act)
+        assert rew.shape == (n,) and term.dtype == bool
+        if k < length:
+            assert not trunc.any() and "final_obs" not in info
+    assert trunc.all() and not term.any()
+    assert info["_final_obs"].all()
+    final = info["final_obs"]
+    assert np.isfinite(final).all() and not np.array_equal(final, obs)
+    # the same seed gives the same episodes; every env its own
+    w = excavator_rl.VectorEnv(n, overrides=[f"env.episode_steps={length}"])
+    again, _ = w.reset(seed=11)
+    assert np.array_equal(again, first)
+    assert not np.array_equal(first[0], first[1])
+
+
+def test_evaluate_equals_the_cli():
+    for kw, args in [({}, []), ({"controller": "ik"}, ["--controller", "ik"]),
+                     ({"model": "td3_euclidean"}, ["--model", "td3_euclidean"]),
+                     ({"controller": "ik", "controller_machine": "td3_independent", "config": "robust_links_plus10"},
+                      ["--controller", "ik", "--controller-machine", "td3_independent", "--config", "robust_links_plus10"])]:
+        got = excavator_rl.evaluate(traj="all", **kw)
+        want = json.loads(cli("eval", "--traj", "all", "--format", "json", *args))["results"]
+        assert [g["trajectory"] for g in got] == [w["trajectory"] for w in want]
+        for g, w in zip(got, want):
+            for key in ("rmse_cm", "max_err_cm", "mean_err_cm"):
+                assert abs(g[key] - w[key]) <= 1e-9, (kw, key)
+    with pytest.raises(ValueError, match="no_such_path"):
+        excavator_rl.evaluate(traj="no_such_path")
