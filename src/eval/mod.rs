@@ -194,6 +194,7 @@ pub fn rollout_observed(
     let mut obs = vec![0.0f32; env.params.obs.obs_dim()];
     env.reset_to(q0, traj.at(0.0), &mut obs);
     let n_settle = (p.settle_s / dt).round() as i64;
+    let preview_s = env.preview_steps() as f64 * dt;
     let n_track = (traj.duration_s() / dt).ceil() as i64;
     let mut out = Vec::with_capacity((n_settle + n_track) as usize);
     ctl.reset();
@@ -209,6 +210,7 @@ pub fn rollout_observed(
         } else {
             (traj.at(t_next + 0.5 * dt) - traj.at(t_next - 0.5 * dt)) / dt
         };
+        env.set_preview(traj.at(t_next + preview_s));
         env.step_driven(&u, target, vel, &mut obs);
         let m = env.machine();
         let (tip, q) = (m.pose().tip, m.q());

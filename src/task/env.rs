@@ -15,6 +15,7 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// The `[env]` config section.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -28,6 +29,8 @@ pub struct EnvParams {
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
     /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke.
     pub action_scale: [f64; N_JOINTS],
+    /// How |a| maps to the stroke before the deadband: `linear` (scale·|a|) or `cubic`.
+    pub action_map: ActionMap,
     /// Invert the valve deadband δ of the machine driven, as a calibrated valve map would:
     /// |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is proportional to the
     /// action with no dead zone (a = 0 still gives u = 0).
@@ -44,6 +47,7 @@ impl Default for EnvParams {
             control_dt_s: 0.05,
             episode_steps: 2048,
             action_scale: [1.0; N_JOINTS],
+            action_map: ActionMap::Linear,
             deadband_compensation: false,
             region: WorkRegion::default(),
             targets: TargetParams::default(),
@@ -52,8 +56,52 @@ impl Default for EnvParams {
     }
 }
 
+/// The actor's |a| ∈ [0, 1] as a fraction of the valve stroke, before the deadband.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionMap {
+    /// scale·|a|: at most `action_scale` of the stroke.
+    #[default]
+    Linear,
+    /// scale·|a| + (1 - scale)·|a|³: the slope `action_scale` near rest (the fine control of
+    /// `linear`) and the full stroke at |a| = 1 (full speed for long moves).
+    Cubic,
+}
+
+impl ActionMap {
+    fn stroke(self, x: f64, scale: f64) -> f64 {
+        match self {
+            Self::Linear => scale * x,
+            Self::Cubic => scale * x + (1.0 - scale) * x * x * x,
+        }
+    }
+
+    /// The |a| whose stroke is `m` (saturating at 1).
+    fn inverse(self, m: f64, scale: f64) -> f64 {
+        match self {
+            Self::Linear => m / scale,
+            // stroke is increasing on [0, 1]: bisection, 50 halvings (below 1e-15)
+            Self::Cubic => {
+                let (mut lo, mut hi) = (0.0, 1.0);
+                if self.stroke(1.0, scale) <= m {
+                    return 1.0;
+                }
+                for _ in 0..50 {
+                    let mid = 0.5 * (lo + hi);
+                    if self.stroke(mid, scale) < m { lo = mid } else { hi = mid }
+                }
+                0.5 * (lo + hi)
+            }
+        }
+    }
+}
+
 /// Names of the logged reward components (columns of progress.csv).
 pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_m"];
+
+/// The target generator running ahead and the (position, velocity) states between it and
+/// the target, oldest first.
+type Ahead = (Target, VecDeque<(Vector3<f64>, Vector3<f64>)>);
 
 /// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
 #[derive(Clone, Serialize, Deserialize)]
@@ -70,6 +118,14 @@ pub struct ExcavatorEnv {
     /// None: the configured machine's, never a randomised episode's variant.
     assumed: Option<(ExcavatorParams, f64)>,
     target: Target,
+    /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
+    /// target, and the states between (the target's next ones, oldest first); the target
+    /// takes them one per step. Empty without the feature.
+    #[serde(default)]
+    ahead: Option<Ahead>,
+    /// P̂(t + preview_s): the generator's position in training, the path's in evaluation.
+    #[serde(default)]
+    preview: Vector3<f64>,
     rng: ChaCha8Rng,
     steps: usize,
     /// The current action U, actor units.
@@ -94,6 +150,8 @@ impl ExcavatorEnv {
             assumed: None,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
+            ahead: None,
+            preview: target.pos,
             target,
             action: [0.0; N_JOINTS],
             past: vec![[0.0; N_JOINTS]; n_past],
@@ -140,9 +198,41 @@ impl ExcavatorEnv {
         self.machine.reset(q);
         self.clear_past();
         self.target = Target::at(target);
+        self.preview = target;
         self.steps = 0;
         self.update_terms();
         self.observe(obs);
+    }
+
+    /// Steps the `target_preview` feature looks ahead: `obs.preview_s` in control steps (0
+    /// without the feature).
+    pub fn preview_steps(&self) -> usize {
+        let o = &self.params.obs;
+        if o.has("target_preview") { ((o.preview_s / self.params.control_dt_s).round() as usize).max(1) } else { 0 }
+    }
+
+    /// The target `preview_steps` ahead, for the next `step_driven` (evaluation: the path's).
+    pub fn set_preview(&mut self, preview: Vector3<f64>) {
+        self.preview = preview;
+    }
+
+    /// Run the target generator `preview_steps` ahead of a fresh target (training episodes);
+    /// the buffer of states between is reused from episode to episode.
+    fn start_preview(&mut self) {
+        self.preview = self.target.pos;
+        let n = self.preview_steps();
+        if n == 0 {
+            return;
+        }
+        let (generator, queue) = self.ahead.get_or_insert_with(|| (self.target.clone(), VecDeque::with_capacity(n)));
+        *generator = self.target.clone();
+        queue.clear();
+        let p = &self.params;
+        for _ in 0..n {
+            generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+            queue.push_back((generator.pos, generator.vel));
+        }
+        self.preview = generator.pos;
     }
 
     /// One step with the target given by the caller (evaluation along a path).
@@ -207,16 +297,18 @@ impl ExcavatorEnv {
         if self.params.deadband_compensation { assumed } else { 0.0 }
     }
 
-    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)·stroke(|a|)),
+    /// stroke(x) = scale_j·x for the linear map.
     pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
-        let (db, a) = (self.compensated_deadband(), a * self.params.action_scale[j]);
-        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * a.abs()) }
+        let (db, scale) = (self.compensated_deadband(), self.params.action_scale[j]);
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * self.params.action_map.stroke(a.abs(), scale)) }
     }
 
     /// The action that gives valve command `u` (the inverse map, saturating at ±1).
     pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
         let db = self.compensated_deadband();
-        let mag = ((u.abs() - db) / (1.0 - db)).max(0.0) / self.params.action_scale[j];
+        let stroke = ((u.abs() - db) / (1.0 - db)).max(0.0);
+        let mag = self.params.action_map.inverse(stroke, self.params.action_scale[j]);
         (u.signum() * mag).clamp(-1.0, 1.0)
     }
 
@@ -226,6 +318,7 @@ impl ExcavatorEnv {
             machine: &self.machine,
             target: &self.target.pos,
             target_vel: &self.target.vel,
+            preview: &self.preview,
             errors: &self.errors,
             action: &self.action,
             past: &self.past,
@@ -261,6 +354,7 @@ impl Env for ExcavatorEnv {
         };
         let other = region.sample(&mut self.rng);
         self.target = Target::at(if self.params.targets.start_on_tip { start } else { other });
+        self.start_preview();
         self.machine.reset(q);
         self.clear_past();
         self.steps = 0;
@@ -271,7 +365,16 @@ impl Env for ExcavatorEnv {
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         self.apply(action);
         let p = &self.params;
-        self.target.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+        match &mut self.ahead {
+            None => self.target.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng),
+            // the target takes the oldest state ahead; the generator draws one more
+            Some((generator, queue)) => {
+                (self.target.pos, self.target.vel) = queue.pop_front().expect("preview_steps >= 1 states ahead");
+                generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+                queue.push_back((generator.pos, generator.vel));
+                self.preview = generator.pos;
+            }
+        }
         self.finish(obs)
     }
 
@@ -479,6 +582,59 @@ mod tests {
                     let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
                     assert!(exc.inverse_vertical(&p).is_ok(), "{p:?}");
                 }
+            }
+        }
+    }
+
+    /// With `target_preview` a training episode's target reaches, `preview_steps` later,
+    /// the point the feature showed; the observation holds P̂(t + preview) - P̂(t).
+    #[test]
+    fn the_preview_is_where_the_target_goes() {
+        let mut p = with_features(&["tip", "target", "target_preview"]);
+        p.targets.static_prob = 0.0; // moving segments: the preview differs from the target
+        let mut e =
+            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default());
+        let n = e.preview_steps();
+        assert_eq!(n, 9, "0.45 s at 0.05 s");
+        let mut obs = vec![0.0f32; e.obs_dim()];
+        e.reset(3, &mut obs);
+        let mut seen = vec![e.preview];
+        let mut moved = 0.0f64;
+        for k in 0..300 {
+            e.step(&[0.0; 4], &mut obs);
+            let shown = Vector3::new(obs[6] as f64, obs[7] as f64, obs[8] as f64) * super::super::obs::ERR_SCALE_M;
+            assert!((shown - (e.preview - e.target.pos)).norm() < 1e-6);
+            seen.push(e.preview);
+            if k + 1 >= n {
+                assert_eq!(e.target.pos, seen[k + 1 - n], "step {k}");
+            }
+            moved = moved.max((e.preview - e.target.pos).norm());
+        }
+        assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
+    }
+
+    /// The cubic map: the linear map's slope at rest, the full stroke at |a| = 1, and its
+    /// inverse gives the action back.
+    #[test]
+    fn cubic_action_map_reaches_the_full_stroke() {
+        let mut p = with_features(&["tip"]);
+        (p.action_scale, p.action_map, p.deadband_compensation) = ([0.15, 0.3, 0.5, 0.3], ActionMap::Cubic, true);
+        let e = ExcavatorEnv::new(
+            ExcavatorParams::default(),
+            ActuatorParams::default(),
+            p.clone(),
+            RewardParams::default(),
+        );
+        let db = e.machine().actuator.deadband;
+        for j in 0..4 {
+            assert!(
+                (e.command_for_action(j, 1.0) - 1.0).abs() < 1e-12
+                    && (e.command_for_action(j, -1.0) + 1.0).abs() < 1e-12
+            );
+            let slope = (e.command_for_action(j, 1e-4) - db) / 1e-4;
+            assert!((slope - (1.0 - db) * p.action_scale[j]).abs() < 1e-6, "joint {j}: slope {slope}");
+            for a in [-0.9, -0.3, 0.02, 0.5, 0.99] {
+                assert!((e.action_for_command(j, e.command_for_action(j, a)) - a).abs() < 1e-12, "joint {j}, a {a}");
             }
         }
     }

@@ -33,6 +33,8 @@ pub struct ObsParams {
     pub joint_target_scale_rad: f64,
     /// How many past commands `past_commands` holds.
     pub past_commands: usize,
+    /// How far ahead `target_preview` looks, s (rounded to control steps).
+    pub preview_s: f64,
 }
 
 impl Default for ObsParams {
@@ -42,6 +44,7 @@ impl Default for ObsParams {
             fine_error_scale_m: 0.05,
             joint_target_scale_rad: 0.01,
             past_commands: 3,
+            preview_s: 0.45,
         }
     }
 }
@@ -98,6 +101,10 @@ impl ObsParams {
         if !(1..=16).contains(&self.past_commands) {
             return Some(("env.obs.past_commands", format!("must be in 1..=16, got {}", self.past_commands)));
         }
+        // the generator runs this far ahead of the target: a few seconds at most
+        if !(self.preview_s > 0.0 && self.preview_s <= 10.0) {
+            return Some(("env.obs.preview_s", format!("must be in (0, 10] s, got {}", self.preview_s)));
+        }
         None
     }
 }
@@ -107,6 +114,8 @@ pub struct View<'a> {
     pub machine: &'a Excavator,
     pub target: &'a Vector3<f64>,
     pub target_vel: &'a Vector3<f64>,
+    /// The target `preview_s` ahead, P̂(t + preview_s).
+    pub preview: &'a Vector3<f64>,
     /// The reward's term errors of this pose (computed once per step by the env).
     pub errors: &'a TermErrors,
     /// The current action U, actor units.
@@ -136,7 +145,7 @@ fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
 }
 
 /// Every feature there is, in the order of the recommended preset's observation.
-pub const FEATURES: [Feature; 12] = [
+pub const FEATURES: [Feature; 13] = [
     Feature {
         name: "tip",
         doc: "bucket tip position P (x, y, z) / scale",
@@ -268,6 +277,15 @@ pub const FEATURES: [Feature; 12] = [
         scale: |_| None,
         write: |v, _, o| put(o, v.past.iter().flatten().copied()),
     },
+    Feature {
+        name: "target_preview",
+        doc: "where the target goes next, (P̂(t + `env.obs.preview_s`) - P̂(t)) / scale: the \
+              path ahead by about the dead time plus the lag, as the IK reference previews it",
+        unit: "m",
+        width: |_| 3,
+        scale: |_| Some(ERR_SCALE_M),
+        write: |v, _, o| put(o, (v.preview - v.target).iter().map(|x| x / ERR_SCALE_M)),
+    },
 ];
 
 /// The feature table of docs/config.md (a Markdown table, at the default settings).
@@ -347,12 +365,13 @@ mod tests {
         let p = e.params.obs.clone();
         let layout = p.layout();
         assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
-        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12);
+        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3);
         let mut obs = vec![f32::NAN; p.obs_dim()];
         let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
         e.reset_to(q, tgt, &mut obs);
         for k in 0..30 {
             let a = [(k as f32 * 0.3).sin(), 0.5, -0.4, 0.2];
+            e.set_preview(tgt + Vector3::new(0.0, 0.01 * (k + 9) as f64, 0.0));
             e.step_driven(&a, tgt + Vector3::new(0.0, 0.01 * k as f64, 0.0), Vector3::new(0.0, 0.2, 0.0), &mut obs);
         }
         assert!(obs.iter().all(|v| v.is_finite()));

@@ -96,8 +96,8 @@ impl Trajectory {
     }
 
     /// Resolve a `--traj` argument: a CSV file, a folder of them (every `*.csv`, by name),
-    /// or a name: `linear`, `slope`, `all`, `unseen`, a shipped path (`linear_lv0`). A file
-    /// wins over a name.
+    /// or a name: `linear`, `slope`, `all`, `unseen`, `fast`, a shipped path (`linear_lv0`). A
+    /// file wins over a name.
     pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
         let path = Path::new(spec);
         if path.is_dir() {
@@ -118,12 +118,13 @@ impl Trajectory {
             "all" => pick(""),
             // the default working region, whatever region a policy trained in: one fixed set
             "unseen" => Ok(unseen_set(&WorkRegion::default())),
+            "fast" => fast_set(exc),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
                     let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
                     Err(Error::Input(format!(
-                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, {}",
+                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, fast, {}",
                         quote(s),
                         names.join(", ")
                     )))
@@ -298,6 +299,28 @@ pub fn unseen_set(region: &WorkRegion) -> Vec<Trajectory> {
     v
 }
 
+/// Speeds of the `fast` set, m/s (the shipped paths move at 0.3; training targets at most 0.5).
+pub const FAST_SPEEDS_M_S: [f64; 3] = [0.4, 0.45, 0.5];
+
+/// The `fast` set: `linear_lv1` and `slope_lv1` with time scaled so that they move at each
+/// of `FAST_SPEEDS_M_S`, named `linear_lv1_v040` etc.
+pub fn fast_set(exc: &ExcavatorParams) -> Result<Vec<Trajectory>, Error> {
+    let mut out = Vec::new();
+    for base in ["linear_lv1", "slope_lv1"] {
+        let text = SHIPPED.iter().find(|(n, _)| *n == base).expect("a shipped path").1;
+        let tr = Trajectory::parse(&format!("{base}.csv"), text, exc)?;
+        for v in FAST_SPEEDS_M_S {
+            let f = SHIPPED_SPEED_M_S / v;
+            let name = format!("{base}_v{:03}", (v * 100.0).round() as u32);
+            out.push(Trajectory { name, t: tr.t.iter().map(|t| t * f).collect(), p: tr.p.clone() });
+        }
+    }
+    Ok(out)
+}
+
+/// The speed of the shipped paths, m/s.
+const SHIPPED_SPEED_M_S: f64 = 0.3;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -324,6 +347,13 @@ mod tests {
         }
         assert_eq!(Trajectory::resolve("linear", &exc()).unwrap().len(), 4);
         assert_eq!(Trajectory::resolve("slope", &exc()).unwrap().len(), 3);
+        // the fast set: the same points, time scaled to the speed in the name
+        let fast = Trajectory::resolve("fast", &exc()).unwrap();
+        assert_eq!(fast.len(), 6);
+        let base = &Trajectory::resolve("linear_lv1", &exc()).unwrap()[0];
+        let f040 = fast.iter().find(|t| t.name == "linear_lv1_v040").unwrap();
+        assert_eq!(f040.p, base.p);
+        assert!((f040.duration_s() * 0.4 - base.duration_s() * 0.3).abs() < 1e-9);
     }
 
     #[test]
