@@ -10,7 +10,6 @@ use crate::config::Config;
 use crate::error::Error;
 use crate::nn::{Mlp, OutAct};
 use crate::sim::N_JOINTS;
-use crate::task::env::ActionMap;
 use crate::tensors::{Loaded, State, TensorBag};
 use std::collections::HashMap;
 use std::path::Path;
@@ -29,11 +28,7 @@ pub fn policy_meta(cfg: &Config, obs_dim: usize, act_dim: usize) -> HashMap<Stri
         (
             "action".to_string(),
             format!(
-                "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket; valve command = {} {:?}{}",
-                match cfg.env.action_map {
-                    ActionMap::Linear => "action x",
-                    ActionMap::Cubic => "s·a + (1 - s)·a³ with s =",
-                },
+                "normalised velocity commands in [-1, 1]: swing, boom, arm, bucket; valve command = action x {:?}{}",
                 cfg.env.action_scale,
                 if cfg.env.deadband_compensation { ", through the inverse of the valve deadband" } else { "" }
             ),

@@ -29,8 +29,6 @@ pub struct EnvParams {
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
     /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke.
     pub action_scale: [f64; N_JOINTS],
-    /// How |a| maps to the stroke before the deadband: `linear` (scale·|a|) or `cubic`.
-    pub action_map: ActionMap,
     /// Invert the valve deadband δ of the machine driven, as a calibrated valve map would:
     /// |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is proportional to the
     /// action with no dead zone (a = 0 still gives u = 0).
@@ -47,51 +45,10 @@ impl Default for EnvParams {
             control_dt_s: 0.05,
             episode_steps: 2048,
             action_scale: [1.0; N_JOINTS],
-            action_map: ActionMap::Linear,
             deadband_compensation: false,
             region: WorkRegion::default(),
             targets: TargetParams::default(),
             obs: ObsParams::default(),
-        }
-    }
-}
-
-/// The actor's |a| ∈ [0, 1] as a fraction of the valve stroke, before the deadband.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ActionMap {
-    /// scale·|a|: at most `action_scale` of the stroke.
-    #[default]
-    Linear,
-    /// scale·|a| + (1 - scale)·|a|³: the slope `action_scale` near rest (the fine control of
-    /// `linear`) and the full stroke at |a| = 1 (full speed for long moves).
-    Cubic,
-}
-
-impl ActionMap {
-    fn stroke(self, x: f64, scale: f64) -> f64 {
-        match self {
-            Self::Linear => scale * x,
-            Self::Cubic => scale * x + (1.0 - scale) * x * x * x,
-        }
-    }
-
-    /// The |a| whose stroke is `m` (saturating at 1).
-    fn inverse(self, m: f64, scale: f64) -> f64 {
-        match self {
-            Self::Linear => m / scale,
-            // stroke is increasing on [0, 1]: bisection, 50 halvings (below 1e-15)
-            Self::Cubic => {
-                let (mut lo, mut hi) = (0.0, 1.0);
-                if self.stroke(1.0, scale) <= m {
-                    return 1.0;
-                }
-                for _ in 0..50 {
-                    let mid = 0.5 * (lo + hi);
-                    if self.stroke(mid, scale) < m { lo = mid } else { hi = mid }
-                }
-                0.5 * (lo + hi)
-            }
         }
     }
 }
@@ -297,18 +254,16 @@ impl ExcavatorEnv {
         if self.params.deadband_compensation { assumed } else { 0.0 }
     }
 
-    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)·stroke(|a|)),
-    /// stroke(x) = scale_j·x for the linear map.
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
     pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
-        let (db, scale) = (self.compensated_deadband(), self.params.action_scale[j]);
-        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * self.params.action_map.stroke(a.abs(), scale)) }
+        let (db, a) = (self.compensated_deadband(), a * self.params.action_scale[j]);
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * a.abs()) }
     }
 
     /// The action that gives valve command `u` (the inverse map, saturating at ±1).
     pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
         let db = self.compensated_deadband();
-        let stroke = ((u.abs() - db) / (1.0 - db)).max(0.0);
-        let mag = self.params.action_map.inverse(stroke, self.params.action_scale[j]);
+        let mag = ((u.abs() - db) / (1.0 - db)).max(0.0) / self.params.action_scale[j];
         (u.signum() * mag).clamp(-1.0, 1.0)
     }
 
@@ -611,31 +566,5 @@ mod tests {
             moved = moved.max((e.preview - e.target.pos).norm());
         }
         assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
-    }
-
-    /// The cubic map: the linear map's slope at rest, the full stroke at |a| = 1, and its
-    /// inverse gives the action back.
-    #[test]
-    fn cubic_action_map_reaches_the_full_stroke() {
-        let mut p = with_features(&["tip"]);
-        (p.action_scale, p.action_map, p.deadband_compensation) = ([0.15, 0.3, 0.5, 0.3], ActionMap::Cubic, true);
-        let e = ExcavatorEnv::new(
-            ExcavatorParams::default(),
-            ActuatorParams::default(),
-            p.clone(),
-            RewardParams::default(),
-        );
-        let db = e.machine().actuator.deadband;
-        for j in 0..4 {
-            assert!(
-                (e.command_for_action(j, 1.0) - 1.0).abs() < 1e-12
-                    && (e.command_for_action(j, -1.0) + 1.0).abs() < 1e-12
-            );
-            let slope = (e.command_for_action(j, 1e-4) - db) / 1e-4;
-            assert!((slope - (1.0 - db) * p.action_scale[j]).abs() < 1e-6, "joint {j}: slope {slope}");
-            for a in [-0.9, -0.3, 0.02, 0.5, 0.99] {
-                assert!((e.action_for_command(j, e.command_for_action(j, a)) - a).abs() < 1e-12, "joint {j}, a {a}");
-            }
-        }
     }
 }
