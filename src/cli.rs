@@ -92,7 +92,7 @@ pub enum Cmd {
         #[arg(long, value_enum, default_value = "policy")]
         controller: ControllerArg,
         /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
-        /// slope, all, unseen, linear_lv0..3, slope_lv0..2 (a file wins over a name)
+        /// slope, all, unseen, fast, linear_lv0..3, slope_lv0..2 (a file wins over a name)
         #[arg(long, default_value = "all")]
         traj: Vec<String>,
         /// Machine/actuator/eval sections to evaluate on (another excavator).

@@ -78,7 +78,7 @@ fn steady_state_allocations() {
     assert_eq!(allocs() - before, 0, "env steps allocate");
 
     // the training loop with TD3 updates: Table I nets at batch 256 (the default config), and
-    // the recommended preset (55 inputs with the IK view, 2 x 64 nets, batch 128)
+    // the recommended preset (58 inputs with the IK view, 2 x 64 nets, batch 128)
     let preset =
         Config::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/td3_independent.toml")))
             .expect("preset");

@@ -284,11 +284,11 @@ fn quick_preset_learns() {
         serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
     let linear: Vec<f64> = results(&written).iter().filter(|r| r.0.starts_with("linear")).map(|r| r.1).collect();
     let mean = linear.iter().sum::<f64>() / linear.len() as f64;
-    // measured: 3.7 cm; an actor that does not move scores about 200 cm
+    // measured: 2.7 cm; an actor that does not move scores about 200 cm
     assert!(mean < 80.0, "linear rmse {mean:.1} cm");
 }
 
-/// `bench --config` measures that config's env and nets (the preset: 55 inputs, batch 128)
+/// `bench --config` measures that config's env and nets (the preset: 58 inputs, batch 128)
 /// and its real train loop, and reports every figure as a positive rate, and the measured FMA
 /// ceiling; a missing config is a bad input (exit 2).
 #[test]
@@ -298,7 +298,7 @@ fn bench_json_for_a_config() {
     let o = run(&["bench", "--reps", "1", "--format", "json", "--config", &cfg, "--loop-steps", "12000"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
-    assert_eq!(j["obs_dim"], 55);
+    assert_eq!(j["obs_dim"], 58);
     assert_eq!(j["batch_size"], 128);
     for key in [
         "env_steps_per_s",

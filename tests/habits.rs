@@ -125,7 +125,7 @@ fn act_drives_the_policy_line_by_line() {
         .unwrap();
     let (mut input, mut output) = (child.stdin.take().unwrap(), BufReader::new(child.stdout.take().unwrap()));
     for k in 0..3 {
-        let obs: Vec<f64> = (0..55).map(|i| ((i + k) as f64 * 0.37).sin() * 0.5).collect();
+        let obs: Vec<f64> = (0..58).map(|i| ((i + k) as f64 * 0.37).sin() * 0.5).collect();
         writeln!(input, "{}", serde_json::to_string(&obs).unwrap()).unwrap();
         input.flush().unwrap();
         let mut line = String::new();
@@ -137,7 +137,7 @@ fn act_drives_the_policy_line_by_line() {
     drop(input);
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("stdin line 4: expected 55 finite numbers"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("stdin line 4: expected 58 finite numbers"), "{}", stderr(&o));
 }
 
 /// `rollout` replays actions in one episode: the same CSV for the same seed, another for
@@ -164,7 +164,7 @@ fn rollout_replays_actions_in_one_episode() {
     let text = String::from_utf8(a.stdout).unwrap();
     let rows: Vec<&str> = text.lines().collect();
     assert_eq!(rows.len(), 5, "header, the reset, 3 steps");
-    assert!(rows[0].starts_with("step,reward,terminated,truncated,obs_0,") && rows[0].ends_with(",obs_54"));
+    assert!(rows[0].starts_with("step,reward,terminated,truncated,obs_0,") && rows[0].ends_with(",obs_57"));
     assert!(rows[4].starts_with("3,") && rows[4].split(',').nth(3) == Some("1"), "truncated at the end: {}", rows[4]);
     let o = rollout("7", &(actions.to_string() + "[0, 0, 0, 0]\n"));
     assert_eq!(o.status.code(), Some(2));
@@ -258,7 +258,7 @@ fn logged_observations_replay_through_act() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let (a0, o0) =
         (header.iter().position(|h| *h == "action_0").unwrap(), header.iter().position(|h| *h == "obs_0").unwrap());
-    assert_eq!(header.len() - o0, 55, "the recommended policy's 55 inputs");
+    assert_eq!(header.len() - o0, 58, "the recommended policy's 58 inputs");
     let rows: Vec<Vec<&str>> = lines.take(50).map(|l| l.split(',').collect()).collect();
     let mut child =
         bin().args(["act"]).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();

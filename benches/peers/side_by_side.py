@@ -2,7 +2,7 @@
 Stable-Baselines3 (PyTorch) and SBX (JAX), with the same nets and batch, for two shapes:
 - table1: actor 17-180-180-180-4, two critics 21-180-180-180-1, batch 256
   (configs/bench_peers.toml); with it, excavator-rl with Table I's nets (critic 2 64-180-180);
-- recommended: actor 55-64-64-4, critics 59-64-64, batch 128 (configs/td3_independent.toml,
+- recommended: actor 58-64-64-4, critics 62-64-64, batch 128 (configs/td3_independent.toml,
   whose update also carries its recipe: per-term critic outputs, 3-step targets, CAPS);
 on one thread (`taskset -c 0`) and two (`taskset -c 0,1`), in ROUNDS interleaved rounds, so
 that all of them see the same state of a machine whose speed changes within minutes. Prints

@@ -1,7 +1,7 @@
 """TD3 gradient updates per second of Stable-Baselines3 (PyTorch) and SBX (JAX), with the
 shapes of excavator-rl: `--shape table1` as `bench --config configs/bench_peers.toml`
 (17 observations, actor and both critics 3 x 180 hidden, batch 256), `--shape recommended`
-as `bench --config configs/td3_independent.toml` (55 observations, 2 x 64, batch 128); 4
+as `bench --config configs/td3_independent.toml` (58 observations, 2 x 64, batch 128); 4
 actions, policy delay 2.
 
 Each figure: the median of REPS timings of UPDATES updates (`model.train`, which samples the
@@ -23,7 +23,7 @@ import numpy as np
 
 ACT_DIM = 4
 # observation width, hidden layers, batch
-SHAPES = {"table1": (17, [180, 180, 180], 256), "recommended": (55, [64, 64], 128)}
+SHAPES = {"table1": (17, [180, 180, 180], 256), "recommended": (58, [64, 64], 128)}
 
 
 class ShapeEnv(gym.Env):

@@ -275,16 +275,17 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    /// A file of the first format (observation flags, target keys in [env]) loads with the
-    /// same actor and the config the recommended preset gives today.
+    /// A file of the first format (observation flags, target keys in [env]) loads with its
+    /// 55-input actor and the config of the recommended preset of its time: today's without
+    /// the target preview and with episodes starting on the tip.
     #[test]
     fn v1_files_load_through_the_migration() {
         let data = Path::new(env!("CARGO_MANIFEST_DIR"));
         let old = load_policy(&data.join("tests/data/policy_v1.safetensors")).unwrap();
-        let new = load_policy(&data.join("models/td3_independent.safetensors")).unwrap();
-        assert_eq!(old.actor, new.actor);
-        assert_eq!(old.config, new.config);
+        assert_eq!(old.actor.sizes, [55, 64, 64, 4]);
         let mut preset = Config::load(&data.join("configs/td3_independent.toml")).unwrap();
+        preset.env.obs.features.retain(|f| f.feature().name != "target_preview");
+        preset.env.targets.start_on_tip = true;
         preset.train.seed = old.config.train.seed;
         assert_eq!(old.config, preset);
         let err = migrate_v1("[reward]\naction_rate_cost = 0.5\n").unwrap_err();
