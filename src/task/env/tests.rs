@@ -1,0 +1,195 @@
+//! Tests of `task::env`.
+
+use super::*;
+
+const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
+
+fn env(params: EnvParams) -> ExcavatorEnv {
+    ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), params, RewardParams::default())
+}
+
+/// `reset_to` a fixed pose and target, both returned (to drive and reset again with).
+fn at_rest(e: &mut ExcavatorEnv, obs: &mut [f32]) -> ([f64; N_JOINTS], Vector3<f64>) {
+    let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
+    e.reset_to(q, tgt, obs);
+    (q, tgt)
+}
+
+#[test]
+fn action_scale_joint_speeds_and_past_commands() {
+    let mut p = with_features(&[&TABLE_I[..], &["joint_speeds", "past_commands"]].concat());
+    (p.obs.past_commands, p.action_scale) = (2, [0.5, 0.25, 1.0, 1.0]);
+    let mut e = env(p);
+    assert_eq!(e.obs_dim(), 17 + 4 + 8);
+    let mut obs = vec![0.0f32; 29];
+    let (q, tgt) = at_rest(&mut e, &mut obs);
+    assert_eq!(&obs[17..29], &[0.0; 12]);
+    let a1 = [1.0f32, 1.0, -0.5, 0.0];
+    e.step_driven(&a1, tgt, Vector3::zeros(), &mut obs);
+    // the machine gets the scaled command; U and the history are in actor units
+    assert_eq!(e.machine().u, [0.5, 0.25, -0.5, 0.0]);
+    assert_eq!(&obs[6..10], &a1);
+    assert_eq!(&obs[21..29], &[0.0; 8]);
+    let a2 = [0.0f32, -1.0, 0.0, 0.5];
+    for _ in 0..10 {
+        e.step_driven(&a2, tgt, Vector3::zeros(), &mut obs);
+    }
+    assert_eq!(&obs[21..25], &a2, "newest past command first");
+    let exc = ExcavatorParams::default();
+    let boom_speed = e.machine().qdot()[1] / exc.boom_raise_speed_rad_s;
+    assert!((obs[18] as f64 - boom_speed).abs() < 1e-6 && boom_speed < -0.2, "{boom_speed}");
+    e.reset_to(q, tgt, &mut obs);
+    assert_eq!(&obs[17..29], &[0.0; 12], "a reset clears speeds and history");
+}
+
+#[test]
+fn deadband_compensation_makes_speed_proportional_to_the_action() {
+    let params = EnvParams { deadband_compensation: true, action_scale: [0.5; 4], ..Default::default() };
+    let mut e = env(params);
+    let mut obs = vec![0.0f32; 17];
+    let q = [0.2, 0.3, -1.7, 0.1];
+    let tgt = Vector3::new(6.0, 1.0, -0.5);
+    let m = |e: &ExcavatorEnv, a: f64| e.machine().speed_target(2, e.command_for_action(2, a));
+    let full = m(&e, 1.0);
+    assert!((full - 0.5 * ExcavatorParams::default().arm_speed_rad_s).abs() < 1e-12);
+    for a in [-0.7, -0.01, 0.01, 0.3] {
+        assert!((m(&e, a) - a * full).abs() < 1e-12, "a = {a}");
+        let u = e.command_for_action(2, a);
+        assert!((e.action_for_command(2, u) - a).abs() < 1e-12);
+    }
+    assert_eq!(e.command_for_action(2, 0.0), 0.0);
+    // a small action moves the joint (without compensation it would sit in the deadband)
+    e.reset_to(q, tgt, &mut obs);
+    for _ in 0..20 {
+        e.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+    }
+    assert!(e.machine().q()[2] > -1.7 + 0.01, "{}", e.machine().q()[2]);
+    let mut plain = env(EnvParams { action_scale: [0.5; 4], ..Default::default() });
+    plain.reset_to(q, tgt, &mut obs);
+    for _ in 0..20 {
+        plain.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
+    }
+    assert_eq!(plain.machine().q()[2], -1.7);
+}
+
+#[test]
+fn reward_terms_sum_to_the_reward() {
+    for (kind, n) in [(reward::RewardKind::Independent, 4), (reward::RewardKind::Euclidean, 2)] {
+        let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5, ..Default::default() };
+        let mut e =
+            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
+        let mut obs = vec![0.0f32; 17];
+        e.reset(4, &mut obs);
+        assert_eq!(e.reward_terms().len(), n, "{kind:?}: fixed from the start");
+        for k in 0..50 {
+            let a = (k as f32 * 0.3).sin();
+            let s = e.step(&[a, -a, 0.4, 0.2], &mut obs);
+            let t = e.reward_terms();
+            assert_eq!(t.len(), n);
+            assert!((t.iter().sum::<f64>() - s.reward).abs() < 1e-12, "{kind:?}: {t:?} vs {}", s.reward);
+            assert_eq!(t[n - 1], e.terms().r_act);
+            assert!(t[n - 1] < 0.0, "action cost is the last term");
+        }
+    }
+}
+
+#[test]
+fn training_targets_stay_in_region() {
+    let mut e = env(EnvParams::default());
+    let mut obs = vec![0.0f32; 17];
+    e.reset(3, &mut obs);
+    for k in 0..20_000 {
+        if e.step(&[0.0; 4], &mut obs).truncated {
+            e.reset(k, &mut obs);
+        }
+        assert!(e.params.region.contains(e.target()), "{:?}", e.target());
+    }
+}
+
+#[test]
+fn same_seed_same_episode() {
+    let run = |seed| {
+        let mut e = env(EnvParams::default());
+        let mut obs = vec![0.0f32; 17];
+        e.reset(seed, &mut obs);
+        let mut sum = 0.0;
+        for k in 0..500 {
+            let a = [(k as f32 * 0.1).sin(), 0.3, -0.2, 0.1];
+            sum += e.step(&a, &mut obs).reward;
+        }
+        (sum, obs)
+    };
+    assert_eq!(run(5), run(5));
+    assert_ne!(run(5).0, run(6).0);
+}
+
+#[test]
+fn truncates_after_episode_steps() {
+    let mut e = env(EnvParams { episode_steps: 10, ..Default::default() });
+    let mut obs = vec![0.0f32; 17];
+    e.reset(1, &mut obs);
+    for k in 1..=10 {
+        let s = e.step(&[0.0; 4], &mut obs);
+        assert_eq!(s.truncated, k == 10);
+        assert!(!s.terminated);
+    }
+}
+
+#[test]
+fn randomized_episodes_draw_machines_and_evaluation_uses_the_nominal_one() {
+    let r = RandomizeParams { link_factor: [0.97, 1.03], dead_time_factor: [1.0, 2.0], ..Default::default() };
+    let mut e = env(EnvParams::default()).with_randomize(r);
+    let mut obs = vec![0.0f32; 17];
+    let mut booms = Vec::new();
+    for seed in 0..5 {
+        e.reset(seed, &mut obs);
+        booms.push(e.machine().params.boom_m);
+        assert!((5.7 * 0.97..=5.7 * 1.03).contains(&e.machine().params.boom_m));
+    }
+    booms.dedup();
+    assert_eq!(booms.len(), 5, "each episode its own machine");
+    let q = ExcavatorParams::default().inverse_vertical(&Vector3::new(6.0, 0.0, 0.0)).unwrap();
+    e.reset_to(q, Vector3::new(6.0, 0.0, 0.0), &mut obs);
+    assert_eq!(e.machine().params, ExcavatorParams::default());
+    assert_eq!(e.machine().actuator, ActuatorParams::default());
+}
+
+#[test]
+fn region_corners_are_reachable() {
+    let r = WorkRegion::default();
+    let exc = ExcavatorParams::default();
+    for reach in [r.reach_min_m, r.reach_max_m] {
+        for az in [r.azimuth_min_rad, r.azimuth_max_rad] {
+            for z in [r.z_min_m, r.z_max_m] {
+                let p = Vector3::new(reach * az.cos(), reach * az.sin(), z);
+                assert!(exc.inverse_vertical(&p).is_ok(), "{p:?}");
+            }
+        }
+    }
+}
+
+/// With `target_preview` a training episode's target reaches, `preview_steps` later,
+/// the point the feature showed; the observation holds P̂(t + preview) - P̂(t).
+#[test]
+fn the_preview_is_where_the_target_goes() {
+    let mut p = with_features(&["tip", "target", "target_preview"]);
+    p.targets.static_prob = 0.0; // moving segments: the preview differs from the target
+    let mut e = ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default());
+    let n = e.preview_steps();
+    assert_eq!(n, 9, "0.45 s at 0.05 s");
+    let mut obs = vec![0.0f32; e.obs_dim()];
+    e.reset(3, &mut obs);
+    let mut seen = vec![e.preview];
+    let mut moved = 0.0f64;
+    for k in 0..300 {
+        e.step(&[0.0; 4], &mut obs);
+        let shown = Vector3::new(obs[6] as f64, obs[7] as f64, obs[8] as f64) * super::super::obs::ERR_SCALE_M;
+        assert!((shown - (e.preview - e.target.pos)).norm() < 1e-6);
+        seen.push(e.preview);
+        if k + 1 >= n {
+            assert_eq!(e.target.pos, seen[k + 1 - n], "step {k}");
+        }
+        moved = moved.max((e.preview - e.target.pos).norm());
+    }
+    assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
+}
