@@ -21,7 +21,6 @@ pub fn act(model: &Path) -> Result<(), Error> {
         let action = serde_json::to_string(ws.output().as_slice()).expect("numbers serialise");
         writeln!(output, "{action}")
             .and_then(|()| output.flush())
-            .map_err(|e| Error::Io(format!("stdout: cannot write: {e}")))?;
-        Ok(true)
+            .map_err(|e| Error::Io(format!("stdout: cannot write: {e}")))
     })
 }

@@ -37,8 +37,12 @@ fn rates(reps: usize, work: f64, mut f: impl FnMut()) -> Vec<f64> {
 
 /// The median of `rates` (also used by `benches/gemm_shapes.rs`).
 pub fn median_rate(reps: usize, work: f64, f: impl FnMut()) -> f64 {
-    let r = rates(reps, work, f);
-    r[r.len() / 2]
+    median(rates(reps, work, f))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Control steps of the simulator (sub-steps, kinematics, reward, observation) per second.
@@ -180,10 +184,6 @@ pub fn update_and_step_per_s(cfg: &Config, reps: usize) -> (f64, f64, f64) {
             lr.push(b);
         }
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     (median(ur), median(lr), u.agent.flops_per_update())
 }
 
@@ -233,7 +233,7 @@ pub fn bench(json: bool, reps: usize, threads: usize, config: Option<(&Path, u64
         Some(c) if loop_steps > 0 => {
             let (sps, phases) = real_loop(c, loop_steps, threads)?;
             let after =
-                crate::rl::with_threads(threads, || update_and_step_per_s(&cfg, reps).0).map_err(Error::Input)?;
+                crate::rl::with_threads(threads, || updates_per_s(&cfg, batch, reps).0).map_err(Error::Input)?;
             Some((sps, phases, after))
         }
         _ => None,

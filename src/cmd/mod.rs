@@ -47,13 +47,8 @@ pub enum Format {
 const MAX_LINE: u64 = 1 << 20;
 
 /// Feed `f` each non-blank stdin line as `width` finite numbers (a JSON array), with its
-/// line number, until the input ends or `f` says stop (`Ok(false)`). `what` names a line's
-/// content in errors.
-pub fn json_rows(
-    width: usize,
-    what: &str,
-    mut f: impl FnMut(usize, &[f32]) -> Result<bool, Error>,
-) -> Result<(), Error> {
+/// line number, until the input ends. `what` names a line's content in errors.
+pub fn json_rows(width: usize, what: &str, mut f: impl FnMut(usize, &[f32]) -> Result<(), Error>) -> Result<(), Error> {
     use std::io::{BufRead, Read};
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
@@ -84,9 +79,7 @@ pub fn json_rows(
                 row.len()
             )));
         }
-        if !f(n, &row)? {
-            return Ok(());
-        }
+        f(n, &row)?;
     }
     Ok(())
 }

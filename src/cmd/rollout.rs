@@ -44,6 +44,6 @@ pub fn rollout(config: &Path, sets: &[String], seed: u64) -> Result<(), Error> {
         step += 1;
         write(row(step, s.reward, s.terminated, s.truncated, &obs))?;
         ended = s.terminated || s.truncated;
-        Ok(true)
+        Ok(())
     })
 }
