@@ -180,10 +180,11 @@ impl VecEnv {
             return Err(PyValueError::new_err(format!("actions: expected shape ({n}, 4), got {shape:?}")));
         }
         let a = actions.as_slice()?; // C order: row i is env i's action
+        // every row checked before any env steps: a bad row leaves the vector as it was
+        a.chunks(4).try_for_each(|act| check_action(act, 4))?;
         let (mut rew, mut term, mut trunc) = (vec![0.0; n], vec![false; n], vec![false; n]);
         for (i, env) in self.envs.iter_mut().enumerate() {
             let act = &a[i * 4..(i + 1) * 4];
-            check_action(act, 4)?;
             let obs = &mut self.obs[i * d..(i + 1) * d];
             let s = env.step(act, obs);
             (rew[i], term[i], trunc[i]) = (s.reward, s.terminated, s.truncated);

@@ -101,6 +101,15 @@ def test_vector_env_autoresets_and_returns_final_obs():
     again, _ = w.reset(seed=11)
     assert np.array_equal(again, first)
     assert not np.array_equal(first[0], first[1])
+    # a bad row is refused before any env steps: the vector stays as it was
+    bad = np.zeros((n, 4), np.float32)
+    bad[n - 1, 0] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        w.step(bad)
+    good = w.step(act)[0]
+    twin = excavator_rl.VectorEnv(n, overrides=[f"env.episode_steps={length}"])
+    twin.reset(seed=11)
+    assert np.array_equal(good, twin.step(act)[0])
 
 
 def test_evaluate_equals_the_cli():
