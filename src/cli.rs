@@ -95,7 +95,7 @@ pub enum Cmd {
         /// slope, all, unseen, fast, linear_lv0..3, slope_lv0..2 (a file wins over a name)
         #[arg(long, default_value = "all")]
         traj: Vec<String>,
-        /// Machine/actuator/eval sections to evaluate on (another excavator).
+        /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).
         #[arg(long)]
         config: Option<PathBuf>,
         /// With --controller ik: design it on this config's [excavator] and [actuator]

@@ -1,5 +1,5 @@
 //! The experiment configuration: one TOML file with the sections
-//! `[excavator] [actuator] [env] [reward] [agent] [train] [eval] [randomize]`. Every key has a
+//! `[excavator] [actuator] [sensor] [env] [reward] [agent] [train] [eval] [randomize]`. Every key has a
 //! default, documented on its struct and in docs/config.md (a test keeps the two in step);
 //! unknown keys are errors; `validate` names the key.
 //! A file may start with `base = "other.toml"` (relative to itself): the other file's keys
@@ -10,7 +10,7 @@ use crate::eval::EvalParams;
 use crate::limits;
 use crate::nn::AdamParams;
 use crate::rl::{agent::AgentParams, trainer::TrainParams};
-use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams};
+use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams, SensorParams};
 use crate::task::env::EnvParams;
 use crate::task::reward::RewardParams;
 use nalgebra::Vector3;
@@ -27,6 +27,7 @@ pub struct Config {
     pub base: Option<String>,
     pub excavator: ExcavatorParams,
     pub actuator: ActuatorParams,
+    pub sensor: SensorParams,
     pub env: EnvParams,
     pub reward: RewardParams,
     pub agent: AgentParams,
@@ -277,7 +278,14 @@ impl Config {
                 dt / a.substeps as f64,
                 limits::MAX_DELAY_SLOTS
             ),
-        )
+        )?;
+        let s = &self.sensor;
+        non_negative(s.joint_noise_rad, "sensor.joint_noise_rad")?;
+        non_negative(s.tip_noise_m, "sensor.tip_noise_m")?;
+        non_negative(s.delay_s, "sensor.delay_s")?;
+        // the line holds one reading per control step of the delay
+        let max = limits::MAX_SENSOR_DELAY_S;
+        check(s.delay_s <= max, "sensor.delay_s", format!("must be at most {max} s, got {}", limits::num(s.delay_s)))
     }
 
     fn validate_env(&self) -> Result<(), Bad> {

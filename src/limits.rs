@@ -31,6 +31,8 @@ pub const CONTROL_DT_S: (f64, f64) = (1e-3, 1.0);
 pub const MAX_SUBSTEPS: usize = 1000;
 /// Slots of the actuator's dead-time line: dead time / sub-step.
 pub const MAX_DELAY_SLOTS: f64 = 1e5;
+/// Longest sensor delay, s: the readings in flight are held one per control step.
+pub const MAX_SENSOR_DELAY_S: f64 = 10.0;
 /// Environment steps of a training run.
 pub const MAX_TOTAL_STEPS: u64 = 10_000_000_000;
 /// Hidden layers of a network, and units of one.

@@ -12,6 +12,7 @@ use crate::task::env::ExcavatorEnv;
 pub fn env(cfg: &Config) -> ExcavatorEnv {
     ExcavatorEnv::new(cfg.excavator.clone(), cfg.actuator.clone(), cfg.env.clone(), cfg.reward.clone())
         .with_randomize(cfg.randomize.clone())
+        .with_sensors(cfg.sensor.clone())
 }
 
 /// A fresh trainer for a config (seed from `cfg.train.seed`).

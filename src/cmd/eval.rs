@@ -31,8 +31,8 @@ pub struct EvalOptions {
     pub max_err_cm: Option<f64>,
     /// With `out`: the per-step CSVs also hold the observation, `obs_0 .. obs_{n-1}`.
     pub log_obs: bool,
-    /// `--set` overrides of the machine and protocol: [excavator], [actuator], [eval],
-    /// env.control_dt_s.
+    /// `--set` overrides of the machine and protocol: [excavator], [actuator], [sensor],
+    /// [eval], env.control_dt_s.
     pub sets: Vec<String>,
     /// With the IK controller: the config whose [excavator] and [actuator] it is designed
     /// on (`None`: the plant's own, the truth).
@@ -84,18 +84,21 @@ pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
         // observation and reward settings stay those it was trained with
         cfg.excavator = o.excavator;
         cfg.actuator = o.actuator;
+        cfg.sensor = o.sensor;
         cfg.eval = o.eval;
         cfg.env.control_dt_s = o.env.control_dt_s;
     }
     if !a.sets.is_empty() {
         let new = cfg.with_overrides(&a.sets)?;
         let mut rest = new.clone();
-        (rest.excavator, rest.actuator, rest.eval) = (cfg.excavator.clone(), cfg.actuator.clone(), cfg.eval.clone());
+        (rest.excavator, rest.actuator, rest.sensor) =
+            (cfg.excavator.clone(), cfg.actuator.clone(), cfg.sensor.clone());
+        rest.eval = cfg.eval.clone();
         rest.env.control_dt_s = cfg.env.control_dt_s;
         if rest != cfg {
             return Err(Error::Input(
-                "eval --set changes the machine and the protocol only: [excavator], [actuator], [eval] and \
-                 env.control_dt_s (a policy keeps the settings it was trained with)"
+                "eval --set changes the machine and the protocol only: [excavator], [actuator], [sensor], [eval] \
+                 and env.control_dt_s (a policy keeps the settings it was trained with)"
                     .into(),
             ));
         }

@@ -21,7 +21,8 @@ use crate::task::traj::Trajectory;
 ///
 /// It is designed on a model of the machine: the plant itself (`new`, the truth handed over)
 /// or another machine (`with_model`: geometry, dead time, lags, deadband and speed limits
-/// as assumed; only the joint angles and speeds are read off the plant, as sensors would).
+/// as assumed). Either way it reads the joint angles and speeds through the plant's sensors
+/// (`[sensor]`: noise, delay), as a policy does.
 pub struct IkController {
     pub gain_per_s: f64,
     /// The machine it was designed on; `None`: the plant.
@@ -49,7 +50,7 @@ impl Controller for IkController {
         let plant = env.machine();
         let m = self.model.as_ref().unwrap_or(plant);
         let (dt, act) = (m.control_dt_s, &m.actuator);
-        let (q, v) = (*plant.q(), *plant.qdot());
+        let (q, v) = (env.reading().q, env.reading().qdot); // as the sensors read them
         let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
         let n_dead = (act.dead_time_s / dt).round() as usize;
         let db = act.deadband;

@@ -5,8 +5,10 @@ pub mod actuator;
 pub mod excavator;
 pub mod kinematics;
 pub mod randomize;
+pub mod sensor;
 
 pub use actuator::ActuatorParams;
 pub use excavator::Excavator;
 pub use kinematics::{ExcavatorParams, N_JOINTS, Pose};
 pub use randomize::RandomizeParams;
+pub use sensor::{Reading, SensorParams, Sensors};

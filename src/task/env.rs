@@ -9,7 +9,9 @@ use super::terms::TermErrors;
 use super::traj::WorkRegion;
 use crate::env::{Env, Step};
 use crate::error::Error;
-use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams};
+use crate::sim::{
+    ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors,
+};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -66,6 +68,9 @@ pub struct ExcavatorEnv {
     pub params: EnvParams,
     pub reward: RewardParams,
     machine: Excavator,
+    /// What the observation reads of the machine (`[sensor]`).
+    #[serde(default)]
+    sensors: Sensors,
     /// The configured machine; training episodes may draw variants of it (`randomize`).
     nominal: (ExcavatorParams, ActuatorParams),
     randomize: RandomizeParams,
@@ -89,7 +94,10 @@ pub struct ExcavatorEnv {
     action: [f64; N_JOINTS],
     /// The actions before U, newest first (`obs.past_commands` of them).
     past: Vec<[f64; N_JOINTS]>,
+    /// The term errors of the true pose (the reward's) and of the read one (the observation's).
     errors: TermErrors,
+    #[serde(default)]
+    seen_errors: TermErrors,
     terms: RewardTerms,
     comps: [f64; 5],
     /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
@@ -104,6 +112,7 @@ impl ExcavatorEnv {
         Self {
             params,
             machine,
+            sensors: Sensors::default(),
             assumed: None,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
@@ -115,6 +124,7 @@ impl ExcavatorEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             steps: 0,
             errors: TermErrors::default(),
+            seen_errors: TermErrors::default(),
             parts: RewardTerms::default().split(&reward),
             terms: RewardTerms::default(),
             comps: [0.0; 5],
@@ -128,6 +138,12 @@ impl ExcavatorEnv {
         self
     }
 
+    /// Read the machine through these sensors (noise, delay) instead of exactly.
+    pub fn with_sensors(mut self, s: SensorParams) -> Self {
+        self.sensors = Sensors::new(s);
+        self
+    }
+
     /// The geometry the IK view and the deadband the action map assume (default: the
     /// configured machine's).
     pub fn set_assumed(&mut self, geometry: ExcavatorParams, deadband: f64) {
@@ -136,6 +152,11 @@ impl ExcavatorEnv {
 
     pub fn machine(&self) -> &Excavator {
         &self.machine
+    }
+
+    /// The machine as the sensors read it now (what a controller may use).
+    pub fn reading(&self) -> &Reading {
+        self.sensors.read()
     }
 
     pub fn target(&self) -> &Vector3<f64> {
@@ -153,6 +174,7 @@ impl ExcavatorEnv {
             self.machine = Excavator::new(self.nominal.0.clone(), self.nominal.1.clone(), self.params.control_dt_s);
         }
         self.machine.reset(q);
+        self.sensors.reset(&self.machine, 0);
         self.clear_past();
         self.target = Target::at(target);
         self.preview = target;
@@ -218,6 +240,7 @@ impl ExcavatorEnv {
     }
 
     fn finish(&mut self, obs: &mut [f32]) -> Step {
+        self.sensors.record(&self.machine);
         self.update_terms();
         self.observe(obs);
         let tip = self.machine.pose().tip;
@@ -239,6 +262,12 @@ impl ExcavatorEnv {
         let t = &self.terms;
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
         self.parts = t.split(&self.reward);
+        self.seen_errors = if self.sensors.params.is_ideal() {
+            self.errors
+        } else {
+            let r = self.sensors.read();
+            TermErrors::new(r.q[0], &r.pose, target, m.params.bucket_m)
+        };
     }
 
     /// Clear the command history (a fresh start at rest).
@@ -270,14 +299,15 @@ impl ExcavatorEnv {
     /// Write the observation (`params.obs`: its features in order).
     pub fn observe(&self, obs: &mut [f32]) {
         let view = View {
-            machine: &self.machine,
+            reading: self.sensors.read(),
+            control_dt_s: self.params.control_dt_s,
             target: &self.target.pos,
             target_vel: &self.target.vel,
             preview: &self.preview,
-            errors: &self.errors,
+            errors: &self.seen_errors,
             action: &self.action,
             past: &self.past,
-            ik_geometry: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
+            model: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
         };
         self.params.obs.write(&view, obs);
     }
@@ -311,6 +341,8 @@ impl Env for ExcavatorEnv {
         self.target = Target::at(if self.params.targets.start_on_tip { start } else { other });
         self.start_preview();
         self.machine.reset(q);
+        // its own stream, so the targets' draws are the same with and without sensor noise
+        self.sensors.reset(&self.machine, seed ^ 0x5e50_5e50_5e50_5e50);
         self.clear_past();
         self.steps = 0;
         self.update_terms();
@@ -354,10 +386,14 @@ impl State for ExcavatorEnv {
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
         let saved: Self = f.json(prefix)?;
-        if saved.params != self.params || saved.reward != self.reward {
-            return Err(f.content_err("the saved environment differs from the config's [env] or [reward]"));
+        if saved.params != self.params || saved.reward != self.reward || saved.sensors.params != self.sensors.params {
+            return Err(f.content_err("the saved environment differs from the config's [env], [reward] or [sensor]"));
         }
         *self = saved;
+        if self.sensors.is_empty() {
+            // a checkpoint of before the sensors: they read the exact state
+            self.sensors.reset(&self.machine, 0);
+        }
         Ok(())
     }
 }

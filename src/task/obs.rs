@@ -7,7 +7,7 @@
 
 use super::terms::TermErrors;
 use crate::sim::kinematics::wrap_angle;
-use crate::sim::{Excavator, ExcavatorParams, N_JOINTS};
+use crate::sim::{ExcavatorParams, N_JOINTS, Reading};
 use nalgebra::Vector3;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::f64::consts::PI;
@@ -109,21 +109,26 @@ impl ObsParams {
     }
 }
 
-/// What the features read: the machine, the target and the commands, after a step.
+/// What the features read: the sensors' reading of the machine, the target and the
+/// commands, after a step.
 pub struct View<'a> {
-    pub machine: &'a Excavator,
+    /// The machine as the sensors read it (`[sensor]`: possibly noisy and late).
+    pub reading: &'a Reading,
+    /// Control period, s.
+    pub control_dt_s: f64,
     pub target: &'a Vector3<f64>,
     pub target_vel: &'a Vector3<f64>,
     /// The target `preview_s` ahead, P̂(t + preview_s).
     pub preview: &'a Vector3<f64>,
-    /// The reward's term errors of this pose (computed once per step by the env).
+    /// The reward's term errors of the read pose (computed once per step by the env).
     pub errors: &'a TermErrors,
     /// The current action U, actor units.
     pub action: &'a [f64; N_JOINTS],
     /// The actions before U, newest first (`past_commands` of them).
     pub past: &'a [[f64; N_JOINTS]],
-    /// The geometry the joint-space view's IK assumes.
-    pub ik_geometry: &'a ExcavatorParams,
+    /// The machine the controller side assumes: the joint-space view's IK geometry and the
+    /// speed limits that scale the joint speeds (never a randomised episode's variant).
+    pub model: &'a ExcavatorParams,
 }
 
 /// One feature of the observation.
@@ -152,7 +157,7 @@ pub const FEATURES: [Feature; 13] = [
         unit: "m",
         width: |_| 3,
         scale: |_| Some(POS_SCALE_M),
-        write: |v, _, o| put(o, v.machine.pose().tip.iter().map(|x| x / POS_SCALE_M)),
+        write: |v, _, o| put(o, v.reading.pose.tip.iter().map(|x| x / POS_SCALE_M)),
     },
     Feature {
         name: "target",
@@ -176,7 +181,7 @@ pub const FEATURES: [Feature; 13] = [
         unit: "rad",
         width: |_| N_JOINTS,
         scale: |_| Some(ANGLE_SCALE_RAD),
-        write: |v, _, o| put(o, v.machine.q().iter().map(|q| q / ANGLE_SCALE_RAD)),
+        write: |v, _, o| put(o, v.reading.q.iter().map(|q| q / ANGLE_SCALE_RAD)),
     },
     Feature {
         name: "arm_tip",
@@ -184,7 +189,7 @@ pub const FEATURES: [Feature; 13] = [
         unit: "m",
         width: |_| 3,
         scale: |_| Some(POS_SCALE_M),
-        write: |v, _, o| put(o, v.machine.pose().arm_tip.iter().map(|x| x / POS_SCALE_M)),
+        write: |v, _, o| put(o, v.reading.pose.arm_tip.iter().map(|x| x / POS_SCALE_M)),
     },
     Feature {
         name: "target_velocity",
@@ -200,7 +205,7 @@ pub const FEATURES: [Feature; 13] = [
         unit: "m",
         width: |_| 3,
         scale: |_| Some(ERR_SCALE_M),
-        write: |v, _, o| put(o, (v.target - v.machine.pose().tip).iter().map(|x| x / ERR_SCALE_M)),
+        write: |v, _, o| put(o, (v.target - v.reading.pose.tip).iter().map(|x| x / ERR_SCALE_M)),
     },
     Feature {
         name: "fine_error",
@@ -209,7 +214,7 @@ pub const FEATURES: [Feature; 13] = [
         width: |_| 3,
         scale: |p| Some(p.fine_error_scale_m),
         write: |v, p, o| {
-            let e = v.target - v.machine.pose().tip;
+            let e = v.target - v.reading.pose.tip;
             put(o, e.iter().map(|x| (x / p.fine_error_scale_m).tanh()))
         },
     },
@@ -222,7 +227,7 @@ pub const FEATURES: [Feature; 13] = [
         width: |_| 5,
         scale: |p| Some(p.fine_error_scale_m),
         write: |v, p, o| {
-            let (e, swing) = (v.errors, v.machine.q()[0]);
+            let (e, swing) = (v.errors, v.reading.q[0]);
             let radial = Vector3::new(swing.cos(), swing.sin(), 0.0); // current swing direction
             let arc = e.swing_rad * v.target.xy().norm(); // d^swg · l̂_xy, signed
             let (arm, bkt) = (e.arm_tip_m, e.bucket_m);
@@ -240,15 +245,13 @@ pub const FEATURES: [Feature; 13] = [
         width: |_| 2 * N_JOINTS,
         scale: |p| Some(p.joint_target_scale_rad),
         write: |v, p, o| {
-            let (m, exc) = (v.machine, v.ik_geometry);
-            let dt = m.control_dt_s;
+            let (q, exc, dt) = (&v.reading.q, v.model, v.control_dt_s);
             let ahead = v.target + v.target_vel * dt;
             let (err, vel) = match (exc.vertical_angles(v.target), exc.vertical_angles(&ahead)) {
                 (Ok(qt), Ok(qa)) => {
                     let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
-                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], m.q()[j], j));
-                    let vel: [f64; N_JOINTS] =
-                        std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / m.params.speed_limits(j).0);
+                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], q[j], j));
+                    let vel: [f64; N_JOINTS] = std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / exc.speed_limits(j).0);
                     (err, vel)
                 }
                 _ => ([0.0; N_JOINTS], [0.0; N_JOINTS]),
@@ -263,10 +266,7 @@ pub const FEATURES: [Feature; 13] = [
         unit: "",
         width: |_| N_JOINTS,
         scale: |_| None,
-        write: |v, _, o| {
-            let m = v.machine;
-            put(o, (0..N_JOINTS).map(|j| m.qdot()[j] / m.params.speed_limits(j).0))
-        },
+        write: |v, _, o| put(o, (0..N_JOINTS).map(|j| v.reading.qdot[j] / v.model.speed_limits(j).0)),
     },
     Feature {
         name: "past_commands",

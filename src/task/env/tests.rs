@@ -193,3 +193,37 @@ fn the_preview_is_where_the_target_goes() {
     }
     assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
 }
+
+/// A delayed sensor shows the machine-state features of `delay` steps before, while the
+/// commands, the target and the reward stay current and true.
+#[test]
+fn delayed_sensors_show_the_past_state_and_leave_the_reward_true() {
+    let p = with_features(&[&TABLE_I[..], &["tip_error", "term_errors", "joint_speeds"]].concat());
+    let n = p.obs.obs_dim();
+    let (mut ideal, mut late) =
+        (env(p.clone()), env(p).with_sensors(SensorParams { delay_s: 0.1, ..Default::default() }));
+    let (mut o1, mut o2) = (vec![0.0f32; n], vec![0.0f32; n]);
+    let (_, tgt) = at_rest(&mut ideal, &mut o1);
+    at_rest(&mut late, &mut o2);
+    assert_eq!(o1, o2, "at rest the past is the present");
+    let mut seen = vec![o1.clone(); 2];
+    for k in 0..12 {
+        let a = [(k as f32 * 0.4).sin(), 0.6, -0.5, 0.3];
+        let target = tgt + Vector3::new(0.0, 0.02 * k as f64, 0.0);
+        let (s1, s2) = (
+            ideal.step_driven(&a, target, Vector3::zeros(), &mut o1),
+            late.step_driven(&a, target, Vector3::zeros(), &mut o2),
+        );
+        assert_eq!((s1.reward, e_tip(&ideal)), (s2.reward, e_tip(&late)), "the machine and its reward are the same");
+        seen.push(o1.clone());
+        let old = &seen[seen.len() - 3];
+        let state = |o: &[f32]| [&o[0..3], &o[10..17], &o[n - 4..]].concat(); // tip, q, arm tip, speeds
+        assert_eq!(state(&o2), state(old), "step {k}");
+        assert_eq!(&o2[3..10], &o1[3..10], "target and commands are current");
+    }
+    assert_ne!(late.reading().q, *late.machine().q(), "moving, the reading lags the machine");
+}
+
+fn e_tip(e: &ExcavatorEnv) -> Vector3<f64> {
+    e.machine().pose().tip
+}
