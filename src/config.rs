@@ -104,7 +104,7 @@ fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 15] = [
+pub const PRESETS: [(&str, &str); 16] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
@@ -119,6 +119,7 @@ pub const PRESETS: [(&str, &str); 15] = [
     ("robust_speeds_plus20", include_str!("../configs/robust_speeds_plus20.toml")),
     ("robust_speeds_minus20", include_str!("../configs/robust_speeds_minus20.toml")),
     ("robust_combined", include_str!("../configs/robust_combined.toml")),
+    ("robust_sensors", include_str!("../configs/robust_sensors.toml")),
     ("bench_peers", include_str!("../configs/bench_peers.toml")),
 ];
 

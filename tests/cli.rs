@@ -94,6 +94,33 @@ fn ik_designed_on_another_machine() {
     assert!(o.status.code() == Some(2) && stderr(&o).contains("give --controller ik"), "{}", stderr(&o));
 }
 
+/// Sensors on the eval plant: the IK reference handed the truth knows their delay and
+/// predicts over it (its speed reading is late too, hence not exactly); designed without it, and the policy, fall behind; tip noise costs the
+/// policy (it reads the tip) and not the IK (it reads only joints).
+#[test]
+fn eval_through_late_and_noisy_sensors() {
+    let rmse = |args: &[&str]| {
+        let mut a = vec!["eval", "--traj", "linear_lv1", "--format", "json"];
+        a.extend_from_slice(args);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        results(&json(&o))[0].1
+    };
+    let (ik, late, noisy) = (["--controller", "ik"], ["--set", "sensor.delay_s=0.1"], ["--set", "sensor.tip_noise_m=0.02"]);
+    let ik_true = rmse(&ik);
+    let ik_late = rmse(&[&ik[..], &late[..]].concat());
+    assert!((ik_late - ik_true).abs() < 0.02 * ik_true, "a known delay is predicted over: {ik_late} against {ik_true} cm");
+    let ik_nominal = rmse(&[&ik[..], &late[..], &["--controller-machine", "td3_independent"]].concat());
+    assert!(ik_nominal > 4.0 * ik_true, "unknown delay: {ik_nominal} against {ik_true} cm");
+    assert_eq!(rmse(&[&ik[..], &noisy[..]].concat()), ik_true, "the IK never reads the tip");
+    let policy = rmse(&[]);
+    let (p_late, p_noisy) = (rmse(&late), rmse(&noisy));
+    assert!(p_late > 2.0 * policy && p_noisy > 1.5 * policy, "{policy} cm; late {p_late}, noisy {p_noisy}");
+    assert_eq!(rmse(&noisy), p_noisy, "the noise is seeded");
+    let o = run(&["eval", "--set", "sensor.delay_s=11"]);
+    assert!(o.status.code() == Some(2) && stderr(&o).contains("[sensor.delay_s] must be at most 10 s"), "{}", stderr(&o));
+}
+
 #[test]
 fn bad_input_exits_2_naming_file_and_place() {
     let d = tmp("bad");

@@ -12,7 +12,7 @@ use crate::task::traj::Trajectory;
 /// Smith-style prediction of where the joint will come to rest:
 ///
 /// ```text
-/// q_pred = q + v·τ_j + Σ_{commands still in the dead-time pipeline} v_cmd·dt
+/// q_pred = q + v·τ_j + Σ_{commands still in the pipeline of dead time + sensor delay} v_cmd·dt
 /// q̇_cmd  = q̇_des(t + P_j) + K·(q_des(t + P_j) - q_pred)
 /// ```
 ///
@@ -20,13 +20,13 @@ use crate::task::traj::Trajectory;
 /// limits and the deadband. Unlike a policy it sees the path ahead (preview).
 ///
 /// It is designed on a model of the machine: the plant itself (`new`, the truth handed over)
-/// or another machine (`with_model`: geometry, dead time, lags, deadband and speed limits
+/// or another machine (`with_model`: geometry, dead time, lags, deadband, speed limits and sensor delay
 /// as assumed). Either way it reads the joint angles and speeds through the plant's sensors
 /// (`[sensor]`: noise, delay), as a policy does.
 pub struct IkController {
     pub gain_per_s: f64,
-    /// The machine it was designed on; `None`: the plant.
-    model: Option<Excavator>,
+    /// The machine it was designed on and the sensor delay it assumes, s; `None`: the plant's.
+    model: Option<(Excavator, f64)>,
     /// Speed commands of the last dead-time steps (rad/s), newest last.
     pipeline: Vec<[f64; N_JOINTS]>,
 }
@@ -36,8 +36,8 @@ impl IkController {
         Self { gain_per_s, model: None, pipeline: Vec::new() }
     }
 
-    pub fn with_model(gain_per_s: f64, model: Excavator) -> Self {
-        Self { model: Some(model), ..Self::new(gain_per_s) }
+    pub fn with_model(gain_per_s: f64, model: Excavator, sensor_delay_s: f64) -> Self {
+        Self { model: Some((model, sensor_delay_s)), ..Self::new(gain_per_s) }
     }
 }
 
@@ -48,11 +48,12 @@ impl Controller for IkController {
 
     fn act(&mut self, env: &ExcavatorEnv, _obs: &[f32], traj: &Trajectory, t_s: f64) -> [f32; N_JOINTS] {
         let plant = env.machine();
-        let m = self.model.as_ref().unwrap_or(plant);
+        let (m, delay_s) = self.model.as_ref().map_or((plant, env.sensor_delay_s()), |(m, d)| (m, *d));
         let (dt, act) = (m.control_dt_s, &m.actuator);
         let (q, v) = (env.reading().q, env.reading().qdot); // as the sensors read them
         let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
-        let n_dead = (act.dead_time_s / dt).round() as usize;
+        // the readings are delay_s old: the commands of that time are in flight too
+        let n_dead = ((act.dead_time_s + delay_s) / dt).round() as usize;
         let db = act.deadband;
         // joint targets at the preview time and one step later, for the swing's lag and the
         // other joints' lag (two IK pairs per step, not one per joint)

@@ -159,6 +159,12 @@ impl ExcavatorEnv {
         self.sensors.read()
     }
 
+    /// How old the readings are, s (in whole control steps).
+    pub fn sensor_delay_s(&self) -> f64 {
+        let dt = self.params.control_dt_s;
+        self.sensors.params.delay_steps(dt) as f64 * dt
+    }
+
     pub fn target(&self) -> &Vector3<f64> {
         &self.target.pos
     }
