@@ -1,7 +1,7 @@
 //! The command line (clap types only): each subcommand's flags, turned into the options of
 //! its `excavator_rl::cmd` module.
 
-use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use excavator_rl::cmd::compare::Mode;
 use excavator_rl::cmd::eval::{ControllerKind, EvalOptions};
 use excavator_rl::cmd::{self, Format};
@@ -29,6 +29,71 @@ pub enum ControllerArg {
     Policy,
     /// Model-based reference: analytic IK + feed-forward + feedback.
     Ik,
+}
+
+/// `eval`'s arguments.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
+    /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// policy: the trained actor of --model; ik: the model-based reference
+    #[arg(long, value_enum, default_value = "policy")]
+    controller: ControllerArg,
+    /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
+    /// slope, all, unseen, fast, linear_lv0..3, slope_lv0..2 (a file wins over a name)
+    #[arg(long, default_value = "all")]
+    traj: Vec<String>,
+    /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// With --controller ik: design it on this config's [excavator] and [actuator]
+    /// (file or preset name) instead of the plant's own, as a model-based controller
+    /// whose model is wrong
+    #[arg(long, value_name = "FILE")]
+    controller_machine: Option<PathBuf>,
+    /// table: aligned text; json: one JSON document on stdout
+    #[arg(long, value_enum, default_value = "table")]
+    format: FormatArg,
+    /// Write per-step CSVs and SVG plots here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// With --out: the per-step CSVs also hold each step's observation, obs_0 .. obs_{n-1}
+    /// (the policy's raw action is always there, action_0 .. action_3)
+    #[arg(long, requires = "out")]
+    log_obs: bool,
+    /// Exit 1 when any trajectory's rmse exceeds this, cm.
+    #[arg(long, value_parser = threshold_arg)]
+    max_rmse_cm: Option<f64>,
+    /// Exit 1 when any trajectory's max error exceeds this, cm.
+    #[arg(long, value_parser = threshold_arg)]
+    max_err_cm: Option<f64>,
+    /// Override a machine or protocol key, repeatable: --set actuator.dead_time_s=0.3
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+impl From<EvalArgs> for EvalOptions {
+    fn from(a: EvalArgs) -> Self {
+        let controller = match a.controller {
+            ControllerArg::Policy => ControllerKind::Policy,
+            ControllerArg::Ik => ControllerKind::Ik,
+        };
+        EvalOptions {
+            model: a.model,
+            controller,
+            traj: a.traj,
+            config: a.config,
+            format: a.format.into(),
+            out: a.out,
+            log_obs: a.log_obs,
+            max_rmse_cm: a.max_rmse_cm,
+            max_err_cm: a.max_err_cm,
+            sets: a.sets,
+            controller_machine: a.controller_machine,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -83,46 +148,7 @@ pub enum Cmd {
   excavator-rl eval --controller ik --traj my_paths/ --traj linear_lv0
   excavator-rl eval --model td3_independent --config robust_dead_time_x2
   excavator-rl eval --traj all --max-rmse-cm 1.55 --max-err-cm 5.88   a regression gate")]
-    Eval {
-        /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
-        /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent
-        #[arg(long)]
-        model: Option<PathBuf>,
-        /// policy: the trained actor of --model; ik: the model-based reference
-        #[arg(long, value_enum, default_value = "policy")]
-        controller: ControllerArg,
-        /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
-        /// slope, all, unseen, fast, linear_lv0..3, slope_lv0..2 (a file wins over a name)
-        #[arg(long, default_value = "all")]
-        traj: Vec<String>,
-        /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// With --controller ik: design it on this config's [excavator] and [actuator]
-        /// (file or preset name) instead of the plant's own, as a model-based controller
-        /// whose model is wrong
-        #[arg(long, value_name = "FILE")]
-        controller_machine: Option<PathBuf>,
-        /// table: aligned text; json: one JSON document on stdout
-        #[arg(long, value_enum, default_value = "table")]
-        format: FormatArg,
-        /// Write per-step CSVs and SVG plots here.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// With --out: the per-step CSVs also hold each step's observation, obs_0 .. obs_{n-1}
-        /// (the policy's raw action is always there, action_0 .. action_3)
-        #[arg(long, requires = "out")]
-        log_obs: bool,
-        /// Exit 1 when any trajectory's rmse exceeds this, cm.
-        #[arg(long, value_parser = threshold_arg)]
-        max_rmse_cm: Option<f64>,
-        /// Exit 1 when any trajectory's max error exceeds this, cm.
-        #[arg(long, value_parser = threshold_arg)]
-        max_err_cm: Option<f64>,
-        /// Override a machine or protocol key, repeatable: --set actuator.dead_time_s=0.3
-        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-        sets: Vec<String>,
-    },
+    Eval(EvalArgs),
     /// Train DDPG, TD3-Euclidean and TD3-independent on one budget and seeds; Table I.
     #[command(after_help = "Examples:
   excavator-rl compare --config td3_independent --seeds 3 --jobs 2
@@ -258,38 +284,7 @@ impl Cli {
                     threads,
                 })
             }
-            Cmd::Eval {
-                model,
-                controller,
-                traj,
-                config,
-                controller_machine,
-                format,
-                out,
-                log_obs,
-                max_rmse_cm,
-                max_err_cm,
-                sets,
-            } => {
-                let controller = match controller {
-                    ControllerArg::Policy => ControllerKind::Policy,
-                    ControllerArg::Ik => ControllerKind::Ik,
-                };
-                let format = format.into();
-                cmd::eval::eval(EvalOptions {
-                    model,
-                    controller,
-                    traj,
-                    config,
-                    format,
-                    out,
-                    log_obs,
-                    max_rmse_cm,
-                    max_err_cm,
-                    sets,
-                    controller_machine,
-                })
-            }
+            Cmd::Eval(args) => cmd::eval::eval(args.into()),
             Cmd::Compare { config, sets, seeds, out, jobs, plan, from } => match config {
                 None => cmd::compare::merge(&from, out),
                 Some(config) => {

@@ -106,10 +106,14 @@ fn eval_through_late_and_noisy_sensors() {
         assert!(o.status.success(), "{}", stderr(&o));
         results(&json(&o))[0].1
     };
-    let (ik, late, noisy) = (["--controller", "ik"], ["--set", "sensor.delay_s=0.1"], ["--set", "sensor.tip_noise_m=0.02"]);
+    let (ik, late, noisy) =
+        (["--controller", "ik"], ["--set", "sensor.delay_s=0.1"], ["--set", "sensor.tip_noise_m=0.02"]);
     let ik_true = rmse(&ik);
     let ik_late = rmse(&[&ik[..], &late[..]].concat());
-    assert!((ik_late - ik_true).abs() < 0.02 * ik_true, "a known delay is predicted over: {ik_late} against {ik_true} cm");
+    assert!(
+        (ik_late - ik_true).abs() < 0.02 * ik_true,
+        "a known delay is predicted over: {ik_late} against {ik_true} cm"
+    );
     let ik_nominal = rmse(&[&ik[..], &late[..], &["--controller-machine", "td3_independent"]].concat());
     assert!(ik_nominal > 4.0 * ik_true, "unknown delay: {ik_nominal} against {ik_true} cm");
     assert_eq!(rmse(&[&ik[..], &noisy[..]].concat()), ik_true, "the IK never reads the tip");
@@ -118,7 +122,11 @@ fn eval_through_late_and_noisy_sensors() {
     assert!(p_late > 2.0 * policy && p_noisy > 1.5 * policy, "{policy} cm; late {p_late}, noisy {p_noisy}");
     assert_eq!(rmse(&noisy), p_noisy, "the noise is seeded");
     let o = run(&["eval", "--set", "sensor.delay_s=11"]);
-    assert!(o.status.code() == Some(2) && stderr(&o).contains("[sensor.delay_s] must be at most 10 s"), "{}", stderr(&o));
+    assert!(
+        o.status.code() == Some(2) && stderr(&o).contains("[sensor.delay_s] must be at most 10 s"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
