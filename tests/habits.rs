@@ -223,6 +223,14 @@ fn plan_run_merge_equals_compare() {
     let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
     assert_eq!(read("merged/compare.csv"), read("direct/compare.csv"));
     assert!(d.join("merged/learning_curve.svg").exists());
+    // the runs of some methods only: the others say so
+    let some: Vec<&str> = dirs.iter().map(|s| s.as_str()).filter(|s| !s.contains("Euclidean")).collect();
+    let part = run_in(&d, &[&["compare", "--out", "part", "--from"][..], &some[..]].concat());
+    assert!(part.status.success(), "{}", stderr(&part));
+    let table = String::from_utf8_lossy(&part.stdout).into_owned();
+    let euc: Vec<&str> = table.lines().filter(|l| l.contains("TD3-Euclidean")).collect();
+    assert!(euc.len() == 2 && euc.iter().all(|l| l.contains("no runs")), "{table}");
+    assert!(!table.contains("NaN"), "{table}");
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -223,6 +223,20 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
     for (t, task) in ["linear", "slope"].iter().enumerate() {
         for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
             let per_seed: Vec<(f64, f64)> = results.iter().filter(|r| r.0 == k).map(|r| group(&r.3, task)).collect();
+            if per_seed.is_empty() {
+                // `--from` runs of some methods only
+                line!(
+                    table,
+                    "{:<8} {:<16} {:>16} {:>16}   {:>6.2} / {:<6.2}",
+                    task,
+                    name,
+                    "no runs",
+                    "-",
+                    paper[t].0,
+                    paper[t].1
+                );
+                continue;
+            }
             let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
             let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
             line!(
