@@ -1,6 +1,6 @@
 //! `cargo bench --bench replay_sample`: microseconds per `Replay::sample` of the recommended
-//! preset's batch (128 rows, 55 observations, 3-step targets) as the buffer fills, from one
-//! that fits the caches to the preset's 500,000 transitions (234 MB). Tells how much of the
+//! preset's batch (128 rows, 58 observations, 3-step targets) as the buffer fills, from one
+//! that fits the caches to the preset's 500,000 transitions (242 MB). Tells how much of the
 //! training step is the memory system rather than arithmetic.
 
 use excavator_rl::cmd::bench::median_rate;
@@ -9,7 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn main() {
-    let (obs_dim, act_dim, rew_dim, rows) = (55, 4, 3, 128);
+    let (obs_dim, act_dim, rew_dim, rows) = (58, 4, 1, 128);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let obs: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
     let (act, rew) = (vec![0.1f32; act_dim], vec![-0.5f32; rew_dim]);
