@@ -35,7 +35,8 @@ pub enum ControllerArg {
 #[derive(Args)]
 pub struct EvalArgs {
     /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
-    /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent
+    /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent,
+    /// td3_independent_randomized
     #[arg(long)]
     model: Option<PathBuf>,
     /// policy: the trained actor of --model; ik: the model-based reference
