@@ -227,3 +227,24 @@ fn delayed_sensors_show_the_past_state_and_leave_the_reward_true() {
 fn e_tip(e: &ExcavatorEnv) -> Vector3<f64> {
     e.machine().pose().tip
 }
+
+/// Noisy, late sensors are part of the saved episode: a copy restored mid-episode goes on
+/// with the same noise and the same readings in flight.
+#[test]
+fn sensors_resume_mid_episode_exactly() {
+    let sensors = SensorParams { joint_noise_rad: 0.002, tip_noise_m: 0.01, delay_s: 0.1 };
+    let mut e = env(with_features(&[&TABLE_I[..], &["tip_error"]].concat())).with_sensors(sensors);
+    let mut obs = vec![0.0f32; 20];
+    e.reset(3, &mut obs);
+    let a = |k: usize| [(k as f32 * 0.2).sin(), 0.4, -0.3, 0.2];
+    for k in 0..40 {
+        e.step(&a(k), &mut obs);
+    }
+    let mut restored: ExcavatorEnv = serde_json::from_str(&serde_json::to_string(&e).unwrap()).unwrap();
+    let mut o2 = obs.clone();
+    for k in 40..80 {
+        let (s1, s2) = (e.step(&a(k), &mut obs), restored.step(&a(k), &mut o2));
+        assert_eq!((obs.clone(), s1.reward), (o2.clone(), s2.reward), "step {k}");
+    }
+    assert_ne!(obs[0] as f64, e.machine().pose().tip.x / 5.0, "the tip read is not the tip");
+}
