@@ -124,7 +124,7 @@ pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
         // designed on another machine, run on this plant at the plant's control period
         let m = Config::load(file)?;
         let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
-        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor.delay_s));
+        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor));
         who = format!("ik designed on {}", file.display());
     }
     // one rollout at a time: only its records are held

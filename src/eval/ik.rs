@@ -3,7 +3,7 @@
 
 use super::Controller;
 use crate::sim::kinematics::wrap_angle;
-use crate::sim::{Excavator, N_JOINTS};
+use crate::sim::{Excavator, N_JOINTS, SensorParams};
 use crate::task::env::ExcavatorEnv;
 use crate::task::traj::Trajectory;
 
@@ -25,8 +25,8 @@ use crate::task::traj::Trajectory;
 /// (`[sensor]`: noise, delay), as a policy does.
 pub struct IkController {
     pub gain_per_s: f64,
-    /// The machine it was designed on and the sensor delay it assumes, s; `None`: the plant's.
-    model: Option<(Excavator, f64)>,
+    /// The machine it was designed on and the sensors it assumes; `None`: the plant's.
+    model: Option<(Excavator, SensorParams)>,
     /// Speed commands of the last dead-time steps (rad/s), newest last.
     pipeline: Vec<[f64; N_JOINTS]>,
 }
@@ -36,8 +36,8 @@ impl IkController {
         Self { gain_per_s, model: None, pipeline: Vec::new() }
     }
 
-    pub fn with_model(gain_per_s: f64, model: Excavator, sensor_delay_s: f64) -> Self {
-        Self { model: Some((model, sensor_delay_s)), ..Self::new(gain_per_s) }
+    pub fn with_model(gain_per_s: f64, model: Excavator, sensors: SensorParams) -> Self {
+        Self { model: Some((model, sensors)), ..Self::new(gain_per_s) }
     }
 }
 
@@ -48,12 +48,12 @@ impl Controller for IkController {
 
     fn act(&mut self, env: &ExcavatorEnv, _obs: &[f32], traj: &Trajectory, t_s: f64) -> [f32; N_JOINTS] {
         let plant = env.machine();
-        let (m, delay_s) = self.model.as_ref().map_or((plant, env.sensor_delay_s()), |(m, d)| (m, *d));
+        let (m, sensors) = self.model.as_ref().map_or((plant, env.sensor_params()), |(m, s)| (m, s));
         let (dt, act) = (m.control_dt_s, &m.actuator);
         let (q, v) = (env.reading().q, env.reading().qdot); // as the sensors read them
         let ik = |t: f64| m.params.inverse_vertical(&traj.at(t)).unwrap_or(q);
-        // the readings are delay_s old: the commands of that time are in flight too
-        let n_dead = ((act.dead_time_s + delay_s) / dt).round() as usize;
+        // the readings are the sensor delay old: the commands of that time are in flight too
+        let n_dead = (act.dead_time_s / dt).round() as usize + sensors.delay_steps(dt);
         let db = act.deadband;
         // joint targets at the preview time and one step later, for the swing's lag and the
         // other joints' lag (two IK pairs per step, not one per joint)

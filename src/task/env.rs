@@ -159,10 +159,9 @@ impl ExcavatorEnv {
         self.sensors.read()
     }
 
-    /// How old the readings are, s (in whole control steps).
-    pub fn sensor_delay_s(&self) -> f64 {
-        let dt = self.params.control_dt_s;
-        self.sensors.params.delay_steps(dt) as f64 * dt
+    /// What the sensors add to the readings (noise, delay).
+    pub fn sensor_params(&self) -> &SensorParams {
+        &self.sensors.params
     }
 
     pub fn target(&self) -> &Vector3<f64> {
