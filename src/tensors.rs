@@ -152,6 +152,15 @@ impl Loaded {
         serde_json::from_str(&self.meta(key)?).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
     }
 
+    /// The JSON metadata under `key`, none if the file has no such key.
+    pub fn json_opt<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, Error> {
+        let (_, m) = SafeTensors::read_metadata(&self.bytes).expect("validated in read");
+        match m.metadata().as_ref().and_then(|m| m.get(key)) {
+            Some(_) => self.json(key).map(Some),
+            None => Ok(None),
+        }
+    }
+
     /// The number of `{prefix}.{l}.weight` tensors.
     pub fn n_layers(&self, prefix: &str) -> usize {
         let st = self.st();

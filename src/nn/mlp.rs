@@ -157,7 +157,7 @@ impl<T: Real> Mlp<T> {
             let dx = (l > 0 || input_grad).then(|| &mut d_lo[l]);
             let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t();
             // the two products of a layer are independent: side by side in a pool of two
-            rayon::join(
+            super::par::join(
                 || {
                     if let Some((gw, gb)) = param_grads {
                         matmul(gw, MatRef::from(x).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)

@@ -3,6 +3,7 @@
 pub mod adam;
 pub mod gemm;
 pub mod mlp;
+pub mod par;
 
 pub use adam::{Adam, AdamParams};
 pub use mlp::{Mlp, OutAct, Workspace};

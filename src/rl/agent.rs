@@ -16,8 +16,9 @@
 //! of lower total Q' in that row; L_Q sums the terms' squared errors; L_π = -mean Σ_j Q_1j.
 
 use super::net::Net;
-use super::parallel::{each_critic, join, on_halves};
-use super::replay::{Batch, Replay};
+use super::parallel::{each_critic, in_order, join, on_halves};
+use super::replay::{Batch, Replay, draw};
+use super::spinner::Spinner;
 use crate::error::Error;
 use crate::nn::{AdamParams, Mlp, OutAct, Workspace};
 use crate::tensors::{Loaded, State, TensorBag};
@@ -154,6 +155,17 @@ pub struct Agent {
     /// Critic updates done.
     updates: u64,
     batch: Batch,
+    /// The spare batch, filled with the next update's rows beside an update (`update_ahead`).
+    spare: Option<Batch>,
+    /// Set when `batch` holds rows drawn ahead: the replay length they were drawn from and
+    /// the ring's next slot when they were gathered (none: not gathered yet, after a resume).
+    ahead: Option<(usize, Option<usize>)>,
+    /// Whether the update's own tasks (‖) go side by side on a pool of two threads: only for
+    /// nets large enough to pay for the wake-ups (`SPLIT_MIN_FLOP`).
+    split: bool,
+    /// The thread that gathers the next batch when the update runs on one (a pool of two
+    /// and nets too small to split): it spins between updates instead of sleeping.
+    spinner: Option<Spinner>,
     ws_act: Workspace,
     /// The online actor on the batch's next observations (temporal smoothness).
     ws_next: Workspace,
@@ -162,6 +174,11 @@ pub struct Agent {
     /// (first row, workspace, ∂L/∂Q). Row results do not depend on the split.
     q_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
 }
+
+/// FLOP per update from which the update's tasks go side by side on two threads: 2 x 64
+/// nets at batch 128 (23 MFLOP) run as fast on one thread, Table I's (400 MFLOP) 1.3-1.5x
+/// faster on two (docs/performance.md).
+const SPLIT_MIN_FLOP: f64 = 1e8;
 
 /// One half of a critic for a forward pass: the network (online or target) and its workspace.
 type Pass<'a> = Option<(&'a Mlp, &'a mut Workspace)>;
@@ -233,7 +250,7 @@ impl Agent {
                 Net::new(&sizes, OutAct::Linear, &params.critic_adam, b, &mut init)
             })
             .collect();
-        Self {
+        let mut agent = Self {
             actor_avg: (params.actor_average_tau > 0.0).then(|| actor.online.clone()),
             ws_act: actor.online.workspace(1),
             ws_next: actor.online.workspace(if params.actor_smooth_temporal > 0.0 { b } else { 1 }),
@@ -247,12 +264,18 @@ impl Agent {
                 if h == 0 { vec![half(0, b)] } else { vec![half(0, h), half(h, b - h)] }
             },
             batch: Batch::new(b, obs_dim, act_dim, rew_dim),
+            spare: Some(Batch::new(b, obs_dim, act_dim, rew_dim)),
+            ahead: None,
+            split: true,
+            spinner: None,
             y: DMatrix::zeros(b, rew_dim),
             obs_dim,
             act_dim,
             rew_dim,
             params,
-        }
+        };
+        agent.split = agent.flops_per_update() >= SPLIT_MIN_FLOP;
+        agent
     }
 
     /// The policy to evaluate and deploy: the averaged actor θ̄ if on, else the online actor.
@@ -279,10 +302,57 @@ impl Agent {
     /// Tasks marked ‖ touch only their own buffers and run side by side in a pool of two
     /// threads, one after the other in a pool of one: the numbers are the same.
     pub fn update(&mut self, replay: &Replay) -> UpdateStats {
-        replay.sample(&mut self.rng, &mut self.batch, self.params.n_step, self.params.gamma as f32);
+        self.update_ahead(replay, None)
+    }
+
+    /// `update`, and with `next_len` (the replay's length at the next update) the next
+    /// update's rows drawn right after this one's smoothing noise, as `update` would draw
+    /// them, and gathered ‖ this update's critic and actor steps: a large replay's cache
+    /// misses then cost no update time. The next update first gathers again the rows that
+    /// read slots written in between, so the batches are those of `update`, bit for bit.
+    pub fn update_ahead(&mut self, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
+        let (n, gamma, serial) = (self.params.n_step, self.params.gamma as f32, !self.split);
+        let b = &mut self.batch;
+        match self.ahead.take() {
+            Some((len, Some(head))) if len == replay.len => {
+                replay.gather(b, n, gamma, |i| replay.changed_since(i, head, n))
+            }
+            Some((len, None)) if len == replay.len => replay.gather(b, n, gamma, |_| true),
+            // none drawn, or drawn for another length (the caller's next_len was wrong): anew
+            _ => replay.sample(&mut self.rng, b, n, gamma),
+        }
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(self.params.delay());
-        self.forward_critics();
+        in_order(serial, || self.forward_critics());
+        let Some(len) = next_len else { return in_order(serial, || self.learn(actor_due)) };
+        let mut next = self.spare.take().expect("a spare batch");
+        draw(&mut self.rng, &mut next.idx, len);
+        // gathered by the spinning helper when the update runs on one thread of a pool of
+        // two, else as a task beside the update's
+        if serial && self.spinner.is_none() && rayon::current_num_threads() > 1 {
+            self.spinner = Some(Spinner::new());
+        }
+        let spinner = self.spinner.take();
+        let stats = match &spinner {
+            Some(sp) => sp.gather(replay, &mut next, n, gamma, || in_order(true, || self.learn(actor_due))),
+            None => {
+                join(|| in_order(serial, || self.learn(actor_due)), || replay.gather(&mut next, n, gamma, |_| true)).0
+            }
+        };
+        self.spinner = spinner;
+        self.spare = Some(std::mem::replace(&mut self.batch, next));
+        self.ahead = Some((len, Some(replay.head)));
+        stats
+    }
+
+    /// The replay length the batch drawn ahead expects (`update_ahead`), if any.
+    pub fn ahead_len(&self) -> Option<usize> {
+        self.ahead.map(|(len, _)| len)
+    }
+
+    /// The update after the critics' forward passes: targets, critic steps, and when due
+    /// the actor step and the Polyak averages.
+    fn learn(&mut self, actor_due: bool) -> UpdateStats {
         self.compute_targets();
         let critic_loss = self.critic_steps(actor_due);
         let actor_loss = actor_due.then(|| {
@@ -460,6 +530,9 @@ impl State for Agent {
             avg.save_state(&format!("{prefix}actor_avg"), bag);
         }
         bag.put_json(&format!("{prefix}agent"), &(&self.rng, self.updates));
+        if let Some((len, _)) = self.ahead {
+            bag.put_json(&format!("{prefix}agent_ahead"), &(len, &self.batch.idx));
+        }
     }
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
@@ -471,6 +544,14 @@ impl State for Agent {
             avg.load_state(&format!("{prefix}actor_avg"), f)?;
         }
         (self.rng, self.updates) = f.json(&format!("{prefix}agent"))?;
+        self.ahead = None;
+        if let Some((len, idx)) = f.json_opt::<(usize, Vec<usize>)>(&format!("{prefix}agent_ahead"))? {
+            if idx.len() != self.batch.idx.len() || idx.iter().any(|&i| i >= len) {
+                return Err(f.content_err("the batch drawn ahead does not fit the config"));
+            }
+            self.batch.idx.copy_from_slice(&idx);
+            self.ahead = Some((len, None));
+        }
         Ok(())
     }
 }

@@ -6,6 +6,7 @@ pub mod net;
 pub mod noise;
 pub mod parallel;
 pub mod replay;
+mod spinner;
 pub mod trainer;
 
 pub use agent::{Agent, AgentParams, Algo, UpdateStats};

@@ -19,10 +19,7 @@ pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// `a` ‖ `b` (`rayon::join`: no allocation per call, unlike spawning threads).
-pub fn join<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
-    rayon::join(a, b)
-}
+pub use crate::nn::par::{in_order, join};
 
 /// `f` on every critic (or on a part of each); TD3's twins side by side. Returns the sum of
 /// `f`'s values.

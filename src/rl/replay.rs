@@ -88,25 +88,28 @@ impl Replay {
     /// Fill `b` with `b.idx.len()` n-step samples whose first transitions are drawn
     /// uniformly with replacement.
     pub fn sample(&self, rng: &mut impl Rng, b: &mut Batch, n_step: usize, gamma: f32) {
+        draw(rng, &mut b.idx, self.len);
+        self.gather(b, n_step, gamma, |_| true);
+    }
+
+    /// Copy the n-step samples starting at the slots `b.idx` into `b`, the rows whose slot
+    /// `i` has `take(i)`.
+    pub fn gather(&self, b: &mut Batch, n_step: usize, gamma: f32, take: impl Fn(usize) -> bool) {
         assert!(self.len > 0, "sampling an empty replay buffer");
         let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
         let newest = (self.head + self.capacity - 1) % self.capacity;
         let n = n_step.max(1);
         let rows = b.idx.len();
-        // the indices first (the same draws in the same order), then the rows' cache lines
-        // requested all at once: a large buffer does not fit the caches, and copying row by
-        // row waited on one miss after another
-        for r in 0..rows {
-            b.idx[r] = rng.random_range(0..self.len);
-        }
-        for &i in &b.idx {
+        // every row's cache lines requested at once before the copies: a large buffer does
+        // not fit the caches, and copying row by row waited on one miss after another
+        for &i in b.idx.iter().filter(|&&i| take(i)) {
             prefetch(&self.obs[i * o..(i + 1) * o]);
             let last = (i + n - 1).min(self.capacity - 1);
             prefetch(&self.next_obs[last * o..(last + 1) * o]);
         }
         let (obs, act, rew, next) =
             (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
-        for (r, &i) in b.idx.iter().enumerate() {
+        for (r, &i) in b.idx.iter().enumerate().filter(|&(_, &i)| take(i)) {
             // column-major batches: element (r, j) is at j·rows + r
             for (j, &v) in self.obs[i * o..(i + 1) * o].iter().enumerate() {
                 obs[j * rows + r] = v;
@@ -136,6 +139,25 @@ impl Replay {
             }
             b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
         }
+    }
+
+    /// Whether the n-step sample from slot `i`, gathered when the ring's next slot was
+    /// `head_then`, may differ now: its slots i..i+n-1 meet the slots written since
+    /// (head_then..head) or the newest one of then, where its walk stopped.
+    pub fn changed_since(&self, i: usize, head_then: usize, n_step: usize) -> bool {
+        let cap = self.capacity;
+        let start = (head_then + cap - 1) % cap;
+        let span = (self.head + cap - head_then) % cap + 1;
+        let offset = (i + cap - start) % cap;
+        offset < span || offset + n_step.max(1) > cap
+    }
+}
+
+/// The first slots of a batch's rows, uniform over the first `len` slots, with replacement
+/// (the same draws in the same order as the rows).
+pub fn draw(rng: &mut impl Rng, idx: &mut [usize], len: usize) {
+    for i in idx {
+        *i = rng.random_range(0..len);
     }
 }
 

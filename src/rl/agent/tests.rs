@@ -291,3 +291,50 @@ fn same_seed_same_weights_different_seed_different() {
     assert_eq!(on(2), on(1));
     assert_eq!(on(2), run(1));
 }
+
+/// Rows drawn and gathered ahead, beside the previous update, with a transition pushed in
+/// between (3-step samples, a ring that wraps, episode ends): the weights of `update`, bit
+/// for bit, on one thread and on two.
+#[test]
+fn batches_drawn_ahead_are_those_of_update() {
+    let run = |ahead: bool| {
+        let p = AgentParams { n_step: 3, critic_per_term: true, ..tiny(Algo::Td3) };
+        let mut ag = Agent::new(p, 2, 1, 2, 4, 5);
+        let mut rb = Replay::new(9, 2, 1, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for k in 0..40 {
+            let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0], s[1]], &[s[1], s[0]], k % 7 == 6, k % 11 == 10);
+            if k >= 2 {
+                let next_len = (rb.len + 1).min(rb.capacity);
+                ag.update_ahead(&rb, ahead.then_some(next_len));
+            }
+        }
+        (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
+    };
+    let on = |threads, ahead| crate::rl::with_threads(threads, || run(ahead)).expect("pool");
+    assert_eq!(on(1, true), on(1, false));
+    assert_eq!(on(2, true), on(1, false));
+}
+
+/// A row reads slots i..i+n-1: it changes when those meet the slots written since it was
+/// gathered or the newest slot of then (where its walk stopped).
+#[test]
+fn rows_that_read_newly_written_slots_are_changed() {
+    let mut rb = Replay::new(10, 1, 1, 1);
+    for _ in 0..6 {
+        rb.push(&[0.0], &[0.0], &[0.0], &[0.0], false, false);
+    }
+    let head_then = rb.head; // 6; newest then 5
+    rb.push(&[0.0], &[0.0], &[0.0], &[0.0], false, false); // writes slot 6
+    let changed: Vec<usize> = (0..10).filter(|&i| rb.changed_since(i, head_then, 3)).collect();
+    assert_eq!(changed, vec![3, 4, 5, 6]);
+    // across the ring's end: slot 0 written, slot 9 the newest then
+    let mut rb = Replay::new(10, 1, 1, 1);
+    for _ in 0..10 {
+        rb.push(&[0.0], &[0.0], &[0.0], &[0.0], false, false);
+    }
+    rb.push(&[0.0], &[0.0], &[0.0], &[0.0], false, false);
+    let changed: Vec<usize> = (0..10).filter(|&i| rb.changed_since(i, 0, 2)).collect();
+    assert_eq!(changed, vec![0, 8, 9]);
+}
