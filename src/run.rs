@@ -353,7 +353,7 @@ impl Monitor {
         Self { bar, plain_every_s, total, started: (now, step), last_line: now, status: String::new() }
     }
 
-    /// Steps per second over this session and the time left, as text.
+    /// Steps per second since this process started (or resumed) the run and the time left, as text.
     fn rate_eta(&self, step: u64) -> String {
         let rate = (step - self.started.1) as f64 / self.started.0.elapsed().as_secs_f64().max(1e-9);
         let left = (self.total - step.min(self.total)) as f64 / rate.max(1e-9);
