@@ -36,7 +36,7 @@ pub enum ControllerArg {
 pub struct EvalArgs {
     /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
     /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent,
-    /// td3_independent_randomized
+    /// td3_independent_randomized, td3_independent_17
     #[arg(long)]
     model: Option<PathBuf>,
     /// policy: the trained actor of --model; ik: the model-based reference

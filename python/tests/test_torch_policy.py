@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT / "python"))
 import torch_policy  # noqa: E402
 
 BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
-MODELS = ["td3_independent", "td3_euclidean", "ddpg_independent", "td3_independent_randomized"]
+MODELS = ["td3_independent", "td3_euclidean", "ddpg_independent", "td3_independent_randomized", "td3_independent_17"]
 
 
 def logged(model, tmp_path):
