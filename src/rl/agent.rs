@@ -15,10 +15,10 @@
 //! van Seijen et al. 2017): y_j = r_j + γ(1 - terminated)·Q'_{k*, j}(s', a') with k* the twin
 //! of lower total Q' in that row; L_Q sums the terms' squared errors; L_π = -mean Σ_j Q_1j.
 
+use super::ahead::Ahead;
 use super::net::Net;
 use super::parallel::{each_critic, in_order, join, on_halves};
-use super::replay::{Batch, Replay, draw};
-use super::spinner::Spinner;
+use super::replay::{Batch, Replay};
 use crate::error::Error;
 use crate::nn::{AdamParams, Mlp, OutAct, Workspace};
 use crate::tensors::{Loaded, State, TensorBag};
@@ -155,17 +155,12 @@ pub struct Agent {
     /// Critic updates done.
     updates: u64,
     batch: Batch,
-    /// The spare batch, filled with the next update's rows beside an update (`update_ahead`).
-    spare: Option<Batch>,
-    /// Set when `batch` holds rows drawn ahead: the replay length they were drawn from and
-    /// the ring's next slot when they were gathered (none: not gathered yet, after a resume).
-    ahead: Option<(usize, Option<usize>)>,
+    /// The next update's batch, drawn and gathered beside an update (`update_ahead`); taken
+    /// out during the update only.
+    ahead: Option<Ahead>,
     /// Whether the update's own tasks (‖) go side by side on a pool of two threads: only for
     /// nets large enough to pay for the wake-ups (`SPLIT_MIN_FLOP`).
     split: bool,
-    /// The thread that gathers the next batch when the update runs on one (a pool of two
-    /// and nets too small to split): it spins between updates instead of sleeping.
-    spinner: Option<Spinner>,
     ws_act: Workspace,
     /// The online actor on the batch's next observations (temporal smoothness).
     ws_next: Workspace,
@@ -264,10 +259,8 @@ impl Agent {
                 if h == 0 { vec![half(0, b)] } else { vec![half(0, h), half(h, b - h)] }
             },
             batch: Batch::new(b, obs_dim, act_dim, rew_dim),
-            spare: Some(Batch::new(b, obs_dim, act_dim, rew_dim)),
-            ahead: None,
+            ahead: Some(Ahead::new(Batch::new(b, obs_dim, act_dim, rew_dim))),
             split: true,
-            spinner: None,
             y: DMatrix::zeros(b, rew_dim),
             obs_dim,
             act_dim,
@@ -312,42 +305,27 @@ impl Agent {
     /// read slots written in between, so the batches are those of `update`, bit for bit.
     pub fn update_ahead(&mut self, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
         let (n, gamma, serial) = (self.params.n_step, self.params.gamma as f32, !self.split);
-        let b = &mut self.batch;
-        match self.ahead.take() {
-            Some((len, Some(head))) if len == replay.len => {
-                replay.gather(b, n, gamma, |i| replay.changed_since(i, head, n))
-            }
-            Some((len, None)) if len == replay.len => replay.gather(b, n, gamma, |_| true),
-            // none drawn, or drawn for another length (the caller's next_len was wrong): anew
-            _ => replay.sample(&mut self.rng, b, n, gamma),
-        }
+        let mut ahead = self.ahead.take().expect("the batch ahead, outside an update");
+        ahead.fill(replay, &mut self.rng, &mut self.batch, n, gamma);
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(self.params.delay());
         in_order(serial, || self.forward_critics());
-        let Some(len) = next_len else { return in_order(serial, || self.learn(actor_due)) };
-        let mut next = self.spare.take().expect("a spare batch");
-        draw(&mut self.rng, &mut next.idx, len);
-        // gathered by the spinning helper when the update runs on one thread of a pool of
-        // two, else as a task beside the update's
-        if serial && self.spinner.is_none() && rayon::current_num_threads() > 1 {
-            self.spinner = Some(Spinner::new());
-        }
-        let spinner = self.spinner.take();
-        let stats = match &spinner {
-            Some(sp) => sp.gather(replay, &mut next, n, gamma, || in_order(true, || self.learn(actor_due))),
-            None => {
-                join(|| in_order(serial, || self.learn(actor_due)), || replay.gather(&mut next, n, gamma, |_| true)).0
+        let stats = match next_len {
+            None => in_order(serial, || self.learn(actor_due)),
+            Some(len) => {
+                ahead.draw(&mut self.rng, len);
+                let stats = ahead.beside(replay, (n, gamma), serial, || in_order(serial, || self.learn(actor_due)));
+                ahead.swap_in(&mut self.batch);
+                stats
             }
         };
-        self.spinner = spinner;
-        self.spare = Some(std::mem::replace(&mut self.batch, next));
-        self.ahead = Some((len, Some(replay.head)));
+        self.ahead = Some(ahead);
         stats
     }
 
     /// The replay length the batch drawn ahead expects (`update_ahead`), if any.
     pub fn ahead_len(&self) -> Option<usize> {
-        self.ahead.map(|(len, _)| len)
+        self.ahead.as_ref().and_then(Ahead::pending_len)
     }
 
     /// The update after the critics' forward passes: targets, critic steps, and when due
@@ -530,8 +508,8 @@ impl State for Agent {
             avg.save_state(&format!("{prefix}actor_avg"), bag);
         }
         bag.put_json(&format!("{prefix}agent"), &(&self.rng, self.updates));
-        if let Some((len, _)) = self.ahead {
-            bag.put_json(&format!("{prefix}agent_ahead"), &(len, &self.batch.idx));
+        if let Some(saved) = self.ahead.as_ref().and_then(|a| a.saved(&self.batch)) {
+            bag.put_json(&format!("{prefix}agent_ahead"), &saved);
         }
     }
 
@@ -544,14 +522,9 @@ impl State for Agent {
             avg.load_state(&format!("{prefix}actor_avg"), f)?;
         }
         (self.rng, self.updates) = f.json(&format!("{prefix}agent"))?;
-        self.ahead = None;
-        if let Some((len, idx)) = f.json_opt::<(usize, Vec<usize>)>(&format!("{prefix}agent_ahead"))? {
-            if idx.len() != self.batch.idx.len() || idx.iter().any(|&i| i >= len) {
-                return Err(f.content_err("the batch drawn ahead does not fit the config"));
-            }
-            self.batch.idx.copy_from_slice(&idx);
-            self.ahead = Some((len, None));
-        }
+        let saved = f.json_opt(&format!("{prefix}agent_ahead"))?;
+        let ahead = self.ahead.as_mut().expect("the batch ahead, outside an update");
+        ahead.restore(saved, &mut self.batch).map_err(|e| f.content_err(e))?;
         Ok(())
     }
 }

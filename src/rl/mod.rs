@@ -2,6 +2,7 @@
 //! Generic over `env::Env`; nothing here knows about excavators.
 
 pub mod agent;
+mod ahead;
 pub mod net;
 pub mod noise;
 pub mod parallel;
