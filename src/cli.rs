@@ -137,8 +137,9 @@ pub enum Cmd {
         /// With --resume: train to this many steps instead of the run's train.total_steps.
         #[arg(long, requires = "resume", value_parser = clap::value_parser!(u64).range(1..))]
         total_steps: Option<u64>,
-        /// Threads per update: 2 runs its independent tasks side by side (same results;
-        /// default 2 when the machine has two cores or more, else 1).
+        /// Threads: 2 gathers the next batch beside each update and, for large nets, runs the
+        /// update's independent tasks side by side (same results; default 2 when the machine
+        /// has two cores or more, else 1).
         #[arg(long, value_parser = clap::value_parser!(u16).range(1..=64))]
         threads: Option<u16>,
     },
