@@ -11,6 +11,8 @@ use std::time::{Duration, Instant};
 const IDLE: u8 = 0;
 const READY: u8 = 1;
 const STOP: u8 = 2;
+/// The gather panicked: the batch is not whole.
+const FAILED: u8 = 3;
 
 /// The gather to run: pointers valid from `submit` until `wait` returns.
 #[derive(Clone, Copy)]
@@ -49,8 +51,9 @@ impl Spinner {
                         // SAFETY: READY: the owner waits in `gather` and touches neither the
                         // replay nor the batch until the state is IDLE again
                         let j = unsafe { *s.job.get() };
-                        unsafe { (*j.replay).gather(&mut *j.batch, j.n_step, j.gamma, |_| true) };
-                        s.state.store(IDLE, Ordering::Release);
+                        let run = || unsafe { (*j.replay).gather(&mut *j.batch, j.n_step, j.gamma, |_| true) };
+                        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).is_ok();
+                        s.state.store(if ok { IDLE } else { FAILED }, Ordering::Release);
                         idle_since = Instant::now();
                     }
                     STOP => return,
@@ -78,8 +81,11 @@ impl Spinner {
                 }
             }
         }
-        let _wait = Wait(&s.state);
-        f()
+        let wait = Wait(&s.state);
+        let r = f();
+        drop(wait);
+        assert_ne!(s.state.load(Ordering::Acquire), FAILED, "the helper thread's gather panicked");
+        r
     }
 }
 
@@ -88,6 +94,38 @@ impl Drop for Spinner {
         self.shared.state.store(STOP, Ordering::Release);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The helper's gather, beside work on this thread, fills the batch as a gather here
+    /// does, job after job.
+    #[test]
+    fn gathers_beside_the_caller_as_in_line() {
+        let mut r = Replay::new(50, 3, 1, 2);
+        for k in 0..50 {
+            let x = k as f32;
+            r.push(&[x, -x, 0.5 * x], &[0.1 * x], &[x, 2.0 * x], &[x + 1.0, 0.0, 1.0], k % 9 == 8, false);
+        }
+        let sp = Spinner::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for job in 0..20 {
+            let (mut a, mut b) = (Batch::new(16, 3, 1, 2), Batch::new(16, 3, 1, 2));
+            super::super::replay::draw(&mut rng, &mut a.idx, r.len);
+            b.idx.copy_from_slice(&a.idx);
+            let got = sp.gather(&r, &mut a, 3, 0.9, || job * 2);
+            r.gather(&mut b, 3, 0.9, |_| true);
+            assert_eq!(got, job * 2);
+            assert_eq!(
+                (&a.obs, &a.act, &a.rew, &a.next_obs, &a.discount),
+                (&b.obs, &b.act, &b.rew, &b.next_obs, &b.discount)
+            );
         }
     }
 }
