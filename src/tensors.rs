@@ -117,11 +117,12 @@ impl Loaded {
     }
 
     pub fn meta(&self, key: &str) -> Result<String, Error> {
+        self.meta_opt(key).ok_or_else(|| self.content_err(format!("metadata key `{key}` missing")))
+    }
+
+    fn meta_opt(&self, key: &str) -> Option<String> {
         let (_, m) = SafeTensors::read_metadata(&self.bytes).expect("validated in read");
-        m.metadata()
-            .as_ref()
-            .and_then(|m| m.get(key).cloned())
-            .ok_or_else(|| self.content_err(format!("metadata key `{key}` missing")))
+        m.metadata().as_ref().and_then(|m| m.get(key).cloned())
     }
 
     /// A tensor's raw bytes after checking its dtype and shape.
@@ -149,16 +150,16 @@ impl Loaded {
 
     /// The JSON metadata under `key`.
     pub fn json<T: DeserializeOwned>(&self, key: &str) -> Result<T, Error> {
-        serde_json::from_str(&self.meta(key)?).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
+        self.parse_json(key, &self.meta(key)?)
     }
 
     /// The JSON metadata under `key`, none if the file has no such key.
     pub fn json_opt<T: DeserializeOwned>(&self, key: &str) -> Result<Option<T>, Error> {
-        let (_, m) = SafeTensors::read_metadata(&self.bytes).expect("validated in read");
-        match m.metadata().as_ref().and_then(|m| m.get(key)) {
-            Some(_) => self.json(key).map(Some),
-            None => Ok(None),
-        }
+        self.meta_opt(key).map(|text| self.parse_json(key, &text)).transpose()
+    }
+
+    fn parse_json<T: DeserializeOwned>(&self, key: &str, text: &str) -> Result<T, Error> {
+        serde_json::from_str(text).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
     }
 
     /// The number of `{prefix}.{l}.weight` tensors.

@@ -85,6 +85,11 @@ impl Replay {
         self.len = (self.len + 1).min(self.capacity);
     }
 
+    /// The number of transitions stored after one more push.
+    pub fn len_after_push(&self) -> usize {
+        (self.len + 1).min(self.capacity)
+    }
+
     /// Fill `b` with `b.idx.len()` n-step samples whose first transitions are drawn
     /// uniformly with replacement.
     pub fn sample(&self, rng: &mut impl Rng, b: &mut Batch, n_step: usize, gamma: f32) {

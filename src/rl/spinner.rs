@@ -40,6 +40,13 @@ struct Shared {
     job: std::cell::UnsafeCell<Job>,
 }
 
+impl Shared {
+    fn idle() -> Arc<Self> {
+        let job = Job { replay: std::ptr::null(), batch: std::ptr::null_mut(), n_step: 1, gamma: 0.0 };
+        Arc::new(Self { state: AtomicU8::new(IDLE), job: job.into() })
+    }
+}
+
 // SAFETY: `job` is written by the owner only while the state is IDLE and read only by the
 // thread that claimed it (READY → RUNNING, or READY → IDLE by the owner); the state's
 // release/acquire orders the accesses.
@@ -53,8 +60,7 @@ pub struct Spinner {
 
 impl Spinner {
     pub fn new() -> Self {
-        let job = Job { replay: std::ptr::null(), batch: std::ptr::null_mut(), n_step: 1, gamma: 0.0 };
-        let shared = Arc::new(Shared { state: AtomicU8::new(IDLE), job: job.into() });
+        let shared = Shared::idle();
         let s = shared.clone();
         let thread = std::thread::spawn(move || {
             let mut idle_since = Instant::now();
@@ -119,8 +125,7 @@ impl Spinner {
 impl Spinner {
     /// A spinner whose helper never runs: every job is taken back by the caller.
     fn without_helper() -> Self {
-        let job = Job { replay: std::ptr::null(), batch: std::ptr::null_mut(), n_step: 1, gamma: 0.0 };
-        Self { shared: Arc::new(Shared { state: AtomicU8::new(IDLE), job: job.into() }), thread: None }
+        Self { shared: Shared::idle(), thread: None }
     }
 }
 

@@ -195,9 +195,9 @@ impl<E: Env> Trainer<E> {
             }
             // each update draws the next one's rows ahead: the replay grows by this step's
             // transition before the first update of the next step
-            let (len, cap, u) = (self.replay.len, self.replay.capacity, self.params.updates_per_step);
+            let u = self.params.updates_per_step;
             for k in 0..u {
-                let next_len = if k + 1 < u { len } else { (len + 1).min(cap) };
+                let next_len = if k + 1 < u { self.replay.len } else { self.replay.len_after_push() };
                 out.update = Some(self.agent.update_ahead(&self.replay, Some(next_len)));
             }
         }
@@ -230,8 +230,7 @@ impl<E: Env + State> State for Trainer<E> {
         (self.step, self.episode, self.ep_return, self.ep_len, self.ep_components) = counters;
         (self.obs, self.rng, self.noise) = (obs, rng, noise);
         // the last update of a step drew for the replay grown by the next step's transition
-        let next_len = (self.replay.len + 1).min(self.replay.capacity);
-        if self.agent.ahead_len().is_some_and(|len| len != next_len) {
+        if self.agent.ahead_len().is_some_and(|len| len != self.replay.len_after_push()) {
             return Err(f.content_err("the batch drawn ahead does not fit the saved replay"));
         }
         Ok(())

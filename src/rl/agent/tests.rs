@@ -306,8 +306,7 @@ fn batches_drawn_ahead_are_those_of_update() {
             let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
             rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0], s[1]], &[s[1], s[0]], k % 7 == 6, k % 11 == 10);
             if k >= 2 {
-                let next_len = (rb.len + 1).min(rb.capacity);
-                ag.update_ahead(&rb, ahead.then_some(next_len));
+                ag.update_ahead(&rb, ahead.then_some(rb.len_after_push()));
             }
         }
         (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
