@@ -6,7 +6,7 @@ use excavator_rl::cmd::compare::Mode;
 use excavator_rl::cmd::eval::{ControllerKind, EvalOptions};
 use excavator_rl::cmd::{self, Format};
 use excavator_rl::run::TrainOptions;
-use excavator_rl::task::traj;
+use excavator_rl::task::{shapes, traj};
 use excavator_rl::{Error, rl};
 use std::path::PathBuf;
 
@@ -43,7 +43,7 @@ pub struct EvalArgs {
     #[arg(long, value_enum, default_value = "policy")]
     controller: ControllerArg,
     /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
-    /// slope, all, unseen, fast, linear_lv0..3, slope_lv0..2 (a file wins over a name)
+    /// slope, all, unseen, fast, shapes, linear_lv0..3, slope_lv0..2 (a file wins over a name)
     #[arg(long, default_value = "all")]
     traj: Vec<String>,
     /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).
@@ -233,13 +233,19 @@ pub enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Write random straight paths in the working region as CSV files (seeded).
-    #[command(after_help = "Example:
-  excavator-rl paths --out lines --n 50 && excavator-rl eval --traj lines")]
+    /// Write random paths in the working region as CSV files (seeded): lines, arcs, circles, ...
+    #[command(after_help = "Examples:
+  excavator-rl paths --out lines --n 50 && excavator-rl eval --traj lines
+  excavator-rl paths --out mix --shape mixed --n 40 --seed 2027 --max-speed-m-s 0.45   (eval's `shapes` set)")]
     Paths {
-        /// Folder to write random_00.csv, random_01.csv, ... into
+        /// Folder to write random_00.csv, random_01.csv, ... (random_00_arc.csv, ... for shapes) into
         #[arg(long)]
         out: PathBuf,
+        /// line; arc (constant reach and height); circle; zigzag; stop_and_go (two stops);
+        /// rise_fall (a bank or a ditch); diagonal (climbing or falling); sweep (pull in, swing
+        /// over, push out); mixed (the eight in turn)
+        #[arg(long, default_value = "line", value_parser = shape_names())]
+        shape: String,
         /// Seed of the paths (the default gives eval's `unseen` set)
         #[arg(long, default_value_t = traj::UNSEEN_SEED)]
         seed: u64,
@@ -314,11 +320,17 @@ impl Cli {
                     .map_err(|e| Error::Io(format!("man page: {e}")))?;
                 cmd::out(&String::from_utf8_lossy(&buf))
             }
-            Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, out } => {
-                cmd::paths::paths(seed, n, min_speed_m_s, max_speed_m_s, &out)
+            Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, shape, out } => {
+                cmd::paths::paths(seed, n, min_speed_m_s, max_speed_m_s, &shape, &out)
             }
         }
     }
+}
+
+/// `paths --shape` values: `mixed` and the shapes' own names.
+fn shape_names() -> clap::builder::PossibleValuesParser {
+    let names = shapes::Shape::ALL.iter().map(|k| k.name());
+    clap::builder::PossibleValuesParser::new(std::iter::once("mixed").chain(names))
 }
 
 /// A seed TOML can hold (an i64): what `train` writes into config.toml must read back.

@@ -90,6 +90,31 @@ fn eval_takes_several_paths_and_folders() {
 }
 
 #[test]
+fn paths_writes_the_shapes_set_that_eval_names() {
+    let d = empty("shapes");
+    let args = ["paths", "--out", "mix", "--shape", "mixed", "--n", "40", "--seed", "2027", "--max-speed-m-s", "0.45"];
+    let o = run_in(&d, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rmse = |o: &std::process::Output| -> Vec<f64> {
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["results"].as_array().unwrap().iter().map(|r| r["rmse_cm"].as_f64().unwrap()).collect()
+    };
+    let files = run_in(&d, &["eval", "--controller", "ik", "--traj", "mix", "--format", "json"]);
+    let named = run_in(&d, &["eval", "--controller", "ik", "--traj", "shapes", "--format", "json"]);
+    assert!(files.status.success() && named.status.success(), "{}", stderr(&files));
+    assert_eq!(names(&files)[7], "random_07_sweep");
+    assert_eq!(names(&named)[7], "shapes_07_sweep");
+    // the same paths, up to the CSV's rounding (0.1 ms, 10 µm)
+    let (a, b) = (rmse(&files), rmse(&named));
+    assert_eq!(a.len(), 40);
+    assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 0.02), "{a:?} against {b:?}");
+    let o = run_in(&d, &["paths", "--out", "x", "--shape", "spiral"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("spiral"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn set_overrides_are_validated_and_limited_where_they_must_be() {
     let d = empty("set");
     // eval: the machine may change, the policy's training settings may not

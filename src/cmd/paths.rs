@@ -1,11 +1,23 @@
-//! `excavator-rl paths`: random straight paths in the default working region, as CSV files.
+//! `excavator-rl paths`: random paths in the default working region, as CSV files: straight
+//! lines (the `unseen` set's kind) or the shapes of `task::shapes`.
 
 use crate::error::Error;
 use crate::limits;
+use crate::task::shapes::{self, Shape};
 use crate::task::traj::{self, WorkRegion};
 use std::path::Path;
 
-pub fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, out: &Path) -> Result<(), Error> {
+/// `shape`: `line`, another of `Shape`'s names, or `mixed` (the eight in turn).
+pub fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, shape: &str, out: &Path) -> Result<(), Error> {
+    let kinds: Vec<Shape> = match (shape, Shape::from_name(shape)) {
+        ("mixed", _) => Shape::ALL.into_iter().cycle().take(n).collect(),
+        (_, Some(k)) => vec![k; n],
+        (_, None) => {
+            let names: Vec<&str> = Shape::ALL.iter().map(|k| k.name()).collect();
+            let s = limits::quote(shape);
+            return Err(Error::Input(format!("--shape `{s}`: not one of mixed, {}", names.join(", "))));
+        }
+    };
     let (lo, hi) = limits::PATH_SPEED_M_S;
     if !(lo <= vmin && vmin <= vmax && vmax <= hi) {
         return Err(Error::Input(format!(
@@ -19,10 +31,15 @@ pub fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, out: &Path) -> Result<()
     }
     std::fs::create_dir_all(out).map_err(|e| Error::Input(format!("{}: cannot create: {e}", out.display())))?;
     let region = WorkRegion::default();
-    for (i, tr) in traj::random_lines(&region, seed, n, vmin, vmax, 1.5).iter().enumerate() {
-        let p = out.join(format!("random_{i:02}.csv"));
-        let comment =
-            format!("random straight path {i} (seed {seed}, {vmin}-{vmax} m/s) in the default working region");
+    // straight lines keep their own generator: its default seed gives eval's `unseen` set
+    let set = match shape {
+        "line" => traj::random_lines(&region, seed, n, vmin, vmax, 1.5),
+        _ => shapes::random_shapes(&region, seed, &kinds, vmin, vmax),
+    };
+    for (i, tr) in set.iter().enumerate() {
+        let p = out.join(format!("{}.csv", tr.name));
+        let what = if shape == "line" { "straight path" } else { kinds[i].name() };
+        let comment = format!("random {what} {i} (seed {seed}, {vmin}-{vmax} m/s) in the default working region");
         std::fs::write(&p, tr.to_csv(&comment)).map_err(|e| Error::io("write", &p, e))?;
     }
     super::note(&format!("{n} paths written to {}", out.display()))

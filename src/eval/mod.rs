@@ -144,22 +144,24 @@ pub fn scores(ctl: &mut dyn Controller, trajs: &[Trajectory], env: &mut Excavato
     trajs.iter().map(|tr| Metrics::from_records(&tr.name, &rollout(env, ctl, tr, p))).collect()
 }
 
-/// The per-trajectory table of `eval` and `train`, with the group means.
+/// The per-trajectory table of `eval` and `train`, with the group means (of every row when
+/// there is no linear or slope group, e.g. `--traj unseen`).
 pub fn table(title: &str, ms: &[Metrics]) -> String {
+    let w = ms.iter().map(|m| m.trajectory.len()).chain([16]).max().unwrap_or(16);
     let mut s = format!("{title}\n");
-    s += &format!("{:<16} {:>9} {:>9} {:>9} {:>7}\n", "trajectory", "rmse_cm", "max_cm", "mean_cm", "steps");
+    s += &format!("{:<w$} {:>9} {:>9} {:>9} {:>7}\n", "trajectory", "rmse_cm", "max_cm", "mean_cm", "steps");
     for m in ms {
         s += &format!(
-            "{:<16} {:>9.2} {:>9.2} {:>9.2} {:>7}\n",
+            "{:<w$} {:>9.2} {:>9.2} {:>9.2} {:>7}\n",
             m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps
         );
     }
-    for prefix in ["linear", "slope"] {
-        let g = group(ms, prefix);
-        if g.len() > 1 {
-            let (rmse, max) = summarize(&g);
-            s += &format!("{:<16} {:>9.2} {:>9.2}\n", format!("{prefix} (mean)"), rmse, max);
-        }
+    let groups: Vec<(&str, Vec<Metrics>)> =
+        ["linear", "slope"].into_iter().map(|p| (p, group(ms, p))).filter(|(_, g)| g.len() > 1).collect();
+    let groups = if groups.is_empty() && ms.len() > 1 { vec![("all", ms.to_vec())] } else { groups };
+    for (name, g) in groups {
+        let (rmse, max) = summarize(&g);
+        s += &format!("{:<w$} {:>9.2} {:>9.2}\n", format!("{name} (mean)"), rmse, max);
     }
     s
 }

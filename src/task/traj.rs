@@ -96,8 +96,8 @@ impl Trajectory {
     }
 
     /// Resolve a `--traj` argument: a CSV file, a folder of them (every `*.csv`, by name),
-    /// or a name: `linear`, `slope`, `all`, `unseen`, `fast`, a shipped path (`linear_lv0`). A
-    /// file wins over a name.
+    /// or a name: `linear`, `slope`, `all`, `unseen`, `fast`, `shapes`, a shipped path
+    /// (`linear_lv0`). A file wins over a name.
     pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
         let path = Path::new(spec);
         if path.is_dir() {
@@ -119,12 +119,13 @@ impl Trajectory {
             // the default working region, whatever region a policy trained in: one fixed set
             "unseen" => Ok(unseen_set(&WorkRegion::default())),
             "fast" => fast_set(exc),
+            "shapes" => Ok(super::shapes::shapes_set(&WorkRegion::default())),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
                     let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
                     Err(Error::Input(format!(
-                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, fast, {}",
+                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, fast, shapes, {}",
                         quote(s),
                         names.join(", ")
                     )))
@@ -177,6 +178,23 @@ impl Trajectory {
         let n = (dur / dt_s).ceil().max(1.0) as usize;
         let t: Vec<f64> = (0..=n).map(|i| dur * i as f64 / n as f64).collect();
         let p = t.iter().map(|&ti| a + (b - a) * (ti / dur)).collect();
+        Self { name: name.to_string(), t, p }
+    }
+
+    /// Through `pts` at `speed_m_s`, holding `holds[i]` s at `pts[i]`: a row per vertex and
+    /// one more at the end of each hold (linear interpolation does the rest).
+    pub fn polyline(name: &str, pts: &[Vector3<f64>], holds: &[f64], speed_m_s: f64) -> Self {
+        let (mut t, mut p) = (vec![0.0], vec![pts[0]]);
+        for (i, &pt) in pts.iter().enumerate() {
+            if i > 0 {
+                t.push(t[t.len() - 1] + (pt - pts[i - 1]).norm() / speed_m_s);
+                p.push(pt);
+            }
+            if holds[i] > 0.0 {
+                t.push(t[t.len() - 1] + holds[i]);
+                p.push(pt);
+            }
+        }
         Self { name: name.to_string(), t, p }
     }
 

@@ -1,0 +1,241 @@
+//! Random paths of eight shapes in the working region: straight lines, swing arcs, circles,
+//! zigzags, stop-and-go lines, rise-and-fall profiles, steep 3D diagonals and grading sweeps
+//! (pull in, swing over, push out). Each is a polyline at one speed, holds aside, drawn by
+//! rejection until every segment stays inside the region. The `shapes` evaluation set.
+
+use super::traj::{Trajectory, WorkRegion};
+use nalgebra::Vector3;
+use rand::Rng;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::{PI, TAU};
+
+/// The shapes, in the order a mixed set cycles through them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    Line,
+    Arc,
+    Circle,
+    Zigzag,
+    StopAndGo,
+    RiseFall,
+    Diagonal,
+    Sweep,
+}
+
+impl Shape {
+    pub const ALL: [Shape; 8] = [
+        Shape::Line,
+        Shape::Arc,
+        Shape::Circle,
+        Shape::Zigzag,
+        Shape::StopAndGo,
+        Shape::RiseFall,
+        Shape::Diagonal,
+        Shape::Sweep,
+    ];
+
+    /// The shape of a name (`line`, `arc`, ..., as `name` gives them).
+    pub fn from_name(s: &str) -> Option<Shape> {
+        Shape::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Shape::Line => "line",
+            Shape::Arc => "arc",
+            Shape::Circle => "circle",
+            Shape::Zigzag => "zigzag",
+            Shape::StopAndGo => "stop_and_go",
+            Shape::RiseFall => "rise_fall",
+            Shape::Diagonal => "diagonal",
+            Shape::Sweep => "sweep",
+        }
+    }
+}
+
+/// Seed of the `shapes` set of docs/results.md (never used in training).
+pub const SHAPES_SEED: u64 = 2027;
+/// Paths of each shape in the `shapes` set.
+const SHAPES_PER_KIND: usize = 5;
+/// Speeds of the `shapes` set, m/s (the paths a user brings: 0.1-0.45).
+pub const SHAPES_SPEED_M_S: (f64, f64) = (0.1, 0.45);
+
+/// The `shapes` set: 5 paths of each shape at 0.1-0.45 m/s, named `shapes_00_line`, ...
+pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
+    let kinds: Vec<Shape> = (0..SHAPES_PER_KIND).flat_map(|_| Shape::ALL).collect();
+    let (lo, hi) = SHAPES_SPEED_M_S;
+    let mut v = random_shapes(region, SHAPES_SEED, &kinds, lo, hi);
+    for (i, t) in v.iter_mut().enumerate() {
+        t.name = format!("shapes_{i:02}_{}", kinds[i].name());
+    }
+    v
+}
+
+/// One path per entry of `kinds`, at a speed drawn in `[v_min, v_max]` m/s each, named
+/// `random_NN_shape`. Seeded: the same arguments give the same paths.
+pub fn random_shapes(region: &WorkRegion, seed: u64, kinds: &[Shape], v_min: f64, v_max: f64) -> Vec<Trajectory> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    kinds
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| {
+            let v = rng.random_range(v_min..=v_max);
+            let name = format!("random_{i:02}_{}", k.name());
+            loop {
+                let (pts, holds) = draw(k, region, &mut rng);
+                let inside = pts.windows(2).all(|w| region.contains_segment(&w[0], &w[1]));
+                if inside && pts.len() >= 2 {
+                    break Trajectory::polyline(&name, &pts, &holds, v);
+                }
+            }
+        })
+        .collect()
+}
+
+/// A candidate's vertices and, per vertex, the hold there (s); the caller checks the region.
+fn draw(k: Shape, r: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vec<Vector3<f64>>, Vec<f64>) {
+    let cyl = |reach: f64, az: f64, z: f64| Vector3::new(reach * az.cos(), reach * az.sin(), z);
+    let unit_h = |a: f64| Vector3::new(a.cos(), a.sin(), 0.0);
+    let pts = match k {
+        Shape::Line => {
+            let (a, b) = (r.sample(rng), r.sample(rng));
+            if (b - a).norm() < 1.5 {
+                return (vec![], vec![]);
+            }
+            vec![a, b]
+        }
+        // constant reach and height, 30-80 degrees of swing, a vertex every 2 degrees
+        Shape::Arc => {
+            let (reach, z) =
+                (rng.random_range(r.reach_min_m + 0.2..=r.reach_max_m), rng.random_range(r.z_min_m..=r.z_max_m));
+            let span = rng.random_range(30f64..=80.0).to_radians() * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let a0 = rng.random_range(r.azimuth_min_rad..=r.azimuth_max_rad);
+            let n = (span.abs() / 2f64.to_radians()).ceil() as usize;
+            (0..=n).map(|i| cyl(reach, a0 + span * i as f64 / n as f64, z)).collect()
+        }
+        // one loop of radius 0.3-0.7 m, horizontal or vertical (radial or tangential plane)
+        Shape::Circle => {
+            let (c, rho) = (r.sample(rng), rng.random_range(0.3..=0.7));
+            let az = c.y.atan2(c.x);
+            let (e1, e2) = match rng.random_range(0..3) {
+                0 => (unit_h(az), unit_h(az + PI / 2.0)),
+                1 => (unit_h(az), Vector3::z()),
+                _ => (unit_h(az + PI / 2.0), Vector3::z()),
+            };
+            let (phase, dir) = (rng.random_range(0.0..TAU), if rng.random_bool(0.5) { 1.0 } else { -1.0 });
+            (0..=48)
+                .map(|i| {
+                    let th = phase + dir * TAU * i as f64 / 48.0;
+                    c + (e1 * th.cos() + e2 * th.sin()) * rho
+                })
+                .collect()
+        }
+        // 4-6 legs advancing 0.4-0.8 m each along a horizontal direction, 0.3-0.6 m across
+        Shape::Zigzag => {
+            let (a, heading) = (r.sample(rng), rng.random_range(0.0..TAU));
+            let (d, n) = (unit_h(heading), unit_h(heading + PI / 2.0));
+            let (legs, width) = (rng.random_range(4..=6), rng.random_range(0.3..=0.6));
+            let mut p = vec![a];
+            for i in 0..legs {
+                let side = if i % 2 == 0 { 1.0 } else { -1.0 };
+                let last = *p.last().expect("a start");
+                p.push(last + d * rng.random_range(0.4..=0.8) + n * (side * width));
+            }
+            p
+        }
+        // a line of at least 1.5 m with two stops of 1-2 s at a third and two thirds
+        Shape::StopAndGo => {
+            let (a, b) = (r.sample(rng), r.sample(rng));
+            if (b - a).norm() < 1.5 {
+                return (vec![], vec![]);
+            }
+            let holds = vec![0.0, rng.random_range(1.0..=2.0), rng.random_range(1.0..=2.0), 0.0];
+            return (vec![a, a + (b - a) / 3.0, a + (b - a) * (2.0 / 3.0), b], holds);
+        }
+        // up (or down) 0.8-1.5 m over a horizontal run, then back: a bank or a ditch
+        Shape::RiseFall => {
+            let (a, heading) = (r.sample(rng), rng.random_range(0.0..TAU));
+            let (run, dz) = (rng.random_range(0.6..=1.2), rng.random_range(0.8..=1.5));
+            let dz = if rng.random_bool(0.5) { dz } else { -dz };
+            let d = unit_h(heading);
+            vec![a, a + d * run + Vector3::z() * dz, a + d * (2.0 * run)]
+        }
+        // a straight line climbing or falling at least 1.2 m over at least 1 m of horizontal run
+        Shape::Diagonal => {
+            let (a, b) = (r.sample(rng), r.sample(rng));
+            if (b.z - a.z).abs() < 1.2 || (b - a).xy().norm() < 1.0 {
+                return (vec![], vec![]);
+            }
+            vec![a, b]
+        }
+        // grading: pull in along a radius, swing over at the short reach, push back out
+        Shape::Sweep => {
+            let (far, z) =
+                (rng.random_range(r.reach_max_m - 1.5..=r.reach_max_m), rng.random_range(r.z_min_m..=r.z_max_m));
+            let near = rng.random_range(r.reach_min_m + 0.2..=far - 1.0);
+            let (a0, span) =
+                (rng.random_range(r.azimuth_min_rad..=r.azimuth_max_rad), rng.random_range(10f64..=25.0).to_radians());
+            let a1 = if rng.random_bool(0.5) { a0 + span } else { a0 - span };
+            let n = 8;
+            let mut p = vec![cyl(far, a0, z)];
+            p.extend((0..=n).map(|i| cyl(near, a0 + (a1 - a0) * i as f64 / n as f64, z)));
+            p.push(cyl(far, a1, z));
+            p
+        }
+    };
+    let holds = vec![0.0; pts.len()];
+    (pts, holds)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::ExcavatorParams;
+
+    #[test]
+    fn every_shape_is_inside_reachable_at_its_speed_and_reproducible() {
+        let (r, exc) = (WorkRegion::default(), ExcavatorParams::default());
+        let a = shapes_set(&r);
+        let b = shapes_set(&r);
+        assert_eq!(a.len(), 40);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!((&x.name, &x.p, &x.t), (&y.name, &y.p, &y.t));
+            assert!(x.p.windows(2).all(|w| r.contains_segment(&w[0], &w[1])), "{} inside", x.name);
+            assert!(x.p.iter().all(|p| exc.inverse_vertical(p).is_ok()), "{} reachable", x.name);
+            // every moving segment at one speed in the set's range; holds do not move
+            let speeds: Vec<f64> = (1..x.t.len())
+                .map(|i| (x.p[i] - x.p[i - 1]).norm() / (x.t[i] - x.t[i - 1]))
+                .filter(|&v| v > 1e-9)
+                .collect();
+            let v = speeds[0];
+            assert!((SHAPES_SPEED_M_S.0..=SHAPES_SPEED_M_S.1).contains(&v), "{}: {v} m/s", x.name);
+            assert!(speeds.iter().all(|s| (s - v).abs() < 1e-9 * v), "{}: one speed", x.name);
+        }
+        for (i, k) in Shape::ALL.iter().enumerate() {
+            assert!(a[i].name.ends_with(k.name()), "{} is a {}", a[i].name, k.name());
+        }
+    }
+
+    #[test]
+    fn shapes_have_their_geometry() {
+        let r = WorkRegion::default();
+        let set = random_shapes(&r, 3, &Shape::ALL, 0.2, 0.2);
+        let reach = |p: &Vector3<f64>| p.xy().norm();
+        // the arc keeps its reach and height
+        let arc = &set[1];
+        assert!(arc.p.iter().all(|p| (reach(p) - reach(&arc.p[0])).abs() < 1e-9 && p.z == arc.p[0].z));
+        // the circle closes on itself
+        let c = &set[2];
+        assert!((c.p[0] - c.p[c.p.len() - 1]).norm() < 1e-9);
+        // stop-and-go holds twice: two rows at the same point
+        let sg = &set[4];
+        assert_eq!(sg.p.windows(2).filter(|w| w[0] == w[1]).count(), 2);
+        // the diagonal climbs or falls at least 1.2 m
+        let d = &set[6];
+        assert!((d.p[1].z - d.p[0].z).abs() >= 1.2);
+        // the sweep starts and ends at the far reach, at least 1 m beyond its swing
+        let s = &set[7];
+        assert!(reach(&s.p[0]) - reach(&s.p[1]) >= 1.0 - 1e-9);
+    }
+}
