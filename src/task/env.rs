@@ -3,10 +3,10 @@
 //! Each step computes the reward's term errors once, for the reward and the observation.
 
 use super::obs::{ObsParams, View};
+use super::region::WorkRegion;
 use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::{Target, TargetParams};
 use super::terms::TermErrors;
-use super::traj::WorkRegion;
 use crate::env::{Env, Step};
 use crate::error::Error;
 use crate::sim::{

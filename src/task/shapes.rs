@@ -1,9 +1,10 @@
 //! Random paths of eight shapes in the working region: straight lines, swing arcs, circles,
 //! zigzags, stop-and-go lines, rise-and-fall profiles, steep 3D diagonals and grading sweeps
 //! (pull in, swing over, push out). Each is a polyline at one speed, holds aside, drawn by
-//! rejection until every segment stays inside the region. The `shapes` evaluation set.
+//! rejection until every segment stays inside the region; `traj` times them into the
+//! `shapes` evaluation set.
 
-use super::traj::{Trajectory, WorkRegion};
+use super::region::WorkRegion;
 use nalgebra::Vector3;
 use rand::Rng;
 use rand::SeedableRng;
@@ -57,36 +58,30 @@ impl Shape {
 /// Seed of the `shapes` set of docs/results.md (never used in training).
 pub const SHAPES_SEED: u64 = 2027;
 /// Paths of each shape in the `shapes` set.
-const SHAPES_PER_KIND: usize = 5;
+pub const SHAPES_PER_KIND: usize = 5;
 /// Speeds of the `shapes` set, m/s (the paths a user brings: 0.1-0.45).
 pub const SHAPES_SPEED_M_S: (f64, f64) = (0.1, 0.45);
 
-/// The `shapes` set: 5 paths of each shape at 0.1-0.45 m/s, named `shapes_00_line`, ...
-pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
-    let kinds: Vec<Shape> = (0..SHAPES_PER_KIND).flat_map(|_| Shape::ALL).collect();
-    let (lo, hi) = SHAPES_SPEED_M_S;
-    let mut v = random_shapes(region, SHAPES_SEED, &kinds, lo, hi);
-    for (i, t) in v.iter_mut().enumerate() {
-        t.name = format!("shapes_{i:02}_{}", kinds[i].name());
-    }
-    v
+/// A path before timing: vertices (m), the hold at each (s) and one speed (m/s).
+pub struct Polyline {
+    pub shape: Shape,
+    pub points: Vec<Vector3<f64>>,
+    pub holds: Vec<f64>,
+    pub speed_m_s: f64,
 }
 
-/// One path per entry of `kinds`, at a speed drawn in `[v_min, v_max]` m/s each, named
-/// `random_NN_shape`. Seeded: the same arguments give the same paths.
-pub fn random_shapes(region: &WorkRegion, seed: u64, kinds: &[Shape], v_min: f64, v_max: f64) -> Vec<Trajectory> {
+/// One polyline per entry of `kinds`, at a speed drawn in `[v_min, v_max]` m/s each.
+/// Seeded: the same arguments give the same paths.
+pub fn random_shapes(region: &WorkRegion, seed: u64, kinds: &[Shape], v_min: f64, v_max: f64) -> Vec<Polyline> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     kinds
         .iter()
-        .enumerate()
-        .map(|(i, &k)| {
-            let v = rng.random_range(v_min..=v_max);
-            let name = format!("random_{i:02}_{}", k.name());
+        .map(|&shape| {
+            let speed_m_s = rng.random_range(v_min..=v_max);
             loop {
-                let (pts, holds) = draw(k, region, &mut rng);
-                let inside = pts.windows(2).all(|w| region.contains_segment(&w[0], &w[1]));
-                if inside && pts.len() >= 2 {
-                    break Trajectory::polyline(&name, &pts, &holds, v);
+                let (points, holds) = draw(shape, region, &mut rng);
+                if points.len() >= 2 && points.windows(2).all(|w| region.contains_segment(&w[0], &w[1])) {
+                    break Polyline { shape, points, holds, speed_m_s };
                 }
             }
         })
@@ -194,48 +189,35 @@ mod tests {
     use crate::sim::ExcavatorParams;
 
     #[test]
-    fn every_shape_is_inside_reachable_at_its_speed_and_reproducible() {
+    fn shapes_are_inside_reachable_and_have_their_geometry() {
         let (r, exc) = (WorkRegion::default(), ExcavatorParams::default());
-        let a = shapes_set(&r);
-        let b = shapes_set(&r);
-        assert_eq!(a.len(), 40);
-        for (x, y) in a.iter().zip(&b) {
-            assert_eq!((&x.name, &x.p, &x.t), (&y.name, &y.p, &y.t));
-            assert!(x.p.windows(2).all(|w| r.contains_segment(&w[0], &w[1])), "{} inside", x.name);
-            assert!(x.p.iter().all(|p| exc.inverse_vertical(p).is_ok()), "{} reachable", x.name);
-            // every moving segment at one speed in the set's range; holds do not move
-            let speeds: Vec<f64> = (1..x.t.len())
-                .map(|i| (x.p[i] - x.p[i - 1]).norm() / (x.t[i] - x.t[i - 1]))
-                .filter(|&v| v > 1e-9)
-                .collect();
-            let v = speeds[0];
-            assert!((SHAPES_SPEED_M_S.0..=SHAPES_SPEED_M_S.1).contains(&v), "{}: {v} m/s", x.name);
-            assert!(speeds.iter().all(|s| (s - v).abs() < 1e-9 * v), "{}: one speed", x.name);
+        let kinds: Vec<Shape> = Shape::ALL.into_iter().cycle().take(80).collect();
+        let set = random_shapes(&r, 3, &kinds, 0.2, 0.3);
+        for l in &set {
+            assert!(l.points.windows(2).all(|w| r.contains_segment(&w[0], &w[1])));
+            assert!(l.points.iter().all(|p| exc.inverse_vertical(p).is_ok()));
+            assert!((0.2..=0.3).contains(&l.speed_m_s) && l.holds.len() == l.points.len());
         }
-        for (i, k) in Shape::ALL.iter().enumerate() {
-            assert!(a[i].name.ends_with(k.name()), "{} is a {}", a[i].name, k.name());
-        }
-    }
-
-    #[test]
-    fn shapes_have_their_geometry() {
-        let r = WorkRegion::default();
-        let set = random_shapes(&r, 3, &Shape::ALL, 0.2, 0.2);
         let reach = |p: &Vector3<f64>| p.xy().norm();
-        // the arc keeps its reach and height
-        let arc = &set[1];
-        assert!(arc.p.iter().all(|p| (reach(p) - reach(&arc.p[0])).abs() < 1e-9 && p.z == arc.p[0].z));
-        // the circle closes on itself
-        let c = &set[2];
-        assert!((c.p[0] - c.p[c.p.len() - 1]).norm() < 1e-9);
-        // stop-and-go holds twice: two rows at the same point
-        let sg = &set[4];
-        assert_eq!(sg.p.windows(2).filter(|w| w[0] == w[1]).count(), 2);
-        // the diagonal climbs or falls at least 1.2 m
-        let d = &set[6];
-        assert!((d.p[1].z - d.p[0].z).abs() >= 1.2);
-        // the sweep starts and ends at the far reach, at least 1 m beyond its swing
-        let s = &set[7];
-        assert!(reach(&s.p[0]) - reach(&s.p[1]) >= 1.0 - 1e-9);
+        for l in set.iter().filter(|l| l.shape == Shape::Arc) {
+            let (r0, z0) = (reach(&l.points[0]), l.points[0].z);
+            assert!(
+                l.points.iter().all(|p| (reach(p) - r0).abs() < 1e-9 && p.z == z0),
+                "an arc keeps reach and height"
+            );
+        }
+        for l in set.iter().filter(|l| l.shape == Shape::Circle) {
+            assert!((l.points[0] - l.points[l.points.len() - 1]).norm() < 1e-9, "a circle closes");
+        }
+        for l in set.iter().filter(|l| l.shape == Shape::StopAndGo) {
+            assert_eq!(l.holds.iter().filter(|&&h| (1.0..=2.0).contains(&h)).count(), 2);
+        }
+        for l in set.iter().filter(|l| l.shape == Shape::Diagonal) {
+            assert!((l.points[1].z - l.points[0].z).abs() >= 1.2);
+        }
+        for l in set.iter().filter(|l| l.shape == Shape::Sweep) {
+            assert!(reach(&l.points[0]) - reach(&l.points[1]) >= 1.0 - 1e-9, "a sweep pulls in 1 m or more");
+        }
+        assert!(Shape::ALL.iter().all(|&k| Shape::from_name(k.name()) == Some(k)));
     }
 }

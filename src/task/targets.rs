@@ -3,7 +3,7 @@
 //! the working region, so training covers what evaluation asks. Evaluation drives the target
 //! itself along a path instead.
 
-use super::traj::WorkRegion;
+use super::region::WorkRegion;
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

@@ -10,6 +10,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
 
+pub use super::region::WorkRegion;
+use super::shapes::{self, Shape};
+
 /// A time-stamped tip path.
 #[derive(Clone, Debug)]
 pub struct Trajectory {
@@ -119,7 +122,7 @@ impl Trajectory {
             // the default working region, whatever region a policy trained in: one fixed set
             "unseen" => Ok(unseen_set(&WorkRegion::default())),
             "fast" => fast_set(exc),
-            "shapes" => Ok(super::shapes::shapes_set(&WorkRegion::default())),
+            "shapes" => Ok(shapes_set(&WorkRegion::default())),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
@@ -208,71 +211,6 @@ impl Trajectory {
     }
 }
 
-/// The working region where training targets live and evaluation paths are drawn:
-/// cylindrical coordinates about the swing axis, every point reachable with the bucket vertical.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct WorkRegion {
-    /// Horizontal reach from the swing axis, m.
-    pub reach_min_m: f64,
-    pub reach_max_m: f64,
-    /// Azimuth (swing direction of the target), rad.
-    pub azimuth_min_rad: f64,
-    pub azimuth_max_rad: f64,
-    /// Tip height, m.
-    pub z_min_m: f64,
-    pub z_max_m: f64,
-}
-
-impl Default for WorkRegion {
-    fn default() -> Self {
-        Self {
-            reach_min_m: 4.5,
-            reach_max_m: 8.0,
-            azimuth_min_rad: -45f64.to_radians(),
-            azimuth_max_rad: 45f64.to_radians(),
-            z_min_m: -1.0,
-            z_max_m: 1.5,
-        }
-    }
-}
-
-impl WorkRegion {
-    /// A uniform random point (uniform in reach, azimuth and height).
-    pub fn sample(&self, rng: &mut impl Rng) -> Vector3<f64> {
-        let r = rng.random_range(self.reach_min_m..=self.reach_max_m);
-        let a = rng.random_range(self.azimuth_min_rad..=self.azimuth_max_rad);
-        let z = rng.random_range(self.z_min_m..=self.z_max_m);
-        Vector3::new(r * a.cos(), r * a.sin(), z)
-    }
-
-    /// Is `p` inside (with a tolerance of 1 mm)?
-    pub fn contains(&self, p: &Vector3<f64>) -> bool {
-        let (r, a) = (p.x.hypot(p.y), p.y.atan2(p.x));
-        let tol = 1e-3;
-        r >= self.reach_min_m - tol
-            && r <= self.reach_max_m + tol
-            && a >= self.azimuth_min_rad - tol
-            && a <= self.azimuth_max_rad + tol
-            && p.z >= self.z_min_m - tol
-            && p.z <= self.z_max_m + tol
-    }
-
-    /// Does the straight segment a → b stay inside? The region is the intersection of a
-    /// wedge (convex while its azimuth span is below π), a disk, a slab — all convex, so the
-    /// ends decide — and the outside of the inner disk, which a chord can cut: there the
-    /// point of the segment closest to the swing axis decides.
-    pub fn contains_segment(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
-        let (a2, d2) = (a.xy(), (b - a).xy());
-        let s = if d2.norm_squared() > 0.0 { (-a2.dot(&d2) / d2.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
-        let closest = (a2 + d2 * s).norm();
-        self.azimuth_max_rad - self.azimuth_min_rad < std::f64::consts::PI
-            && self.contains(a)
-            && self.contains(b)
-            && closest >= self.reach_min_m - 1e-3
-    }
-}
-
 /// `n` random straight paths in the region at random speeds in `[v_min, v_max]` m/s, at
 /// least `min_len_m` long: the unseen evaluation set (seeded, so reproducible).
 pub fn random_lines(
@@ -334,6 +272,27 @@ pub fn fast_set(exc: &ExcavatorParams) -> Result<Vec<Trajectory>, Error> {
         }
     }
     Ok(out)
+}
+
+/// One path per entry of `kinds` (`task::shapes`), at a speed drawn in `[v_min, v_max]` m/s
+/// each, named `random_NN_shape`. Seeded: the same arguments give the same paths.
+pub fn random_shape_paths(region: &WorkRegion, seed: u64, kinds: &[Shape], v_min: f64, v_max: f64) -> Vec<Trajectory> {
+    let lines = shapes::random_shapes(region, seed, kinds, v_min, v_max);
+    let name = |i: usize, k: Shape| format!("random_{i:02}_{}", k.name());
+    lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| Trajectory::polyline(&name(i, l.shape), &l.points, &l.holds, l.speed_m_s))
+        .collect()
+}
+
+/// The `shapes` set: 5 paths of each shape at 0.1-0.45 m/s, named `shapes_00_line`, ...
+pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
+    let kinds: Vec<Shape> = Shape::ALL.into_iter().cycle().take(Shape::ALL.len() * shapes::SHAPES_PER_KIND).collect();
+    let (lo, hi) = shapes::SHAPES_SPEED_M_S;
+    let mut v = random_shape_paths(region, shapes::SHAPES_SEED, &kinds, lo, hi);
+    v.iter_mut().zip(&kinds).enumerate().for_each(|(i, (t, k))| t.name = format!("shapes_{i:02}_{}", k.name()));
+    v
 }
 
 /// The speed of the shipped paths, m/s.
@@ -399,17 +358,32 @@ mod tests {
     }
 
     #[test]
-    fn segment_test_catches_chords_through_the_inner_disk() {
+    fn the_shapes_set_is_reproducible_inside_and_at_one_speed_per_path() {
         let r = WorkRegion::default();
-        let a = Vector3::new(4.6 * 0.7f64.cos(), 4.6 * 0.7f64.sin(), 0.0);
-        let b = Vector3::new(4.6 * (-0.7f64).cos(), 4.6 * (-0.7f64).sin(), 0.0);
-        assert!(r.contains(&a) && r.contains(&b));
-        assert!(!r.contains_segment(&a, &b), "the chord passes 3.5 m from the axis");
-        let c = Vector3::new(7.5, 0.5, 1.0);
-        assert!(r.contains_segment(&a, &c));
-        for k in 0..=1000 {
-            assert!(r.contains(&(a + (c - a) * (k as f64 / 1000.0))));
+        let (a, b) = (shapes_set(&r), shapes_set(&r));
+        assert_eq!(a.len(), 40);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!((&x.name, &x.p, &x.t), (&y.name, &y.p, &y.t));
+            assert!(x.p.windows(2).all(|w| r.contains_segment(&w[0], &w[1])), "{} inside", x.name);
+            assert!(x.p.iter().all(|p| exc().inverse_vertical(p).is_ok()), "{} reachable", x.name);
+            // every moving segment at one speed in the set's range; holds do not move
+            let speeds: Vec<f64> = (1..x.t.len())
+                .map(|i| (x.p[i] - x.p[i - 1]).norm() / (x.t[i] - x.t[i - 1]))
+                .filter(|&v| v > 1e-9)
+                .collect();
+            let v = speeds[0];
+            let (lo, hi) = shapes::SHAPES_SPEED_M_S;
+            assert!((lo..=hi).contains(&v), "{}: {v} m/s", x.name);
+            assert!(speeds.iter().all(|s| (s - v).abs() < 1e-9 * v), "{}: one speed", x.name);
         }
+        for (i, k) in Shape::ALL.iter().enumerate() {
+            assert!(a[i].name.ends_with(k.name()), "{} is a {}", a[i].name, k.name());
+        }
+        // stop-and-go holds twice: two rows at the same point, 1-2 s apart
+        let sg = &a[4];
+        let holds: Vec<f64> =
+            (1..sg.t.len()).filter(|&i| sg.p[i] == sg.p[i - 1]).map(|i| sg.t[i] - sg.t[i - 1]).collect();
+        assert!(holds.len() == 2 && holds.iter().all(|h| (1.0..=2.0).contains(h)), "{holds:?}");
     }
 
     #[test]
