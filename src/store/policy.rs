@@ -279,7 +279,8 @@ mod tests {
 
     /// A file of the first format (observation flags, target keys in [env]) loads with its
     /// 55-input actor and the config of the recommended preset of its time: today's without
-    /// the target preview and with episodes starting on the tip.
+    /// the target preview, with episodes starting on the tip, the swing at 0.15 of its stroke
+    /// and 500k steps.
     #[test]
     fn v1_files_load_through_the_migration() {
         let data = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -288,6 +289,8 @@ mod tests {
         let mut preset = Config::load(&data.join("configs/td3_independent.toml")).unwrap();
         preset.env.obs.features.retain(|f| f.feature().name != "target_preview");
         preset.env.targets.start_on_tip = true;
+        preset.env.action_scale[0] = 0.15;
+        (preset.train.total_steps, preset.train.buffer_size) = (500_000, 500_000);
         preset.train.seed = old.config.train.seed;
         assert_eq!(old.config, preset);
         let err = migrate_v1("[reward]\naction_rate_cost = 0.5\n").unwrap_err();
