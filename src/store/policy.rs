@@ -155,7 +155,7 @@ pub fn migrate_v1(text: &str) -> Result<String, String> {
         if !off.is_empty() && value.to_string() != off {
             return Err(format!(
                 "written with `{section}.{key} = {value}`, an option this version no longer has; \
-                 use the version at tag `retired-options` for this file"
+                 use the version at tag `retired-options` (commit a5b3e8c) for this file"
             ));
         }
     }
@@ -205,7 +205,7 @@ pub fn migrate_v1(text: &str) -> Result<String, String> {
     }
     if env.remove("terminate_below_z_m").is_some() {
         return Err("written with `env.terminate_below_z_m`, an option this version no longer has; \
-                    use the version at tag `retired-options` for this file"
+                    use the version at tag `retired-options` (commit a5b3e8c) for this file"
             .into());
     }
     env.insert("obs".into(), obs.into());
