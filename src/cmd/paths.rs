@@ -21,9 +21,11 @@ pub fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, shape: &str, out: &Path)
     if !(1..=limits::MAX_PATHS).contains(&n) {
         return Err(Error::Input(format!("--n {n} must be in 1..={}", limits::MAX_PATHS)));
     }
-    let kinds: Vec<Shape> = match (shape, Shape::from_name(shape)) {
-        ("mixed", _) => Shape::ALL.into_iter().cycle().take(n).collect(),
-        (_, Some(k)) => vec![k; n],
+    // None: straight lines, whose own generator's default seed gives eval's `unseen` set
+    let kinds = match (shape, Shape::from_name(shape)) {
+        ("line", _) => None,
+        ("mixed", _) => Some(Shape::in_turn(n)),
+        (_, Some(k)) => Some(vec![k; n]),
         (_, None) => {
             let names: Vec<&str> = Shape::ALL.iter().map(|k| k.name()).collect();
             let s = limits::quote(shape);
@@ -32,14 +34,13 @@ pub fn paths(seed: u64, n: usize, vmin: f64, vmax: f64, shape: &str, out: &Path)
     };
     std::fs::create_dir_all(out).map_err(|e| Error::Input(format!("{}: cannot create: {e}", out.display())))?;
     let region = WorkRegion::default();
-    // straight lines keep their own generator: its default seed gives eval's `unseen` set
-    let set = match shape {
-        "line" => traj::random_lines(&region, seed, n, vmin, vmax, 1.5),
-        _ => traj::random_shape_paths(&region, seed, &kinds, vmin, vmax),
+    let set = match &kinds {
+        None => traj::random_lines(&region, seed, n, vmin, vmax, 1.5),
+        Some(k) => traj::random_shape_paths(&region, seed, k, vmin, vmax),
     };
     for (i, tr) in set.iter().enumerate() {
         let p = out.join(format!("{}.csv", tr.name));
-        let what = if shape == "line" { "straight path" } else { kinds[i].name() };
+        let what = kinds.as_ref().map_or("straight path", |k| k[i].name());
         let comment = format!("random {what} {i} (seed {seed}, {vmin}-{vmax} m/s) in the default working region");
         std::fs::write(&p, tr.to_csv(&comment)).map_err(|e| Error::io("write", &p, e))?;
     }

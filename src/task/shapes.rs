@@ -36,6 +36,11 @@ impl Shape {
         Shape::Sweep,
     ];
 
+    /// `n` shapes, the eight in turn (a mixed set).
+    pub fn in_turn(n: usize) -> Vec<Shape> {
+        Shape::ALL.into_iter().cycle().take(n).collect()
+    }
+
     /// The shape of a name (`line`, `arc`, ..., as `name` gives them).
     pub fn from_name(s: &str) -> Option<Shape> {
         Shape::ALL.into_iter().find(|k| k.name() == s)
@@ -54,13 +59,6 @@ impl Shape {
         }
     }
 }
-
-/// Seed of the `shapes` set of docs/results.md (never used in training).
-pub const SHAPES_SEED: u64 = 2027;
-/// Paths of each shape in the `shapes` set.
-pub const SHAPES_PER_KIND: usize = 5;
-/// Speeds of the `shapes` set, m/s (the paths a user brings: 0.1-0.45).
-pub const SHAPES_SPEED_M_S: (f64, f64) = (0.1, 0.45);
 
 /// A path before timing: vertices (m), the hold at each (s) and one speed (m/s).
 pub struct Polyline {
@@ -191,8 +189,7 @@ mod tests {
     #[test]
     fn shapes_are_inside_reachable_and_have_their_geometry() {
         let (r, exc) = (WorkRegion::default(), ExcavatorParams::default());
-        let kinds: Vec<Shape> = Shape::ALL.into_iter().cycle().take(80).collect();
-        let set = random_shapes(&r, 3, &kinds, 0.2, 0.3);
+        let set = random_shapes(&r, 3, &Shape::in_turn(80), 0.2, 0.3);
         for l in &set {
             assert!(l.points.windows(2).all(|w| r.contains_segment(&w[0], &w[1])));
             assert!(l.points.iter().all(|p| exc.inverse_vertical(p).is_ok()));

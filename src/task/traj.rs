@@ -286,11 +286,18 @@ pub fn random_shape_paths(region: &WorkRegion, seed: u64, kinds: &[Shape], v_min
         .collect()
 }
 
+/// Seed of the `shapes` set of docs/results.md (never used in training).
+const SHAPES_SEED: u64 = 2027;
+/// Paths of each shape in the `shapes` set.
+const SHAPES_PER_KIND: usize = 5;
+/// Speeds of the `shapes` set, m/s (the paths a user brings: 0.1-0.45).
+const SHAPES_SPEED_M_S: (f64, f64) = (0.1, 0.45);
+
 /// The `shapes` set: 5 paths of each shape at 0.1-0.45 m/s, named `shapes_00_line`, ...
 pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
-    let kinds: Vec<Shape> = Shape::ALL.into_iter().cycle().take(Shape::ALL.len() * shapes::SHAPES_PER_KIND).collect();
-    let (lo, hi) = shapes::SHAPES_SPEED_M_S;
-    let mut v = random_shape_paths(region, shapes::SHAPES_SEED, &kinds, lo, hi);
+    let kinds = Shape::in_turn(Shape::ALL.len() * SHAPES_PER_KIND);
+    let (lo, hi) = SHAPES_SPEED_M_S;
+    let mut v = random_shape_paths(region, SHAPES_SEED, &kinds, lo, hi);
     v.iter_mut().zip(&kinds).enumerate().for_each(|(i, (t, k))| t.name = format!("shapes_{i:02}_{}", k.name()));
     v
 }
@@ -372,7 +379,7 @@ mod tests {
                 .filter(|&v| v > 1e-9)
                 .collect();
             let v = speeds[0];
-            let (lo, hi) = shapes::SHAPES_SPEED_M_S;
+            let (lo, hi) = SHAPES_SPEED_M_S;
             assert!((lo..=hi).contains(&v), "{}: {v} m/s", x.name);
             assert!(speeds.iter().all(|s| (s - v).abs() < 1e-9 * v), "{}: one speed", x.name);
         }
