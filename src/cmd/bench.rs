@@ -153,7 +153,7 @@ pub fn updates_per_s(cfg: &Config, batch: usize, reps: usize) -> (f64, f64) {
     let n = 200;
     let rate = median_rate(reps, n as f64, || {
         for _ in 0..n {
-            std::hint::black_box(t.agent.update(&t.replay));
+            std::hint::black_box(t.learner.update(&mut t.agent, &t.replay, None));
         }
     });
     (rate, t.agent.flops_per_update())
@@ -173,7 +173,7 @@ pub fn update_and_step_per_s(cfg: &Config, reps: usize) -> (f64, f64, f64) {
     let (mut ur, mut lr) = (Vec::new(), Vec::new());
     for rep in 0..=reps.max(1) {
         let a = time(&mut || {
-            std::hint::black_box(u.agent.update(&u.replay));
+            std::hint::black_box(u.learner.update(&mut u.agent, &u.replay, None));
         });
         let b = time(&mut || {
             std::hint::black_box(l.step());
@@ -199,11 +199,9 @@ pub fn real_loop(config: &Path, steps: u64, threads: usize) -> Result<(f64, Phas
         force: true,
         total_steps: None,
         sets: vec![format!("train.total_steps={steps}")],
-        quiet: true,
-        log_every_s: 0.0,
         threads,
     };
-    let done = run::train(&opts, &AtomicBool::new(false));
+    let done = run::train(&opts, &AtomicBool::new(false), &mut |_| Ok(()));
     let _ = std::fs::remove_dir_all(&dir);
     let done = done?;
     Ok((done.steps as f64 / done.wall_s, done.phases))

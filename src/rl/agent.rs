@@ -15,17 +15,15 @@
 //! van Seijen et al. 2017): y_j = r_j + γ(1 - terminated)·Q'_{k*, j}(s', a') with k* the twin
 //! of lower total Q' in that row; L_Q sums the terms' squared errors; L_π = -mean Σ_j Q_1j.
 
-use super::ahead::Ahead;
-use super::net::Net;
-use super::parallel::{each_critic, in_order, join, on_halves};
-use super::replay::{Batch, Replay};
+use super::net::{Net, write_critic_input};
+use super::parallel::Exec;
+use super::replay::Batch;
 use crate::error::Error;
 use crate::nn::{AdamParams, Mlp, OutAct, Workspace};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -116,7 +114,7 @@ impl AgentParams {
         }
     }
 
-    fn smoothing(&self) -> bool {
+    pub fn smoothing(&self) -> bool {
         self.algo == Algo::Td3
     }
 
@@ -140,6 +138,7 @@ pub struct UpdateStats {
     pub actor_loss: Option<f64>,
 }
 
+/// The learned state: networks (online, target, Adam) and the update count.
 pub struct Agent {
     pub params: AgentParams,
     pub obs_dim: usize,
@@ -150,92 +149,27 @@ pub struct Agent {
     /// The averaged actor θ̄ (`actor_average_tau` > 0).
     actor_avg: Option<Mlp>,
     pub critics: Vec<Net>,
-    /// Drives batch sampling and target smoothing noise.
-    rng: ChaCha8Rng,
     /// Critic updates done.
     updates: u64,
-    batch: Batch,
-    /// The next update's batch, drawn and gathered beside an update (`update_ahead`); taken
-    /// out during the update only.
-    ahead: Option<Ahead>,
-    /// Whether the update's own tasks (‖) go side by side on a pool of two threads: only for
-    /// nets large enough to pay for the wake-ups (`SPLIT_MIN_FLOP`).
-    split: bool,
-    ws_act: Workspace,
-    /// The online actor on the batch's next observations (temporal smoothness).
-    ws_next: Workspace,
+    scratch: Scratch,
+}
+
+/// Buffers of an update besides the networks' own.
+struct Scratch {
     y: DMatrix<f32>, // (B, rew_dim)
-    /// Q_1 on (s, π(s)) for the actor step, in two halves of the batch rows side by side:
-    /// (first row, workspace, ∂L/∂Q). Row results do not depend on the split.
-    q_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
-}
-
-/// FLOP per update from which the update's tasks go side by side on two threads: 2 x 64
-/// nets at batch 128 (23 MFLOP) run as fast on one thread, Table I's (400 MFLOP) 1.3-1.5x
-/// faster on two (docs/performance.md).
-const SPLIT_MIN_FLOP: f64 = 1e8;
-
-/// One half of a critic for a forward pass: the network (online or target) and its workspace.
-type Pass<'a> = Option<(&'a Mlp, &'a mut Workspace)>;
-
-/// The forward pass of one half of a critic on rows of [s | a].
-fn critic_forward(pass: &mut Pass, s: &DMatrix<f32>, a: &DMatrix<f32>) -> f64 {
-    if let Some((net, ws)) = pass {
-        write_critic_input(ws, s, a, 0);
-        net.forward(ws);
-    }
-    0.0
-}
-
-/// a' = clip(π'(s') + clip(σ̃·N(0,1), -c, c), -1, 1) into the target actor's workspace
-/// output (B × act_dim); TD3's smoothing, none for DDPG.
-fn target_actions(actor: &mut Net, next_obs: &DMatrix<f32>, rng: &mut ChaCha8Rng, p: &AgentParams) {
-    actor.ws_target.input_mut().copy_from(next_obs);
-    actor.target.forward(&mut actor.ws_target);
-    if p.smoothing() {
-        let (sigma, clip) = (p.policy_noise as f32, p.noise_clip as f32);
-        for a in actor.ws_target.acts.last_mut().expect("layers").iter_mut() {
-            let n: f32 = rng.sample(StandardNormal);
-            *a = (*a + (sigma * n).clamp(-clip, clip)).clamp(-1.0, 1.0);
-        }
-    }
-}
-
-/// L_Q = mean_batch Σ_terms (Q - y)² of one critic, its gradient and Adam step; returns L_Q.
-fn critic_step(c: &mut Net, y: &DMatrix<f32>) -> f64 {
-    let b = y.nrows() as f32;
-    let mut loss = 0.0f64;
-    for ((d, &q), &y) in c.d_out.iter_mut().zip(c.ws.output().iter()).zip(y.iter()) {
-        let e = q - y;
-        loss += (e * e) as f64;
-        *d = 2.0 * e / b; // ∂L_Q/∂q
-    }
-    c.online.backward(&mut c.ws, &c.d_out, Some(&mut c.grads), false);
-    c.step();
-    loss / b as f64
-}
-
-/// Copy rows r0..r0 + h of [s | a] into a critic input (h × (o + a), h = `ws.batch`): in
-/// column-major layout each input column is a run of a column of s or of a.
-fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>, r0: usize) {
-    let (h, b, o) = (ws.batch, s.nrows(), s.ncols());
-    for (j, col) in ws.input_mut().as_mut_slice().chunks_exact_mut(h).enumerate() {
-        let (src, c) = if j < o { (s, j) } else { (a, j - o) };
-        col.copy_from_slice(&src.as_slice()[c * b + r0..][..h]);
-    }
+    /// π(s) for `act`, one row.
+    ws_act: Workspace,
+    /// π(s') of the online actor (temporal smoothness), B rows (1 when off).
+    ws_next: Workspace,
+    /// Q_1 on [s | π(s)] for the actor step in two halves of the batch, side by side:
+    /// (first row, workspace, ∂L/∂Q). A row's result does not depend on the split.
+    q1_halves: Vec<(usize, Workspace, DMatrix<f32>)>,
 }
 
 impl Agent {
-    /// Networks are initialised from `init_seed`; sampling and noise use `rng_seed`. The
-    /// critics have `rew_dim` outputs (the replay's reward width).
-    pub fn new(
-        params: AgentParams,
-        obs_dim: usize,
-        act_dim: usize,
-        rew_dim: usize,
-        init_seed: u64,
-        rng_seed: u64,
-    ) -> Self {
+    /// Networks are initialised from `init_seed`. The critics have `rew_dim` outputs (the
+    /// replay's reward width).
+    pub fn new(params: AgentParams, obs_dim: usize, act_dim: usize, rew_dim: usize, init_seed: u64) -> Self {
         let mut init = ChaCha8Rng::seed_from_u64(init_seed);
         let b = params.batch_size;
         let actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
@@ -245,30 +179,25 @@ impl Agent {
                 Net::new(&sizes, OutAct::Linear, &params.critic_adam, b, &mut init)
             })
             .collect();
-        let mut agent = Self {
-            actor_avg: (params.actor_average_tau > 0.0).then(|| actor.online.clone()),
+        let (sizes, h) = (params.critic_sizes(0, obs_dim, act_dim, rew_dim), b / 2);
+        let half = |r0: usize, n: usize| (r0, Workspace::new(&sizes, n), DMatrix::zeros(n, rew_dim));
+        let scratch = Scratch {
+            y: DMatrix::zeros(b, rew_dim),
             ws_act: actor.online.workspace(1),
             ws_next: actor.online.workspace(if params.actor_smooth_temporal > 0.0 { b } else { 1 }),
+            q1_halves: if h == 0 { vec![half(0, b)] } else { vec![half(0, h), half(h, b - h)] },
+        };
+        Self {
+            actor_avg: (params.actor_average_tau > 0.0).then(|| actor.online.clone()),
             actor,
             critics,
-            rng: ChaCha8Rng::seed_from_u64(rng_seed),
             updates: 0,
-            q_halves: {
-                let (sizes, h) = (params.critic_sizes(0, obs_dim, act_dim, rew_dim), b / 2);
-                let half = |r0: usize, n: usize| (r0, Workspace::new(&sizes, n), DMatrix::zeros(n, rew_dim));
-                if h == 0 { vec![half(0, b)] } else { vec![half(0, h), half(h, b - h)] }
-            },
-            batch: Batch::new(b, obs_dim, act_dim, rew_dim),
-            ahead: Some(Ahead::new(Batch::new(b, obs_dim, act_dim, rew_dim))),
-            split: true,
-            y: DMatrix::zeros(b, rew_dim),
+            scratch,
             obs_dim,
             act_dim,
             rew_dim,
             params,
-        };
-        agent.split = agent.flops_per_update() >= SPLIT_MIN_FLOP;
-        agent
+        }
     }
 
     /// The policy to evaluate and deploy: the averaged actor θ̄ if on, else the online actor.
@@ -278,9 +207,10 @@ impl Agent {
 
     /// The deterministic (online) policy π(s) for one observation.
     pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.ws_act.input_mut().copy_from_slice(obs);
-        self.actor.online.forward(&mut self.ws_act);
-        action.copy_from_slice(self.ws_act.output().as_slice());
+        let ws = &mut self.scratch.ws_act;
+        ws.input_mut().copy_from_slice(obs);
+        self.actor.online.forward(ws);
+        action.copy_from_slice(ws.output().as_slice());
     }
 
     /// Scale both learning rates to `factor` × their configured values.
@@ -291,177 +221,61 @@ impl Agent {
         }
     }
 
-    /// One gradient update from a batch sampled out of `replay` (module docs: the maths).
-    /// Tasks marked ‖ touch only their own buffers and run side by side in a pool of two
-    /// threads, one after the other in a pool of one: the numbers are the same.
-    pub fn update(&mut self, replay: &Replay) -> UpdateStats {
-        self.update_ahead(replay, None)
-    }
-
-    /// `update`, and with `next_len` (the replay's length at the next update) the next
-    /// update's rows drawn right after this one's smoothing noise, as `update` would draw
-    /// them, and gathered ‖ this update's critic and actor steps: a large replay's cache
-    /// misses then cost no update time. The next update first gathers again the rows that
-    /// read slots written in between, so the batches are those of `update`, bit for bit.
-    pub fn update_ahead(&mut self, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
-        let (n, gamma, serial) = (self.params.n_step, self.params.gamma as f32, !self.split);
-        let mut ahead = self.ahead.take().expect("the batch ahead, outside an update");
-        ahead.fill(replay, &mut self.rng, &mut self.batch, n, gamma);
+    /// One gradient update on batch `b` (module docs: the maths), with the smoothing noise
+    /// ε ~ N(0, 1) (B, act_dim) drawn by the caller; `x` runs the tasks marked ‖.
+    pub fn update(&mut self, b: &Batch, eps: &DMatrix<f32>, x: Exec) -> UpdateStats {
+        let p = &self.params;
+        let (actor, critics, buf) = (&mut self.actor, &mut self.critics[..], &mut self.scratch);
         self.updates += 1;
-        let actor_due = self.updates.is_multiple_of(self.params.delay());
-        in_order(serial, || self.forward_critics());
-        let stats = match next_len {
-            None => in_order(serial, || self.learn(actor_due)),
-            Some(len) => {
-                ahead.draw(&mut self.rng, len);
-                let stats = ahead.beside(replay, (n, gamma), serial, || in_order(serial, || self.learn(actor_due)));
-                ahead.swap_in(&mut self.batch);
-                stats
-            }
-        };
-        self.ahead = Some(ahead);
-        stats
-    }
+        let actor_due = self.updates.is_multiple_of(p.delay());
 
-    /// The replay length the batch drawn ahead expects (`update_ahead`), if any.
-    pub fn ahead_len(&self) -> Option<usize> {
-        self.ahead.as_ref().and_then(Ahead::pending_len)
-    }
-
-    /// The update after the critics' forward passes: targets, critic steps, and when due
-    /// the actor step and the Polyak averages.
-    fn learn(&mut self, actor_due: bool) -> UpdateStats {
-        self.compute_targets();
-        let critic_loss = self.critic_steps(actor_due);
-        let actor_loss = actor_due.then(|| {
-            let loss = self.actor_step();
-            self.soft_updates();
-            loss
+        // a' = clip(π'(s') + clip(σ̃ε, -c, c), -1, 1)
+        actor.ws_target.input_mut().copy_from(&b.next_obs);
+        actor.target.forward(&mut actor.ws_target);
+        let a_next = actor.ws_target.acts.last_mut().expect("layers"); // (B, act_dim)
+        if p.smoothing() {
+            let (sigma, clip) = (p.policy_noise as f32, p.noise_clip as f32);
+            a_next.zip_apply(eps, |a, e| *a = (*a + (sigma * e).clamp(-clip, clip)).clamp(-1.0, 1.0));
+        }
+        // Q_k(s, a) and Q'_k(s', a') of each critic ‖
+        x.each(critics, |c| {
+            c.forward_on(&b.obs, &b.act);
+            c.target_on(&b.next_obs, a_next);
         });
-        UpdateStats { critic_loss, actor_loss }
-    }
-
-    /// Q_k(s, a) of each critic ‖ a' (`target_actions`), then Q'_k(s', a') of each target
-    /// critic (the target critics start as soon as a' is there, beside the online ones).
-    fn forward_critics(&mut self) {
-        let (p, batch) = (&self.params, &self.batch);
-        let (actor, rng) = (&mut self.actor, &mut self.rng);
-        // each critic's online half (net, workspace) and target half, for tasks side by side
-        let (mut online, mut target): ([Pass; 2], [Pass; 2]) = Default::default();
-        let n = self.critics.len();
-        for (k, c) in self.critics.iter_mut().enumerate() {
-            online[k] = Some((&c.online, &mut c.ws));
-            target[k] = Some((&c.target, &mut c.ws_target));
-        }
-        join(
-            || {
-                target_actions(actor, &batch.next_obs, rng, p);
-                let a_next = actor.ws_target.output();
-                each_critic(&mut target[..n], |c| critic_forward(c, &batch.next_obs, a_next));
-            },
-            || each_critic(&mut online[..n], |c| critic_forward(c, &batch.obs, &batch.act)),
-        );
-    }
-
-    /// y = R + γ^m(1 - term)·min_k Q'_k(s', a') into `self.y` (B × rew_dim), with R and γ^m
-    /// of the n-step sample (m = 1 with `n_step = 1`).
-    fn compute_targets(&mut self) {
-        // TD3's clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j (with one
-        // output, min_k Q'_k); all of that row's terms come from it
-        let (batch, y) = (&self.batch, &mut self.y);
-        for i in 0..self.params.batch_size {
-            let total = |c: &&Net| c.ws_target.output().row(i).sum();
-            let q = self.critics.iter().min_by(|x, z| total(x).total_cmp(&total(z))).expect("a critic");
-            let q = q.ws_target.output();
-            for j in 0..self.rew_dim {
-                y[(i, j)] = batch.rew[(i, j)] + batch.discount[i] * q[(i, j)];
-            }
-        }
-    }
-
-    /// Each critic's step on L_Q ‖ π(s) (and π(s') for the smoothness term) when the actor
-    /// is due. Returns L_Q averaged over the critics.
-    fn critic_steps(&mut self, actor_due: bool) -> f64 {
-        let (batch, y) = (&self.batch, &self.y);
-        let (actor, ws_next) = (&mut self.actor, &mut self.ws_next);
-        let with_next = self.params.actor_smooth_temporal > 0.0;
-        let (loss, ()) = join(
-            || each_critic(&mut self.critics, |c| critic_step(c, y)),
+        // y = R + γ^m (1 - terminated) min_k Q'_k(s', a')
+        td_targets(&mut buf.y, b, critics);
+        // each critic's step on L_Q = mean (Q_k(s, a) - y)² ‖ π(s) (and π(s')) if the actor is due
+        let (loss, ()) = x.join(
+            || x.sum(critics, |c| c.regress_to(&buf.y)),
             || {
                 if actor_due {
-                    actor.ws.input_mut().copy_from(&batch.obs);
+                    actor.ws.input_mut().copy_from(&b.obs);
                     actor.online.forward(&mut actor.ws);
-                    if with_next {
-                        ws_next.input_mut().copy_from(&batch.next_obs);
-                        actor.online.forward(ws_next);
+                    if p.actor_smooth_temporal > 0.0 {
+                        buf.ws_next.input_mut().copy_from(&b.next_obs);
+                        actor.online.forward(&mut buf.ws_next);
                     }
                 }
             },
         );
-        loss / self.critics.len() as f64
-    }
-
-    /// The deterministic policy gradient ∂L_π/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ (plus the CAPS
-    /// term), with π(s) already in the actor's workspace, and the actor's Adam step.
-    /// Q_1 and ∂Q_1/∂a run on the two halves of the batch side by side. Returns L_π.
-    fn actor_step(&mut self) -> f64 {
-        let (b, o) = (self.params.batch_size, self.obs_dim);
-        let actor = &mut self.actor;
-        let (q1, obs, pi) = (&self.critics[0].online, &self.batch.obs, actor.ws.output());
-        on_halves(&mut self.q_halves, |(r0, ws, d)| {
-            write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
-            q1.forward(ws);
-            d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
-            q1.backward(ws, d, None, true);
-        });
-        // L_π = -mean Σ_j Q_j, summed in the full batch's order; ∂L/∂a: the last act_dim
-        // columns of each half's input gradient
-        let mut sum = 0.0f64;
-        for j in 0..self.rew_dim {
-            for (_, ws, _) in &self.q_halves {
-                ws.output().column(j).iter().for_each(|&q| sum += q as f64);
-            }
+        let critic_loss = loss / critics.len() as f64;
+        if !actor_due {
+            return UpdateStats { critic_loss, actor_loss: None };
         }
-        let loss = -sum / b as f64;
-        let d_pi = &mut actor.d_out; // (B, act_dim)
-        for (r0, ws, _) in &self.q_halves {
-            let (h, g) = (ws.batch, ws.input_grad().as_slice());
-            for (j, col) in d_pi.as_mut_slice().chunks_exact_mut(b).enumerate() {
-                col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
-            }
-        }
-        let lambda_t = self.params.actor_smooth_temporal as f32;
-        if lambda_t > 0.0 {
-            // ∂(λ_T ||π(s) - π(s')||²/B)/∂π(s) = 2λ_T(π(s) - π(s'))/B, π(s') a constant
-            let (now, next) = (actor.ws.output().iter(), self.ws_next.output().iter());
-            for ((d, &a), &a_next) in d_pi.iter_mut().zip(now).zip(next) {
-                *d += 2.0 * lambda_t * (a - a_next) / b as f32;
-            }
-        }
-        actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);
-        actor.step();
-        loss
-    }
-
-    /// Polyak averaging θ' ← θ' + τ(θ - θ') of every target net (and θ̄ of the averaged
-    /// actor by τ̄): the actor's ‖ the critics'.
-    fn soft_updates(&mut self) {
-        let (tau, tau_avg) = (self.params.tau as f32, self.params.actor_average_tau as f32);
-        let (actor, avg) = (&mut self.actor, &mut self.actor_avg);
-        join(
+        // L_π = -mean Q_1(s, π(s)) + λ_T mean ||π(s) - π(s')||², through the updated Q_1
+        let actor_loss = actor_step(actor, &critics[0].online, &b.obs, buf, p.actor_smooth_temporal as f32, x);
+        // θ' ← θ' + τ(θ - θ') for every target, θ̄ ← θ̄ + τ̄(θ - θ̄): the actor's ‖ the critics'
+        let (tau, avg) = (p.tau as f32, &mut self.actor_avg);
+        x.join(
             || {
                 if let Some(avg) = avg {
-                    avg.polyak_from(&actor.online, tau_avg);
+                    avg.polyak_from(&actor.online, p.actor_average_tau as f32);
                 }
-                actor.target.polyak_from(&actor.online, tau);
+                actor.polyak(tau);
             },
-            || {
-                each_critic(&mut self.critics, |c| {
-                    c.target.polyak_from(&c.online, tau);
-                    0.0
-                })
-            },
+            || x.each(critics, |c| c.polyak(tau)),
         );
+        UpdateStats { critic_loss, actor_loss: Some(actor_loss) }
     }
 
     /// Floating-point operations of the weight products of one update, as executed (averaged
@@ -492,12 +306,63 @@ impl Agent {
 
     /// The targets y of the last update (for tests).
     pub fn last_targets(&self) -> &[f32] {
-        self.y.as_slice()
+        self.scratch.y.as_slice()
     }
 }
 
-/// The agent saves its networks (`actor`, `critic0`, `critic1`, `actor_avg`), its sampling
-/// RNG and its update count; it must have been built from the same config.
+/// y = R + γ^m(1 - term)·min_k Q'_k(s', a') (B, rew_dim), with R and γ^m of the n-step
+/// sample. Clipped double-Q on the total: per row, the twin of lower Σ_j Q'_j gives all of
+/// that row's terms (with one output, min_k Q'_k).
+fn td_targets(y: &mut DMatrix<f32>, b: &Batch, critics: &[Net]) {
+    for i in 0..y.nrows() {
+        let total = |c: &&Net| c.ws_target.output().row(i).sum();
+        let q = critics.iter().min_by(|x, z| total(x).total_cmp(&total(z))).expect("a critic");
+        let q = q.ws_target.output();
+        for j in 0..y.ncols() {
+            y[(i, j)] = b.rew[(i, j)] + b.discount[i] * q[(i, j)];
+        }
+    }
+}
+
+/// The deterministic policy gradient ∂L_π/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ (plus the CAPS term
+/// 2λ_T(π(s) - π(s'))/B, π(s') held fixed), with π(s) in the actor's workspace, and the
+/// actor's Adam step. Q_1 and ∂Q_1/∂a run on the batch's halves ‖. Returns L_π.
+fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, lambda_t: f32, x: Exec) -> f64 {
+    let (b, o) = (obs.nrows(), obs.ncols());
+    let pi = actor.ws.output();
+    x.each(&mut buf.q1_halves, |(r0, ws, d)| {
+        write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
+        q1.forward(ws);
+        d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
+        q1.backward(ws, d, None, true);
+    });
+    // L_π = -mean Σ_j Q_j, summed in the full batch's order
+    let mut sum = 0.0f64;
+    for j in 0..q1.sizes.last().copied().unwrap_or(0) {
+        for (_, ws, _) in &buf.q1_halves {
+            ws.output().column(j).iter().for_each(|&q| sum += q as f64);
+        }
+    }
+    // ∂L/∂π(s) (B, act_dim): the last act_dim columns of each half's input gradient
+    for (r0, ws, _) in &buf.q1_halves {
+        let (h, g) = (ws.batch, ws.input_grad().as_slice());
+        for (j, col) in actor.d_out.as_mut_slice().chunks_exact_mut(b).enumerate() {
+            col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
+        }
+    }
+    if lambda_t > 0.0 {
+        let (now, next) = (actor.ws.output().iter(), buf.ws_next.output().iter());
+        for ((d, &a), &a_next) in actor.d_out.iter_mut().zip(now).zip(next) {
+            *d += 2.0 * lambda_t * (a - a_next) / b as f32;
+        }
+    }
+    actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);
+    actor.step();
+    -sum / b as f64
+}
+
+/// The agent saves its networks (`actor`, `critic0`, `critic1`, `actor_avg`) and its update
+/// count; it must have been built from the same config.
 impl State for Agent {
     fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
         self.actor.save_state(&format!("{prefix}actor"), bag);
@@ -507,10 +372,7 @@ impl State for Agent {
         if let Some(avg) = &self.actor_avg {
             avg.save_state(&format!("{prefix}actor_avg"), bag);
         }
-        bag.put_json(&format!("{prefix}agent"), &(&self.rng, self.updates));
-        if let Some(saved) = self.ahead.as_ref().and_then(|a| a.saved(&self.batch)) {
-            bag.put_json(&format!("{prefix}agent_ahead"), &saved);
-        }
+        bag.put_json(&format!("{prefix}agent"), &self.updates);
     }
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
@@ -521,10 +383,7 @@ impl State for Agent {
         if let Some(avg) = &mut self.actor_avg {
             avg.load_state(&format!("{prefix}actor_avg"), f)?;
         }
-        (self.rng, self.updates) = f.json(&format!("{prefix}agent"))?;
-        let saved = f.json_opt(&format!("{prefix}agent_ahead"))?;
-        let ahead = self.ahead.as_mut().expect("the batch ahead, outside an update");
-        ahead.restore(saved, &mut self.batch).map_err(|e| f.content_err(e))?;
+        self.updates = f.json(&format!("{prefix}agent"))?;
         Ok(())
     }
 }

@@ -2,7 +2,7 @@
 //! Generic over `env::Env`; nothing here knows about excavators.
 
 pub mod agent;
-mod ahead;
+pub mod learner;
 pub mod net;
 pub mod noise;
 pub mod parallel;
@@ -11,5 +11,6 @@ mod spinner;
 pub mod trainer;
 
 pub use agent::{Agent, AgentParams, Algo, UpdateStats};
-pub use parallel::{cores, with_threads};
+pub use learner::Learner;
+pub use parallel::{Exec, cores, with_threads};
 pub use trainer::{TrainParams, Trainer};

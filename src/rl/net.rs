@@ -39,6 +39,47 @@ impl Net {
     pub(super) fn step(&mut self) {
         self.adam.step(&mut self.online.params, &self.grads);
     }
+
+    /// A critic's Q(s, a) on the batch into `ws`'s output (B, n_out).
+    pub(super) fn forward_on(&mut self, s: &DMatrix<f32>, a: &DMatrix<f32>) {
+        write_critic_input(&mut self.ws, s, a, 0);
+        self.online.forward(&mut self.ws);
+    }
+
+    /// A critic's target Q'(s', a') on the batch into `ws_target`'s output (B, n_out).
+    pub(super) fn target_on(&mut self, s: &DMatrix<f32>, a: &DMatrix<f32>) {
+        write_critic_input(&mut self.ws_target, s, a, 0);
+        self.target.forward(&mut self.ws_target);
+    }
+
+    /// L = mean_B Σ_terms (Q - y)² after `forward_on`, its gradient and Adam step; returns L.
+    pub(super) fn regress_to(&mut self, y: &DMatrix<f32>) -> f64 {
+        let b = y.nrows() as f32;
+        let mut loss = 0.0f64;
+        for ((d, &q), &y) in self.d_out.iter_mut().zip(self.ws.output().iter()).zip(y.iter()) {
+            let e = q - y;
+            loss += (e * e) as f64;
+            *d = 2.0 * e / b; // ∂L/∂q
+        }
+        self.online.backward(&mut self.ws, &self.d_out, Some(&mut self.grads), false);
+        self.step();
+        loss / b as f64
+    }
+
+    /// θ' ← θ' + τ(θ - θ').
+    pub(super) fn polyak(&mut self, tau: f32) {
+        self.target.polyak_from(&self.online, tau);
+    }
+}
+
+/// Copy rows r0..r0 + h of [s | a] into a critic input (h × (o + a), h = `ws.batch`): in
+/// column-major layout each input column is a run of a column of s or of a.
+pub(super) fn write_critic_input(ws: &mut Workspace, s: &DMatrix<f32>, a: &DMatrix<f32>, r0: usize) {
+    let (h, b, o) = (ws.batch, s.nrows(), s.ncols());
+    for (j, col) in ws.input_mut().as_mut_slice().chunks_exact_mut(h).enumerate() {
+        let (src, c) = if j < o { (s, j) } else { (a, j - o) };
+        col.copy_from_slice(&src.as_slice()[c * b + r0..][..h]);
+    }
 }
 
 /// A net saves its online and target weights and its Adam state: `{prefix}.*` (the online

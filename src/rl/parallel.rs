@@ -1,6 +1,9 @@
-//! Where the update's tasks run: a rayon pool of one or two threads. With two, the
-//! independent tasks of an update (`Agent::update`, marked ‖ there) run side by side; with
-//! one, in order. Each task touches only its own buffers, so the numbers are the same.
+//! Where the update's tasks run: a rayon pool of one or two threads, and an `Exec` that
+//! says whether an update's independent tasks (`Exec::join`, `Exec::each`) go side by side
+//! on it or one after the other. Each task touches only its own buffers, so the numbers are
+//! the same either way.
+
+use crate::nn::par;
 
 /// Run `f` inside a rayon pool of `threads` threads. Every thread of the pool allocates its
 /// matrix-product buffer here, before `f`.
@@ -19,26 +22,53 @@ pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-pub use crate::nn::par::{in_order, join};
+/// FLOP per update from which an update's tasks go side by side on two threads: 2 x 64
+/// nets at batch 128 (23 MFLOP) run as fast on one thread, Table I's (400 MFLOP) 1.3-1.5x
+/// faster on two (docs/performance.md).
+const SIDE_BY_SIDE_MIN_FLOP: f64 = 1e8;
 
-/// `f` on every critic (or on a part of each); TD3's twins side by side. Returns the sum of
-/// `f`'s values.
-pub fn each_critic<T: Send>(critics: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
-    match critics {
-        [a, b] => {
-            let (x, y) = join(|| f(a), || f(b));
-            x + y
-        }
-        _ => critics.iter_mut().map(f).sum(),
-    }
+/// How an update's independent tasks run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Exec {
+    /// On the pool's threads side by side (else in order on the calling thread).
+    pub side_by_side: bool,
 }
 
-/// `f` on the halves of a batch (one part when the batch has one row), side by side.
-pub fn on_halves<T: Send>(parts: &mut [T], f: impl Fn(&mut T) + Sync) {
-    match parts {
-        [x, y] => {
-            join(|| f(x), || f(y));
+impl Exec {
+    /// Side by side for an update of `flop` (the pool may still have one thread).
+    pub fn for_flop(flop: f64) -> Self {
+        Self { side_by_side: flop >= SIDE_BY_SIDE_MIN_FLOP }
+    }
+
+    /// `f`, with every `join` it makes (also inside the networks' passes) as this says.
+    pub fn run<R>(self, f: impl FnOnce() -> R) -> R {
+        par::in_order(!self.side_by_side, f)
+    }
+
+    /// `a` ‖ `b`.
+    pub fn join<A: Send, B: Send>(self, a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+        par::join(a, b)
+    }
+
+    /// `f` on every item, side by side when there are two (TD3's twin critics, the halves
+    /// of a batch).
+    pub fn each<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) + Sync) {
+        match items {
+            [a, b] => {
+                par::join(|| f(a), || f(b));
+            }
+            _ => items.iter_mut().for_each(f),
         }
-        parts => parts.iter_mut().for_each(f),
+    }
+
+    /// `each`, summing `f`'s values.
+    pub fn sum<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
+        match items {
+            [a, b] => {
+                let (x, y) = par::join(|| f(a), || f(b));
+                x + y
+            }
+            _ => items.iter_mut().map(f).sum(),
+        }
     }
 }

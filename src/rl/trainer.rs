@@ -4,6 +4,7 @@
 use crate::env::Env;
 use crate::error::Error;
 use crate::rl::agent::{Agent, AgentParams, UpdateStats};
+use crate::rl::learner::Learner;
 use crate::rl::noise::{Noise, NoiseKind};
 use crate::rl::replay::Replay;
 use crate::tensors::{Loaded, State, TensorBag};
@@ -101,6 +102,8 @@ pub fn rng_stream(seed: u64, stream: u64) -> ChaCha8Rng {
 pub struct Trainer<E: Env> {
     pub env: E,
     pub agent: Agent,
+    /// Batches, smoothing noise and threads of the agent's updates.
+    pub learner: Learner,
     pub replay: Replay,
     pub params: TrainParams,
     noise: Noise,
@@ -127,7 +130,8 @@ impl<E: Env> Trainer<E> {
         env.reset(rng.next_u64(), &mut obs);
         let k = if agent_params.critic_per_term { env.reward_terms().len().max(1) } else { 1 };
         let (init, sample) = (rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
-        let agent = Agent::new(agent_params, o, a, k, init, sample);
+        let agent = Agent::new(agent_params, o, a, k, init);
+        let learner = Learner::new(&agent, sample);
         let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
         Self {
             replay: Replay::new(params.buffer_size, o, a, k),
@@ -135,6 +139,7 @@ impl<E: Env> Trainer<E> {
             ep_components: vec![0.0; env.component_names().len()],
             env,
             agent,
+            learner,
             params,
             noise,
             rng,
@@ -193,12 +198,12 @@ impl<E: Env> Trainer<E> {
             if self.params.lr_end_factor.is_some() {
                 self.agent.set_lr_factor(self.params.lr_factor_at(self.step));
             }
-            // each update draws the next one's rows ahead: the replay grows by this step's
-            // transition before the first update of the next step
+            // each update gathers the next one's rows beside it: the replay grows by this
+            // step's transition before the first update of the next step
             let u = self.params.updates_per_step;
             for k in 0..u {
                 let next_len = if k + 1 < u { self.replay.len } else { self.replay.len_after_push() };
-                out.update = Some(self.agent.update_ahead(&self.replay, Some(next_len)));
+                out.update = Some(self.learner.update(&mut self.agent, &self.replay, Some(next_len)));
             }
         }
         out
@@ -208,11 +213,12 @@ impl<E: Env> Trainer<E> {
 /// Step, episode, its return, its length and its summed reward components.
 type Counters = (u64, u64, f64, u64, Vec<f64>);
 
-/// The trainer saves its parts (`agent`, `replay`, the env as `env`) and its own counters,
+/// The trainer saves its parts (`agent`, `learner`, `replay`, the env as `env`) and its own counters,
 /// RNG, exploration noise and the episode in progress, so a resumed run continues bit for bit.
 impl<E: Env + State> State for Trainer<E> {
     fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
         self.agent.save_state(prefix, bag);
+        self.learner.save_state(prefix, bag);
         self.replay.save_state(&format!("{prefix}replay"), bag);
         self.env.save_state(&format!("{prefix}env"), bag);
         let counters = (self.step, self.episode, self.ep_return, self.ep_len, &self.ep_components);
@@ -221,6 +227,7 @@ impl<E: Env + State> State for Trainer<E> {
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
         self.agent.load_state(prefix, f)?;
+        self.learner.load_state(prefix, f)?;
         self.replay.load_state(&format!("{prefix}replay"), f)?;
         self.env.load_state(&format!("{prefix}env"), f)?;
         let (counters, obs, rng, noise): (Counters, Vec<f32>, _, _) = f.json(&format!("{prefix}trainer"))?;
@@ -229,10 +236,6 @@ impl<E: Env + State> State for Trainer<E> {
         }
         (self.step, self.episode, self.ep_return, self.ep_len, self.ep_components) = counters;
         (self.obs, self.rng, self.noise) = (obs, rng, noise);
-        // the last update of a step drew for the replay grown by the next step's transition
-        if self.agent.ahead_len().is_some_and(|len| len != self.replay.len_after_push()) {
-            return Err(f.content_err("the batch drawn ahead does not fit the saved replay"));
-        }
         Ok(())
     }
 }

@@ -5,7 +5,7 @@
 //! atomically. Its `actor.*` tensors (the online actor) make it a valid policy file too.
 
 use super::policy::{self, policy_meta};
-use super::{CHECKPOINT, CHECKPOINT_V1};
+use super::{CHECKPOINT, EARLIER_CHECKPOINTS};
 use crate::config::Config;
 use crate::error::Error;
 use crate::rl::Trainer;
@@ -38,11 +38,12 @@ pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState
 /// Restore a trainer saved by `save`, with the config stored in it and the run's bookkeeping.
 pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Error> {
     let f = Loaded::read(path)?;
-    if f.meta("format")? == CHECKPOINT_V1 {
-        return Err(f.content_err(
-            "a checkpoint of an earlier version (format v1): it cannot be resumed here; \
-             its actor still evaluates (eval --model)",
-        ));
+    let format = f.meta("format")?;
+    if EARLIER_CHECKPOINTS.contains(&format.as_str()) {
+        return Err(f.content_err(format!(
+            "a checkpoint of an earlier version ({format}): it cannot be resumed here; its actor \
+             still evaluates (eval --model)"
+        )));
     }
     let cfg = policy::file_config(&f, &[CHECKPOINT])?;
     setup::check_memory(&cfg, 1, &f.file)?;

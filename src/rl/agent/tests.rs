@@ -2,6 +2,17 @@
 //! a plain f64 reference, and determinism over one and two threads.
 
 use super::*;
+use crate::rl::learner::Learner;
+use crate::rl::replay::Replay;
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// An agent and its learner, as the trainer builds them.
+fn agent(p: AgentParams, o: usize, a: usize, k: usize, init: u64, seed: u64) -> (Agent, Learner) {
+    let ag = Agent::new(p, o, a, k, init);
+    let l = Learner::new(&ag, seed);
+    (ag, l)
+}
 
 fn tiny(algo: Algo) -> AgentParams {
     AgentParams {
@@ -18,16 +29,16 @@ fn tiny(algo: Algo) -> AgentParams {
 #[test]
 fn target_masks_terminal_but_not_truncated() {
     for algo in [Algo::Td3, Algo::Ddpg] {
-        let mut ag = Agent::new(tiny(algo), 2, 1, 1, 1, 2);
+        let (mut ag, mut l) = agent(tiny(algo), 2, 1, 1, 1, 2);
         let mut rb = Replay::new(4, 2, 1, 1);
         // two rows: the first terminated, the second truncated only
         rb.push(&[0.1, 0.2], &[0.5], &[1.0], &[0.3, -0.4], true, false);
         rb.push(&[0.5, 0.6], &[-0.5], &[-2.0], &[0.7, 0.8], false, true);
         ag.params.policy_noise = 0.3;
         ag.params.noise_clip = 0.1;
-        ag.update(&rb);
+        l.update(&mut ag, &rb, None);
         let y = ag.last_targets().to_vec();
-        for (row, &idx) in ag.batch.idx.iter().enumerate() {
+        for (row, &idx) in l.batch().idx.iter().enumerate() {
             let r = rb.rew[idx];
             if rb.terminated[idx] {
                 assert_eq!(y[row], r, "terminal: no bootstrap");
@@ -41,7 +52,7 @@ fn target_masks_terminal_but_not_truncated() {
 /// Exact numbers: with zeroed last layers every Q' is its bias, so y is known by hand.
 #[test]
 fn target_uses_min_of_twins_and_clipped_smoothing() {
-    let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
+    let (mut ag, mut l) = agent(tiny(Algo::Td3), 2, 1, 1, 1, 2);
     for (k, bias) in [(0, 3.0f32), (1, -1.5)] {
         let t = &mut ag.critics[k].target;
         let (w_off, b_off) = t.layer_offsets(t.n_layers() - 1);
@@ -50,7 +61,7 @@ fn target_uses_min_of_twins_and_clipped_smoothing() {
     }
     let mut rb = Replay::new(2, 2, 1, 1);
     rb.push(&[0.0, 0.0], &[0.0], &[0.5], &[0.0, 0.0], false, true);
-    ag.update(&rb);
+    l.update(&mut ag, &rb, None);
     let want = 0.5 + 0.99 * -1.5; // min(3, -1.5)
     assert!(ag.last_targets().iter().all(|&y| (y - want).abs() < 1e-6), "{:?}", ag.last_targets());
 }
@@ -60,7 +71,7 @@ fn target_uses_min_of_twins_and_clipped_smoothing() {
 #[test]
 fn per_term_targets_take_all_terms_from_the_twin_of_lower_total() {
     let p = AgentParams { critic_per_term: true, ..tiny(Algo::Td3) };
-    let mut ag = Agent::new(p, 2, 1, 2, 1, 2);
+    let (mut ag, mut l) = agent(p, 2, 1, 2, 1, 2);
     for (k, bias) in [(0, [3.0f32, -1.0]), (1, [-2.0, 1.5])] {
         let t = &mut ag.critics[k].target;
         assert_eq!(*t.sizes.last().unwrap(), 2);
@@ -70,32 +81,32 @@ fn per_term_targets_take_all_terms_from_the_twin_of_lower_total() {
     }
     let mut rb = Replay::new(2, 2, 1, 2);
     rb.push(&[0.0, 0.0], &[0.0], &[0.5, -0.25], &[0.0, 0.0], false, true);
-    ag.update(&rb);
+    l.update(&mut ag, &rb, None);
     // totals 2 and -0.5: twin 2 gives both terms (element-wise min would give -2, -1)
     let want = [0.5 + 0.99 * -2.0, -0.25 + 0.99 * 1.5];
     let b = ag.params.batch_size;
     for (j, w) in want.iter().enumerate() {
-        assert!(ag.last_targets()[j * b..(j + 1) * b].iter().all(|&y| (y - w).abs() < 1e-6), "{:?}", ag.y);
+        assert!(ag.last_targets()[j * b..(j + 1) * b].iter().all(|&y| (y - w).abs() < 1e-6), "{:?}", ag.last_targets());
     }
 }
 
 /// An agent (2 inputs, 1 action) whose critic is frozen (negligible learning rate) and
 /// blind to the action (zero output weights, ∂Q/∂a = 0), its actor updated every step:
 /// only the actor's own regularisers move it.
-fn with_blind_critic(p: AgentParams) -> Agent {
+fn with_blind_critic(p: AgentParams) -> (Agent, Learner) {
     let frozen = AdamParams { lr: 1e-30, ..Default::default() };
-    let mut ag = Agent::new(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 1, 2);
+    let (mut ag, l) = agent(AgentParams { policy_delay: 1, critic_adam: frozen, ..p }, 2, 1, 1, 1, 2);
     let c = &mut ag.critics[0].online;
     let (w_off, b_off) = c.layer_offsets(c.n_layers() - 1);
     c.params[w_off..b_off].iter_mut().for_each(|w| *w = 0.0);
-    ag
+    (ag, l)
 }
 
 #[test]
 fn temporal_smoothness_pulls_successive_actions_together() {
     // only the CAPS term moves the actor
     let run = |lambda: f64| {
-        let mut ag = with_blind_critic(AgentParams { actor_smooth_temporal: lambda, ..tiny(Algo::Td3) });
+        let (mut ag, mut l) = with_blind_critic(AgentParams { actor_smooth_temporal: lambda, ..tiny(Algo::Td3) });
         let (s, s_next) = ([0.8f32, -0.5], [-0.8f32, 0.5]);
         let mut rb = Replay::new(4, 2, 1, 1);
         for _ in 0..4 {
@@ -110,7 +121,7 @@ fn temporal_smoothness_pulls_successive_actions_together() {
         };
         let before = gap(&mut ag);
         for _ in 0..300 {
-            ag.update(&rb);
+            l.update(&mut ag, &rb, None);
         }
         (before, gap(&mut ag))
     };
@@ -125,14 +136,14 @@ fn temporal_smoothness_pulls_successive_actions_together() {
 #[test]
 fn averaged_actor_follows_the_online_actor() {
     let run = |tau: f64| {
-        let mut ag =
-            Agent::new(AgentParams { actor_average_tau: tau, policy_delay: 1, ..tiny(Algo::Td3) }, 2, 1, 1, 1, 2);
+        let p = AgentParams { actor_average_tau: tau, policy_delay: 1, ..tiny(Algo::Td3) };
+        let (mut ag, mut l) = agent(p, 2, 1, 1, 1, 2);
         let mut rb = Replay::new(8, 2, 1, 1);
         for k in 0..8 {
             rb.push(&[k as f32 * 0.1, -0.2], &[0.3], &[k as f32], &[0.1, 0.0], false, false);
         }
         let before = ag.policy().params.clone();
-        ag.update(&rb);
+        l.update(&mut ag, &rb, None);
         (before, ag.policy().params.clone(), ag.actor.online.params.clone())
     };
     let (_, avg, online) = run(1.0);
@@ -144,7 +155,7 @@ fn averaged_actor_follows_the_online_actor() {
         moved += (b != o) as usize;
     }
     assert!(moved > 0);
-    let ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, 1, 2);
+    let (ag, _) = agent(tiny(Algo::Td3), 2, 1, 1, 1, 2);
     assert!(ag.actor_avg.is_none() && std::ptr::eq(ag.policy(), &ag.actor.online), "off by default");
 }
 
@@ -205,7 +216,7 @@ fn close(got: &[f32], want: &[f64], what: &str) {
 fn update_agrees_with_a_plain_f64_reference() {
     let p = AgentParams { policy_delay: 1, batch_size: 7, policy_noise: 0.3, noise_clip: 0.4, ..tiny(Algo::Td3) };
     let (o, a) = (3, 2);
-    let mut ag = Agent::new(p, o, a, 1, 5, 6);
+    let (mut ag, mut l) = agent(p, o, a, 1, 5, 6);
     let mut rb = Replay::new(40, o, a, 1);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for k in 0..40 {
@@ -214,9 +225,10 @@ fn update_agrees_with_a_plain_f64_reference() {
         let s2: Vec<f32> = (0..o).map(|_| rng.random_range(-1.0..1.0)).collect();
         rb.push(&s, &u, &[rng.random_range(-2.0..3.0)], &s2, k % 13 == 12, false);
     }
-    let (before, mut rng0) = ((ag.actor.target.clone(), ag.actor.online.clone()), ag.rng.clone());
+    // the learner's RNG (seed 6): the batch's rows, then ε
+    let (before, mut rng0) = ((ag.actor.target.clone(), ag.actor.online.clone()), ChaCha8Rng::seed_from_u64(6));
     let critics: Vec<(Mlp, Mlp)> = ag.critics.iter().map(|c| (c.online.clone(), c.target.clone())).collect();
-    crate::rl::with_threads(2, || ag.update(&rb)).expect("pool");
+    crate::rl::with_threads(2, || l.update(&mut ag, &rb, None)).expect("pool");
 
     let mut batch = Batch::new(7, o, a, 1);
     rb.sample(&mut rng0, &mut batch, 1, 0.99);
@@ -254,16 +266,16 @@ fn update_agrees_with_a_plain_f64_reference() {
 #[test]
 fn smoothing_noise_is_clipped() {
     // a' must lie within ±noise_clip of π'(s') (before the [-1, 1] clip)
-    let mut ag = Agent::new(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 1, 3, 4);
-    let mut rb = Replay::new(2, 2, 1, 1);
-    rb.push(&[0.0, 0.0], &[0.0], &[0.0], &[0.2, 0.1], false, false);
-    ag.batch.next_obs.fill(0.0);
+    let (mut ag, _) = agent(AgentParams { noise_clip: 0.05, policy_noise: 5.0, ..tiny(Algo::Td3) }, 2, 1, 1, 3, 4);
+    let mut b = Batch::new(4, 2, 1, 1);
+    b.next_obs.column_mut(0).fill(0.2);
+    b.next_obs.column_mut(1).fill(0.1);
     let mut ws = ag.actor.target.workspace(1);
     ws.input_mut().copy_from_slice(&[0.2, 0.1]);
     ag.actor.target.forward(&mut ws);
     let clean = ws.output()[0];
-    rb.sample(&mut ag.rng, &mut ag.batch, 1, 0.99);
-    target_actions(&mut ag.actor, &ag.batch.next_obs, &mut ag.rng, &ag.params);
+    let eps = DMatrix::from_column_slice(4, 1, &[1.0, -1.0, 0.3, -2.0]); // σ̃ε = 5, -5, 1.5, -10
+    ag.update(&b, &eps, Exec { side_by_side: false });
     for &a in ag.actor.ws_target.output().iter() {
         assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
     }
@@ -272,7 +284,7 @@ fn smoothing_noise_is_clipped() {
 #[test]
 fn same_seed_same_weights_different_seed_different() {
     let run = |seed: u64| {
-        let mut ag = Agent::new(tiny(Algo::Td3), 2, 1, 1, seed, seed + 100);
+        let (mut ag, mut l) = agent(tiny(Algo::Td3), 2, 1, 1, seed, seed + 100);
         let mut rb = Replay::new(50, 2, 1, 1);
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for _ in 0..50 {
@@ -280,7 +292,7 @@ fn same_seed_same_weights_different_seed_different() {
             rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0]], &[s[1], s[0]], false, false);
         }
         for _ in 0..20 {
-            ag.update(&rb);
+            l.update(&mut ag, &rb, None);
         }
         (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
     };
@@ -292,28 +304,29 @@ fn same_seed_same_weights_different_seed_different() {
     assert_eq!(on(2), run(1));
 }
 
-/// Rows drawn and gathered ahead, beside the previous update, with a transition pushed in
-/// between (3-step samples, a ring that wraps, episode ends): the weights of `update`, bit
-/// for bit, on one thread and on two.
+/// Rows gathered ahead, beside the previous update, with a transition pushed in between
+/// (3-step samples, a ring that wraps, episode ends): the weights of updates without, bit
+/// for bit, on one thread and on two; so with a wrong length announced (gathered in vain).
 #[test]
-fn batches_drawn_ahead_are_those_of_update() {
-    let run = |ahead: bool| {
+fn batches_gathered_ahead_are_those_of_a_plain_sample() {
+    let run = |ahead: Option<bool>| {
         let p = AgentParams { n_step: 3, critic_per_term: true, ..tiny(Algo::Td3) };
-        let mut ag = Agent::new(p, 2, 1, 2, 4, 5);
+        let (mut ag, mut l) = agent(p, 2, 1, 2, 4, 5);
         let mut rb = Replay::new(9, 2, 1, 2);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for k in 0..40 {
             let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
             rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0], s[1]], &[s[1], s[0]], k % 7 == 6, k % 11 == 10);
             if k >= 2 {
-                ag.update_ahead(&rb, ahead.then_some(rb.len_after_push()));
+                l.update(&mut ag, &rb, ahead.map(|wrong| if wrong { rb.len + 1 } else { rb.len_after_push() }));
             }
         }
         (ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
     };
     let on = |threads, ahead| crate::rl::with_threads(threads, || run(ahead)).expect("pool");
-    assert_eq!(on(1, true), on(1, false));
-    assert_eq!(on(2, true), on(1, false));
+    assert_eq!(on(1, Some(false)), on(1, None));
+    assert_eq!(on(2, Some(false)), on(1, None));
+    assert_eq!(on(2, Some(true)), on(1, None));
 }
 
 /// A row reads slots i..i+n-1: it changes when those meet the slots written since it was

@@ -1,0 +1,114 @@
+//! The engineering around `Agent::update`: its batch and smoothing noise, drawn from one
+//! RNG in the update's order (the batch's rows, then ε), the next update's rows gathered
+//! beside the current update, and the `Exec` that runs the update's tasks.
+//!
+//! Gathering ahead: the rows the next update will draw are known once this update has drawn
+//! its ε, from a copy of the RNG. They are gathered ‖ this update, so a large replay's cache
+//! misses cost no update time. The next update draws its rows for real; where they are the
+//! ones gathered (same replay length), it gathers again only the rows that read a slot
+//! written in between. The batches are those of a plain sample, bit for bit, and nothing of
+//! this needs saving: after a resume the first batch is gathered in line.
+
+use super::agent::{Agent, UpdateStats};
+use super::parallel::Exec;
+use super::replay::{Batch, Replay, draw};
+use super::spinner::Spinner;
+use crate::error::Error;
+use crate::tensors::{Loaded, State, TensorBag};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+pub struct Learner {
+    /// Batches' rows and the smoothing noise.
+    rng: ChaCha8Rng,
+    batch: Batch,
+    /// ε ~ N(0, 1) of target smoothing (B, act_dim); (0, 0) without smoothing (DDPG).
+    eps: DMatrix<f32>,
+    /// The next update's rows, gathered beside this one, and (replay length, ring head)
+    /// when they were gathered.
+    ahead: Batch,
+    ahead_at: Option<(usize, usize)>,
+    /// Gathers ahead when the update runs its tasks in order and the pool has two threads;
+    /// spins between updates.
+    spinner: Option<Spinner>,
+    exec: Exec,
+    n_step: usize,
+    gamma: f32,
+}
+
+impl Learner {
+    /// For `agent` (its batch size, widths and settings); sampling and noise from `seed`.
+    pub fn new(agent: &Agent, seed: u64) -> Self {
+        let (p, o, a, k) = (&agent.params, agent.obs_dim, agent.act_dim, agent.rew_dim);
+        let b = p.batch_size;
+        Self {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            batch: Batch::new(b, o, a, k),
+            eps: if p.smoothing() { DMatrix::zeros(b, a) } else { DMatrix::zeros(0, 0) },
+            ahead: Batch::new(b, o, a, k),
+            ahead_at: None,
+            spinner: None,
+            exec: Exec::for_flop(agent.flops_per_update()),
+            n_step: p.n_step,
+            gamma: p.gamma as f32,
+        }
+    }
+
+    /// One update of `agent` on a batch of `replay`. With `next_len`, the replay's length at
+    /// the next update, that update's rows are gathered beside this one.
+    pub fn update(&mut self, agent: &mut Agent, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
+        self.draw(replay);
+        let Some(len) = next_len.map(|n| n.clamp(1, replay.capacity)) else {
+            return self.exec.run(|| agent.update(&self.batch, &self.eps, self.exec));
+        };
+        draw(&mut self.rng.clone(), &mut self.ahead.idx, len);
+        self.ahead_at = Some((len, replay.head));
+        let (n, gamma, x) = (self.n_step, self.gamma, self.exec);
+        if !x.side_by_side && self.spinner.is_none() && rayon::current_num_threads() > 1 {
+            self.spinner = Some(Spinner::new());
+        }
+        let (batch, eps, ahead) = (&self.batch, &self.eps, &mut self.ahead);
+        let update = || x.run(|| agent.update(batch, eps, x));
+        match &self.spinner {
+            Some(sp) => sp.gather(replay, ahead, n, gamma, update),
+            None => rayon::join(update, || replay.gather(ahead, n, gamma, |_| true)).0,
+        }
+    }
+
+    /// This update's rows (those gathered ahead where they are the ones drawn), then ε.
+    fn draw(&mut self, replay: &Replay) {
+        let (n, gamma) = (self.n_step, self.gamma);
+        draw(&mut self.rng, &mut self.batch.idx, replay.len);
+        match self.ahead_at.take() {
+            Some((len, head)) if len == replay.len && self.ahead.idx == self.batch.idx => {
+                std::mem::swap(&mut self.batch, &mut self.ahead);
+                replay.gather(&mut self.batch, n, gamma, |i| replay.changed_since(i, head, n));
+            }
+            _ => replay.gather(&mut self.batch, n, gamma, |_| true),
+        }
+        for e in self.eps.iter_mut() {
+            *e = self.rng.sample(StandardNormal);
+        }
+    }
+
+    /// The last update's batch (for tests).
+    #[cfg(test)]
+    pub fn batch(&self) -> &Batch {
+        &self.batch
+    }
+}
+
+/// The learner saves its RNG (`learner`); the rows gathered ahead are a cache.
+impl State for Learner {
+    fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
+        bag.put_json(&format!("{prefix}learner"), &self.rng);
+    }
+
+    fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
+        self.rng = f.json(&format!("{prefix}learner"))?;
+        self.ahead_at = None;
+        Ok(())
+    }
+}
