@@ -279,18 +279,10 @@ impl Cli {
             Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads, quiet, log_every_s } => {
                 // the update splits into two independent halves: a third thread has nothing to do
                 let threads = threads.map_or(rl::cores().min(2), usize::from);
-                cmd::train::train(TrainOptions {
-                    config,
-                    seed,
-                    out,
-                    resume,
-                    force,
-                    total_steps,
-                    sets,
-                    quiet,
-                    log_every_s,
-                    threads,
-                })
+                cmd::train::train(
+                    TrainOptions { config, seed, out, resume, force, total_steps, sets, threads },
+                    cmd::train::Show { quiet, log_every_s },
+                )
             }
             Cmd::Eval(args) => cmd::eval::eval(args.into()),
             Cmd::Compare { config, sets, seeds, out, jobs, plan, from } => match config {

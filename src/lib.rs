@@ -10,6 +10,7 @@ pub mod config;
 pub mod env;
 pub mod error;
 pub mod eval;
+pub mod files;
 pub mod interrupt;
 pub mod limits;
 pub mod nn;

@@ -87,6 +87,16 @@ pub fn available_memory_bytes() -> Option<f64> {
     Some(kb * 1024.0)
 }
 
+/// Open for reading without blocking on a named pipe or a device with no writer (the
+/// regular-file check that follows then refuses it); regular files read as usual.
+pub fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
+    let mut o = std::fs::OpenOptions::new();
+    o.read(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::custom_flags(&mut o, libc::O_NONBLOCK);
+    o.open(path)
+}
+
 /// Read a regular file of at most `max` bytes, and no more than the machine's available
 /// memory (checked before reading, and again while reading, for a file that grows); `what`
 /// names it in messages.
@@ -94,7 +104,7 @@ pub fn read_bounded(path: &Path, max: u64, what: &str) -> Result<Vec<u8>, Error>
     let file = path.display();
     let cannot = |e: std::io::Error| Error::Input(format!("{file}: cannot read: {e}"));
     let too_big = || Error::Input(format!("{file}: larger than the {} MiB a {what} may have", max >> 20));
-    let f = std::fs::File::open(path).map_err(cannot)?;
+    let f = open_nonblocking(path).map_err(cannot)?;
     let meta = f.metadata().map_err(cannot)?;
     if meta.is_dir() {
         return Err(Error::Input(format!("{file}: is a directory, not a {what}")));

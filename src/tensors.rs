@@ -1,7 +1,7 @@
 //! Files in safetensors: named tensors plus string metadata, gathered in a `TensorBag` by
 //! each component that saves its own state (`State`) and read back from a `Loaded` file.
 //! Policy files and training checkpoints (`store`) are such files. Every file is written to
-//! a temporary file in the same directory, synced and renamed, so a crash never leaves a
+//! a temporary file in the same directory, synced and renamed (`files`), so a crash never leaves a
 //! half-written file under the final name.
 
 use crate::error::Error;
@@ -9,7 +9,6 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::collections::HashMap;
-use std::io::Write;
 use std::path::Path;
 
 /// Named f32/u8 tensors on their way to or from a file.
@@ -48,7 +47,7 @@ impl TensorBag {
             .collect();
         let mut bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(std::io::Error::other)?;
         sort_header(&mut bytes)?;
-        write_atomic(path, &bytes)
+        crate::files::write_atomic(path, &bytes)
     }
 }
 
@@ -67,24 +66,6 @@ fn sort_header(bytes: &mut [u8]) -> std::io::Result<()> {
         return Err(bad("length changed when sorted"));
     }
     header[..json_len].copy_from_slice(&sorted);
-    Ok(())
-}
-
-/// Write `bytes` to `path` through a temporary file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)?;
-    // make the rename itself durable
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
     Ok(())
 }
 

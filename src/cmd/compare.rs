@@ -7,6 +7,7 @@ use crate::config::Config;
 use crate::error::Error;
 use crate::eval::{self, IkController, Metrics};
 use crate::rl::Algo;
+use crate::run::progress::EvalSet;
 use crate::run::{self, Finished, TrainOptions};
 use crate::setup;
 use crate::task::reward::RewardKind;
@@ -128,11 +129,9 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
             force: false,
             total_steps: None,
             sets: Vec::new(),
-            quiet: true,
-            log_every_s: 0.0,
             threads: 1, // the cores are used by `jobs` runs side by side
         };
-        let r = match run::train(&opts, stop) {
+        let r = match run::train(&opts, stop, &mut |_| Ok(())) {
             Ok(Finished { metrics, wall_s, .. }) => {
                 let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
                 let _ = super::note(&format!(
@@ -262,7 +261,7 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
         let curves: Vec<Vec<(f64, f64)>> = results
             .iter()
             .filter(|r| r.0 == k)
-            .map(|r| run::eval_curves(&r.2, &["eval_val_rmse_cm"]).remove(0))
+            .map(|r| run::progress::eval_curves(&r.2, &[EvalSet::Validation]).remove(0))
             .collect();
         let n = curves.iter().map(|c| c.len()).min().unwrap_or(0);
         let line: Vec<(f64, f64)> = (0..n)

@@ -171,7 +171,7 @@ fn write_steps(path: &std::path::Path, rec: &[eval::StepRecord], obs: &[f32], ob
         }
         out += "\n";
     }
-    crate::tensors::write_atomic(path, out.as_bytes()).map_err(|e| Error::io("write", path, e))
+    crate::files::write_atomic(path, out.as_bytes()).map_err(|e| Error::io("write", path, e))
 }
 
 fn check_thresholds(ms: &[Metrics], max_rmse: Option<f64>, max_err: Option<f64>) -> Result<(), Error> {

@@ -1,12 +1,27 @@
-//! `excavator-rl train`: one training run into its run directory (`run`).
+//! `excavator-rl train`: one training run into its run directory (`run`), with its progress
+//! on stderr.
 
 use crate::error::Error;
 use crate::eval;
-use crate::run::{self, Finished, TrainOptions};
+use crate::run::{self, Finished, Status, TrainOptions};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::time::Instant;
 
-pub fn train(opts: TrainOptions) -> Result<(), Error> {
-    let Finished { dir, metrics, steps, wall_s, phases: p } = run::train(&opts, crate::interrupt::stop_flag())?;
-    if !opts.quiet {
+/// How `train` shows its progress.
+pub struct Show {
+    /// No progress at all (no bar, no lines).
+    pub quiet: bool,
+    /// When stderr is not a terminal: a plain progress line every this many seconds (0: none).
+    pub log_every_s: f64,
+}
+
+pub fn train(opts: TrainOptions, show: Show) -> Result<(), Error> {
+    let mut monitor = Monitor::new(&show);
+    let done = run::train(&opts, crate::interrupt::stop_flag(), &mut |s| monitor.tick(s));
+    monitor.bar.finish_and_clear();
+    let Finished { dir, metrics, steps, wall_s, phases: p } = done?;
+    if !show.quiet {
         super::note(&format!(
             "trained {steps} steps in {wall_s:.0} s (of it evaluation {:.1} s, checkpoints {:.1} s, learning curve \
              {:.1} s); run directory {}",
@@ -17,4 +32,58 @@ pub fn train(opts: TrainOptions) -> Result<(), Error> {
         ))?;
     }
     super::out(&eval::table(&format!("final model: {}", dir.join("final.safetensors").display()), &metrics))
+}
+
+/// What the user sees while a run trains: a bar on a terminal (it fits 80 columns), else a
+/// plain line every `log_every_s` (for nohup and batch schedulers); nothing when quiet.
+struct Monitor {
+    bar: ProgressBar,
+    /// Seconds between plain lines; none on a terminal or when quiet.
+    plain_every_s: Option<f64>,
+    /// When and at which step this process's share of the run started (at the first report).
+    started: Option<(Instant, u64)>,
+    last_line: Instant,
+}
+
+impl Monitor {
+    fn new(show: &Show) -> Self {
+        let terminal = !show.quiet && std::io::stderr().is_terminal();
+        let bar = if terminal {
+            ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(ProgressStyle::with_template("{bar:20} {pos}/{len} {msg}").expect("valid template"));
+        let plain_every_s = (!show.quiet && !terminal && show.log_every_s > 0.0).then_some(show.log_every_s);
+        Self { bar, plain_every_s, started: None, last_line: Instant::now() }
+    }
+
+    /// Steps per second since this process started (or resumed) the run and the time left, as text.
+    fn rate_eta(&self, s: &Status) -> String {
+        let (t0, step0) = self.started.unwrap_or((Instant::now(), s.step));
+        let rate = (s.step - step0.min(s.step)) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        let left = (s.total_steps - s.step.min(s.total_steps)) as f64 / rate.max(1e-9);
+        let (m, sec) = ((left / 60.0) as u64, (left % 60.0) as u64);
+        format!("{rate:.0} steps/s ETA {m}m{sec:02}s")
+    }
+
+    fn tick(&mut self, s: &Status) -> Result<(), Error> {
+        if self.started.is_none() {
+            // the first report comes 64 steps or fewer into this process's share
+            self.started = Some((Instant::now(), s.step));
+            self.bar.set_length(s.total_steps);
+        }
+        let mut status = s.last_return.map_or(String::new(), |r| format!("return {r:.0}"));
+        if let Some([lin, slo, val]) = s.last_eval_cm {
+            status += &format!(" rmse lin {lin:.1} slope {slo:.1} val {val:.1} cm");
+        }
+        self.bar.set_position(s.step);
+        self.bar.set_message(format!("{} {status}", self.rate_eta(s)));
+        if self.plain_every_s.is_some_and(|every| self.last_line.elapsed().as_secs_f64() >= every) {
+            self.last_line = Instant::now();
+            let line = format!("step {}/{} {} {status}", s.step, s.total_steps, self.rate_eta(s));
+            super::note(line.trim_end())?;
+        }
+        Ok(())
+    }
 }

@@ -92,7 +92,7 @@ fn steps_tick(x: &f64) -> String {
 pub fn curves(path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -> PlotResult {
     let mut svg = String::new();
     draw_curves(&mut svg, path, title, xl, yl, series)?;
-    crate::tensors::write_atomic(path, svg.as_bytes()).map_err(|e| err(path, e))
+    crate::files::write_atomic(path, svg.as_bytes()).map_err(|e| err(path, e))
 }
 
 fn draw_curves(svg: &mut String, path: &Path, title: &str, xl: &str, yl: &str, series: &[Series]) -> PlotResult {

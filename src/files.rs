@@ -1,0 +1,63 @@
+//! Files this program writes: each through a temporary file of its own name in the same
+//! directory, synced and renamed, so a crash never leaves a half-written file under the
+//! final name, and a later run knows which leftovers are its own.
+
+use std::io::Write;
+use std::path::Path;
+
+/// The temporary file `write_atomic` writes `name` through: `.{name}.tmp{pid}`.
+pub fn temp_name(name: &str) -> String {
+    format!(".{name}.tmp{}", std::process::id())
+}
+
+/// Whether `file` is a temporary file of `write_atomic` for `name` (of any process).
+pub fn is_temp_of(file: &str, name: &str) -> bool {
+    let pid = file.strip_prefix('.').and_then(|f| f.strip_prefix(name)).and_then(|f| f.strip_prefix(".tmp"));
+    pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Write `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(temp_name(&name));
+    let written = (|| {
+        // create_new: never through a link left under that name; a leftover of an earlier
+        // process with this pid (it cannot be this one's) is removed, the link not followed
+        let create = || std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp);
+        let mut f = match create() {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                std::fs::remove_file(&tmp)?;
+                create()?
+            }
+            f => f?,
+        };
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written?;
+    // make the rename itself durable
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temp_names_are_recognised_and_nothing_else() {
+        let t = temp_name("progress.csv");
+        assert!(is_temp_of(&t, "progress.csv"));
+        assert!(is_temp_of(".eval.json.tmp123", "eval.json"));
+        for other in [".eval.json.tmp", ".eval.json.tmp12x", ".my.tmp1", "eval.json.tmp1", ".eval.json.tmp1/"] {
+            assert!(!is_temp_of(other, "eval.json"), "{other}");
+        }
+    }
+}
