@@ -3,8 +3,8 @@
 //! `Mlp::backward`), on one thread, against the FMA ceiling `bench` measures. Tells how far
 //! the GEMM kernels themselves are from the ceiling, apart from the rest of the update.
 
-use excavator_rl::cmd::bench::{fma_peak_gflops, median_rate};
 use excavator_rl::nn::gemm::{MatRef, matmul};
+use excavator_rl::perf::{fma_peak_gflops, median_rate};
 
 /// Median GFLOP/s of `dst (m × n) = a·b` with k inner, `a` stored transposed if `ta` (as Xᵀ
 /// in ∂W = Xᵀ·δ) and `b` if `tb` (as Wᵀ in ∂X = δ·Wᵀ).

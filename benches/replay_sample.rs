@@ -3,7 +3,7 @@
 //! that fits the caches to the preset's 500,000 transitions (242 MB). Tells how much of the
 //! training step is the memory system rather than arithmetic.
 
-use excavator_rl::cmd::bench::median_rate;
+use excavator_rl::perf::median_rate;
 use excavator_rl::rl::replay::{Batch, Replay};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -1,10 +1,11 @@
 //! The command line (clap types only): each subcommand's flags, turned into the options of
-//! its `excavator_rl::cmd` module.
+//! its `cmd` module.
 
+use crate::cmd::compare::Mode;
+use crate::cmd::eval::EvalCommand;
+use crate::cmd::{self, Format};
 use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
-use excavator_rl::cmd::compare::Mode;
-use excavator_rl::cmd::eval::{ControllerKind, EvalOptions};
-use excavator_rl::cmd::{self, Format};
+use excavator_rl::evaluate::{ControllerKind, EvalOptions};
 use excavator_rl::run::TrainOptions;
 use excavator_rl::task::{shapes, traj};
 use excavator_rl::{Error, rl};
@@ -75,25 +76,23 @@ pub struct EvalArgs {
     sets: Vec<String>,
 }
 
-impl From<EvalArgs> for EvalOptions {
+impl From<EvalArgs> for EvalCommand {
     fn from(a: EvalArgs) -> Self {
         let controller = match a.controller {
             ControllerArg::Policy => ControllerKind::Policy,
             ControllerArg::Ik => ControllerKind::Ik,
         };
-        EvalOptions {
+        let eval = EvalOptions {
             model: a.model,
             controller,
             traj: a.traj,
             config: a.config,
-            format: a.format.into(),
             out: a.out,
             log_obs: a.log_obs,
-            max_rmse_cm: a.max_rmse_cm,
-            max_err_cm: a.max_err_cm,
             sets: a.sets,
             controller_machine: a.controller_machine,
-        }
+        };
+        EvalCommand { eval, format: a.format.into(), max_rmse_cm: a.max_rmse_cm, max_err_cm: a.max_err_cm }
     }
 }
 

@@ -3,6 +3,8 @@
 //! numeric fault in training, 130 interrupted with a checkpoint written).
 
 mod cli;
+mod cmd;
+mod interrupt;
 
 use clap::Parser;
 use std::io::Write;

@@ -10,8 +10,8 @@
 //! (libtest's own, most likely) allocate at moments of their choosing.
 
 use excavator_rl::config::Config;
-use excavator_rl::env::Env;
 use excavator_rl::nn::gemm;
+use excavator_rl::rl::env::Env;
 use excavator_rl::setup;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

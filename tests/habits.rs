@@ -1,28 +1,10 @@
 //! What users of RL tools expect, through the real binary: the mission's commands from an
 //! empty directory (embedded presets and models), batch evaluation, `--set` overrides.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_excavator-rl"))
-}
-
-/// A fresh empty directory to run in: no configs/, models/ or trajectories/ beside it.
-fn empty(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("exrl-habits-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run_in(dir: &PathBuf, args: &[&str]) -> Output {
-    bin().args(args).current_dir(dir).output().expect("binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 fn names(o: &Output) -> Vec<String> {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
@@ -31,7 +13,7 @@ fn names(o: &Output) -> Vec<String> {
 
 #[test]
 fn mission_commands_work_from_an_empty_directory() {
-    let d = empty("mission");
+    let d = tmp("mission");
     // no --model: the recommended policy, embedded; the same numbers as the file in models/
     let o = run_in(&d, &["eval", "--traj", "slope", "--format", "json"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -69,7 +51,7 @@ fn mission_commands_work_from_an_empty_directory() {
 
 #[test]
 fn eval_takes_several_paths_and_folders() {
-    let d = empty("batch");
+    let d = tmp("batch");
     let o = run_in(&d, &["paths", "--out", "lines", "--n", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "lines", "--traj", "linear_lv0", "--format", "json"]);
@@ -91,7 +73,7 @@ fn eval_takes_several_paths_and_folders() {
 
 #[test]
 fn paths_writes_the_shapes_set_that_eval_names() {
-    let d = empty("shapes");
+    let d = tmp("shapes");
     let args = ["paths", "--out", "mix", "--shape", "mixed", "--n", "40", "--seed", "2027", "--max-speed-m-s", "0.45"];
     let o = run_in(&d, &args);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -116,7 +98,7 @@ fn paths_writes_the_shapes_set_that_eval_names() {
 
 #[test]
 fn set_overrides_are_validated_and_limited_where_they_must_be() {
-    let d = empty("set");
+    let d = tmp("set");
     // eval: the machine may change, the policy's training settings may not
     let o = run_in(&d, &["eval", "--traj", "linear_lv0", "--set", "actuator.dead_time_s=0.3", "--format", "json"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -202,7 +184,7 @@ fn rollout_replays_actions_in_one_episode() {
 /// nothing; every run draws its own learning curve.
 #[test]
 fn runs_report_progress_without_a_terminal() {
-    let d = empty("monitor");
+    let d = tmp("monitor");
     let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml")).unwrap();
     std::fs::write(d.join("t.toml"), tiny.replace("total_steps = 3000", "total_steps = 12000")).unwrap();
     let o = run_in(&d, &["train", "--config", "t.toml", "--out", "a", "--log-every-s", "0.01"]);
@@ -222,7 +204,7 @@ fn runs_report_progress_without_a_terminal() {
 /// compare --from, they give compare's own Table I.
 #[test]
 fn plan_run_merge_equals_compare() {
-    let d = empty("plan");
+    let d = tmp("plan");
     let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
     let o = run_in(&d, &["compare", "--config", tiny, "--seeds", "2", "--out", "planned", "--plan"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -262,7 +244,7 @@ fn plan_run_merge_equals_compare() {
 /// Completions for the usual shells and a man page, from clap's own generators.
 #[test]
 fn completions_and_man_page() {
-    let d = empty("help");
+    let d = tmp("help");
     for (shell, want) in
         [("bash", "_excavator__rl()"), ("zsh", "#compdef excavator-rl"), ("fish", "complete -c excavator-rl")]
     {
@@ -283,7 +265,7 @@ fn completions_and_man_page() {
 #[test]
 fn logged_observations_replay_through_act() {
     use std::io::Write;
-    let d = empty("obslog");
+    let d = tmp("obslog");
     let o = run_in(&d, &["eval", "--traj", "linear_lv0", "--out", "steps", "--log-obs"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(d.join("steps/linear_lv0.csv")).unwrap();

@@ -2,22 +2,17 @@
 //! code, name the problem, print no panic and keep stderr small. docs/limits.md lists the
 //! bounds these rows cross.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::*;
+
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_excavator-rl");
 /// Virtual memory the binary may map, KiB: an allocation of terabytes aborts the process
 /// (and fails its row) instead of the machine.
 const ULIMIT_KB: u64 = 8 << 20;
 /// The most stderr any row may print, bytes.
 const MAX_STDERR: usize = 4096;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("exrl-hostile-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// The binary with `args` in `dir`, under `ulimit -v`, stdout to `stdout` (a file path).
 fn run_in(dir: &Path, args: &[&str], stdout: &str) -> Output {

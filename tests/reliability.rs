@@ -1,21 +1,13 @@
 //! Interruption, resume, crash safety and numeric faults, through the real binary.
 
+mod common;
+use common::*;
+
 use excavator_rl::store::policy::policy_meta;
 use excavator_rl::tensors::{State, TensorBag};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_excavator-rl"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("exrl-rel-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// The tiny test config with a longer budget, so a run lasts a few seconds; `agent` adds
 /// keys to its `[agent]` section.

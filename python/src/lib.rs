@@ -2,10 +2,9 @@
 //! `excavator_rl/__init__.py`; this module steps the environments and converts arrays.
 
 use excavator_rl::Error;
-use excavator_rl::cmd::Format;
-use excavator_rl::cmd::eval::{ControllerKind, EvalOptions, evaluate as eval_paths};
 use excavator_rl::config::Config;
-use excavator_rl::env::Env as _;
+use excavator_rl::evaluate::{ControllerKind, EvalOptions, evaluate as eval_paths};
+use excavator_rl::rl::env::Env as _;
 use excavator_rl::setup;
 use excavator_rl::task::env::ExcavatorEnv;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -237,10 +236,7 @@ fn evaluate(
         controller,
         traj,
         config,
-        format: Format::Json,
         out: None,
-        max_rmse_cm: None,
-        max_err_cm: None,
         log_obs: false,
         sets: Vec::new(),
         controller_machine,

@@ -3,9 +3,9 @@
 //! out as the model's `obs_layout`; one action per stdout line, a JSON array of 4 numbers in
 //! [-1, 1] (swing, boom, arm, bucket), flushed at once.
 
-use crate::error::Error;
-use crate::nn::Workspace;
-use crate::store::policy;
+use excavator_rl::error::Error;
+use excavator_rl::nn::Workspace;
+use excavator_rl::store::policy;
 use std::io::Write;
 use std::path::Path;
 

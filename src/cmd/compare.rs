@@ -3,15 +3,15 @@
 //! mean ± std over seeds beside the paper's values and the IK reference.
 
 use super::line;
-use crate::config::Config;
-use crate::error::Error;
-use crate::eval::{self, IkController, Metrics};
-use crate::rl::Algo;
-use crate::run::progress::EvalSet;
-use crate::run::{self, Finished, TrainOptions};
-use crate::setup;
-use crate::task::reward::RewardKind;
-use crate::task::traj::Trajectory;
+use excavator_rl::config::Config;
+use excavator_rl::error::Error;
+use excavator_rl::eval::{self, IkController, Metrics};
+use excavator_rl::rl::Algo;
+use excavator_rl::run::progress::EvalSet;
+use excavator_rl::run::{self, Finished, TrainOptions};
+use excavator_rl::setup;
+use excavator_rl::task::reward::RewardKind;
+use excavator_rl::task::traj::Trajectory;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -111,7 +111,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
         }
         Mode::Run { jobs } => jobs,
     };
-    let n_jobs = jobs.unwrap_or_else(crate::rl::cores).clamp(1, queue.len());
+    let n_jobs = jobs.unwrap_or_else(excavator_rl::rl::cores).clamp(1, queue.len());
     setup::check_memory(&base, n_jobs, &config.display().to_string())?;
     super::note(&format!(
         "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
@@ -164,7 +164,7 @@ pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
             Error::Input(format!("{d}: its agent.algo and reward.kind are none of the compared methods"))
         })?;
         let ej = dir.join("eval.json");
-        let text = crate::limits::read_text_bounded(&ej, 1 << 20, "eval.json")
+        let text = excavator_rl::limits::read_text_bounded(&ej, 1 << 20, "eval.json")
             .map_err(|e| Error::Input(format!("{e} (has the run finished?)")))?;
         let v: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", ej.display())))?;

@@ -9,7 +9,7 @@ pub mod paths;
 pub mod rollout;
 pub mod train;
 
-use crate::error::Error;
+use excavator_rl::error::Error;
 use std::io::Write;
 
 /// `writeln!` into a `String`, which cannot fail.
@@ -70,7 +70,7 @@ pub fn json_rows(width: usize, what: &str, mut f: impl FnMut(usize, &[f32]) -> R
         let row: Vec<f32> = serde_json::from_str(text.trim()).map_err(|e| {
             Error::Input(format!(
                 "stdin line {n}: expected a JSON array of {width} numbers ({e}): {}",
-                crate::limits::quote(&text)
+                excavator_rl::limits::quote(&text)
             ))
         })?;
         if row.len() != width || !row.iter().all(|x| x.is_finite()) {

@@ -1,11 +1,11 @@
 //! `excavator-rl paths`: random paths in the default working region, as CSV files: straight
 //! lines (the `unseen` set's kind) or the shapes of `task::shapes`.
 
-use crate::error::Error;
-use crate::limits;
-use crate::task::region::WorkRegion;
-use crate::task::shapes::Shape;
-use crate::task::traj;
+use excavator_rl::error::Error;
+use excavator_rl::limits;
+use excavator_rl::task::region::WorkRegion;
+use excavator_rl::task::shapes::Shape;
+use excavator_rl::task::traj;
 use std::path::Path;
 
 /// `shape`: `line`, another of `Shape`'s names, or `mixed` (the eight in turn).

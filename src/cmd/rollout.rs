@@ -4,10 +4,10 @@
 //! logged actions in the simulator, and lets another implementation (the Python binding) be
 //! checked against this one bit for bit: every number is printed in its shortest exact form.
 
-use crate::config::Config;
-use crate::env::Env;
-use crate::error::Error;
-use crate::setup;
+use excavator_rl::config::Config;
+use excavator_rl::error::Error;
+use excavator_rl::rl::env::Env;
+use excavator_rl::setup;
 use std::io::Write;
 use std::path::Path;
 

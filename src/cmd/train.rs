@@ -1,9 +1,9 @@
 //! `excavator-rl train`: one training run into its run directory (`run`), with its progress
 //! on stderr.
 
-use crate::error::Error;
-use crate::eval;
-use crate::run::{self, Finished, Status, TrainOptions};
+use excavator_rl::error::Error;
+use excavator_rl::eval;
+use excavator_rl::run::{self, Finished, Status, TrainOptions};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::Instant;

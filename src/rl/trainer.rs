@@ -1,9 +1,9 @@
 //! The training loop, generic over any `Env`: act (random for the first `learning_starts`
 //! steps, then π(s) + exploration noise), step, store, update.
 
-use crate::env::Env;
 use crate::error::Error;
 use crate::rl::agent::{Agent, AgentParams, UpdateStats};
+use crate::rl::env::Env;
 use crate::rl::learner::Learner;
 use crate::rl::noise::{Noise, NoiseKind};
 use crate::rl::replay::Replay;
@@ -262,8 +262,8 @@ pub fn evaluate_return<E: Env>(agent: &mut Agent, env: &mut E, episodes: u64, se
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::point::{EPISODE_STEPS, PointGoal};
     use crate::rl::agent::Algo;
+    use crate::rl::testenv::point::{EPISODE_STEPS, PointGoal};
 
     #[test]
     fn lr_schedule_is_linear_between_learning_starts_and_the_end() {

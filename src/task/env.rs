@@ -7,8 +7,8 @@ use super::region::WorkRegion;
 use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::{Target, TargetParams};
 use super::terms::TermErrors;
-use crate::env::{Env, Step};
 use crate::error::Error;
+use crate::rl::env::{Env, Step};
 use crate::sim::{
     ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors,
 };

@@ -2,7 +2,7 @@
 //! 200-step time limit) as a validation task for the learner. The action is normalised:
 //! torque = 2·a, a ∈ [-1, 1].
 
-use super::{Env, Step};
+use crate::rl::{Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -75,6 +75,9 @@ impl Env for Pendulum {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::AdamParams;
+    use crate::rl::trainer::evaluate_return;
+    use crate::rl::{AgentParams, TrainParams, Trainer};
 
     /// gymnasium 1.4.0 rollout (tests/data/golden_pendulum_v1.csv): state before the step, the
     /// torque, the reward and the observation after it.
@@ -106,6 +109,31 @@ mod tests {
             let s = p.step(&[1.0], &mut obs);
             assert_eq!(s.truncated, k == MAX_EPISODE_STEPS);
             assert!(p.thdot.abs() <= MAX_SPEED);
+        }
+    }
+
+    /// TD3 learns Pendulum-v1 in 20,000 steps with the paper's Table I network sizes: mean
+    /// evaluation return better than -250 for each of 2 seeds. Settings of the RL Baselines3
+    /// Zoo for TD3 on Pendulum-v1 (γ 0.98, lr 1e-3, σ 0.1), with learning_starts 5,000 instead
+    /// of 10,000 to leave more of the 20,000-step budget to learning.
+    fn train(seed: u64) -> f64 {
+        let adam = AdamParams { lr: 1e-3, ..Default::default() };
+        let ap = AgentParams { gamma: 0.98, actor_adam: adam.clone(), critic_adam: adam, ..Default::default() };
+        let lp = TrainParams { learning_starts: 5_000, buffer_size: 200_000, ..Default::default() };
+        let mut t = Trainer::new(Pendulum::default(), ap, lp, seed);
+        for _ in 0..20_000 {
+            t.step();
+        }
+        evaluate_return(&mut t.agent, &mut Pendulum::default(), 10, 10_000 + seed)
+    }
+
+    #[test]
+    fn td3_learns_pendulum_in_20k_steps_for_two_seeds() {
+        let handles: Vec<_> = [1u64, 2].into_iter().map(|s| std::thread::spawn(move || (s, train(s)))).collect();
+        for h in handles {
+            let (seed, ret) = h.join().unwrap();
+            eprintln!("pendulum seed {seed}: mean eval return {ret:.1}");
+            assert!(ret > -250.0, "seed {seed}: {ret}");
         }
     }
 }

@@ -1,7 +1,7 @@
 //! A tiny continuous task to prove the learner learns: move a point in the plane to a goal.
 //! x ← clip(x + 0.1·a, -1, 1), reward -||x - g||, 50 steps; obs = (x, g).
 
-use super::{Env, Step};
+use crate::rl::{Env, Step};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -1,8 +1,5 @@
-//! The interface the learner sees — vectors in, vectors out — and two small environments
-//! that test the learner (the excavator's is `task::env`).
-
-pub mod pendulum;
-pub mod point;
+//! The interface the learner sees: vectors in, vectors out (the excavator's environment is
+//! `task::env`; two small ones with known answers test the learner, `testenv`).
 
 /// Outcome of one step. The observation is written into the caller's buffer.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,0 +1,159 @@
+//! An evaluation as `eval` and the Python binding run it: the controller, the machine it
+//! runs on (which config sections belong to the machine and which to the policy), the
+//! paths, and the per-step logs when asked for.
+
+use crate::config::Config;
+use crate::error::Error;
+use crate::eval;
+use crate::eval::{Controller, IkController, Metrics, PolicyController};
+use crate::setup;
+use crate::store::policy;
+use crate::task::traj::Trajectory;
+use std::path::PathBuf;
+
+/// Who drives the machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ControllerKind {
+    /// The trained actor of `model`.
+    Policy,
+    /// The model-based reference: analytic IK + feed-forward + feedback.
+    Ik,
+}
+
+pub struct EvalOptions {
+    pub model: Option<PathBuf>,
+    pub controller: ControllerKind,
+    /// `--traj` arguments: files, folders or names (`Trajectory::resolve`).
+    pub traj: Vec<String>,
+    pub config: Option<PathBuf>,
+    /// A folder for the per-step CSVs and plots, one per path.
+    pub out: Option<PathBuf>,
+    /// With `out`: the per-step CSVs also hold the observation, `obs_0 .. obs_{n-1}`.
+    pub log_obs: bool,
+    /// `--set` overrides of the machine and protocol: [excavator], [actuator], [sensor],
+    /// [eval], env.control_dt_s.
+    pub sets: Vec<String>,
+    /// With the IK controller: the config whose [excavator] and [actuator] it is designed
+    /// on (`None`: the plant's own, the truth).
+    pub controller_machine: Option<PathBuf>,
+}
+
+/// The evaluation `a` asks for: who drove and the metrics of each path (and,
+/// with `out`, the per-step CSVs and plots written).
+pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
+    let over = a.config.as_deref().map(Config::load).transpose()?;
+    // no --model: the recommended shipped policy, embedded in the binary
+    let recommended = PathBuf::from(policy::SHIPPED_MODELS[0].0);
+    let model = a.model.as_ref().or((a.controller == ControllerKind::Policy).then_some(&recommended));
+    let (mut cfg, mut ctl, who): (Config, Box<dyn Controller>, String) = match (a.controller, model) {
+        (ControllerKind::Policy, Some(path)) => {
+            let p = policy::load_policy(path)?;
+            (p.config, Box::new(PolicyController::new(p.actor)), path.display().to_string())
+        }
+        (ControllerKind::Policy, None) => unreachable!("the recommended policy stands in"),
+        (ControllerKind::Ik, Some(_)) => {
+            return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
+        }
+        (ControllerKind::Ik, None) => {
+            let c = over.clone().unwrap_or_default();
+            let g = c.eval.ik_gain_per_s;
+            (c, Box::new(IkController::new(g)), "ik".to_string())
+        }
+    };
+    if a.controller_machine.is_some() && a.controller != ControllerKind::Ik {
+        return Err(Error::Input("--controller-machine designs the IK controller: give --controller ik".into()));
+    }
+    // the machine the policy was trained on: on another, its IK view keeps that geometry and
+    // its action map that deadband (a controller keeps its nominal model)
+    let trained = (cfg.excavator.clone(), cfg.actuator.deadband);
+    if let Some(o) = over {
+        // another machine: geometry, hydraulics and evaluation protocol; the policy's own
+        // observation and reward settings stay those it was trained with
+        cfg.excavator = o.excavator;
+        cfg.actuator = o.actuator;
+        cfg.sensor = o.sensor;
+        cfg.eval = o.eval;
+        cfg.env.control_dt_s = o.env.control_dt_s;
+    }
+    if !a.sets.is_empty() {
+        let new = cfg.with_overrides(&a.sets)?;
+        let mut rest = new.clone();
+        (rest.excavator, rest.actuator, rest.sensor) =
+            (cfg.excavator.clone(), cfg.actuator.clone(), cfg.sensor.clone());
+        rest.eval = cfg.eval.clone();
+        rest.env.control_dt_s = cfg.env.control_dt_s;
+        if rest != cfg {
+            return Err(Error::Input(
+                "eval --set changes the machine and the protocol only: [excavator], [actuator], [sensor], [eval] \
+                 and env.control_dt_s (a policy keeps the settings it was trained with)"
+                    .into(),
+            ));
+        }
+        cfg = new;
+    }
+    // the paths must be reachable by the machine evaluated, overrides included
+    let mut trajs = Vec::new();
+    for spec in &a.traj {
+        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
+    }
+    eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
+    let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
+    cfg.excavator
+        .inverse_vertical(&home)
+        .map_err(|e| Error::Input(format!("eval.home_tip_m unreachable on this machine: {e}")))?;
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
+    }
+    let mut env = setup::env(&cfg);
+    env.set_assumed(trained.0, trained.1);
+    let mut who = who;
+    if let Some(file) = &a.controller_machine {
+        // designed on another machine, run on this plant at the plant's control period
+        let m = Config::load(file)?;
+        let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
+        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor));
+        who = format!("ik designed on {}", file.display());
+    }
+    // one rollout at a time: only its records are held
+    let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
+    for tr in &trajs {
+        let mut observed: Vec<f32> = Vec::new();
+        let keep = a.out.is_some() && a.log_obs;
+        let rec = eval::rollout_observed(&mut env, ctl.as_mut(), tr, &cfg.eval, |o| {
+            if keep {
+                observed.extend_from_slice(o);
+            }
+        });
+        metrics.push(Metrics::from_records(&tr.name, &rec));
+        if let Some(dir) = &a.out {
+            let p = dir.join(format!("{}.csv", tr.name));
+            write_steps(&p, &rec, &observed, cfg.env.obs.obs_dim())?;
+            eval::plot::tracking(dir, &tr.name, &rec).map_err(Error::Io)?;
+        }
+    }
+    Ok((who, metrics))
+}
+
+/// The per-step CSV: the records' columns, then `obs_0..` when observations were kept
+/// (`obs` holds `obs_dim` values per record, or nothing).
+fn write_steps(path: &std::path::Path, rec: &[eval::StepRecord], obs: &[f32], obs_dim: usize) -> Result<(), Error> {
+    let fail = |e: csv::Error| Error::io("write", path, e);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rec {
+        w.serialize(r).map_err(fail)?;
+    }
+    let text = String::from_utf8(w.into_inner().map_err(|e| Error::io("write", path, e))?).expect("CSV of numbers");
+    let mut out = String::with_capacity(text.len() + obs.len() * 12);
+    for (i, line) in text.lines().enumerate() {
+        out += line;
+        if !obs.is_empty() {
+            if i == 0 {
+                (0..obs_dim).for_each(|j| out += &format!(",obs_{j}"));
+            } else {
+                obs[(i - 1) * obs_dim..i * obs_dim].iter().for_each(|v| out += &format!(",{v}"));
+            }
+        }
+        out += "\n";
+    }
+    crate::files::write_atomic(path, out.as_bytes()).map_err(|e| Error::io("write", path, e))
+}
