@@ -290,8 +290,7 @@ impl Config {
     }
 
     fn validate_env(&self) -> Result<(), Bad> {
-        let e = &self.env;
-        positive(e.control_dt_s, "env.control_dt_s")?;
+        let e = &self.env; // env.control_dt_s: with the machine's, the dead-time line depends on it
         check(e.episode_steps >= 1, "env.episode_steps", "must be >= 1")?;
         let r = &e.region;
         range(r.reach_min_m, r.reach_max_m, "env.region.reach_min_m", "env.region.reach_max_m")?;

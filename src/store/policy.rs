@@ -297,7 +297,11 @@ mod tests {
         assert!(err.contains("reward.action_rate_cost = 0.5") && err.contains("retired-options"), "{err}");
         let off = migrate_v1("[agent]\ncritic_huber_delta = 0.0\n[env]\nobs_past_commands = 2\n").unwrap();
         let cfg = Config::parse("m.toml", &off).unwrap();
-        assert!(cfg.env.obs.has("past_commands") && cfg.env.obs.past_commands == 2 && cfg.env.obs.obs_dim() == 25);
+        assert!(
+            cfg.env.obs.has(crate::task::obs::FeatureId::PAST_COMMANDS)
+                && cfg.env.obs.past_commands == 2
+                && cfg.env.obs.obs_dim() == 25
+        );
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! targets come from `targets`; evaluation drives the target along a path (`step_driven`).
 //! Each step computes the reward's term errors once, for the reward and the observation.
 
-use super::obs::{ObsParams, View};
+use super::obs::{FeatureId, ObsParams, View};
 use super::region::WorkRegion;
 use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::{Target, TargetParams};
@@ -108,7 +108,7 @@ impl ExcavatorEnv {
     pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
         let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
         let target = Target::at(machine.pose().tip);
-        let n_past = if params.obs.has("past_commands") { params.obs.past_commands } else { 0 };
+        let n_past = if params.obs.has(FeatureId::PAST_COMMANDS) { params.obs.past_commands } else { 0 };
         Self {
             params,
             machine,
@@ -192,7 +192,11 @@ impl ExcavatorEnv {
     /// without the feature).
     pub fn preview_steps(&self) -> usize {
         let o = &self.params.obs;
-        if o.has("target_preview") { ((o.preview_s / self.params.control_dt_s).round() as usize).max(1) } else { 0 }
+        if o.has(FeatureId::TARGET_PREVIEW) {
+            ((o.preview_s / self.params.control_dt_s).round() as usize).max(1)
+        } else {
+            0
+        }
     }
 
     /// The target `preview_steps` ahead, for the next `step_driven` (evaluation: the path's).

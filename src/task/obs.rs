@@ -54,8 +54,8 @@ impl ObsParams {
         self.features.iter().map(|f| (f.feature().width)(self)).sum()
     }
 
-    pub fn has(&self, name: &str) -> bool {
-        self.features.iter().any(|f| f.feature().name == name)
+    pub fn has(&self, id: FeatureId) -> bool {
+        self.features.contains(&id)
     }
 
     /// The layout a model file carries: one entry per feature, widths summing to `obs_dim`.
@@ -304,6 +304,27 @@ pub fn feature_table() -> String {
 pub struct FeatureId(usize);
 
 impl FeatureId {
+    /// Features the environment reads settings of, checked when compiling.
+    pub const PAST_COMMANDS: Self = Self::declared("past_commands");
+    pub const TARGET_PREVIEW: Self = Self::declared("target_preview");
+
+    /// The feature of that name; a name not in `FEATURES` does not compile.
+    const fn declared(name: &str) -> Self {
+        let (want, mut i) = (name.as_bytes(), 0);
+        while i < FEATURES.len() {
+            let have = FEATURES[i].name.as_bytes();
+            let mut k = 0;
+            while k < have.len() && k < want.len() && have[k] == want[k] {
+                k += 1;
+            }
+            if k == have.len() && k == want.len() {
+                return Self(i);
+            }
+            i += 1;
+        }
+        panic!("not a feature of FEATURES");
+    }
+
     pub fn by_name(name: &str) -> Option<Self> {
         FEATURES.iter().position(|f| f.name == name).map(Self)
     }
