@@ -13,6 +13,8 @@ pub enum Error {
     /// Training met a non-finite loss or weight (exit 3); the last good checkpoint, if one
     /// was written, is kept in `checkpoint`'s directory.
     Numeric { step: u64, what: String, checkpoint: Option<PathBuf> },
+    /// A model gave a non-finite output for finite input (exit 3), e.g. an action of `act`.
+    NonFinite(String),
     /// Ctrl-C or SIGTERM (exit 130); the run was checkpointed and can be resumed.
     Interrupted { step: u64, dir: PathBuf },
     /// Writing an output failed (exit 2).
@@ -24,7 +26,7 @@ impl Error {
         match self {
             Error::Threshold(_) => 1,
             Error::Input(_) | Error::Io(_) => 2,
-            Error::Numeric { .. } => 3,
+            Error::Numeric { .. } | Error::NonFinite(_) => 3,
             Error::Interrupted { .. } => 130,
         }
     }
@@ -38,7 +40,7 @@ impl Error {
 impl std::fmt::Display for Error {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Error::Input(m) | Error::Threshold(m) | Error::Io(m) => f.write_str(m),
+            Error::Input(m) | Error::Threshold(m) | Error::Io(m) | Error::NonFinite(m) => f.write_str(m),
             Error::Numeric { step, what, checkpoint: Some(dir) } => write!(
                 f,
                 "training stopped at step {step}: {what}; the last good checkpoint is kept in {}",

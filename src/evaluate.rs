@@ -98,6 +98,23 @@ pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
     }
     eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
     // eval.home_tip_m is reachable: [excavator] and [eval] come from one validated config
+    if a.out.is_some() {
+        // one file per path: two of one name would overwrite each other, and a run's own
+        // files are never a path's
+        let mut seen = std::collections::HashSet::new();
+        for tr in &trajs {
+            if !seen.insert(tr.name.as_str()) {
+                return Err(Error::Input(format!(
+                    "--out: two paths are named `{}`: their per-step files would overwrite each other",
+                    crate::limits::quote(&tr.name)
+                )));
+            }
+            let written = [format!("{}.csv", tr.name), format!("{}_top.svg", tr.name)];
+            if let Some(f) = written.iter().find(|f| crate::run::RUN_FILES.contains(&f.as_str())) {
+                return Err(Error::Input(format!("--out: a path named `{}` would overwrite a run's {f}", tr.name)));
+            }
+        }
+    }
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
     }

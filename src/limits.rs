@@ -79,12 +79,28 @@ pub fn clip_message(msg: &str) -> String {
     out.join("\n")
 }
 
-/// Memory this machine has available, bytes (none where the system does not say).
+/// Memory this process may use, bytes: the machine's available memory, and no more than
+/// its address-space limit (`ulimit -v`); none where the system says neither.
 pub fn available_memory_bytes() -> Option<f64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024.0)
+    let machine = (|| {
+        let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+        let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+        let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb * 1024.0)
+    })();
+    #[cfg(unix)]
+    let limit = {
+        let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+        // SAFETY: getrlimit writes the struct it is given
+        let ok = unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) } == 0;
+        (ok && r.rlim_cur != libc::RLIM_INFINITY).then_some(r.rlim_cur as f64)
+    };
+    #[cfg(not(unix))]
+    let limit = None;
+    match (machine, limit) {
+        (Some(m), Some(l)) => Some(m.min(l)),
+        (m, l) => m.or(l),
+    }
 }
 
 /// Open for reading without blocking on a named pipe or a device with no writer (the

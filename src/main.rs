@@ -1,6 +1,6 @@
 //! The `excavator-rl` binary: parse the command line, run the subcommand, map the one error
 //! type to the exit codes (0 success, 1 a threshold of `eval` exceeded, 2 bad input, 3 a
-//! numeric fault in training, 130 interrupted with a checkpoint written).
+//! numeric fault in training or a non-finite action, 130 interrupted with a checkpoint written).
 
 mod cli;
 mod cmd;

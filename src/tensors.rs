@@ -38,6 +38,15 @@ impl TensorBag {
         self.meta.insert(key.to_string(), serde_json::to_string(value).expect("state serialises"));
     }
 
+    /// CRC-32 of every tensor (name, dtype, shape, bytes) and every metadata entry but
+    /// `checksum`, each in name order: what `Loaded::digest` finds in the file written.
+    pub fn digest(&self) -> u32 {
+        let mut t: Vec<_> =
+            self.tensors.iter().map(|(n, d, s, b)| (n.as_str(), *d, s.as_slice(), b.as_slice())).collect();
+        t.sort_by(|a, b| a.0.cmp(b.0));
+        digest(t.into_iter(), self.meta.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+    }
+
     /// Write atomically: temp file in the same directory, fsync, rename.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let views: Vec<(String, TensorView<'_>)> = self
@@ -143,11 +152,52 @@ impl Loaded {
         serde_json::from_str(text).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
     }
 
+    /// `TensorBag::digest` of the file's content.
+    pub fn digest(&self) -> u32 {
+        let st = self.st();
+        let mut t = st.tensors();
+        t.sort_by(|a, b| a.0.cmp(&b.0));
+        let (_, m) = SafeTensors::read_metadata(&self.bytes).expect("validated in read");
+        let meta = m.metadata().clone().unwrap_or_default();
+        digest(
+            t.iter().map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
+            meta.iter().map(|(k, v)| (k.as_str(), v.as_str())),
+        )
+    }
+
     /// The number of `{prefix}.{l}.weight` tensors.
     pub fn n_layers(&self, prefix: &str) -> usize {
         let st = self.st();
         (0..).take_while(|l| st.tensor(&format!("{prefix}.{l}.weight")).is_ok()).count()
     }
+}
+
+/// The metadata key of `digest`'s checksum.
+pub const CHECKSUM: &str = "checksum";
+
+/// CRC-32 of tensors (in name order) and metadata (sorted here, `CHECKSUM` left out), each
+/// field length-prefixed so that no two contents run together alike.
+fn digest<'a>(
+    tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+    meta: impl Iterator<Item = (&'a str, &'a str)>,
+) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    let mut field = |b: &[u8]| {
+        h.update(&(b.len() as u64).to_le_bytes());
+        h.update(b);
+    };
+    for (name, dtype, shape, data) in tensors {
+        field(name.as_bytes());
+        field(format!("{dtype:?}{shape:?}").as_bytes());
+        field(data);
+    }
+    let mut meta: Vec<_> = meta.filter(|(k, _)| *k != CHECKSUM).collect();
+    meta.sort();
+    for (k, v) in meta {
+        field(k.as_bytes());
+        field(v.as_bytes());
+    }
+    h.finalize()
 }
 
 /// A component that saves its own state into a bag under a name prefix and restores it from

@@ -416,3 +416,85 @@ fn a_working_directory_longer_than_path_max() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("linear_lv0"));
     let _ = Command::new("rm").arg("-rf").arg(&d).status();
 }
+
+/// The binary with `args` in `dir` under `ulimit -v` and a 30 s timeout (a hang fails the
+/// row with status 124 instead of blocking the suite).
+fn run_bounded(dir: &Path, args: &[&str]) -> Output {
+    let quoted: Vec<String> = args.iter().map(|a| format!("'{}'", a.replace('\'', "'\\''"))).collect();
+    let script = format!("ulimit -v {ULIMIT_KB}; exec timeout -s KILL 30 '{BIN}' {} > /dev/null", quoted.join(" "));
+    Command::new("sh").arg("-c").arg(script).current_dir(dir).stdin(Stdio::null()).output().expect("sh runs")
+}
+
+/// Named pipes where files are expected, damaged run files and results that must not pass:
+/// each refused at once, by name, and nothing hangs.
+#[test]
+fn pipes_damaged_runs_and_bad_scores_are_refused() {
+    let d = tmp("second");
+    std::fs::write(d.join("tiny.toml"), tiny()).unwrap();
+    let fifo = |name: &str| {
+        let s = Command::new("mkfifo").arg(d.join(name)).status().unwrap();
+        assert!(s.success());
+    };
+    fifo("pipe.toml");
+    fifo("pipe.csv");
+    fifo("pipe.safetensors");
+    std::fs::create_dir_all(d.join("paths")).unwrap();
+    std::fs::copy(format!("{}/trajectories/linear_lv0.csv", env!("CARGO_MANIFEST_DIR")), d.join("paths/a.csv")).unwrap();
+    let s = Command::new("mkfifo").arg(d.join("paths/b.csv")).status().unwrap();
+    assert!(s.success());
+    let rows: [(&str, &[&str], &str); 5] = [
+        ("config pipe", &["train", "--config", "pipe.toml", "--out", "r"], "pipe.toml: not a regular file"),
+        ("traj pipe", &["eval", "--controller", "ik", "--traj", "pipe.csv"], "pipe.csv: not a regular file"),
+        ("model pipe", &["eval", "--model", "pipe.safetensors", "--traj", "linear_lv0"], "not a regular file"),
+        ("act pipe", &["act", "--model", "pipe.safetensors"], "not a regular file"),
+        ("pipe in a folder", &["eval", "--controller", "ik", "--traj", "paths"], "paths/b.csv: not a regular file"),
+    ];
+    for (name, args, want) in rows {
+        check(name, &run_bounded(&d, args), 2, want);
+    }
+    // two paths of one name into one --out folder
+    let o = run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--traj", "linear_lv0", "--out", "o"]);
+    check("same stem twice", &o, 2, "two paths are named `linear_lv0`");
+
+    // a run whose progress.csv lost its header resumes and finishes
+    let o = run_bounded(&d, &["train", "--config", "tiny.toml", "--out", "r", "--total-steps", "5"]);
+    check("total steps on a new run", &o, 2, "--resume");
+    let long = tiny().replace("total_steps = 3000", "total_steps = 1500");
+    std::fs::write(d.join("short.toml"), long).unwrap();
+    std::fs::write(d.join("r.notes.tmp"), "mine").unwrap();
+    std::fs::create_dir_all(d.join("r")).unwrap();
+    std::fs::write(d.join("r/.notes.tmp1"), "mine").unwrap();
+    let o = run_bounded(&d, &["train", "--config", "short.toml", "--out", "r"]);
+    assert!(o.status.success(), "train: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(d.join("r/.notes.tmp1").exists(), "a file of the user's was removed");
+    let prog = d.join("r/progress.csv");
+    let text = std::fs::read_to_string(&prog).unwrap();
+    std::fs::write(&prog, text.lines().skip(1).collect::<Vec<_>>().join("\n")).unwrap();
+    let o = run_bounded(&d, &["train", "--resume", "r", "--total-steps", "2100"]);
+    assert!(o.status.success(), "resume without a header: {:?} {}", o.status, String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&prog).unwrap().starts_with("step,episode,"));
+
+    // a checkpoint with one data byte changed is refused, naming the checksum
+    let ck = d.join("r/checkpoint.safetensors");
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let n = bytes.len();
+    bytes[n - 100] ^= 0x01;
+    std::fs::write(&ck, bytes).unwrap();
+    let o = run_bounded(&d, &["train", "--resume", "r", "--total-steps", "2600"]);
+    check("flipped byte", &o, 2, "checksum does not match");
+
+    // compare --from: one run given twice, and a run without its scores
+    let o = run_bounded(&d, &["compare", "--from", "r", "--from", "r/../r", "--out", "c"]);
+    check("from twice", &o, 2, "given twice to --from");
+    std::fs::write(d.join("r/eval.json"), r#"{"model": "x", "results": []}"#).unwrap();
+    let o = run_bounded(&d, &["compare", "--from", "r", "--out", "c"]);
+    check("from without scores", &o, 2, "no linear path in `results`");
+
+    // a run stopped before its first checkpoint is not told to resume
+    std::fs::remove_file(&ck).unwrap();
+    let o = run_bounded(&d, &["train", "--config", "short.toml", "--out", "r"]);
+    check("no checkpoint", &o, 2, "ended before its first checkpoint");
+    let o = run_bounded(&d, &["train", "--resume", "r"]);
+    check("resume without checkpoint", &o, 2, "nothing to resume");
+    let _ = std::fs::remove_dir_all(&d);
+}

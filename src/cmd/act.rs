@@ -15,9 +15,15 @@ pub fn act(model: &Path) -> Result<(), Error> {
     let mut ws: Workspace = p.actor.workspace(1);
     let stdout = std::io::stdout();
     let mut output = stdout.lock();
-    super::json_rows(obs_dim, "the model's obs_layout", |_, obs| {
+    super::json_rows(obs_dim, "the model's obs_layout", |n, obs| {
         ws.input_mut().copy_from_slice(obs);
         p.actor.forward(&mut ws);
+        if !ws.output().iter().all(|a| a.is_finite()) {
+            return Err(Error::NonFinite(format!(
+                "stdin line {n}: the policy's action is not finite (an input far outside the observation's scale \
+                 overflows the network); nothing written for it"
+            )));
+        }
         let action = serde_json::to_string(ws.output().as_slice()).expect("numbers serialise");
         writeln!(output, "{action}")
             .and_then(|()| output.flush())

@@ -155,7 +155,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
 /// Table I from finished run directories, wherever they ran: each one's config.toml names
 /// its method and seed, its eval.json holds the final model's scores.
 pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
-    let mut done = Vec::new();
+    let mut done: Vec<(usize, u64, PathBuf, Vec<Metrics>)> = Vec::new();
     let mut base: Option<Config> = None;
     for dir in dirs {
         let cfg = Config::load(&dir.join("config.toml"))?;
@@ -170,6 +170,31 @@ pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
             serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", ej.display())))?;
         let metrics: Vec<Metrics> = serde_json::from_value(v["results"].clone())
             .map_err(|e| Error::Input(format!("{}: `results`: {e}", ej.display())))?;
+        // Table I needs both tasks' scores, each a number
+        for task in ["linear", "slope"] {
+            let rows: Vec<&Metrics> = metrics.iter().filter(|m| m.trajectory.starts_with(task)).collect();
+            if rows.is_empty() {
+                return Err(Error::Input(format!("{}: no {task} path in `results`", ej.display())));
+            }
+            if let Some(m) = rows.iter().find(|m| !(m.rmse_cm.is_finite() && m.max_err_cm.is_finite())) {
+                return Err(Error::Input(format!("{}: {}: its score is not a number", ej.display(), m.trajectory)));
+            }
+        }
+        // one run counts once: the same directory, or the same method and seed, given twice
+        let real = std::fs::canonicalize(dir).map_err(|e| Error::Input(format!("{d}: {e}")))?;
+        for (k2, seed2, other, _) in &done {
+            if std::fs::canonicalize(other).is_ok_and(|o| o == real) {
+                return Err(Error::Input(format!("{d}: given twice to --from ({})", other.display())));
+            }
+            if (*k2, *seed2) == (k, cfg.train.seed) {
+                return Err(Error::Input(format!(
+                    "{d}: {} seed {} again (also {}): each method and seed once",
+                    METHODS[k].0,
+                    cfg.train.seed,
+                    other.display()
+                )));
+            }
+        }
         // one budget and machine: the runs may differ only in method and seed
         let mut same = cfg.clone();
         if let Some(b) = &base {

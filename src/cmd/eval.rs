@@ -31,6 +31,16 @@ pub fn eval(a: EvalCommand) -> Result<(), Error> {
 
 fn check_thresholds(ms: &[Metrics], max_rmse: Option<f64>, max_err: Option<f64>) -> Result<(), Error> {
     let mut failed = Vec::new();
+    if max_rmse.is_some() || max_err.is_some() {
+        if ms.is_empty() {
+            failed.push("no path was scored".to_string());
+        }
+        // a score that is not a number fails the gate (NaN > x is false)
+        for m in ms.iter().filter(|m| !(m.rmse_cm.is_finite() && m.max_err_cm.is_finite())) {
+            failed
+                .push(format!("{}: rmse {} cm, max error {} cm: not a number", m.trajectory, m.rmse_cm, m.max_err_cm));
+        }
+    }
     for m in ms {
         if let Some(x) = max_rmse.filter(|&x| m.rmse_cm > x) {
             failed.push(format!("{}: rmse {:.2} cm > {x} cm", m.trajectory, m.rmse_cm));
@@ -40,4 +50,28 @@ fn check_thresholds(ms: &[Metrics], max_rmse: Option<f64>, max_err: Option<f64>)
         }
     }
     if failed.is_empty() { Ok(()) } else { Err(Error::Threshold(format!("threshold exceeded: {}", failed.join("; ")))) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn m(rmse_cm: f64) -> Metrics {
+        let max_err_cm = rmse_cm * 2.0;
+        Metrics { trajectory: "p".into(), rmse_cm, max_err_cm, mean_err_cm: rmse_cm, worst_t_s: 0.0, steps: 1 }
+    }
+
+    /// A score that is not a number, or no score at all, fails a gate; without one it passes.
+    #[test]
+    fn gates_fail_on_scores_that_are_not_numbers() {
+        assert!(check_thresholds(&[m(1.0)], Some(2.0), None).is_ok());
+        assert!(check_thresholds(&[m(3.0)], Some(2.0), None).is_err());
+        for bad in [f64::NAN, f64::INFINITY] {
+            let e = check_thresholds(&[m(bad)], Some(2.0), None).unwrap_err().to_string();
+            assert!(e.contains("not a number"), "{e}");
+            assert!(check_thresholds(&[m(bad)], None, Some(5.0)).is_err());
+            assert!(check_thresholds(&[m(bad)], None, None).is_ok());
+        }
+        assert!(check_thresholds(&[], Some(2.0), None).unwrap_err().to_string().contains("no path was scored"));
+    }
 }

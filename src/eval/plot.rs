@@ -10,10 +10,16 @@ fn err(path: &Path, e: impl std::fmt::Display) -> String {
     format!("{}: cannot draw: {e}", path.display())
 }
 
+/// A padded range of the finite values; (0, 1) when there are none (an axis of infinite
+/// extent never ends drawing its ticks).
 fn bounds(vals: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
-    let lo = vals.clone().fold(f64::INFINITY, f64::min);
-    let hi = vals.fold(f64::NEG_INFINITY, f64::max);
-    let pad = ((hi - lo) * 0.05).max(1e-3);
+    let finite = vals.filter(|v| v.is_finite());
+    let lo = finite.clone().fold(f64::INFINITY, f64::min);
+    let hi = finite.fold(f64::NEG_INFINITY, f64::max);
+    if lo > hi {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-3 * (1.0 + lo.abs().max(hi.abs())));
     (lo - pad, hi + pad)
 }
 
@@ -140,6 +146,15 @@ fn draw_curves(svg: &mut String, path: &Path, title: &str, xl: &str, yl: &str, s
 
 #[cfg(test)]
 mod tests {
+    /// No points, or only non-finite ones: a finite range all the same.
+    #[test]
+    fn ranges_are_finite_without_points() {
+        for vals in [vec![], vec![f64::NAN, f64::INFINITY], vec![1e300, 1e300]] {
+            let (a, b) = super::bounds(vals.into_iter());
+            assert!(a.is_finite() && b.is_finite() && a < b, "{a} {b}");
+        }
+    }
+
     /// A flat path and a tip 2 cm above it: the z range is widened to the reach's scale.
     #[test]
     fn tracking_views_have_equal_scales() {

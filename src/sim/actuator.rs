@@ -77,6 +77,32 @@ impl Hydraulics {
         }
     }
 
+    /// Why a restored state cannot be stepped (its line position past its end, a sub-step or
+    /// lag outside its range, a value not finite, a delay line longer than the bound), if it
+    /// cannot.
+    pub fn invalid(&self) -> Option<String> {
+        let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
+        if self.delay.len() as f64 > crate::limits::MAX_DELAY_SLOTS {
+            return Some(format!("a dead-time line of {} slots", self.delay.len()));
+        }
+        if self.head >= self.delay.len().max(1) {
+            return Some(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
+        }
+        let limits_ok = self.v_max.iter().all(|&(p, n)| p.is_finite() && n.is_finite() && p >= 0.0 && n >= 0.0);
+        let ranges_ok = self.range.iter().flatten().all(|&(lo, hi)| lo.is_finite() && hi.is_finite() && lo <= hi);
+        let params_ok = self.alpha.iter().all(|a| *a > 0.0 && *a <= 1.0)
+            && self.h > 0.0
+            && self.h.is_finite()
+            && (0.0..1.0).contains(&self.deadband);
+        if !(limits_ok && ranges_ok && params_ok) {
+            return Some("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
+        }
+        if !(finite(&self.q) && finite(&self.v) && self.delay.iter().all(|d| finite(d))) {
+            return Some("a joint angle, speed or delayed command that is not finite".into());
+        }
+        None
+    }
+
     /// Put the joints at `q` at rest with an empty (zero) delay line.
     pub fn reset(&mut self, q: [f64; N_JOINTS]) {
         self.q = q;
@@ -143,6 +169,24 @@ mod tests {
     use super::*;
 
     const DT: f64 = 0.05;
+
+    /// A restored state whose line position is past its end, or with a NaN, is refused
+    /// before it is stepped (it would index out of bounds or spread the NaN).
+    #[test]
+    fn restored_states_are_checked() {
+        let (h, ..) = setup();
+        assert_eq!(h.invalid(), None);
+        let edit = |key: &str, v: serde_json::Value| {
+            let mut j = serde_json::to_value(&h).unwrap();
+            j[key] = v;
+            serde_json::from_value::<Hydraulics>(j).unwrap()
+        };
+        assert!(edit("head", 10_000.into()).invalid().unwrap().contains("position"));
+        assert!(edit("h", (-1.0).into()).invalid().is_some());
+        let mut nan = h.clone();
+        nan.v[2] = f64::NAN;
+        assert!(nan.invalid().unwrap().contains("not finite"));
+    }
 
     fn setup() -> (Hydraulics, ActuatorParams, ExcavatorParams) {
         let exc = ExcavatorParams::default();

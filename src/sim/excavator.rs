@@ -17,6 +17,15 @@ pub struct Excavator {
 }
 
 impl Excavator {
+    /// Why a restored machine cannot be stepped, if it cannot (`Hydraulics::invalid`).
+    pub fn invalid(&self) -> Option<String> {
+        let ok = self.control_dt_s > 0.0 && self.control_dt_s.is_finite() && self.u.iter().all(|u| u.is_finite());
+        if !ok {
+            return Some("its control period or command is not valid".into());
+        }
+        self.hyd.invalid()
+    }
+
     pub fn new(params: ExcavatorParams, actuator: ActuatorParams, control_dt_s: f64) -> Self {
         let hyd = Hydraulics::new(&params, &actuator, control_dt_s);
         let pose = params.forward(&hyd.q);

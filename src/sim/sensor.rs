@@ -101,6 +101,16 @@ impl Sensors {
         self.line.push_back(r);
     }
 
+    /// Why a restored line of readings cannot be read at control period `dt_s`, if it cannot.
+    pub fn invalid(&self, dt_s: f64) -> Option<String> {
+        let n = self.line.len();
+        if n > self.params.delay_steps(dt_s) + 1 {
+            return Some(format!("{n} sensor readings in flight, more than the delay holds"));
+        }
+        let finite = |r: &Reading| r.q.iter().chain(&r.qdot).all(|v| v.is_finite());
+        (!self.line.iter().all(finite)).then(|| "a sensor reading that is not finite".into())
+    }
+
     /// No reading yet (never reset).
     pub fn is_empty(&self) -> bool {
         self.line.is_empty()

@@ -398,6 +398,15 @@ impl State for ExcavatorEnv {
         if saved.params != self.params || saved.reward != self.reward || saved.sensors.params != self.sensors.params {
             return Err(f.content_err("the saved environment differs from the config's [env], [reward] or [sensor]"));
         }
+        let dt = saved.machine.control_dt_s;
+        let why = saved.machine.invalid().or_else(|| saved.sensors.invalid(dt)).or_else(|| {
+            let past_ok = saved.past.len() == self.past.len();
+            let ahead_ok = saved.ahead.as_ref().is_none_or(|(_, q)| q.len() <= self.preview_steps() + 1);
+            (!(past_ok && ahead_ok)).then(|| "past commands or previewed targets of another length".into())
+        });
+        if let Some(why) = why {
+            return Err(f.content_err(format!("the saved machine state is inconsistent: {why}")));
+        }
         *self = saved;
         if self.sensors.is_empty() {
             // a checkpoint of before the sensors: they read the exact state

@@ -89,6 +89,7 @@ impl Trajectory {
             return Err(Error::Input(format!("{file}: needs at least 2 rows, found {}", t.len())));
         }
         let name = Path::new(file).file_stem().map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
+        (t.shrink_to_fit(), p.shrink_to_fit());
         Ok(Self { name, t, p })
     }
 
@@ -137,13 +138,15 @@ impl Trajectory {
         }
     }
 
-    /// Every `*.csv` file of a folder, in name order.
+    /// Every `*.csv` file of a folder, in name order. Each must be a regular file (a link to
+    /// one is), and the paths parsed must fit the memory available, estimated from the
+    /// files' sizes before any is read.
     fn load_dir(dir: &Path, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
         let d = dir.display();
         let entries = std::fs::read_dir(dir).map_err(|e| Error::Input(format!("{d}: cannot read: {e}")))?;
         let mut files: Vec<std::path::PathBuf> = entries
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "csv") && p.is_file())
+            .filter(|p| p.extension().is_some_and(|x| x == "csv"))
             .collect();
         if files.is_empty() {
             return Err(Error::Input(format!("{d}: no .csv trajectory files in this folder")));
@@ -153,6 +156,26 @@ impl Trajectory {
             return Err(Error::Input(format!("{d}: {n} trajectory files, at most {}", limits::MAX_TRAJECTORY_FILES)));
         }
         files.sort();
+        // a row is at least 8 bytes of text (`0,0,0,0\n`) and 32 of memory (t and a point)
+        let mut rows = 0.0;
+        for f in &files {
+            let m = std::fs::metadata(f).map_err(|e| Error::Input(format!("{}: cannot read: {e}", f.display())))?;
+            if !m.is_file() {
+                return Err(Error::Input(format!("{}: not a regular file (a pipe, device or folder)", f.display())));
+            }
+            rows += (m.len() as f64 / 8.0).min(limits::MAX_TRAJECTORY_ROWS as f64);
+        }
+        let need = rows * 32.0;
+        if let Some(have) = limits::available_memory_bytes().filter(|&have| need > 0.5 * have) {
+            let gib = |b: f64| b / 2f64.powi(30);
+            return Err(Error::Input(format!(
+                "{d}: its {} paths may hold up to {:.1} GiB in memory, more than half the {:.1} GiB available; \
+                 evaluate fewer at a time",
+                files.len(),
+                gib(need),
+                gib(have)
+            )));
+        }
         files.iter().map(|p| Self::load(p, exc)).collect()
     }
 
