@@ -17,6 +17,9 @@ pub enum Error {
     NonFinite(String),
     /// Ctrl-C or SIGTERM (exit 130); the run was checkpointed and can be resumed.
     Interrupted { step: u64, dir: PathBuf },
+    /// Ctrl-C or SIGTERM during a command of several runs (exit 130); the message says what
+    /// was kept and how to continue.
+    Stopped(String),
     /// Writing an output failed (exit 2).
     Io(String),
 }
@@ -27,7 +30,7 @@ impl Error {
             Error::Threshold(_) => 1,
             Error::Input(_) | Error::Io(_) => 2,
             Error::Numeric { .. } | Error::NonFinite(_) => 3,
-            Error::Interrupted { .. } => 130,
+            Error::Interrupted { .. } | Error::Stopped(_) => 130,
         }
     }
 
@@ -40,7 +43,9 @@ impl Error {
 impl std::fmt::Display for Error {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Error::Input(m) | Error::Threshold(m) | Error::Io(m) | Error::NonFinite(m) => f.write_str(m),
+            Error::Input(m) | Error::Threshold(m) | Error::Io(m) | Error::NonFinite(m) | Error::Stopped(m) => {
+                f.write_str(m)
+            }
             Error::Numeric { step, what, checkpoint: Some(dir) } => write!(
                 f,
                 "training stopped at step {step}: {what}; the last good checkpoint is kept in {}",

@@ -3,7 +3,21 @@
 //! final name, and a later run knows which leftovers are its own.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// The temporary files being written now (`write_atomic`), for a process that must stop at
+/// once to remove (`remove_in_flight`).
+static IN_FLIGHT: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Remove the temporary files of writes in progress (before an exit on Ctrl-C: the final
+/// names keep their last complete version).
+pub fn remove_in_flight() {
+    let files = IN_FLIGHT.lock().map(|v| v.clone()).unwrap_or_default();
+    for f in files {
+        let _ = std::fs::remove_file(f);
+    }
+}
 
 /// The temporary file `write_atomic` writes `name` through: `.{name}.tmp{pid}`.
 pub fn temp_name(name: &str) -> String {
@@ -21,6 +35,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(temp_name(&name));
+    if let Ok(mut v) = IN_FLIGHT.lock() {
+        v.push(tmp.clone());
+    }
     let written = (|| {
         // create_new: never through a link left under that name; a leftover of an earlier
         // process with this pid (it cannot be this one's) is removed, the link not followed
@@ -38,6 +55,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     })();
     if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
+    }
+    if let Ok(mut v) = IN_FLIGHT.lock() {
+        v.retain(|p| *p != tmp);
     }
     written?;
     // make the rename itself durable

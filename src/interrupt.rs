@@ -1,18 +1,30 @@
-//! The process's one Ctrl-C / SIGTERM handler. It only sets a flag, which training loops
-//! poll: at the next step they write a checkpoint and stop (`Error::Interrupted`).
+//! The process's one Ctrl-C / SIGTERM handler, installed first thing for every command. A
+//! command that stops cleanly (`train`, `compare`) asks for `stop_flag`: the first signal
+//! sets it, and its loops write a checkpoint and stop at their next step
+//! (`Error::Interrupted`). Any other command, or a second signal, ends the process at once
+//! with exit 130, removing the temporary files of writes in progress first.
 
-use std::sync::Once;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
-static INSTALL: Once = Once::new();
+/// A command that polls `STOP` is running.
+static POLLED: AtomicBool = AtomicBool::new(false);
 
-/// The stop flag, with the handler installed on first use.
-pub fn stop_flag() -> &'static AtomicBool {
-    INSTALL.call_once(|| {
-        // if no handler can be installed, Ctrl-C keeps its default action: the process ends,
-        // and the run directory holds the last checkpoint (every file is written atomically)
-        let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
+/// Install the handler. If none can be installed, the signals keep their default action:
+/// the process ends, and every final file is whole (writes go through temporary files).
+pub fn install() {
+    let _ = ctrlc::set_handler(|| {
+        if POLLED.load(Ordering::SeqCst) && !STOP.swap(true, Ordering::SeqCst) {
+            return;
+        }
+        excavator_rl::files::remove_in_flight();
+        let _ = std::io::Write::write_all(&mut std::io::stderr(), b"error: interrupted\n");
+        std::process::exit(130);
     });
+}
+
+/// The stop flag of a command that stops cleanly on the first signal.
+pub fn stop_flag() -> &'static AtomicBool {
+    POLLED.store(true, Ordering::SeqCst);
     &STOP
 }

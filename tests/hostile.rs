@@ -439,7 +439,8 @@ fn pipes_damaged_runs_and_bad_scores_are_refused() {
     fifo("pipe.csv");
     fifo("pipe.safetensors");
     std::fs::create_dir_all(d.join("paths")).unwrap();
-    std::fs::copy(format!("{}/trajectories/linear_lv0.csv", env!("CARGO_MANIFEST_DIR")), d.join("paths/a.csv")).unwrap();
+    std::fs::copy(format!("{}/trajectories/linear_lv0.csv", env!("CARGO_MANIFEST_DIR")), d.join("paths/a.csv"))
+        .unwrap();
     let s = Command::new("mkfifo").arg(d.join("paths/b.csv")).status().unwrap();
     assert!(s.success());
     let rows: [(&str, &[&str], &str); 5] = [
@@ -453,7 +454,8 @@ fn pipes_damaged_runs_and_bad_scores_are_refused() {
         check(name, &run_bounded(&d, args), 2, want);
     }
     // two paths of one name into one --out folder
-    let o = run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--traj", "linear_lv0", "--out", "o"]);
+    let o =
+        run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--traj", "linear_lv0", "--out", "o"]);
     check("same stem twice", &o, 2, "two paths are named `linear_lv0`");
 
     // a run whose progress.csv lost its header resumes and finishes

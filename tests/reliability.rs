@@ -192,3 +192,94 @@ fn bad_model_files_are_named() {
     assert!(err.contains("renamed.safetensors") && err.contains("actor"), "{err}");
     assert!(!err.contains("panicked"));
 }
+
+/// compare on Ctrl-C: every interrupted run is named, none is started after it, and the same
+/// command again keeps the finished runs, resumes the others and gives the Table I of an
+/// uninterrupted compare.
+#[test]
+fn interrupted_compare_resumes_to_the_same_table() {
+    let d = tmp("compare");
+    let cfg = long_tiny(&d, "");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("total_steps = 60000", "total_steps = 16000");
+    std::fs::write(&cfg, text).unwrap();
+    let c = cfg.to_str().unwrap();
+    let args = |out: &str| ["compare", "--config", c, "--seeds", "1", "--jobs", "2", "--out", out].map(String::from);
+    let o = bin().args(args("full")).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let child = bin().args(args("part")).current_dir(&d).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(1000));
+    signal(child.id(), "-INT");
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("compare interrupted") && err.contains("run the same command again"), "{err}");
+    let named = err.matches(": checkpointed at step ").count() + err.matches(": not started").count();
+    assert!(named >= 2, "every run not finished is named: {err}");
+    let o = bin().args(args("part")).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    assert_eq!(read("part/compare.csv"), read("full/compare.csv"));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// SIGINT and SIGTERM end each command within 2 s in its slow phase, with exit 130, and
+/// leave no temporary file of a write in progress.
+#[test]
+fn signals_end_every_command_within_two_seconds() {
+    let d = tmp("signals");
+    let cfg = long_tiny(&d, "");
+    let c = cfg.to_str().unwrap();
+    // a path of 8 h at 20 Hz: its rollout and its per-step CSV take seconds
+    std::fs::write(d.join("long.csv"), "t,x,y,z\n0,6,0,0\n30000,6.5,0,0\n").unwrap();
+    let commands: [&[&str]; 6] = [
+        &["eval", "--controller", "ik", "--traj", "long.csv", "--out", "ev"],
+        &["bench", "--reps", "50"],
+        &["act", "--model", "td3_independent"],
+        &["train", "--config", c, "--out", "tr"],
+        &["compare", "--config", c, "--seeds", "1", "--out", "cmp"],
+        &["paths", "--n", "10000", "--out", "pa"],
+    ];
+    for (i, args) in commands.iter().enumerate() {
+        let sig = if i % 2 == 0 { "-INT" } else { "-TERM" };
+        let mut child = bin()
+            .args(*args)
+            .current_dir(&d)
+            .stdin(Stdio::piped()) // act waits on it, open
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(700));
+        if let Ok(Some(s)) = child.try_wait() {
+            // finished before the signal: nothing to check for this command
+            eprintln!("{}: done before the signal ({s})", args[0]);
+            continue;
+        }
+        let sent = std::time::Instant::now();
+        signal(child.id(), sig);
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(sent.elapsed() < Duration::from_secs(2), "{} {sig}: still running 2 s after the signal", args[0]);
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(status.code(), Some(130), "{} {sig}: {status}", args[0]);
+    }
+    let leftovers: Vec<String> = walk(&d).into_iter().filter(|n| n.contains(".tmp")).collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Every file name under `dir`.
+fn walk(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        if e.path().is_dir() {
+            out.extend(walk(&e.path()));
+        } else {
+            out.push(e.path().display().to_string());
+        }
+    }
+    out
+}

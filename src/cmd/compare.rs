@@ -121,35 +121,102 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
     ))?;
     let stop = crate::interrupt::stop_flag();
     let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
-        let opts = TrainOptions {
-            config: Some(job.config.clone()),
-            seed: Some(job.seed),
-            out: Some(job.out.clone()),
-            resume: None,
-            force: false,
-            total_steps: None,
-            sets: Vec::new(),
-            threads: 1, // the cores are used by `jobs` runs side by side
-        };
-        let r = match run::train(&opts, stop, &mut |_| Ok(())) {
-            Ok(Finished { metrics, wall_s, .. }) => {
+        // a re-run of the same command keeps the finished runs and resumes the interrupted
+        let ck = job.out.join("checkpoint.safetensors");
+        let r = if let Err(e) = same_config(&job) {
+            Err(e)
+        } else if stop.load(std::sync::atomic::Ordering::SeqCst) {
+            Err(Error::Stopped("not started".into()))
+        } else if job.out.join("eval.json").exists() && job.out.join("final.safetensors").exists() {
+            finished_metrics(&job.out)
+        } else {
+            let resume = ck.exists();
+            let opts = TrainOptions {
+                config: (!resume).then(|| job.config.clone()),
+                seed: (!resume).then_some(job.seed),
+                out: Some(job.out.clone()),
+                resume: resume.then(|| job.out.clone()),
+                // a start that wrote no checkpoint left nothing to keep
+                force: !resume,
+                total_steps: None,
+                sets: Vec::new(),
+                threads: 1, // the cores are used by `jobs` runs side by side
+            };
+            run::train(&opts, stop, &mut |_| Ok(())).map(|Finished { metrics, wall_s, .. }| {
                 let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
                 let _ = super::note(&format!(
                     "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
                     METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
                 ));
-                Ok(metrics)
-            }
-            Err(e) => Err(e),
+                metrics
+            })
         };
         (job.method, job.seed, job.out, r)
     });
     results.sort_by_key(|r| (r.0, r.1));
-    if let Some(k) = results.iter().position(|r| r.3.is_err()) {
+    let stopped: Vec<String> = results
+        .iter()
+        .filter_map(|(_, _, dir, r)| match r {
+            Err(Error::Interrupted { step, .. }) => Some(format!("  {}: checkpointed at step {step}", dir.display())),
+            Err(Error::Stopped(_)) => Some(format!("  {}: not started", dir.display())),
+            _ => None,
+        })
+        .collect();
+    if let Some(k) = results
+        .iter()
+        .position(|r| matches!(r.3, Err(ref e) if !matches!(e, Error::Interrupted { .. } | Error::Stopped(_))))
+    {
         return Err(results.swap_remove(k).3.expect_err("an error"));
+    }
+    if !stopped.is_empty() {
+        let kept = results.len() - stopped.len();
+        return Err(Error::Stopped(format!(
+            "compare interrupted: {kept} runs finished and kept; run the same command again to continue\n{}",
+            stopped.join("\n")
+        )));
     }
     let done = results.into_iter().map(|(k, seed, dir, r)| (k, seed, dir, r.expect("checked"))).collect();
     report(&base, done, &out)
+}
+
+/// A run directory left by an earlier compare must hold a run of this job's config.
+fn same_config(job: &Job) -> Result<(), Error> {
+    let path = job.out.join("config.toml");
+    if !path.exists() {
+        return Ok(());
+    }
+    let mut want = Config::load(&job.config)?;
+    want.train.seed = job.seed;
+    if Config::load(&path)? != want {
+        return Err(Error::Input(format!(
+            "{}: holds a run of another config than {}: give compare another --out, or remove it",
+            job.out.display(),
+            job.config.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The final model's scores of a finished run (its eval.json), checked for Table I.
+fn finished_metrics(dir: &Path) -> Result<Vec<Metrics>, Error> {
+    let ej = dir.join("eval.json");
+    let text = excavator_rl::limits::read_text_bounded(&ej, 1 << 20, "eval.json")
+        .map_err(|e| Error::Input(format!("{e} (has the run finished?)")))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", ej.display())))?;
+    let metrics: Vec<Metrics> = serde_json::from_value(v["results"].clone())
+        .map_err(|e| Error::Input(format!("{}: `results`: {e}", ej.display())))?;
+    // Table I needs both tasks' scores, each a number
+    for task in ["linear", "slope"] {
+        let rows: Vec<&Metrics> = metrics.iter().filter(|m| m.trajectory.starts_with(task)).collect();
+        if rows.is_empty() {
+            return Err(Error::Input(format!("{}: no {task} path in `results`", ej.display())));
+        }
+        if let Some(m) = rows.iter().find(|m| !(m.rmse_cm.is_finite() && m.max_err_cm.is_finite())) {
+            return Err(Error::Input(format!("{}: {}: its score is not a number", ej.display(), m.trajectory)));
+        }
+    }
+    Ok(metrics)
 }
 
 /// Table I from finished run directories, wherever they ran: each one's config.toml names
@@ -163,23 +230,7 @@ pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
         let k = METHODS.iter().position(|m| m.1 == cfg.agent.algo && m.2 == cfg.reward.kind).ok_or_else(|| {
             Error::Input(format!("{d}: its agent.algo and reward.kind are none of the compared methods"))
         })?;
-        let ej = dir.join("eval.json");
-        let text = excavator_rl::limits::read_text_bounded(&ej, 1 << 20, "eval.json")
-            .map_err(|e| Error::Input(format!("{e} (has the run finished?)")))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", ej.display())))?;
-        let metrics: Vec<Metrics> = serde_json::from_value(v["results"].clone())
-            .map_err(|e| Error::Input(format!("{}: `results`: {e}", ej.display())))?;
-        // Table I needs both tasks' scores, each a number
-        for task in ["linear", "slope"] {
-            let rows: Vec<&Metrics> = metrics.iter().filter(|m| m.trajectory.starts_with(task)).collect();
-            if rows.is_empty() {
-                return Err(Error::Input(format!("{}: no {task} path in `results`", ej.display())));
-            }
-            if let Some(m) = rows.iter().find(|m| !(m.rmse_cm.is_finite() && m.max_err_cm.is_finite())) {
-                return Err(Error::Input(format!("{}: {}: its score is not a number", ej.display(), m.trajectory)));
-            }
-        }
+        let metrics = finished_metrics(dir)?;
         // one run counts once: the same directory, or the same method and seed, given twice
         let real = std::fs::canonicalize(dir).map_err(|e| Error::Input(format!("{d}: {e}")))?;
         for (k2, seed2, other, _) in &done {
