@@ -123,12 +123,10 @@ pub const PRESETS: [(&str, &str); 16] = [
     ("bench_peers", include_str!("../configs/bench_peers.toml")),
 ];
 
-/// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) that is
-/// no file on disk. A file always wins.
+/// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) with
+/// nothing on disk under it (`files::embedded`).
 fn preset(spec: &Path) -> Option<&'static str> {
-    let bare = spec.parent().is_none_or(|p| p.as_os_str().is_empty());
-    let name = spec.to_str()?.trim_end_matches(".toml");
-    (bare && !spec.exists()).then(|| PRESETS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t))?
+    crate::files::embedded(spec, &[], ".toml", &PRESETS).copied()
 }
 
 impl Config {
@@ -168,7 +166,11 @@ impl Config {
         table.remove("base");
         let base_path = path.parent().unwrap_or(Path::new(".")).join(&base);
         // a bare base name that is no file beside this one is an embedded preset
-        let base_path = if !base_path.exists() && preset(Path::new(&base)).is_some() { base.into() } else { base_path };
+        let base_path = if !crate::files::on_disk(&base_path) && preset(Path::new(&base)).is_some() {
+            base.into()
+        } else {
+            base_path
+        };
         let mut merged = Self::load_table(&base_path, chain)?;
         merge(&mut merged, table);
         Ok(merged)
@@ -194,8 +196,13 @@ impl Config {
             let what = format!("--set {}", limits::quote(set));
             let (key, value) =
                 set.split_once('=').ok_or_else(|| Error::Input(format!("{what}: expected section.key=value")))?;
+            if set.chars().any(char::is_control) {
+                // `1\nother = 2` would set a second key, or be cut at the line's end
+                return Err(Error::Input(format!("{what}: a line break or control character in the value")));
+            }
             let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
-                Ok(mut t) => t.remove("v").expect("the key v"),
+                Ok(mut t) if t.len() == 1 => t.remove("v").expect("the key v"),
+                Ok(_) => return Err(Error::Input(format!("{what}: one value, not several keys"))),
                 Err(_) => toml::Value::String(value.to_string()),
             };
             let parts: Vec<&str> = key.trim().split('.').collect();

@@ -40,7 +40,13 @@ pub struct EvalOptions {
 
 /// The evaluation `a` asks for: who drove and the metrics of each path (and,
 /// with `out`, the per-step CSVs and plots written).
-pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
+///
+/// `between` runs before each path's rollout; its error ends the evaluation (the Python
+/// binding checks for Ctrl-C there).
+pub fn evaluate(
+    a: &EvalOptions,
+    between: &mut dyn FnMut() -> Result<(), Error>,
+) -> Result<(String, Vec<Metrics>), Error> {
     let over = a.config.as_deref().map(Config::load).transpose()?;
     // no --model: the recommended shipped policy, embedded in the binary
     let recommended = PathBuf::from(policy::SHIPPED_MODELS[0].0);
@@ -131,6 +137,7 @@ pub fn evaluate(a: &EvalOptions) -> Result<(String, Vec<Metrics>), Error> {
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
     for tr in &trajs {
+        between()?;
         let mut observed: Vec<f32> = Vec::new();
         let keep = a.out.is_some() && a.log_obs;
         let rec = eval::rollout_observed(&mut env, ctl.as_mut(), tr, &cfg.eval, |o| {

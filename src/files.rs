@@ -1,6 +1,7 @@
-//! Files this program writes: each through a temporary file of its own name in the same
-//! directory, synced and renamed, so a crash never leaves a half-written file under the
-//! final name, and a later run knows which leftovers are its own.
+//! Files by name: what an argument names (a file on disk, else an embedded preset, model or
+//! path set), and what this program writes, each through a temporary file of its own name in
+//! the same directory, synced and renamed, so a crash never leaves a half-written file under
+//! the final name, and a later run knows which leftovers are its own.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,6 +18,25 @@ pub fn remove_in_flight() {
     for f in files {
         let _ = std::fs::remove_file(f);
     }
+}
+
+/// Whether anything is on disk at `path`, a broken link included (reading it then says what
+/// is wrong, rather than a name standing in for it).
+pub fn on_disk(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok()
+}
+
+/// The embedded entry of `table` that `spec` names when nothing is on disk there: `spec`'s
+/// file name less `ext`, with `spec` bare or inside one of `dirs` (`models/NAME`). A file
+/// always wins.
+pub fn embedded<'a, T>(spec: &Path, dirs: &[&str], ext: &str, table: &'a [(&'a str, T)]) -> Option<&'a T> {
+    let parent_ok = spec.parent().is_none_or(|p| p.as_os_str().is_empty() || dirs.iter().any(|d| p == Path::new(d)));
+    let name = spec.file_name()?.to_str()?;
+    let name = name.strip_suffix(ext).unwrap_or(name);
+    if !parent_ok || on_disk(spec) {
+        return None;
+    }
+    table.iter().find(|(n, _)| *n == name).map(|(_, t)| t)
 }
 
 /// The temporary file `write_atomic` writes `name` through: `.{name}.tmp{pid}`.
@@ -70,6 +90,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A bare name, with or without its extension, or in a listed folder, names an entry;
+    /// another folder, a file on disk or a broken link does not.
+    #[test]
+    fn names_resolve_to_entries_unless_something_is_on_disk() {
+        let table = [("quick", 1), ("paper", 2)];
+        let e = |s: &str| embedded(Path::new(s), &["models"], ".toml", &table).copied();
+        assert_eq!((e("quick"), e("paper.toml"), e("models/quick")), (Some(1), Some(2), Some(1)));
+        assert_eq!((e("configs2/quick"), e("nope"), e("quick.tomlx")), (None, None, None));
+        let dir = std::env::temp_dir().join(format!("exrl-embedded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let link = dir.join("quick");
+        let _ = std::fs::remove_file(&link);
+        #[cfg(unix)]
+        std::os::unix::fs::symlink(&link, &link).unwrap(); // a loop
+        #[cfg(unix)]
+        assert_eq!(embedded(&link, &[dir.to_str().unwrap()], ".toml", &table), None);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn temp_names_are_recognised_and_nothing_else() {

@@ -58,7 +58,9 @@ pub fn num(x: f64) -> String {
 
 /// A short excerpt of `s` for a message: its first characters, marked when cut.
 pub fn quote(s: &str) -> String {
-    let mut it = s.chars();
+    let escaped: String =
+        s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect() } else { vec![c] }).collect();
+    let mut it = escaped.chars();
     let head: String = it.by_ref().take(MAX_QUOTE_CHARS).collect();
     if it.next().is_some() { format!("{head}...") } else { head }
 }
@@ -67,6 +69,14 @@ pub fn quote(s: &str) -> String {
 /// whatever the input was.
 pub fn clip_message(msg: &str) -> String {
     let mut out = Vec::new();
+    // control characters of the input (ESC, CR, ...) are shown escaped, never sent to the terminal
+    let msg: String = msg
+        .chars()
+        .flat_map(|c| {
+            let shown: Vec<char> = if c.is_control() && c != '\n' { c.escape_default().collect() } else { vec![c] };
+            shown
+        })
+        .collect();
     for (i, line) in msg.lines().enumerate() {
         if i == MAX_MESSAGE_LINES {
             out.push("...".to_string());

@@ -453,6 +453,14 @@ fn pipes_damaged_runs_and_bad_scores_are_refused() {
     for (name, args, want) in rows {
         check(name, &run_bounded(&d, args), 2, want);
     }
+    // a --set value over two lines, control bytes in a name, a link that loops
+    let o = run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--set", "eval.settle_s=4\nx=1"]);
+    check("set with a newline", &o, 2, "a line break or control character");
+    let o = run_bounded(&d, &["eval", "--controller", "ik", "--traj", "\u{1b}[31mred\r"]);
+    check("control bytes", &o, 2, "\\u{1b}[31mred\\r");
+    assert!(!o.stderr.contains(&0x1b) && !o.stderr.contains(&b'\r'), "control bytes echoed");
+    std::os::unix::fs::symlink("loop.csv", d.join("loop.csv")).unwrap();
+    check("link loop", &run_bounded(&d, &["eval", "--controller", "ik", "--traj", "loop.csv"]), 2, "symbolic links");
     // two paths of one name into one --out folder
     let o =
         run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--traj", "linear_lv0", "--out", "o"]);

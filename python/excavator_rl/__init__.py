@@ -31,7 +31,7 @@ class ExcavatorEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, config=DEFAULT_CONFIG, overrides=None, render_mode=None):
-        self._env = _core.Env(config, list(overrides or []))
+        self._env = _core.Env(config, _overrides(overrides))
         self.obs_layout = json.loads(self._env.obs_layout)
         self.config = self._env.config
         n = self._env.obs_dim
@@ -49,7 +49,10 @@ class ExcavatorEnv(gym.Env):
         return self._env.reset(episode_seed), {}
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float32).reshape(4)
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (4,):
+            raise ValueError(f"action: expected shape (4,), got {action.shape}")
+        action = np.ascontiguousarray(action)
         obs, reward, terminated, truncated, terms, components = self._env.step(action)
         info = {"reward_terms": terms, **dict(zip(self.component_names, components))}
         return obs, reward, terminated, truncated, info
@@ -91,8 +94,8 @@ class VectorEnv(gym.vector.VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs, config=DEFAULT_CONFIG, overrides=None):
-        self._env = _core.VecEnv(num_envs, config, list(overrides or []))
-        probe = _core.Env(config, list(overrides or []))
+        self._env = _core.VecEnv(num_envs, config, _overrides(overrides))
+        probe = _core.Env(config, _overrides(overrides))
         self.num_envs = num_envs
         self.obs_layout = json.loads(probe.obs_layout)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (probe.obs_dim,), np.float32)
@@ -108,13 +111,28 @@ class VectorEnv(gym.vector.VectorEnv):
         return self._env.reset(int(seed)), {}
 
     def step(self, actions):
-        actions = np.ascontiguousarray(actions, dtype=np.float32).reshape(self.num_envs, 4)
+        actions = np.asarray(actions, dtype=np.float32)
+        if actions.shape != (self.num_envs, 4):
+            raise ValueError(f"actions: expected shape ({self.num_envs}, 4), got {actions.shape}")
+        actions = np.ascontiguousarray(actions)
         obs, rewards, terminated, truncated, final_obs = self._env.step(actions)
         done = terminated | truncated
         info = {}
         if done.any():
             info = {"final_obs": final_obs, "_final_obs": done}
         return obs, rewards, terminated, truncated, info
+
+
+def _overrides(overrides):
+    """`--set`-style overrides as a list: one string is one override, not its characters."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str):
+        return [overrides]
+    out = list(overrides)
+    if not all(isinstance(o, str) for o in out):
+        raise TypeError("overrides: expected a string or a list of `section.key=value` strings")
+    return out
 
 
 def evaluate(model=None, controller=None, traj="all", config=None, controller_machine=None):

@@ -21,8 +21,9 @@ fn py_err(e: Error) -> PyErr {
 /// A config from a file, a preset name or TOML text, then `section.key=value` overrides,
 /// validated as the CLI validates them.
 fn load_config(config: &str, overrides: &[String]) -> PyResult<Config> {
-    // TOML text has a newline or a `key = value`; a file name or preset name has neither
-    let text_like = config.contains('\n') || config.contains('=');
+    // a file on disk wins; else TOML text has a newline or a `key = value`, a preset name neither
+    let on_disk = excavator_rl::files::on_disk(Path::new(config));
+    let text_like = !on_disk && (config.contains('\n') || config.contains('='));
     let cfg = if text_like { Config::parse("<config string>", config) } else { Config::load(Path::new(config)) };
     cfg.and_then(|c| c.with_overrides(overrides)).map_err(py_err)
 }
@@ -218,6 +219,7 @@ impl VecEnv {
 #[pyfunction]
 #[pyo3(signature = (model=None, controller=None, traj=vec!["all".to_string()], config=None, controller_machine=None))]
 fn evaluate(
+    py: Python<'_>,
     model: Option<PathBuf>,
     controller: Option<&str>,
     traj: Vec<String>,
@@ -241,7 +243,19 @@ fn evaluate(
         sets: Vec::new(),
         controller_machine,
     };
-    let (_, metrics) = eval_paths(&opts).map_err(py_err)?;
+    // Ctrl-C between paths raises KeyboardInterrupt (a path's rollout is short)
+    let mut interrupt = None;
+    let mut between = || {
+        py.check_signals().map_err(|e| {
+            interrupt = Some(e);
+            Error::Stopped("interrupted".into())
+        })
+    };
+    let done = eval_paths(&opts, &mut between);
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    let (_, metrics) = done.map_err(py_err)?;
     Ok(serde_json::to_string(&metrics).expect("metrics serialise"))
 }
 

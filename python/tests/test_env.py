@@ -125,3 +125,51 @@ def test_evaluate_equals_the_cli():
                 assert abs(g[key] - w[key]) <= 1e-9, (kw, key)
     with pytest.raises(ValueError, match="no_such_path"):
         excavator_rl.evaluate(traj="no_such_path")
+
+
+def test_actions_of_the_wrong_shape_are_refused_and_strided_ones_taken():
+    env = excavator_rl.ExcavatorEnv(config="quick")
+    env.reset(seed=1)
+    for bad in (np.zeros((2, 2)), np.zeros(5), np.zeros((1, 4))):
+        with pytest.raises(ValueError, match="expected shape"):
+            env.step(bad)
+    wide = np.zeros(8, dtype=np.float32)
+    wide[::2] = [0.1, -0.2, 0.3, 0.0]
+    a, b = excavator_rl.ExcavatorEnv(config="quick"), excavator_rl.ExcavatorEnv(config="quick")
+    a.reset(seed=2), b.reset(seed=2)
+    np.testing.assert_array_equal(a.step(wide[::2])[0], b.step(np.array([0.1, -0.2, 0.3, 0.0]))[0])
+    venv = excavator_rl.VectorEnv(3, config="quick")
+    venv.reset(seed=0)
+    for bad in (np.zeros((4, 3)), np.zeros(12), np.zeros((3, 4, 1))):
+        with pytest.raises(ValueError, match="expected shape"):
+            venv.step(bad)
+    venv.step(np.zeros((6, 8), dtype=np.float32)[::2, ::2])  # strided rows and columns
+
+
+def test_one_override_string_and_config_paths_with_equals(tmp_path):
+    env = excavator_rl.ExcavatorEnv(config="quick", overrides="env.episode_steps=77")
+    assert "episode_steps = 77" in env.config
+    with pytest.raises(TypeError):
+        excavator_rl.ExcavatorEnv(config="quick", overrides=[1])
+    path = tmp_path / "a=b.toml"
+    path.write_text("[env]\nepisode_steps = 33\n")
+    assert "episode_steps = 33" in excavator_rl.ExcavatorEnv(config=str(path)).config
+
+
+def test_evaluate_stops_on_ctrl_c(tmp_path):
+    import signal
+    import sys
+    import time
+
+    # many paths of 4 h each at 20 Hz: seconds of rollouts, checked for Ctrl-C between them
+    for i in range(30):
+        (tmp_path / f"p{i:02}.csv").write_text("t,x,y,z\n0,6,0,0\n15000,6.5,0,0\n")
+    code = f"import excavator_rl; excavator_rl.evaluate(controller='ik', traj={str(tmp_path)!r})"
+    p = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    assert p.poll() is None, "the evaluation ended before the signal"
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=10)
+    assert time.monotonic() - sent < 2.0, "evaluate went on after Ctrl-C"
+    assert "KeyboardInterrupt" in err, err

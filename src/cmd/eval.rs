@@ -15,7 +15,7 @@ pub struct EvalCommand {
 }
 
 pub fn eval(a: EvalCommand) -> Result<(), Error> {
-    let (who, metrics) = evaluate(&a.eval)?;
+    let (who, metrics) = evaluate(&a.eval, &mut || Ok(()))?;
     if let Some(dir) = &a.eval.out {
         super::note(&format!("per-step CSV and SVG plots written to {}", dir.display()))?;
     }

@@ -98,11 +98,9 @@ pub const SHIPPED_MODELS: [(&str, &[u8]); 5] = [
 ];
 
 /// The embedded model a `--model` argument names: `NAME`, `NAME.safetensors` or
-/// `models/NAME.safetensors` that is no file on disk. A file always wins.
+/// `models/NAME.safetensors` with nothing on disk under it (`files::embedded`).
 pub fn shipped_model(spec: &Path) -> Option<&'static [u8]> {
-    let dir_ok = spec.parent().is_none_or(|p| p.as_os_str().is_empty() || p == Path::new("models"));
-    let name = spec.file_name()?.to_str()?.trim_end_matches(".safetensors");
-    (dir_ok && !spec.exists()).then(|| SHIPPED_MODELS.iter().find(|(n, _)| *n == name).map(|(_, b)| *b))?
+    crate::files::embedded(spec, &["models"], ".safetensors", &SHIPPED_MODELS).copied()
 }
 
 /// Load a policy (or the actor of a training checkpoint), from a file or a shipped name.

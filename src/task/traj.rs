@@ -107,7 +107,8 @@ impl Trajectory {
         if path.is_dir() {
             return Self::load_dir(path, exc);
         }
-        if path.exists() {
+        if crate::files::on_disk(path) {
+            // a file, or a broken link or loop that reading names
             return Ok(vec![Self::load(path, exc)?]);
         }
         let pick = |prefix: &str| -> Result<Vec<Self>, Error> {
