@@ -7,8 +7,7 @@
 
 use crate::error::Error;
 use crate::eval::EvalParams;
-use crate::limits;
-use crate::nn::AdamParams;
+use crate::limits::{self, Bad, check};
 use crate::rl::{agent::AgentParams, trainer::TrainParams};
 use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams, SensorParams};
 use crate::task::env::EnvParams;
@@ -42,64 +41,8 @@ fn parse_err(file: &str, message: impl std::fmt::Display) -> Error {
     Error::Input(format!("{file}: {message}"))
 }
 
-fn invalid(file: &str, Bad(key, reason): Bad) -> Error {
+fn invalid(file: &str, limits::Bad(key, reason): limits::Bad) -> Error {
     Error::Input(format!("{file}: [{key}] {reason}"))
-}
-
-/// A failed check: the dotted key inside its section and why.
-struct Bad(String, String);
-
-fn check(ok: bool, key: &str, reason: impl Into<String>) -> Result<(), Bad> {
-    if ok { Ok(()) } else { Err(Bad(key.to_string(), reason.into())) }
-}
-
-fn positive(x: f64, key: &str) -> Result<(), Bad> {
-    check(x > 0.0 && x.is_finite(), key, format!("must be > 0, got {}", limits::num(x)))
-}
-
-fn non_negative(x: f64, key: &str) -> Result<(), Bad> {
-    check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {}", limits::num(x)))
-}
-
-fn probability(x: f64, key: &str) -> Result<(), Bad> {
-    check((0.0..=1.0).contains(&x), key, format!("must be in [0, 1], got {}", limits::num(x)))
-}
-
-fn range(lo: f64, hi: f64, key_lo: &str, key_hi: &str) -> Result<(), Bad> {
-    let (a, b) = (limits::num(lo), limits::num(hi));
-    check(lo < hi, key_lo, format!("{key_lo} = {a} must be below {key_hi} = {b} (empty range)"))
-}
-
-fn hidden(h: &[usize], key: &str) -> Result<(), Bad> {
-    check(!h.is_empty(), key, "needs at least one hidden layer")?;
-    let n = h.len();
-    check(n <= limits::MAX_HIDDEN_LAYERS, key, format!("{n} layers, at most {} allowed", limits::MAX_HIDDEN_LAYERS))?;
-    let widths = (1..=limits::MAX_WIDTH).contains(&h.iter().copied().max().unwrap_or(1)) && h.iter().all(|&w| w > 0);
-    check(
-        widths,
-        key,
-        format!("layer sizes must be in 1..={}, got {}", limits::MAX_WIDTH, limits::quote(&format!("{h:?}"))),
-    )
-}
-
-/// An integer key in 1..=max.
-fn count(n: usize, max: usize, key: &str) -> Result<(), Bad> {
-    check((1..=max).contains(&n), key, format!("must be in 1..={max}, got {n}"))
-}
-
-fn adam(a: &AdamParams, key: &str) -> Result<(), Bad> {
-    positive(a.lr, &format!("{key}.lr"))?;
-    check(
-        (0.0..1.0).contains(&a.beta1),
-        &format!("{key}.beta1"),
-        format!("must be in [0, 1), got {}", limits::num(a.beta1)),
-    )?;
-    check(
-        (0.0..1.0).contains(&a.beta2),
-        &format!("{key}.beta2"),
-        format!("must be in [0, 1), got {}", limits::num(a.beta2)),
-    )?;
-    positive(a.eps, &format!("{key}.eps"))
 }
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
@@ -235,78 +178,38 @@ impl Config {
         toml::to_string(self).expect("config serialises")
     }
 
+    /// Each section's own checks (beside its fields), then what spans sections.
     fn validate(&self) -> Result<(), Bad> {
-        self.validate_machine()?;
-        self.validate_env()?;
-        self.validate_learning()
+        self.excavator.check()?;
+        self.actuator.check()?;
+        self.sensor.check()?;
+        self.env.check()?;
+        self.reward.check()?;
+        self.eval.check()?;
+        self.agent.check()?;
+        self.train.check()?;
+        if let Some((k, why)) = self.randomize.invalid() {
+            return Err(Bad(format!("randomize.{k}"), why));
+        }
+        self.validate_across()
     }
 
-    fn validate_machine(&self) -> Result<(), Bad> {
-        let x = &self.excavator;
-        for (v, k) in [(x.boom_m, "boom_m"), (x.arm_m, "arm_m"), (x.bucket_m, "bucket_m")] {
-            positive(v, &format!("excavator.{k}"))?;
-        }
-        range(x.boom_min_rad, x.boom_max_rad, "excavator.boom_min_rad", "excavator.boom_max_rad")?;
-        range(x.arm_min_rad, x.arm_max_rad, "excavator.arm_min_rad", "excavator.arm_max_rad")?;
-        range(x.bucket_min_rad, x.bucket_max_rad, "excavator.bucket_min_rad", "excavator.bucket_max_rad")?;
-        for (v, k) in [
-            (x.swing_speed_rad_s, "swing_speed_rad_s"),
-            (x.boom_raise_speed_rad_s, "boom_raise_speed_rad_s"),
-            (x.boom_lower_speed_rad_s, "boom_lower_speed_rad_s"),
-            (x.arm_speed_rad_s, "arm_speed_rad_s"),
-            (x.bucket_speed_rad_s, "bucket_speed_rad_s"),
-        ] {
-            positive(v, &format!("excavator.{k}"))?;
-        }
-        let a = &self.actuator;
-        check(
-            (0.0..1.0).contains(&a.deadband),
-            "actuator.deadband",
-            format!("must be in [0, 1), got {}", limits::num(a.deadband)),
-        )?;
-        non_negative(a.dead_time_s, "actuator.dead_time_s")?;
-        non_negative(a.lag_s, "actuator.lag_s")?;
-        non_negative(a.swing_lag_s, "actuator.swing_lag_s")?;
-        count(a.substeps, limits::MAX_SUBSTEPS, "actuator.substeps")?;
-        let (lo, hi) = limits::CONTROL_DT_S;
-        let dt = self.env.control_dt_s;
-        check(
-            (lo..=hi).contains(&dt),
-            "env.control_dt_s",
-            format!("must be in [{lo}, {hi}] s, got {}", limits::num(dt)),
-        )?;
+    /// Checks of keys of several sections.
+    fn validate_across(&self) -> Result<(), Bad> {
+        let (a, e) = (&self.actuator, &self.env);
         // the dead-time line holds one slot per sub-step of the dead time
-        let slots = a.dead_time_s / (dt / a.substeps as f64);
+        let h = e.control_dt_s / a.substeps as f64;
+        let slots = a.dead_time_s / h;
         check(
             slots <= limits::MAX_DELAY_SLOTS,
             "actuator.dead_time_s",
             format!(
-                "{} s is {slots:.3e} sub-steps of {:.3e} s to hold in the dead-time line, at most {:.0e}",
+                "{} s is {slots:.3e} sub-steps of {h:.3e} s to hold in the dead-time line, at most {:.0e}",
                 a.dead_time_s,
-                dt / a.substeps as f64,
                 limits::MAX_DELAY_SLOTS
             ),
         )?;
-        let s = &self.sensor;
-        non_negative(s.joint_noise_rad, "sensor.joint_noise_rad")?;
-        non_negative(s.tip_noise_m, "sensor.tip_noise_m")?;
-        non_negative(s.delay_s, "sensor.delay_s")?;
-        // the line holds one reading per control step of the delay
-        let max = limits::MAX_SENSOR_DELAY_S;
-        check(s.delay_s <= max, "sensor.delay_s", format!("must be at most {max} s, got {}", limits::num(s.delay_s)))
-    }
-
-    fn validate_env(&self) -> Result<(), Bad> {
-        let e = &self.env; // env.control_dt_s: with the machine's, the dead-time line depends on it
-        check(e.episode_steps >= 1, "env.episode_steps", "must be >= 1")?;
-        let r = &e.region;
-        range(r.reach_min_m, r.reach_max_m, "env.region.reach_min_m", "env.region.reach_max_m")?;
-        range(r.azimuth_min_rad, r.azimuth_max_rad, "env.region.azimuth_min_rad", "env.region.azimuth_max_rad")?;
-        range(r.z_min_m, r.z_max_m, "env.region.z_min_m", "env.region.z_max_m")?;
-        if let Some((k, why)) = self.randomize.invalid() {
-            return Err(Bad(format!("randomize.{k}"), why));
-        }
-        let widest = self.actuator.deadband * self.randomize.deadband_factor[1];
+        let widest = a.deadband * self.randomize.deadband_factor[1];
         check(
             widest < 1.0,
             "randomize.deadband_factor",
@@ -314,6 +217,7 @@ impl Config {
         )?;
         // every corner of the region must be reachable with the bucket vertical, by the
         // nominal machine and by the smallest and largest randomised ones
+        let r = &e.region;
         let [lo, hi] = self.randomize.link_factor;
         for (f, who) in [(1.0, "env.region"), (lo, "randomize.link_factor"), (hi, "randomize.link_factor")] {
             let exc = RandomizeParams::scaled_links(&self.excavator, f);
@@ -330,30 +234,7 @@ impl Config {
                 }
             }
         }
-        let g = &e.targets;
-        non_negative(g.max_speed_m_s, "env.targets.max_speed_m_s")?;
-        probability(g.static_prob, "env.targets.static_prob")?;
-        positive(g.static_hold_min_s, "env.targets.static_hold_min_s")?;
-        let (lo, hi) = (g.static_hold_min_s, g.static_hold_max_s + 1e-12);
-        range(lo, hi, "env.targets.static_hold_min_s", "env.targets.static_hold_max_s")?;
-        positive(g.jump_max_m, "env.targets.jump_max_m")?;
-        for (j, &a) in e.action_scale.iter().enumerate() {
-            check(
-                a > 0.0 && a <= 1.0,
-                "env.action_scale",
-                format!("entry {j} must be in (0, 1], got {}", limits::num(a)),
-            )?;
-        }
-        if let Some((k, why)) = e.obs.invalid() {
-            return Err(Bad(k.into(), why));
-        }
-        non_negative(self.reward.c1, "reward.c1")?;
-        non_negative(self.reward.c2, "reward.c2")?;
-        non_negative(self.reward.action_cost, "reward.action_cost")?;
-        non_negative(self.reward.precision_weight, "reward.precision_weight")?;
-        positive(self.reward.precision_scale_m, "reward.precision_scale_m")?;
         let v = &self.eval;
-        non_negative(v.settle_s, "eval.settle_s")?;
         let settle = v.settle_s / e.control_dt_s;
         check(
             settle <= limits::MAX_EVAL_STEPS,
@@ -364,60 +245,21 @@ impl Config {
                 limits::MAX_EVAL_STEPS
             ),
         )?;
-        positive(v.ik_gain_per_s, "eval.ik_gain_per_s")?;
         let home = Vector3::from(v.home_tip_m);
         self.excavator
             .inverse_vertical(&home)
             .map_err(|err| Bad("eval.home_tip_m".into(), format!("{:?} unreachable: {err}", v.home_tip_m)))?;
-        Ok(())
-    }
-
-    fn validate_learning(&self) -> Result<(), Bad> {
-        let a = &self.agent;
-        hidden(&a.actor_hidden, "agent.actor_hidden")?;
-        hidden(&a.critic1_hidden, "agent.critic1_hidden")?;
-        hidden(&a.critic2_hidden, "agent.critic2_hidden")?;
-        adam(&a.actor_adam, "agent.actor_adam")?;
-        adam(&a.critic_adam, "agent.critic_adam")?;
+        let (ag, t) = (&self.agent, &self.train);
         check(
-            (0.0..=1.0).contains(&a.gamma),
-            "agent.gamma",
-            format!("must be in [0, 1], got {}", limits::num(a.gamma)),
-        )?;
-        check(a.tau > 0.0 && a.tau <= 1.0, "agent.tau", format!("must be in (0, 1], got {}", limits::num(a.tau)))?;
-        count(a.batch_size, limits::MAX_BATCH, "agent.batch_size")?;
-        non_negative(a.policy_noise, "agent.policy_noise")?;
-        non_negative(a.noise_clip, "agent.noise_clip")?;
-        check(a.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
-        count(a.n_step, limits::MAX_N_STEP, "agent.n_step")?;
-        probability(a.actor_average_tau, "agent.actor_average_tau")?;
-        non_negative(a.actor_smooth_temporal, "agent.actor_smooth_temporal")?;
-        let t = &self.train;
-        let max = limits::MAX_TOTAL_STEPS;
-        check(
-            (1..=max).contains(&t.total_steps),
-            "train.total_steps",
-            format!("must be in 1..={max}, got {}", t.total_steps),
-        )?;
-        check(
-            t.buffer_size >= a.batch_size,
+            t.buffer_size >= ag.batch_size,
             "train.buffer_size",
-            format!("must be >= agent.batch_size = {}, got {}", a.batch_size, t.buffer_size),
+            format!("must be >= agent.batch_size = {}, got {}", ag.batch_size, t.buffer_size),
         )?;
         check(
-            t.learning_starts >= a.batch_size as u64,
+            t.learning_starts >= ag.batch_size as u64,
             "train.learning_starts",
-            format!("must be >= agent.batch_size = {} (a batch needs that many transitions)", a.batch_size),
-        )?;
-        count(t.updates_per_step, limits::MAX_UPDATES_PER_STEP, "train.updates_per_step")?;
-        non_negative(t.exploration_sigma, "train.exploration_sigma")?;
-        if let Some(f) = t.lr_end_factor {
-            check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {}", limits::num(f)))?;
-        }
-        positive(t.reward_scale, "train.reward_scale")?;
-        probability(t.ou_theta, "train.ou_theta")?;
-        check(t.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;
-        check(t.checkpoint_every_steps >= 1, "train.checkpoint_every_steps", "must be >= 1")
+            format!("must be >= agent.batch_size = {} (a batch needs that many transitions)", ag.batch_size),
+        )
     }
 }
 

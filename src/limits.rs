@@ -56,6 +56,47 @@ pub fn num(x: f64) -> String {
     if exp.len() < plain.len() { exp } else { plain }
 }
 
+/// A config value that fails its check: the dotted key (`section.key`) and why. Each params
+/// struct checks its own fields (`check`); the config checks what spans sections.
+#[derive(Debug, PartialEq)]
+pub struct Bad(pub String, pub String);
+
+pub fn check(ok: bool, key: &str, reason: impl Into<String>) -> Result<(), Bad> {
+    if ok { Ok(()) } else { Err(Bad(key.to_string(), reason.into())) }
+}
+
+pub fn positive(x: f64, key: &str) -> Result<(), Bad> {
+    check(x > 0.0 && x.is_finite(), key, format!("must be > 0, got {}", num(x)))
+}
+
+pub fn non_negative(x: f64, key: &str) -> Result<(), Bad> {
+    check(x >= 0.0 && x.is_finite(), key, format!("must be >= 0, got {}", num(x)))
+}
+
+pub fn probability(x: f64, key: &str) -> Result<(), Bad> {
+    check((0.0..=1.0).contains(&x), key, format!("must be in [0, 1], got {}", num(x)))
+}
+
+/// `lo < hi` for the keys of a range's two ends.
+pub fn range(lo: f64, hi: f64, key_lo: &str, key_hi: &str) -> Result<(), Bad> {
+    let (a, b) = (num(lo), num(hi));
+    check(lo < hi, key_lo, format!("{key_lo} = {a} must be below {key_hi} = {b} (empty range)"))
+}
+
+/// An integer key in 1..=max.
+pub fn count(n: usize, max: usize, key: &str) -> Result<(), Bad> {
+    check((1..=max).contains(&n), key, format!("must be in 1..={max}, got {n}"))
+}
+
+/// A network's hidden layer sizes.
+pub fn hidden(h: &[usize], key: &str) -> Result<(), Bad> {
+    check(!h.is_empty(), key, "needs at least one hidden layer")?;
+    let n = h.len();
+    check(n <= MAX_HIDDEN_LAYERS, key, format!("{n} layers, at most {MAX_HIDDEN_LAYERS} allowed"))?;
+    let widths = (1..=MAX_WIDTH).contains(&h.iter().copied().max().unwrap_or(1)) && h.iter().all(|&w| w > 0);
+    check(widths, key, format!("layer sizes must be in 1..={MAX_WIDTH}, got {}", quote(&format!("{h:?}"))))
+}
+
 /// A short excerpt of `s` for a message: its first characters, marked when cut.
 pub fn quote(s: &str) -> String {
     let escaped: String =
@@ -162,6 +203,88 @@ pub fn read_text_bounded(path: &Path, max: u64, what: &str) -> Result<String, Er
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `n` with thousands separators, as docs/limits.md writes it.
+    fn grouped(n: u64) -> String {
+        let s = n.to_string();
+        let mut out = String::new();
+        for (i, c) in s.chars().enumerate() {
+            if i > 0 && (s.len() - i) % 3 == 0 {
+                out.push(',');
+            }
+            out.push(c);
+        }
+        out
+    }
+
+    /// docs/limits.md's Bounds table states these constants: each row's bound holds its
+    /// value as written here, and every row is one of these or of the bounds set elsewhere.
+    #[test]
+    fn the_bounds_table_states_the_constants() {
+        let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/limits.md")).unwrap();
+        let table = doc.split("## Bounds").nth(1).unwrap().split("\n## ").next().unwrap();
+        let rows: Vec<(String, String)> = table
+            .lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| input") && !l.starts_with("|---"))
+            .map(|l| {
+                let cells: Vec<&str> = l.split(" | ").collect();
+                (cells[0].trim_start_matches("| ").to_string(), cells[1].to_string())
+            })
+            .collect();
+        let (lo, hi) = CONTROL_DT_S;
+        let (slo, shi) = PATH_SPEED_M_S;
+        let want: Vec<(&str, String)> = vec![
+            ("config file (each of a `base` chain)", format!("{} MiB", MAX_CONFIG_BYTES >> 20)),
+            ("`base` chain", format!("{MAX_BASE_DEPTH} files")),
+            (
+                "trajectory file",
+                format!("{} MiB, {} rows", MAX_TRAJECTORY_BYTES >> 20, grouped(MAX_TRAJECTORY_ROWS as u64)),
+            ),
+            ("trajectory folder (`--traj DIR`)", format!("{} `.csv` files", grouped(MAX_TRAJECTORY_FILES as u64))),
+            ("one evaluation rollout", format!("{} control steps", grouped(MAX_EVAL_STEPS as u64))),
+            ("model file or checkpoint", format!("{} GiB", MAX_MODEL_BYTES >> 30)),
+            ("`env.control_dt_s`", format!("{lo}-{hi} s")),
+            ("`actuator.substeps`", format!("1-{MAX_SUBSTEPS}")),
+            (
+                "dead-time line (`actuator.dead_time_s` / sub-step)",
+                format!("{} slots", grouped(MAX_DELAY_SLOTS as u64)),
+            ),
+            ("`sensor.delay_s`", format!("0-{MAX_SENSOR_DELAY_S} s")),
+            ("`train.total_steps`", format!("1 to 10^{}", (MAX_TOTAL_STEPS as f64).log10())),
+            ("network hidden layers / units per layer", format!("{MAX_HIDDEN_LAYERS} / {MAX_WIDTH}")),
+            ("`agent.batch_size`", format!("1-{}", grouped(MAX_BATCH as u64))),
+            ("`agent.n_step`, `train.updates_per_step`", format!("1-{MAX_N_STEP}")),
+            ("`paths --n` / speeds", format!("1-{} / {slo}-{shi} m/s", grouped(MAX_PATHS as u64))),
+            (
+                "a value quoted in a message",
+                format!(
+                    "{MAX_QUOTE_CHARS} characters; a message is at most {MAX_MESSAGE_LINES} lines of {MAX_MESSAGE_LINE} characters"
+                ),
+            ),
+        ];
+        assert_eq!(MAX_N_STEP, MAX_UPDATES_PER_STEP, "one row states both");
+        // bounds set elsewhere (the machine, clap's value parsers)
+        let elsewhere = [
+            "a run's memory",
+            "`train --seed`",
+            "`eval --max-rmse-cm`, `--max-err-cm`",
+            "`bench --reps`",
+            "`compare --seeds` / `--jobs`",
+        ];
+        for (input, bound) in &rows {
+            match want.iter().find(|(i, _)| i == input) {
+                Some((_, text)) => {
+                    assert!(bound.contains(text.as_str()), "docs/limits.md, {input}: `{bound}` lacks `{text}`")
+                }
+                None => {
+                    assert!(elsewhere.contains(&input.as_str()), "docs/limits.md: the row `{input}` is checked nowhere")
+                }
+            }
+        }
+        for (input, _) in &want {
+            assert!(rows.iter().any(|(i, _)| i == input), "docs/limits.md has no row `{input}`");
+        }
+    }
 
     #[test]
     fn quotes_and_messages_are_bounded() {

@@ -12,6 +12,7 @@ pub use ik::IkController;
 
 use crate::error::Error;
 use crate::limits::MAX_EVAL_STEPS;
+use crate::limits::{Bad, non_negative, positive};
 use crate::nn::{Mlp, Workspace};
 use crate::sim::N_JOINTS;
 use crate::task::env::ExcavatorEnv;
@@ -29,6 +30,15 @@ pub struct EvalParams {
     pub home_tip_m: [f64; 3],
     /// Position gain of the IK reference controller, 1/s.
     pub ik_gain_per_s: f64,
+}
+
+impl EvalParams {
+    /// The `[eval]` section's own checks (its settling against the control period and its
+    /// home against the machine are the config's).
+    pub fn check(&self) -> Result<(), Bad> {
+        non_negative(self.settle_s, "eval.settle_s")?;
+        positive(self.ik_gain_per_s, "eval.ik_gain_per_s")
+    }
 }
 
 impl Default for EvalParams {

@@ -6,6 +6,7 @@
 //! ```
 
 use crate::error::Error;
+use crate::limits::{Bad, check, num, positive};
 use crate::tensors::{Loaded, State, TensorBag};
 use serde::{Deserialize, Serialize};
 
@@ -16,6 +17,17 @@ pub struct AdamParams {
     pub beta1: f64,
     pub beta2: f64,
     pub eps: f64,
+}
+
+impl AdamParams {
+    /// Checks of an optimiser's keys under `key` (`agent.actor_adam`).
+    pub fn check(&self, key: &str) -> Result<(), Bad> {
+        positive(self.lr, &format!("{key}.lr"))?;
+        for (b, k) in [(self.beta1, "beta1"), (self.beta2, "beta2")] {
+            check((0.0..1.0).contains(&b), &format!("{key}.{k}"), format!("must be in [0, 1), got {}", num(b)))?;
+        }
+        positive(self.eps, &format!("{key}.eps"))
+    }
 }
 
 impl Default for AdamParams {

@@ -19,6 +19,7 @@ use super::net::{Net, write_critic_input};
 use super::parallel::Exec;
 use super::replay::Batch;
 use crate::error::Error;
+use crate::limits::{self, Bad, check, count, hidden, non_negative, num, probability};
 use crate::nn::{AdamParams, Mlp, OutAct, Workspace};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
@@ -100,6 +101,24 @@ impl Default for AgentParams {
 }
 
 impl AgentParams {
+    /// The `[agent]` section's own checks.
+    pub fn check(&self) -> Result<(), Bad> {
+        hidden(&self.actor_hidden, "agent.actor_hidden")?;
+        hidden(&self.critic1_hidden, "agent.critic1_hidden")?;
+        hidden(&self.critic2_hidden, "agent.critic2_hidden")?;
+        self.actor_adam.check("agent.actor_adam")?;
+        self.critic_adam.check("agent.critic_adam")?;
+        check((0.0..=1.0).contains(&self.gamma), "agent.gamma", format!("must be in [0, 1], got {}", num(self.gamma)))?;
+        check(self.tau > 0.0 && self.tau <= 1.0, "agent.tau", format!("must be in (0, 1], got {}", num(self.tau)))?;
+        count(self.batch_size, limits::MAX_BATCH, "agent.batch_size")?;
+        non_negative(self.policy_noise, "agent.policy_noise")?;
+        non_negative(self.noise_clip, "agent.noise_clip")?;
+        check(self.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
+        count(self.n_step, limits::MAX_N_STEP, "agent.n_step")?;
+        probability(self.actor_average_tau, "agent.actor_average_tau")?;
+        non_negative(self.actor_smooth_temporal, "agent.actor_smooth_temporal")
+    }
+
     pub fn n_critics(&self) -> usize {
         match self.algo {
             Algo::Td3 => 2,

@@ -2,6 +2,7 @@
 //! steps, then π(s) + exploration noise), step, store, update.
 
 use crate::error::Error;
+use crate::limits::{self, Bad, check, count, non_negative, positive, probability};
 use crate::rl::agent::{Agent, AgentParams, UpdateStats};
 use crate::rl::env::Env;
 use crate::rl::learner::Learner;
@@ -63,6 +64,22 @@ impl Default for TrainParams {
 }
 
 impl TrainParams {
+    /// The `[train]` section's own checks (its buffer against the batch is the config's).
+    pub fn check(&self) -> Result<(), Bad> {
+        let max = limits::MAX_TOTAL_STEPS;
+        let steps = self.total_steps;
+        check((1..=max).contains(&steps), "train.total_steps", format!("must be in 1..={max}, got {steps}"))?;
+        count(self.updates_per_step, limits::MAX_UPDATES_PER_STEP, "train.updates_per_step")?;
+        non_negative(self.exploration_sigma, "train.exploration_sigma")?;
+        if let Some(f) = self.lr_end_factor {
+            check(f > 0.0 && f <= 1.0, "train.lr_end_factor", format!("must be in (0, 1], got {}", limits::num(f)))?;
+        }
+        positive(self.reward_scale, "train.reward_scale")?;
+        probability(self.ou_theta, "train.ou_theta")?;
+        check(self.eval_every_steps >= 1, "train.eval_every_steps", "must be >= 1")?;
+        check(self.checkpoint_every_steps >= 1, "train.checkpoint_every_steps", "must be >= 1")
+    }
+
     /// Fraction of the learning phase done at env step `step`: 0 up to `learning_starts`,
     /// 1 at `total_steps`, the clock of the linear schedules.
     fn progress(&self, step: u64) -> f64 {

@@ -11,6 +11,7 @@
 //! α = 1 - exp(-h/τ). The dead time is a ring buffer of `round(T_d/h)` sub-steps.
 
 use super::kinematics::{ExcavatorParams, N_JOINTS, wrap_angle};
+use crate::limits::{Bad, check, count, non_negative};
 use serde::{Deserialize, Serialize};
 
 /// The `[actuator]` config section.
@@ -27,6 +28,21 @@ pub struct ActuatorParams {
     pub swing_lag_s: f64,
     /// Physics sub-steps per control step (h = control_dt_s / substeps).
     pub substeps: usize,
+}
+
+impl ActuatorParams {
+    /// The `[actuator]` section's own checks.
+    pub fn check(&self) -> Result<(), Bad> {
+        check(
+            (0.0..1.0).contains(&self.deadband),
+            "actuator.deadband",
+            format!("must be in [0, 1), got {}", crate::limits::num(self.deadband)),
+        )?;
+        non_negative(self.dead_time_s, "actuator.dead_time_s")?;
+        non_negative(self.lag_s, "actuator.lag_s")?;
+        non_negative(self.swing_lag_s, "actuator.swing_lag_s")?;
+        count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")
+    }
 }
 
 impl Default for ActuatorParams {

@@ -13,6 +13,7 @@
 //! the bucket hangs vertically when φ3 = -π/2. At q = 0 the whole arm is straight and
 //! horizontal along +x at the boom-foot height: tip = (foot_x + L_bm + L_arm + L_bkt, 0, foot_z).
 
+use crate::limits::{Bad, positive, range};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -101,6 +102,26 @@ pub fn wrap_angle(a: f64) -> f64 {
 }
 
 impl ExcavatorParams {
+    /// The `[excavator]` section's own checks: positive links and speeds, non-empty ranges.
+    pub fn check(&self) -> Result<(), Bad> {
+        for (v, k) in [(self.boom_m, "boom_m"), (self.arm_m, "arm_m"), (self.bucket_m, "bucket_m")] {
+            positive(v, &format!("excavator.{k}"))?;
+        }
+        range(self.boom_min_rad, self.boom_max_rad, "excavator.boom_min_rad", "excavator.boom_max_rad")?;
+        range(self.arm_min_rad, self.arm_max_rad, "excavator.arm_min_rad", "excavator.arm_max_rad")?;
+        range(self.bucket_min_rad, self.bucket_max_rad, "excavator.bucket_min_rad", "excavator.bucket_max_rad")?;
+        for (v, k) in [
+            (self.swing_speed_rad_s, "swing_speed_rad_s"),
+            (self.boom_raise_speed_rad_s, "boom_raise_speed_rad_s"),
+            (self.boom_lower_speed_rad_s, "boom_lower_speed_rad_s"),
+            (self.arm_speed_rad_s, "arm_speed_rad_s"),
+            (self.bucket_speed_rad_s, "bucket_speed_rad_s"),
+        ] {
+            positive(v, &format!("excavator.{k}"))?;
+        }
+        Ok(())
+    }
+
     /// Range `(min, max)` of joint `j` in rad; swing is continuous (`None`).
     pub fn joint_range(&self, j: usize) -> Option<(f64, f64)> {
         match j {

@@ -4,6 +4,7 @@
 
 use super::excavator::Excavator;
 use super::kinematics::{N_JOINTS, Pose};
+use crate::limits::{Bad, check, non_negative};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -23,6 +24,19 @@ pub struct SensorParams {
     /// Age of every reading, s, rounded to control steps: the controller acts on the state
     /// this long ago.
     pub delay_s: f64,
+}
+
+impl SensorParams {
+    /// The `[sensor]` section's own checks; the line holds one reading per control step of
+    /// the delay.
+    pub fn check(&self) -> Result<(), Bad> {
+        non_negative(self.joint_noise_rad, "sensor.joint_noise_rad")?;
+        non_negative(self.tip_noise_m, "sensor.tip_noise_m")?;
+        non_negative(self.delay_s, "sensor.delay_s")?;
+        let max = crate::limits::MAX_SENSOR_DELAY_S;
+        let got = crate::limits::num(self.delay_s);
+        check(self.delay_s <= max, "sensor.delay_s", format!("must be at most {max} s, got {got}"))
+    }
 }
 
 impl Default for SensorParams {

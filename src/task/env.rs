@@ -8,6 +8,7 @@ use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::{Target, TargetParams};
 use super::terms::TermErrors;
 use crate::error::Error;
+use crate::limits::{self, Bad, check, non_negative, positive, probability, range};
 use crate::rl::env::{Env, Step};
 use crate::sim::{
     ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors,
@@ -39,6 +40,39 @@ pub struct EnvParams {
     pub region: WorkRegion,
     pub targets: TargetParams,
     pub obs: ObsParams,
+}
+
+impl EnvParams {
+    /// The `[env]` section's own checks (its region, targets and observation included).
+    pub fn check(&self) -> Result<(), Bad> {
+        let (lo, hi) = limits::CONTROL_DT_S;
+        let dt = self.control_dt_s;
+        check(
+            (lo..=hi).contains(&dt),
+            "env.control_dt_s",
+            format!("must be in [{lo}, {hi}] s, got {}", limits::num(dt)),
+        )?;
+        check(self.episode_steps >= 1, "env.episode_steps", "must be >= 1")?;
+        let r = &self.region;
+        range(r.reach_min_m, r.reach_max_m, "env.region.reach_min_m", "env.region.reach_max_m")?;
+        range(r.azimuth_min_rad, r.azimuth_max_rad, "env.region.azimuth_min_rad", "env.region.azimuth_max_rad")?;
+        range(r.z_min_m, r.z_max_m, "env.region.z_min_m", "env.region.z_max_m")?;
+        let g = &self.targets;
+        non_negative(g.max_speed_m_s, "env.targets.max_speed_m_s")?;
+        probability(g.static_prob, "env.targets.static_prob")?;
+        positive(g.static_hold_min_s, "env.targets.static_hold_min_s")?;
+        let (lo, hi) = (g.static_hold_min_s, g.static_hold_max_s + 1e-12);
+        range(lo, hi, "env.targets.static_hold_min_s", "env.targets.static_hold_max_s")?;
+        positive(g.jump_max_m, "env.targets.jump_max_m")?;
+        for (j, &a) in self.action_scale.iter().enumerate() {
+            let why = format!("entry {j} must be in (0, 1], got {}", limits::num(a));
+            check(a > 0.0 && a <= 1.0, "env.action_scale", why)?;
+        }
+        match self.obs.invalid() {
+            Some((k, why)) => Err(Bad(k.into(), why)),
+            None => Ok(()),
+        }
+    }
 }
 
 impl Default for EnvParams {

@@ -2,6 +2,7 @@
 //! the paper's independent per-joint terms, or its Euclidean baseline on the tip distance.
 
 use super::terms::TermErrors;
+use crate::limits::{Bad, non_negative, positive};
 use serde::{Deserialize, Serialize};
 
 /// Which reward the environment gives.
@@ -34,6 +35,17 @@ pub struct RewardParams {
     pub precision_weight: f64,
     /// σ of the precision term, m.
     pub precision_scale_m: f64,
+}
+
+impl RewardParams {
+    /// The `[reward]` section's own checks.
+    pub fn check(&self) -> Result<(), Bad> {
+        non_negative(self.c1, "reward.c1")?;
+        non_negative(self.c2, "reward.c2")?;
+        non_negative(self.action_cost, "reward.action_cost")?;
+        non_negative(self.precision_weight, "reward.precision_weight")?;
+        positive(self.precision_scale_m, "reward.precision_scale_m")
+    }
 }
 
 impl Default for RewardParams {
