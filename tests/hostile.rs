@@ -461,6 +461,27 @@ fn pipes_damaged_runs_and_bad_scores_are_refused() {
     assert!(!o.stderr.contains(&0x1b) && !o.stderr.contains(&b'\r'), "control bytes echoed");
     std::os::unix::fs::symlink("loop.csv", d.join("loop.csv")).unwrap();
     check("link loop", &run_bounded(&d, &["eval", "--controller", "ik", "--traj", "loop.csv"]), 2, "symbolic links");
+    // a folder whose paths would not fit in memory (sparse files: no disk used), refused
+    // before any is read
+    std::fs::create_dir_all(d.join("big")).unwrap();
+    for i in 0..40 {
+        let f = std::fs::File::create(d.join(format!("big/p{i:02}.csv"))).unwrap();
+        f.set_len(256 << 20).unwrap();
+    }
+    let o = run_bounded(&d, &["eval", "--controller", "ik", "--traj", "big"]);
+    check("folder too large for memory", &o, 2, "more than half the");
+    // an input that overflows the network: an error, not `null`
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "echo '[{}]' | exec timeout -s KILL 30 '{BIN}' act --model td3_independent",
+            ["3e38"; 58].join(",")
+        ))
+        .current_dir(&d)
+        .output()
+        .unwrap();
+    check("overflowing act input", &o, 3, "the policy's action is not finite");
+    assert!(o.stdout.is_empty(), "nothing printed for it: {}", String::from_utf8_lossy(&o.stdout));
     // two paths of one name into one --out folder
     let o =
         run_bounded(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--traj", "linear_lv0", "--out", "o"]);
