@@ -6,7 +6,8 @@
 //! ```
 //!
 //! The deadband models the spool overlap of the main valve: |u| ≤ δ gives no flow, beyond it
-//! the flow rises linearly so that |u| = 1 still gives full speed: u' = sign(u)(|u| - δ)/(1 - δ).
+//! the flow rises so that |u| = 1 still gives full speed: u' = sign(u)((|u| - δ)/(1 - δ))^k,
+//! k = 1 (linear) unless `valve_exponent` says otherwise.
 //! The lag is discretised exactly for a piecewise-constant input: v ← v + α(v* - v),
 //! α = 1 - exp(-h/τ). The dead time is a ring buffer of `round(T_d/h)` sub-steps.
 
@@ -28,6 +29,10 @@ pub struct ActuatorParams {
     pub swing_lag_s: f64,
     /// Physics sub-steps per control step (h = control_dt_s / substeps).
     pub substeps: usize,
+    /// Opt-in progressive valve curve k: beyond the deadband the speed is
+    /// ((|u| - δ)/(1 - δ))^k of its limit (1: the linear ramp). Main valves with metering
+    /// notches meter finely near the deadband (k about 1.5-2: an engineering estimate).
+    pub valve_exponent: f64,
 }
 
 impl ActuatorParams {
@@ -41,13 +46,19 @@ impl ActuatorParams {
         non_negative(self.dead_time_s, "actuator.dead_time_s")?;
         non_negative(self.lag_s, "actuator.lag_s")?;
         non_negative(self.swing_lag_s, "actuator.swing_lag_s")?;
-        count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")
+        count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")?;
+        let k = self.valve_exponent;
+        check(
+            (0.25..=4.0).contains(&k),
+            "actuator.valve_exponent",
+            format!("must be in [0.25, 4], got {}", crate::limits::num(k)),
+        )
     }
 }
 
 impl Default for ActuatorParams {
     fn default() -> Self {
-        Self { deadband: 0.05, dead_time_s: 0.15, lag_s: 0.15, swing_lag_s: 0.3, substeps: 10 }
+        Self { deadband: 0.05, dead_time_s: 0.15, lag_s: 0.15, swing_lag_s: 0.3, substeps: 10, valve_exponent: 1.0 }
     }
 }
 
@@ -66,6 +77,8 @@ pub struct Hydraulics {
     /// Lag factor α per joint.
     alpha: [f64; N_JOINTS],
     deadband: f64,
+    /// Valve curve exponent k (`ActuatorParams::valve_exponent`).
+    valve_exponent: f64,
     /// Sub-step h, s.
     h: f64,
     /// Delay line of speed targets, one slot per sub-step; `head` is the oldest.
@@ -87,6 +100,7 @@ impl Hydraulics {
             range: std::array::from_fn(|j| exc.joint_range(j)),
             alpha,
             deadband: act.deadband,
+            valve_exponent: act.valve_exponent,
             h,
             delay: vec![[0.0; N_JOINTS]; n_delay],
             head: 0,
@@ -109,7 +123,8 @@ impl Hydraulics {
         let params_ok = self.alpha.iter().all(|a| *a > 0.0 && *a <= 1.0)
             && self.h > 0.0
             && self.h.is_finite()
-            && (0.0..1.0).contains(&self.deadband);
+            && (0.0..1.0).contains(&self.deadband)
+            && (0.25..=4.0).contains(&self.valve_exponent);
         if !(limits_ok && ranges_ok && params_ok) {
             return Some("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
         }
@@ -135,7 +150,9 @@ impl Hydraulics {
         if mag <= self.deadband {
             return 0.0;
         }
-        let scaled = (mag - self.deadband) / (1.0 - self.deadband);
+        let ramp = (mag - self.deadband) / (1.0 - self.deadband);
+        // the valve curve ramp^k; k = 1 takes no power, so the linear valve is unchanged
+        let scaled = if self.valve_exponent == 1.0 { ramp } else { ramp.powf(self.valve_exponent) };
         let (pos, neg) = self.v_max[j];
         if u > 0.0 { scaled * pos } else { -scaled * neg }
     }
@@ -326,5 +343,60 @@ mod tests {
             h.step(&[1.0, 0.0, 0.0, 0.0], 10);
         }
         assert!((h.v[0] - exc.swing_speed_rad_s).abs() < 1e-6);
+    }
+
+    /// Steady speeds with a progressive valve (k = 2) and slower arm and bucket motion towards
+    /// smaller angles (ratio 0.6): v = ((|u| - δ)/(1 - δ))^k · v_max(direction).
+    #[test]
+    fn valve_curve_and_direction_asymmetry_set_the_steady_speeds() {
+        let exc =
+            ExcavatorParams { arm_speed_ratio_negative: 0.6, bucket_speed_ratio_negative: 0.6, ..Default::default() };
+        let act = ActuatorParams { valve_exponent: 2.0, ..Default::default() };
+        let steady = |u: [f64; N_JOINTS]| {
+            let mut h = Hydraulics::new(&exc, &act, DT);
+            h.reset([0.0, 0.0, -1.5, -0.3]);
+            for _ in 0..80 {
+                h.step(&u, 10); // 4 s: past the dead time and 12 swing lags, before the end stops
+            }
+            h.v
+        };
+        let ramp = |u: f64| ((u - act.deadband) / (1.0 - act.deadband)).powi(2);
+        let v = steady([0.5, 0.0, 0.5, 0.5]);
+        assert!((v[0] - ramp(0.5) * exc.swing_speed_rad_s).abs() < 1e-5, "{v:?}");
+        assert!((v[2] - ramp(0.5) * exc.arm_speed_rad_s).abs() < 1e-5, "{v:?}");
+        let v = steady([0.0, 0.0, -0.5, -0.5]);
+        assert!((v[2] + 0.6 * ramp(0.5) * exc.arm_speed_rad_s).abs() < 1e-5, "{v:?}");
+        assert!((v[3] + 0.6 * ramp(0.5) * exc.bucket_speed_rad_s).abs() < 1e-5, "{v:?}");
+        // full command still gives full speed; the deadband still gives none
+        let v = steady([1.0, 0.0, 0.04, 0.0]);
+        assert!((v[0] - exc.swing_speed_rad_s).abs() < 1e-5 && v[2] == 0.0, "{v:?}");
+    }
+
+    /// With every new effect at its neutral value (valve exponent 1, speed ratios 1) the
+    /// machine steps bit for bit as without the keys, for any commands.
+    #[test]
+    fn neutral_effects_are_bit_identical() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let base = ExcavatorParams::default();
+        let neutral =
+            ExcavatorParams { arm_speed_ratio_negative: 1.0, bucket_speed_ratio_negative: 1.0, ..base.clone() };
+        let act = ActuatorParams::default();
+        let (mut a, mut b) = (
+            Hydraulics::new(&base, &act, DT),
+            Hydraulics::new(&neutral, &ActuatorParams { valve_exponent: 1.0, ..act.clone() }, DT),
+        );
+        a.reset([0.0, 0.0, -1.5, 0.0]);
+        b.reset([0.0, 0.0, -1.5, 0.0]);
+        for _ in 0..500 {
+            let u: [f64; N_JOINTS] = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
+            a.step(&u, 10);
+            b.step(&u, 10);
+            assert_eq!((a.q, a.v), (b.q, b.v));
+            for j in 0..N_JOINTS {
+                let x = rng.random_range(-1.0..=1.0);
+                assert_eq!(a.speed_target(j, x).to_bits(), b.speed_target(j, x).to_bits());
+            }
+        }
     }
 }

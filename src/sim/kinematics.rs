@@ -56,6 +56,12 @@ pub struct ExcavatorParams {
     pub arm_speed_rad_s: f64,
     /// Bucket speed limit, both directions, rad/s (170° in 2.4 s).
     pub bucket_speed_rad_s: f64,
+    /// Opt-in direction asymmetry: the arm's speed limit towards smaller angles as a ratio of
+    /// `arm_speed_rad_s` (1: symmetric). A cylinder fed one flow Q moves at Q/A_piston one way
+    /// and Q/A_rod the other; excavator cylinders have A_rod/A_piston of about 0.5-0.7.
+    pub arm_speed_ratio_negative: f64,
+    /// The same for the bucket, of `bucket_speed_rad_s`.
+    pub bucket_speed_ratio_negative: f64,
 }
 
 impl Default for ExcavatorParams {
@@ -78,6 +84,8 @@ impl Default for ExcavatorParams {
             boom_lower_speed_rad_s: 110.0 * deg / 2.5,
             arm_speed_rad_s: 115.0 * deg / 3.25,
             bucket_speed_rad_s: 170.0 * deg / 2.4,
+            arm_speed_ratio_negative: 1.0,
+            bucket_speed_ratio_negative: 1.0,
         }
     }
 }
@@ -119,7 +127,8 @@ impl ExcavatorParams {
         ] {
             positive(v, &format!("excavator.{k}"))?;
         }
-        Ok(())
+        positive(self.arm_speed_ratio_negative, "excavator.arm_speed_ratio_negative")?;
+        positive(self.bucket_speed_ratio_negative, "excavator.bucket_speed_ratio_negative")
     }
 
     /// Range `(min, max)` of joint `j` in rad; swing is continuous (`None`).
@@ -137,8 +146,8 @@ impl ExcavatorParams {
         match j {
             0 => (self.swing_speed_rad_s, self.swing_speed_rad_s),
             1 => (self.boom_raise_speed_rad_s, self.boom_lower_speed_rad_s),
-            2 => (self.arm_speed_rad_s, self.arm_speed_rad_s),
-            _ => (self.bucket_speed_rad_s, self.bucket_speed_rad_s),
+            2 => (self.arm_speed_rad_s, self.arm_speed_rad_s * self.arm_speed_ratio_negative),
+            _ => (self.bucket_speed_rad_s, self.bucket_speed_rad_s * self.bucket_speed_ratio_negative),
         }
     }
 
