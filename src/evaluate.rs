@@ -115,9 +115,11 @@ pub fn evaluate(
                     crate::limits::quote(&tr.name)
                 )));
             }
-            let written = [format!("{}.csv", tr.name), format!("{}_top.svg", tr.name)];
-            if let Some(f) = written.iter().find(|f| crate::run::RUN_FILES.contains(&f.as_str())) {
-                return Err(Error::Input(format!("--out: a path named `{}` would overwrite a run's {f}", tr.name)));
+            // its plots end in _top/_side/_error.svg, which no run file does
+            let csv = format!("{}.csv", tr.name);
+            if crate::run::RUN_FILES.contains(&csv.as_str()) {
+                let name = crate::limits::quote(&tr.name);
+                return Err(Error::Input(format!("--out: a path named `{name}` would overwrite a run's {csv}")));
             }
         }
     }

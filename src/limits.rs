@@ -97,10 +97,23 @@ pub fn hidden(h: &[usize], key: &str) -> Result<(), Bad> {
     check(widths, key, format!("layer sizes must be in 1..={MAX_WIDTH}, got {}", quote(&format!("{h:?}"))))
 }
 
+/// `s` with its control characters (ESC, CR, ...) escaped (`\u{1b}`, `\r`), so that input
+/// quoted in a message never drives the terminal; line breaks kept when `keep_lines`.
+fn escape_controls(s: &str, keep_lines: bool) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_control() && !(keep_lines && c == '\n') {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// A short excerpt of `s` for a message: its first characters, marked when cut.
 pub fn quote(s: &str) -> String {
-    let escaped: String =
-        s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect() } else { vec![c] }).collect();
+    let escaped = escape_controls(s, false);
     let mut it = escaped.chars();
     let head: String = it.by_ref().take(MAX_QUOTE_CHARS).collect();
     if it.next().is_some() { format!("{head}...") } else { head }
@@ -110,14 +123,7 @@ pub fn quote(s: &str) -> String {
 /// whatever the input was.
 pub fn clip_message(msg: &str) -> String {
     let mut out = Vec::new();
-    // control characters of the input (ESC, CR, ...) are shown escaped, never sent to the terminal
-    let msg: String = msg
-        .chars()
-        .flat_map(|c| {
-            let shown: Vec<char> = if c.is_control() && c != '\n' { c.escape_default().collect() } else { vec![c] };
-            shown
-        })
-        .collect();
+    let msg = escape_controls(msg, true);
     for (i, line) in msg.lines().enumerate() {
         if i == MAX_MESSAGE_LINES {
             out.push("...".to_string());

@@ -4,14 +4,13 @@
 
 mod cli;
 mod cmd;
-mod interrupt;
 
 use clap::Parser;
 use std::io::Write;
 
 fn main() {
     default_sigpipe();
-    interrupt::install();
+    cmd::interrupt::install();
     if let Err(e) = cli::Cli::parse().run() {
         // a full or closed stderr cannot take the message; the exit code still tells
         let msg = excavator_rl::limits::clip_message(&e.to_string());

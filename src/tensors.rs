@@ -38,9 +38,16 @@ impl TensorBag {
         self.meta.insert(key.to_string(), serde_json::to_string(value).expect("state serialises"));
     }
 
+    /// Store a CRC-32 of the content so far (`digest`) as metadata `checksum`, for
+    /// `Loaded::checksum_matches`.
+    pub fn put_checksum(&mut self) {
+        let text = checksum_text(self.digest());
+        self.meta.insert(CHECKSUM.into(), text);
+    }
+
     /// CRC-32 of every tensor (name, dtype, shape, bytes) and every metadata entry but
     /// `checksum`, each in name order: what `Loaded::digest` finds in the file written.
-    pub fn digest(&self) -> u32 {
+    fn digest(&self) -> u32 {
         let mut t: Vec<_> =
             self.tensors.iter().map(|(n, d, s, b)| (n.as_str(), *d, s.as_slice(), b.as_slice())).collect();
         t.sort_by(|a, b| a.0.cmp(b.0));
@@ -152,8 +159,14 @@ impl Loaded {
         serde_json::from_str(text).map_err(|e| self.content_err(format!("metadata `{key}`: {e}")))
     }
 
+    /// Whether the file's content is what its `checksum` was computed from (an error when it
+    /// has none).
+    pub fn checksum_matches(&self) -> Result<bool, Error> {
+        Ok(self.meta(CHECKSUM)? == checksum_text(self.digest()))
+    }
+
     /// `TensorBag::digest` of the file's content.
-    pub fn digest(&self) -> u32 {
+    fn digest(&self) -> u32 {
         let st = self.st();
         let mut t = st.tensors();
         t.sort_by(|a, b| a.0.cmp(&b.0));
@@ -172,8 +185,13 @@ impl Loaded {
     }
 }
 
-/// The metadata key of `digest`'s checksum.
-pub const CHECKSUM: &str = "checksum";
+/// The metadata key of the checksum (`TensorBag::put_checksum`).
+const CHECKSUM: &str = "checksum";
+
+/// The checksum's text for a digest.
+fn checksum_text(digest: u32) -> String {
+    format!("crc32:{digest:08x}")
+}
 
 /// CRC-32 of tensors (in name order) and metadata (sorted here, `CHECKSUM` left out), each
 /// field length-prefixed so that no two contents run together alike.

@@ -21,7 +21,7 @@ fn layers() -> Vec<(String, BTreeSet<String>)> {
 fn module_of(rel: &Path) -> String {
     let first = rel.components().next().unwrap().as_os_str().to_string_lossy().into_owned();
     match first.trim_end_matches(".rs") {
-        "main" | "cli" | "cmd" | "interrupt" => "main".into(),
+        "main" | "cli" | "cmd" => "main".into(),
         m => m.into(),
     }
 }
@@ -39,7 +39,7 @@ fn imports(text: &str, own: &str) -> BTreeSet<String> {
         }
     }
     if own == "main" {
-        for m in ["cmd", "interrupt", "cli"] {
+        for m in ["cmd", "cli"] {
             out.remove(m);
         }
     }

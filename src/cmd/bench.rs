@@ -10,7 +10,7 @@
 use super::line;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
-use excavator_rl::perf::*;
+use excavator_rl::perf::{env_steps_per_s, fma_peak_gflops, real_loop, update_and_step_per_s, updates_per_s};
 use std::path::Path;
 
 /// `config`: the file the figures are for and the real loop's steps (`None`: the default

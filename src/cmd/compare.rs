@@ -119,7 +119,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
         METHODS.len(),
         out.display()
     ))?;
-    let stop = crate::interrupt::stop_flag();
+    let stop = super::interrupt::stop_flag();
     let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
         // a re-run of the same command keeps the finished runs and resumes the interrupted
         let ck = job.out.join("checkpoint.safetensors");

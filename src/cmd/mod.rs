@@ -5,6 +5,7 @@ pub mod act;
 pub mod bench;
 pub mod compare;
 pub mod eval;
+pub mod interrupt;
 pub mod paths;
 pub mod rollout;
 pub mod train;

@@ -18,7 +18,7 @@ pub struct Show {
 
 pub fn train(opts: TrainOptions, show: Show) -> Result<(), Error> {
     let mut monitor = Monitor::new(&show);
-    let done = run::train(&opts, crate::interrupt::stop_flag(), &mut |s| monitor.tick(s));
+    let done = run::train(&opts, super::interrupt::stop_flag(), &mut |s| monitor.tick(s));
     monitor.bar.finish_and_clear();
     let Finished { dir, metrics, steps, wall_s, phases: p } = done?;
     if !show.quiet {

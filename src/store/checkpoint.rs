@@ -11,7 +11,7 @@ use crate::error::Error;
 use crate::rl::Trainer;
 use crate::setup;
 use crate::task::env::ExcavatorEnv;
-use crate::tensors::{CHECKSUM, Loaded, State, TensorBag};
+use crate::tensors::{Loaded, State, TensorBag};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -32,7 +32,7 @@ pub fn save(path: &Path, t: &Trainer<ExcavatorEnv>, cfg: &Config, run: &RunState
     bag.meta.insert("format".into(), CHECKPOINT.into());
     t.save_state("", &mut bag);
     bag.put_json("run", run);
-    bag.meta.insert(CHECKSUM.into(), format!("crc32:{:08x}", bag.digest()));
+    bag.put_checksum();
     bag.write(path)
 }
 
@@ -46,8 +46,7 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Er
              still evaluates (eval --model)"
         )));
     }
-    let want = format!("crc32:{:08x}", f.digest());
-    if f.meta(CHECKSUM)? != want {
+    if !f.checksum_matches()? {
         return Err(f.content_err(
             "its checksum does not match its content (a byte changed since it was written): it cannot be resumed",
         ));
