@@ -258,6 +258,56 @@ pub enum Cmd {
         #[arg(long, default_value_t = 0.4)]
         max_speed_m_s: f64,
     },
+    /// An excitation sequence for identify, and the config's machine's answer to it, as a log.
+    ///
+    /// Every joint at once: slow ramps each way, held commands at several amplitudes, a chirp
+    /// of 0.5-2 Hz; about 90 s from rest at the eval home pose. Each piece is sized on the
+    /// config's machine to move its joint at most 0.3 rad and back. The log has the columns
+    /// identify reads (t_s, u_*, q_*_rad, tip_*_m), the readings through [sensor].
+    #[command(after_help = "Examples:
+  excavator-rl excite --config robust_combined --out log.csv && excavator-rl identify --log log.csv --out m.toml
+  excavator-rl excite --config td3_independent --out commands.csv   (the u_* columns to replay on a machine)")]
+    Excite {
+        /// The machine (config file or preset name): its [excavator], [actuator], [sensor]
+        #[arg(long, default_value = "td3_independent")]
+        config: PathBuf,
+        /// Override a machine key, repeatable: --set actuator.dead_time_s=0.3
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        sets: Vec<String>,
+        /// Seed of the sensor noise
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The log file to write (CSV)
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Fit a machine file ([excavator] speeds and links, [actuator] dead time, lags,
+    /// deadband) to a log of commands and joint angles.
+    ///
+    /// The log: CSV with t_s, u_swing..u_bucket (the commands held over the period ending at
+    /// t_s, in [-1, 1]), q_swing_rad..q_bucket_rad (read at t_s), optionally tip_x_m..tip_z_m
+    /// (then the links are fitted too); extra columns are ignored, repeated headers or a t_s
+    /// that goes back start a new segment. The last quarter is held out to score the fit.
+    #[command(after_help = "Examples:
+  excavator-rl identify --log log.csv --out machine.toml
+  excavator-rl eval --controller ik --controller-machine machine.toml --config machine.toml
+  excavator-rl train --config my_task.toml   (with base = \"machine.toml\")")]
+    Identify {
+        /// The log (CSV)
+        #[arg(long)]
+        log: PathBuf,
+        /// The machine file to write (TOML)
+        #[arg(long)]
+        out: PathBuf,
+        /// Latency of the angle readings, s, if known: a log shows only the delay from
+        /// command to reading; this part of it is written as [sensor] delay_s, the rest as
+        /// the actuator's dead time (what a controller's preview needs)
+        #[arg(long, default_value_t = 0.0, value_parser = seconds_arg)]
+        sensor_delay_s: f64,
+        /// table: aligned text; json: one JSON document on stdout
+        #[arg(long, value_enum, default_value = "table")]
+        format: FormatArg,
+    },
     /// Shell completions on stdout.
     #[command(after_help = "Example:
   excavator-rl completions bash > ~/.local/share/bash-completion/completions/excavator-rl")]
@@ -299,6 +349,10 @@ impl Cli {
             ),
             Cmd::Act { model } => cmd::act::act(&model),
             Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
+            Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
+            Cmd::Identify { log, out, sensor_delay_s, format } => {
+                cmd::identify::identify(&log, &out, sensor_delay_s, format.into())
+            }
             Cmd::Completions { shell } => {
                 let mut buf = Vec::new();
                 clap_complete::generate(shell, &mut Cli::command(), "excavator-rl", &mut buf);

@@ -66,10 +66,18 @@ pub const PRESETS: [(&str, &str); 16] = [
     ("bench_peers", include_str!("../configs/bench_peers.toml")),
 ];
 
+/// The machine presets of configs/machines/, found as `NAME` or `machines/NAME`.
+pub const MACHINES: [(&str, &str); 3] = [
+    ("worn", include_str!("../configs/machines/worn.toml")),
+    ("lively", include_str!("../configs/machines/lively.toml")),
+    ("long_arm", include_str!("../configs/machines/long_arm.toml")),
+];
+
 /// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) with
 /// nothing on disk under it (`files::embedded`).
 fn preset(spec: &Path) -> Option<&'static str> {
-    crate::files::embedded(spec, &[], ".toml", &PRESETS).copied()
+    let preset = crate::files::embedded(spec, &[], ".toml", &PRESETS);
+    preset.or_else(|| crate::files::embedded(spec, &["machines"], ".toml", &MACHINES)).copied()
 }
 
 impl Config {

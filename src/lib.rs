@@ -11,6 +11,7 @@ pub mod error;
 pub mod eval;
 pub mod evaluate;
 pub mod files;
+pub mod ident;
 pub mod limits;
 pub mod nn;
 pub mod perf;

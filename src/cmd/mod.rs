@@ -5,6 +5,8 @@ pub mod act;
 pub mod bench;
 pub mod compare;
 pub mod eval;
+pub mod excite;
+pub mod identify;
 pub mod interrupt;
 pub mod paths;
 pub mod rollout;

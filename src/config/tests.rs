@@ -72,6 +72,13 @@ fn presets_are_embedded_and_found_by_name() {
         assert_eq!(by_name, Config::load(&dir.join(format!("{name}.toml"))).unwrap(), "{name}");
     }
     assert!(Config::load(Path::new("no_such_preset")).is_err());
+    let machines = std::fs::read_dir(dir.join("machines")).unwrap().count();
+    assert_eq!(machines, MACHINES.len(), "every machine file is embedded");
+    for (name, text) in MACHINES {
+        assert_eq!(std::fs::read_to_string(dir.join(format!("machines/{name}.toml"))).unwrap(), text);
+        let by_name = Config::load(&Path::new("machines").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(by_name, Config::load(Path::new(name)).unwrap());
+    }
 }
 
 #[test]

@@ -1,0 +1,263 @@
+//! A machine log: at the control rate, the commands and the joint angles read, optionally the
+//! tip. Row r holds the time t_r, the commands u_r held over the control period that ends at
+//! t_r, and the readings at t_r (the convention of `eval --out`; a logger that writes the
+//! command it sends at t_r beside the angles it reads then gives a fit one period later).
+//! Several logs concatenated, with their header lines repeated, are one log; a `t_s` that
+//! does not increase starts a new segment.
+
+use crate::error::Error;
+use crate::limits::{self, quote};
+use crate::sim::N_JOINTS;
+
+/// Columns a log must have, and the optional tip.
+pub const TIME: &str = "t_s";
+pub const COMMANDS: [&str; N_JOINTS] = ["u_swing", "u_boom", "u_arm", "u_bucket"];
+pub const ANGLES: [&str; N_JOINTS] = ["q_swing_rad", "q_boom_rad", "q_arm_rad", "q_bucket_rad"];
+pub const TIP: [&str; 3] = ["tip_x_m", "tip_y_m", "tip_z_m"];
+
+/// A stretch of rows at one constant control period.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Segment {
+    pub t_s: Vec<f64>,
+    /// Commands, normalised [-1, 1].
+    pub u: Vec<[f64; N_JOINTS]>,
+    /// Joint angles read, rad.
+    pub q: Vec<[f64; N_JOINTS]>,
+    /// Tip read, m (empty when the log has no tip columns).
+    pub tip: Vec<[f64; 3]>,
+}
+
+impl Segment {
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    pub fn push(&mut self, t_s: f64, u: [f64; N_JOINTS], q: [f64; N_JOINTS], tip: Option<[f64; 3]>) {
+        self.t_s.push(t_s);
+        self.u.push(u);
+        self.q.push(q);
+        self.tip.extend(tip);
+    }
+}
+
+/// A log: its segments and their common control period.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Log {
+    pub segments: Vec<Segment>,
+    /// Control period, s.
+    pub dt_s: f64,
+}
+
+impl Log {
+    pub fn has_tip(&self) -> bool {
+        self.segments.iter().all(|s| s.tip.len() == s.len())
+    }
+
+    pub fn rows(&self) -> usize {
+        self.segments.iter().map(Segment::len).sum()
+    }
+
+    /// Read `path` (bounded like a trajectory file).
+    pub fn load(path: &std::path::Path) -> Result<Self, Error> {
+        let text = limits::read_text_bounded(path, limits::MAX_TRAJECTORY_BYTES, "log file")?;
+        Self::parse(&path.display().to_string(), &text)
+    }
+
+    /// Parse CSV text; `file` names the source in errors.
+    pub fn parse(file: &str, text: &str) -> Result<Self, Error> {
+        let bad = |line: u64, reason: String| Error::Input(format!("{file}: line {line}: {reason}"));
+        let mut rdr = csv::ReaderBuilder::new()
+            .comment(Some(b'#'))
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let mut header: Option<(csv::StringRecord, Columns)> = None;
+        let mut segments: Vec<Segment> = Vec::new();
+        let mut rows = 0usize;
+        for rec in rdr.records() {
+            let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+            let line = rec.position().map_or(0, |p| p.line());
+            match &header {
+                Some((h, _)) if *h == rec => {
+                    segments.push(Segment::default()); // a repeated header: the next log
+                    continue;
+                }
+                None => {
+                    header = Some((rec.clone(), Columns::find(&rec).map_err(|r| bad(line, r))?));
+                    segments.push(Segment::default());
+                    continue;
+                }
+                Some(_) => {}
+            }
+            let cols = &header.as_ref().expect("set above").1;
+            if rows == limits::MAX_TRAJECTORY_ROWS {
+                return Err(bad(line, format!("more than {} rows", limits::MAX_TRAJECTORY_ROWS)));
+            }
+            rows += 1;
+            let num = |name: &str, i: usize| -> Result<f64, Error> {
+                let field = rec.get(i).ok_or_else(|| bad(line, format!("column {name} is missing")))?;
+                let x: f64 = field
+                    .parse()
+                    .map_err(|_| bad(line, format!("column {name}: `{}` is not a number", quote(field))))?;
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(bad(line, format!("column {name}: `{}` is not finite", quote(field))))
+                }
+            };
+            let t = num(TIME, cols.t)?;
+            let mut u = [0.0; N_JOINTS];
+            let mut q = [0.0; N_JOINTS];
+            for j in 0..N_JOINTS {
+                u[j] = num(COMMANDS[j], cols.u[j])?;
+                if u[j].abs() > 1.0 {
+                    return Err(bad(
+                        line,
+                        format!("column {}: {} is outside the command range [-1, 1]", COMMANDS[j], u[j]),
+                    ));
+                }
+                q[j] = num(ANGLES[j], cols.q[j])?;
+            }
+            let tip = match cols.tip {
+                Some(c) => Some([num(TIP[0], c[0])?, num(TIP[1], c[1])?, num(TIP[2], c[2])?]),
+                None => None,
+            };
+            let seg = segments.last_mut().expect("a header opened one");
+            if seg.t_s.last().is_some_and(|&last| t <= last) {
+                segments.push(Segment::default()); // time went back: a new segment
+            }
+            segments.last_mut().expect("just pushed").push(t, u, q, tip);
+        }
+        segments.retain(|s| !s.is_empty());
+        if segments.is_empty() {
+            return Err(Error::Input(format!("{file}: no rows")));
+        }
+        let dt_s = control_period(file, &segments)?;
+        Ok(Self { segments, dt_s })
+    }
+
+    /// The log as CSV (the columns `excite` writes).
+    pub fn to_csv(&self) -> String {
+        let mut s = String::new();
+        for seg in &self.segments {
+            let mut cols = vec![TIME];
+            cols.extend(COMMANDS);
+            cols.extend(ANGLES);
+            if seg.tip.len() == seg.len() {
+                cols.extend(TIP);
+            }
+            s += &cols.join(",");
+            s += "\n";
+            for r in 0..seg.len() {
+                let mut row = vec![seg.t_s[r]];
+                row.extend(seg.u[r]);
+                row.extend(seg.q[r]);
+                row.extend(seg.tip.get(r).into_iter().flatten());
+                s += &row.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+                s += "\n";
+            }
+        }
+        s
+    }
+}
+
+/// Where the needed columns are in a header.
+struct Columns {
+    t: usize,
+    u: [usize; N_JOINTS],
+    q: [usize; N_JOINTS],
+    tip: Option<[usize; 3]>,
+}
+
+impl Columns {
+    fn find(header: &csv::StringRecord) -> Result<Self, String> {
+        let at = |name: &str| header.iter().position(|h| h == name);
+        let need = |name: &str| {
+            at(name).ok_or_else(|| {
+                let cols: Vec<&str> = header.iter().collect();
+                format!("the header has no column `{name}` (found `{}`)", quote(&cols.join(",")))
+            })
+        };
+        let t = need(TIME)?;
+        let mut u = [0; N_JOINTS];
+        let mut q = [0; N_JOINTS];
+        for j in 0..N_JOINTS {
+            u[j] = need(COMMANDS[j])?;
+            q[j] = need(ANGLES[j])?;
+        }
+        let tip = match TIP.map(at) {
+            [Some(x), Some(y), Some(z)] => Some([x, y, z]),
+            [None, None, None] => None,
+            _ => return Err("tip columns must be all three of tip_x_m, tip_y_m, tip_z_m or none".into()),
+        };
+        Ok(Self { t, u, q, tip })
+    }
+}
+
+/// The one control period of every segment: each step within 1 % of the median step.
+fn control_period(file: &str, segments: &[Segment]) -> Result<f64, Error> {
+    let mut steps: Vec<f64> = segments.iter().flat_map(|s| s.t_s.windows(2).map(|w| w[1] - w[0])).collect();
+    if steps.is_empty() {
+        return Err(Error::Input(format!("{file}: needs at least 2 rows in a segment to tell its control period")));
+    }
+    steps.sort_by(f64::total_cmp);
+    // the median step, to the nanosecond (times written in decimal are not exact)
+    let dt = (steps[steps.len() / 2] * 1e9).round() / 1e9;
+    let (lo, hi) = limits::CONTROL_DT_S;
+    if !(lo..=hi).contains(&dt) {
+        return Err(Error::Input(format!("{file}: a control period of {dt} s, outside {lo}..{hi} s")));
+    }
+    for (k, s) in segments.iter().enumerate() {
+        if let Some(w) = s.t_s.windows(2).find(|w| ((w[1] - w[0]) / dt - 1.0).abs() > 0.01) {
+            return Err(Error::Input(format!(
+                "{file}: segment {}: t_s goes from {} to {} s, the log's control period is {dt} s; identify needs \
+                 one constant rate (rows missing? split the log there)",
+                k + 1,
+                w[0],
+                w[1]
+            )));
+        }
+    }
+    Ok(dt)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "t_s,u_swing,u_boom,u_arm,u_bucket,q_swing_rad,q_boom_rad,q_arm_rad,q_bucket_rad";
+
+    #[test]
+    fn repeated_headers_and_time_going_back_start_segments_and_extra_columns_are_ignored() {
+        let text = format!(
+            "extra,{HEAD}\n1,0,0,0,0,0,0,0,0,0\n1,0.05,0.1,0,0,0,0,0,0,0\n1,0.1,0.1,0,0,0,0.01,0,0,0\n\
+             extra,{HEAD}\n1,0,0,0,0,0,0,0,0,0\n1,0.05,0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,0,0,0\n1,0.05,0,0,0,0,0,0,0,0\n"
+        );
+        let log = Log::parse("l.csv", &text).unwrap();
+        assert_eq!(log.segments.iter().map(Segment::len).collect::<Vec<_>>(), [3, 2, 2]);
+        assert_eq!(log.dt_s, 0.05);
+        assert_eq!(log.segments[0].u[1], [0.1, 0.0, 0.0, 0.0]);
+        assert!(!log.has_tip());
+        let round = Log::parse("again.csv", &log.to_csv()).unwrap();
+        assert_eq!(round, log);
+    }
+
+    #[test]
+    fn bad_logs_name_the_line_and_column() {
+        let err = |text: &str| Log::parse("l.csv", text).unwrap_err().to_string();
+        assert!(err("t_s,u_swing\n0,0\n").contains("line 1: the header has no column `q_swing_rad`"));
+        assert!(err(&format!("{HEAD}\n0,0,0,0,0,0,0,0,x\n")).contains("line 2: column q_bucket_rad: `x`"));
+        assert!(err(&format!("{HEAD}\n0,0,0,0,1.5,0,0,0,0\n")).contains("outside the command range"));
+        assert!(err(&format!("{HEAD}\n0,0,0,0,0,0,0,0,inf\n")).contains("not finite"));
+        let gap =
+            format!("{HEAD}\n0,0,0,0,0,0,0,0,0\n0.05,0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0,0,0\n0.3,0,0,0,0,0,0,0,0\n");
+        assert!(err(&gap).contains("goes from 0.1 to 0.3 s"));
+        assert!(err(&format!("{HEAD},tip_x_m\n")).contains("all three"));
+        assert!(err(&format!("{HEAD}\n")).contains("no rows"));
+    }
+}

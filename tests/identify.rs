@@ -1,0 +1,66 @@
+//! The real-machine workflow through the binary: excite a simulated machine, identify it
+//! from the log, and run the model-based reference designed on the identified file.
+
+mod common;
+use common::*;
+
+fn rmse_mean(json: &[u8]) -> f64 {
+    let v: serde_json::Value = serde_json::from_slice(json).unwrap();
+    let r = v["results"].as_array().unwrap();
+    r.iter().map(|t| t["rmse_cm"].as_f64().unwrap()).sum::<f64>() / r.len() as f64
+}
+
+/// On a machine with twice the dead time and lags, 10 % longer links and 20 % slower joints,
+/// read through noisy sensors, IK designed on the identified file is within 1.3x of IK
+/// designed on the true machine, and the file's keys are close to the truth.
+#[test]
+fn excite_identify_then_ik_on_the_identified_machine() {
+    let dir = tmp("identify");
+    let plant = dir.join("plant.toml");
+    let combined =
+        std::fs::read_to_string(format!("{}/configs/robust_combined.toml", env!("CARGO_MANIFEST_DIR"))).unwrap();
+    std::fs::write(&plant, combined + "\n[sensor]\njoint_noise_rad = 0.001\ntip_noise_m = 0.01\n").unwrap();
+    let (log, machine) = (dir.join("log.csv"), dir.join("machine.toml"));
+    let p = plant.to_str().unwrap();
+    let o = run(&["excite", "--config", p, "--out", log.to_str().unwrap(), "--seed", "3"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["identify", "--log", log.to_str().unwrap(), "--out", machine.to_str().unwrap(), "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!((report["dead_time_s"].as_f64().unwrap() - 0.3).abs() <= 0.05, "{report}");
+    let file: toml::Table = toml::from_str(&std::fs::read_to_string(&machine).unwrap()).unwrap();
+    let arm = file["excavator"]["arm_m"].as_float().unwrap();
+    assert!((arm - 3.19).abs() < 0.01, "arm_m {arm}");
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["eval", "--controller", "ik", "--config", p, "--traj", "linear", "--format", "json"];
+        args.extend(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        rmse_mean(&o.stdout)
+    };
+    let (truth, identified) = (eval(&[]), eval(&["--controller-machine", machine.to_str().unwrap()]));
+    assert!(identified <= 1.3 * truth, "IK on the identified machine {identified} cm, on the true one {truth} cm");
+}
+
+/// A log without motion on a joint, or a malformed one, is refused with exit 2 naming it.
+#[test]
+fn bad_logs_are_refused() {
+    let dir = tmp("identify-bad");
+    let log = dir.join("log.csv");
+    let mut text = String::from("t_s,u_swing,u_boom,u_arm,u_bucket,q_swing_rad,q_boom_rad,q_arm_rad,q_bucket_rad\n");
+    for r in 0..1000 {
+        let t = r as f64 * 0.05;
+        let u = (t * 0.9).sin() * 0.6;
+        text += &format!("{t},{u},{u},0,{u},{},{},-1.6,{}\n", (t * 0.9).cos(), 0.3 * (t * 0.9).cos(), (t * 0.9).cos());
+    }
+    std::fs::write(&log, &text).unwrap();
+    let out = dir.join("m.toml");
+    let o = run(&["identify", "--log", log.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("log.csv: arm: the joint moves 0.000 rad"), "{}", stderr(&o));
+    assert!(!out.exists());
+    std::fs::write(&log, text.replace("-1.6", "nan")).unwrap();
+    let o = run(&["identify", "--log", log.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("line 2: column q_arm_rad: `nan` is not finite"), "{}", stderr(&o));
+}
