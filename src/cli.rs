@@ -50,9 +50,10 @@ pub struct EvalArgs {
     /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// With --controller ik: design it on this config's [excavator] and [actuator]
-    /// (file or preset name) instead of the plant's own, as a model-based controller
-    /// whose model is wrong
+    /// The machine the controller assumes (file or preset name, e.g. an identify output)
+    /// instead of its own: ik is designed on its [excavator] and [actuator] (not the
+    /// plant's); a policy's IK view, speed scales and action map take its geometry, speeds
+    /// and deadband (not the trained machine's)
     #[arg(long, value_name = "FILE")]
     controller_machine: Option<PathBuf>,
     /// table: aligned text; json: one JSON document on stdout
@@ -103,6 +104,7 @@ pub enum Cmd {
   excavator-rl train --config td3_independent            the recommended setting, about 4 min
   excavator-rl train --config quick --seed 3 --out runs/q3
   excavator-rl train --config my.toml --set agent.gamma=0.9
+  excavator-rl train --config on_my_machine.toml --init td3_independent   a warm start
   excavator-rl train --resume runs/q3                    after Ctrl-C
   excavator-rl train --resume runs/q3 --total-steps 200000")]
     Train {
@@ -120,6 +122,12 @@ pub enum Cmd {
         /// Continue the interrupted run in DIR.
         #[arg(long, conflicts_with_all = ["config", "seed", "out", "force"])]
         resume: Option<PathBuf>,
+        /// Warm start a new run: from a run directory (its checkpoint's actor, critics and
+        /// Adam moments) or a policy file or shipped model name (the actor; fresh critics).
+        /// The observation must be the same; the replay buffer, step count and learning-rate
+        /// schedule start anew
+        #[arg(long, value_name = "MODEL_OR_RUN", conflicts_with = "resume")]
+        init: Option<PathBuf>,
         /// Start over in an --out directory that already holds a run (its files are replaced).
         #[arg(long)]
         force: bool,
@@ -325,11 +333,11 @@ impl Cli {
     /// Run the parsed command line.
     pub fn run(self) -> Result<(), Error> {
         match self.cmd {
-            Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads, quiet, log_every_s } => {
+            Cmd::Train { config, seed, out, resume, force, sets, total_steps, threads, quiet, log_every_s, init } => {
                 // the update splits into two independent halves: a third thread has nothing to do
                 let threads = threads.map_or(rl::cores().min(2), usize::from);
                 cmd::train::train(
-                    TrainOptions { config, seed, out, resume, force, total_steps, sets, threads },
+                    TrainOptions { config, seed, out, resume, force, total_steps, sets, threads, init },
                     cmd::train::Show { quiet, log_every_s },
                 )
             }

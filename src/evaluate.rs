@@ -66,12 +66,14 @@ pub fn evaluate(
             (c, Box::new(IkController::new(g)), "ik".to_string())
         }
     };
-    if a.controller_machine.is_some() && a.controller != ControllerKind::Ik {
-        return Err(Error::Input("--controller-machine designs the IK controller: give --controller ik".into()));
-    }
     // the machine the policy was trained on: on another, its IK view keeps that geometry and
-    // its action map that deadband (a controller keeps its nominal model)
-    let trained = (cfg.excavator.clone(), cfg.actuator.deadband);
+    // its action map that deadband (a controller keeps its nominal model), unless
+    // --controller-machine gives it another model (an identified machine)
+    let model = a.controller_machine.as_deref().map(Config::load).transpose()?;
+    let trained = match &model {
+        Some(m) => (m.excavator.clone(), m.actuator.deadband),
+        None => (cfg.excavator.clone(), cfg.actuator.deadband),
+    };
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own
         // observation and reward settings stay those it was trained with
@@ -129,12 +131,13 @@ pub fn evaluate(
     let mut env = setup::env(&cfg);
     env.set_assumed(trained.0, trained.1);
     let mut who = who;
-    if let Some(file) = &a.controller_machine {
-        // designed on another machine, run on this plant at the plant's control period
-        let m = Config::load(file)?;
-        let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
-        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor));
-        who = format!("ik designed on {}", file.display());
+    if let (Some(m), Some(file)) = (model, &a.controller_machine) {
+        who = format!("{who} assuming {}", file.display());
+        if a.controller == ControllerKind::Ik {
+            // designed on another machine, run on this plant at the plant's control period
+            let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
+            ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor));
+        }
     }
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());

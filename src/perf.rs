@@ -196,6 +196,7 @@ pub fn real_loop(config: &Path, steps: u64, threads: usize) -> Result<(f64, Phas
         total_steps: None,
         sets: vec![format!("train.total_steps={steps}")],
         threads,
+        init: None,
     };
     let done = run::train(&opts, &AtomicBool::new(false), &mut |_| Ok(()));
     let _ = std::fs::remove_dir_all(&parent);

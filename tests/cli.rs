@@ -70,8 +70,16 @@ fn ik_designed_on_another_machine() {
     let longer = ["--config", "robust_links_plus10"];
     let (truth, wrong) = (rmse(&longer), rmse(&[&nominal[..], &longer[..]].concat()));
     assert!(truth < 1.0 && wrong > 20.0, "true model {truth} cm, nominal model {wrong} cm");
-    let o = run(&["eval", "--traj", "linear_lv1", "--controller-machine", "td3_independent"]);
-    assert!(o.status.code() == Some(2) && stderr(&o).contains("give --controller ik"), "{}", stderr(&o));
+    // a policy assuming the machine it was trained on is the policy as it is; assuming the
+    // longer machine on it, its IK view and action map follow the truth
+    let policy = |args: &[&str]| {
+        let o = run(&[&["eval", "--traj", "linear_lv1", "--format", "json"][..], args].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        results(&json(&o))[0].1
+    };
+    assert_eq!(policy(&nominal), policy(&[]));
+    let assumed = policy(&[&longer[..], &["--controller-machine", "robust_links_plus10"][..]].concat());
+    assert!(assumed < policy(&longer), "assuming the true links {assumed} cm");
 }
 
 /// Sensors on the eval plant: the IK reference handed the truth knows their delay and

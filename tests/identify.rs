@@ -64,3 +64,34 @@ fn bad_logs_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("line 2: column q_arm_rad: `nan` is not finite"), "{}", stderr(&o));
 }
+
+/// `train --init`: from a run directory (its checkpoint) or a shipped model; the new run's
+/// config.toml records it; an observation that differs is refused naming it.
+#[test]
+fn warm_start_from_a_run_or_a_model() {
+    let dir = tmp("init");
+    let short = ["--set", "train.total_steps=600", "--set", "train.learning_starts=500", "--quiet"];
+    let train = |extra: &[&str]| run_in(&dir, &[&["train", "--config", "quick"][..], &short[..], extra].concat());
+    let o = train(&["--out", "a"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (init, out) in [("a", "b"), ("td3_independent", "c")] {
+        let o = train(&[
+            "--out",
+            out,
+            "--init",
+            init,
+            "--set",
+            "train.warmup=\"policy\"",
+            "--set",
+            "train.actor_hold_steps=50",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let cfg = std::fs::read_to_string(dir.join(out).join("config.toml")).unwrap();
+        assert!(cfg.starts_with(&format!("# warm start (train --init): {init}\n")), "{cfg}");
+    }
+    let o = train(&["--out", "d", "--init", "td3_independent", "--set", "env.obs.past_commands=2"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--init td3_independent: its [env.obs] differs"), "{}", stderr(&o));
+    let o = train(&["--out", "e", "--init", "no_such_dir_or_model"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

@@ -139,7 +139,8 @@ def evaluate(model=None, controller=None, traj="all", config=None, controller_ma
     """The per-path results of `excavator-rl eval --format json` (its `results` list): a policy
     file or shipped name (`model`; default the recommended shipped policy), or
     `controller="ik"`, along `traj` (a name, file or folder, or a list of them), optionally on
-    the machine of `config` (a file or preset name); `controller_machine`: the machine the IK
-    controller is designed on (`eval --controller-machine`)."""
+    the machine of `config` (a file or preset name); `controller_machine`: the machine the
+    controller assumes, the IK one designed on it, a policy's IK view and action map
+    (`eval --controller-machine`)."""
     trajs = [traj] if isinstance(traj, str) else list(traj)
     return json.loads(_core.evaluate(model, controller, trajs, config, controller_machine))

@@ -141,6 +141,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
                 total_steps: None,
                 sets: Vec::new(),
                 threads: 1, // the cores are used by `jobs` runs side by side
+                init: None,
             };
             run::train(&opts, stop, &mut |_| Ok(())).map(|Finished { metrics, wall_s, .. }| {
                 let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));

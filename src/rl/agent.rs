@@ -170,7 +170,18 @@ pub struct Agent {
     pub critics: Vec<Net>,
     /// Critic updates done.
     updates: u64,
+    /// Skip the actor's steps (and its target's); the critics' targets still follow. Set by
+    /// the trainer each step (`TrainParams::actor_hold_steps`), so not saved.
+    pub hold_actor: bool,
     scratch: Scratch,
+}
+
+/// What `Agent::warm_start` starts from.
+pub enum WarmStart {
+    /// A deployed policy: the actor only.
+    Policy(Mlp),
+    /// A training checkpoint's agent.
+    Agent(Box<Agent>),
 }
 
 /// Buffers of an update besides the networks' own.
@@ -211,6 +222,7 @@ impl Agent {
             actor,
             critics,
             updates: 0,
+            hold_actor: false,
             scratch,
             obs_dim,
             act_dim,
@@ -222,6 +234,53 @@ impl Agent {
     /// The policy to evaluate and deploy: the averaged actor θ̄ if on, else the online actor.
     pub fn policy(&self) -> &Mlp {
         self.actor_avg.as_ref().unwrap_or(&self.actor.online)
+    }
+
+    /// Warm start from another agent's networks (`from`: its actor, critics, their targets and
+    /// Adam moments) or, with only a policy, from that actor (online, target and average; the
+    /// critics keep their fresh initialisation). The update counter restarts, so the delayed
+    /// actor steps keep their phase. The shapes must match: the error says which does not.
+    pub fn warm_start(&mut self, from: WarmStart) -> Result<(), String> {
+        let same = |a: &Mlp, b: &Mlp, what: &str| {
+            if a.sizes == b.sizes && a.out_act == b.out_act {
+                Ok(())
+            } else {
+                Err(format!("its {what} is {:?}, this run's {:?}", b.sizes, a.sizes))
+            }
+        };
+        match from {
+            WarmStart::Policy(actor) => {
+                same(&self.actor.online, &actor, "actor")?;
+                self.actor.online = actor.clone();
+                self.actor.target = actor.clone();
+                if let Some(avg) = &mut self.actor_avg {
+                    *avg = actor;
+                }
+            }
+            WarmStart::Agent(other) => {
+                same(&self.actor.online, &other.actor.online, "actor")?;
+                if other.critics.len() != self.critics.len() {
+                    return Err(format!("it has {} critics, this run {}", other.critics.len(), self.critics.len()));
+                }
+                for (k, (c, o)) in self.critics.iter().zip(&other.critics).enumerate() {
+                    same(&c.online, &o.online, &format!("critic {}", k + 1))?;
+                }
+                let avg = other.actor_avg.clone().unwrap_or_else(|| other.actor.online.clone());
+                if let Some(a) = &mut self.actor_avg {
+                    *a = avg;
+                }
+                // weights and Adam moments; this run's learning rates and batch buffers
+                let take = |mine: &mut Net, theirs: &Net| {
+                    mine.online = theirs.online.clone();
+                    mine.target = theirs.target.clone();
+                    (mine.adam.m, mine.adam.v, mine.adam.t) =
+                        (theirs.adam.m.clone(), theirs.adam.v.clone(), theirs.adam.t);
+                };
+                take(&mut self.actor, &other.actor);
+                self.critics.iter_mut().zip(&other.critics).for_each(|(c, o)| take(c, o));
+            }
+        }
+        Ok(())
     }
 
     /// The deterministic (online) policy π(s) for one observation.
@@ -247,6 +306,7 @@ impl Agent {
         let (actor, critics, buf) = (&mut self.actor, &mut self.critics[..], &mut self.scratch);
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(p.delay());
+        let actor_steps = actor_due && !self.hold_actor;
 
         // a' = clip(π'(s') + clip(σ̃ε, -c, c), -1, 1)
         actor.ws_target.input_mut().copy_from(&b.next_obs);
@@ -267,7 +327,7 @@ impl Agent {
         let (loss, ()) = x.join(
             || x.sum(critics, |c| c.regress_to(&buf.y)),
             || {
-                if actor_due {
+                if actor_steps {
                     actor.ws.input_mut().copy_from(&b.obs);
                     actor.online.forward(&mut actor.ws);
                     if p.actor_smooth_temporal > 0.0 {
@@ -281,10 +341,15 @@ impl Agent {
         if !actor_due {
             return UpdateStats { critic_loss, actor_loss: None };
         }
+        let tau = p.tau as f32;
+        if !actor_steps {
+            x.each(critics, |c| c.polyak(tau));
+            return UpdateStats { critic_loss, actor_loss: None };
+        }
         // L_π = -mean Q_1(s, π(s)) + λ_T mean ||π(s) - π(s')||², through the updated Q_1
         let actor_loss = actor_step(actor, &critics[0].online, &b.obs, buf, p.actor_smooth_temporal as f32, x);
         // θ' ← θ' + τ(θ - θ') for every target, θ̄ ← θ̄ + τ̄(θ - θ̄): the actor's ‖ the critics'
-        let (tau, avg) = (p.tau as f32, &mut self.actor_avg);
+        let avg = &mut self.actor_avg;
         x.join(
             || {
                 if let Some(avg) = avg {

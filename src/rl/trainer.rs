@@ -27,8 +27,14 @@ pub struct TrainParams {
     pub checkpoint_every_steps: u64,
     /// Replay capacity, transitions.
     pub buffer_size: usize,
-    /// Uniform random actions before this many steps; updates start after it.
+    /// Uniform random actions before this many steps (`warmup`); updates start after it.
     pub learning_starts: u64,
+    /// What acts before `learning_starts`: uniform random actions, or the policy with its
+    /// exploration noise (a warm start, whose policy already knows the task).
+    pub warmup: Warmup,
+    /// Critic-only updates for this many steps after `learning_starts`, the actor held: a
+    /// warm start from a policy brings no critics, and fresh ones would steer it anywhere.
+    pub actor_hold_steps: u64,
     /// Gradient updates per environment step.
     pub updates_per_step: usize,
     /// The learner stores reward × reward_scale (logged returns stay unscaled). Keeps the
@@ -44,6 +50,14 @@ pub struct TrainParams {
     pub ou_theta: f64,
 }
 
+/// `TrainParams::warmup`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Warmup {
+    Random,
+    Policy,
+}
+
 impl Default for TrainParams {
     fn default() -> Self {
         Self {
@@ -53,6 +67,8 @@ impl Default for TrainParams {
             checkpoint_every_steps: 50_000,
             buffer_size: 1_000_000,
             learning_starts: 10_000,
+            warmup: Warmup::Random,
+            actor_hold_steps: 0,
             updates_per_step: 1,
             reward_scale: 1.0,
             exploration: NoiseKind::Gaussian,
@@ -172,7 +188,7 @@ impl<E: Env> Trainer<E> {
 
     /// One environment step plus `updates_per_step` updates once learning has started.
     pub fn step(&mut self) -> StepOutcome {
-        if self.step < self.params.learning_starts {
+        if self.step < self.params.learning_starts && self.params.warmup == Warmup::Random {
             self.action.iter_mut().for_each(|a| *a = self.rng.random_range(-1.0..=1.0));
         } else {
             self.agent.act(&self.obs, &mut self.action);
@@ -212,6 +228,7 @@ impl<E: Env> Trainer<E> {
             self.env.reset(self.rng.next_u64(), &mut self.obs);
         }
         if self.step >= self.params.learning_starts {
+            self.agent.hold_actor = self.step < self.params.learning_starts + self.params.actor_hold_steps;
             if self.params.lr_end_factor.is_some() {
                 self.agent.set_lr_factor(self.params.lr_factor_at(self.step));
             }

@@ -46,6 +46,9 @@ pub struct TrainOptions {
     pub sets: Vec<String>,
     /// Threads of the run's pool (`rl::with_threads`); results do not depend on it.
     pub threads: usize,
+    /// A new run's warm start: a run directory (its checkpoint's networks and Adam moments)
+    /// or a policy file or shipped model name (its actor).
+    pub init: Option<PathBuf>,
 }
 
 /// Where a run is, reported to the caller's callback every 64 steps.
@@ -114,7 +117,41 @@ fn open(opts: &TrainOptions) -> Result<dir::Opened, Error> {
     if let Some(s) = opts.seed {
         cfg.train.seed = s;
     }
-    dir::start(cfg, path, opts.out.clone(), opts.force)
+    let mut opened = dir::start(cfg, path, opts.out.clone(), opts.force)?;
+    if let Some(init) = &opts.init {
+        warm_start(&mut opened, init)?;
+    }
+    Ok(opened)
+}
+
+/// Start `run`'s agent from `init` (`TrainOptions::init`); its config.toml records it.
+fn warm_start(run: &mut dir::Opened, init: &Path) -> Result<(), Error> {
+    use crate::rl::agent::WarmStart;
+    let (from, obs) = if init.is_dir() {
+        let ck = init.join("checkpoint.safetensors");
+        if !ck.exists() {
+            return Err(Error::Input(format!("--init {}: a directory without checkpoint.safetensors", init.display())));
+        }
+        let (cfg, t, _) = checkpoint::load(&ck)?;
+        (WarmStart::Agent(Box::new(t.agent)), cfg.env.obs)
+    } else {
+        let p = policy::load_policy(init)?;
+        (WarmStart::Policy(p.actor), p.config.env.obs)
+    };
+    if obs != run.cfg.env.obs {
+        return Err(Error::Input(format!(
+            "--init {}: its [env.obs] differs from this config's: a warm start needs the same observation",
+            init.display()
+        )));
+    }
+    run.trainer.agent.warm_start(from).map_err(|e| Error::Input(format!("--init {}: {e}", init.display())))?;
+    let path = run.dir.join("config.toml");
+    let text = format!(
+        "# warm start (train --init): {}\n{}",
+        crate::limits::quote(&init.display().to_string()),
+        run.cfg.to_toml()
+    );
+    crate::files::write_atomic(&path, text.as_bytes()).map_err(|e| Error::io("write", &path, e))
 }
 
 /// A run in progress: its directory, config, trainer and bookkeeping.

@@ -350,3 +350,51 @@ fn rows_that_read_newly_written_slots_are_changed() {
     let changed: Vec<usize> = (0..10).filter(|&i| rb.changed_since(i, 0, 2)).collect();
     assert_eq!(changed, vec![0, 8, 9]);
 }
+
+/// A warm start from a policy takes its actor everywhere (online, target, average) and keeps
+/// fresh critics; from an agent it takes the critics and their Adam moments too. A held
+/// actor stays put over updates while the critics and their targets move; shapes that differ
+/// are refused by name.
+#[test]
+fn warm_start_and_held_actor() {
+    let p = AgentParams { actor_average_tau: 0.01, ..tiny(Algo::Td3) };
+    let mut rb = Replay::new(8, 2, 1, 1);
+    for i in 0..8 {
+        let x = i as f32 / 8.0;
+        rb.push(&[x, -x], &[0.5 - x], &[x], &[x, 0.1], false, false);
+    }
+    let train = || {
+        let (mut ag, mut l) = agent(p.clone(), 2, 1, 1, 1, 2);
+        for _ in 0..6 {
+            l.update(&mut ag, &rb, None);
+        }
+        ag
+    };
+    let trained = train();
+    let (mut fresh, _) = agent(p.clone(), 2, 1, 1, 7, 2);
+    let critic0 = fresh.critics[0].online.params.clone();
+    fresh.warm_start(WarmStart::Policy(trained.policy().clone())).unwrap();
+    assert_eq!(fresh.actor.online, *trained.policy());
+    assert_eq!(fresh.actor.target, *trained.policy());
+    assert_eq!(fresh.policy(), trained.policy());
+    assert_eq!(fresh.critics[0].online.params, critic0, "a policy brings no critics");
+
+    let (mut whole, mut l2) = agent(p.clone(), 2, 1, 1, 7, 2);
+    whole.warm_start(WarmStart::Agent(Box::new(train()))).unwrap();
+    assert_eq!(whole.critics[1].online, trained.critics[1].online);
+    assert_eq!(whole.critics[1].adam.m, trained.critics[1].adam.m);
+    whole.hold_actor = true;
+    let (actor, target, critic) =
+        (whole.actor.online.clone(), whole.critics[0].target.clone(), whole.critics[0].online.clone());
+    for _ in 0..4 {
+        l2.update(&mut whole, &rb, None);
+    }
+    assert_eq!(whole.actor.online, actor, "held");
+    assert_eq!(*whole.policy(), *trained.policy(), "the average too");
+    assert_ne!(whole.critics[0].online, critic);
+    assert_ne!(whole.critics[0].target, target, "the critics' targets follow");
+
+    let (mut wide, _) = agent(AgentParams { actor_hidden: vec![16], ..p }, 2, 1, 1, 7, 2);
+    let err = wide.warm_start(WarmStart::Policy(trained.policy().clone())).unwrap_err();
+    assert!(err.contains("actor is [2, 8, 1]"), "{err}");
+}
