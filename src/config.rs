@@ -68,10 +68,11 @@ pub const PRESETS: [(&str, &str); 17] = [
 ];
 
 /// The machine presets of configs/machines/, found as `NAME` or `machines/NAME`.
-pub const MACHINES: [(&str, &str); 3] = [
+pub const MACHINES: [(&str, &str); 4] = [
     ("worn", include_str!("../configs/machines/worn.toml")),
     ("lively", include_str!("../configs/machines/lively.toml")),
     ("long_arm", include_str!("../configs/machines/long_arm.toml")),
+    ("heavy_hydraulic", include_str!("../configs/machines/heavy_hydraulic.toml")),
 ];
 
 /// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) with

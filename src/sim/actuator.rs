@@ -8,6 +8,8 @@
 //! The deadband models the spool overlap of the main valve: |u| ≤ δ gives no flow, beyond it
 //! the flow rises so that |u| = 1 still gives full speed: u' = sign(u)((|u| - δ)/(1 - δ))^k,
 //! k = 1 (linear) unless `valve_exponent` says otherwise.
+//! Opt-in effects outside that first-order class act on v* before the dead time: the boom's
+//! load dependence (its speed against its reach) and one pump's flow shared by the joints.
 //! The lag is discretised exactly for a piecewise-constant input: v ← v + α(v* - v),
 //! α = 1 - exp(-h/τ). The dead time is a ring buffer of `round(T_d/h)` sub-steps.
 
@@ -33,6 +35,20 @@ pub struct ActuatorParams {
     /// ((|u| - δ)/(1 - δ))^k of its limit (1: the linear ramp). Main valves with metering
     /// notches meter finely near the deadband (k about 1.5-2: an engineering estimate).
     pub valve_exponent: f64,
+    /// Opt-in flow sharing: the pump's supply, L/min (0: unlimited). Joint j draws
+    /// Q_j·|v*_j|/v_max_j; when the draws exceed the supply, every joint's speed target is
+    /// scaled by supply/Σ draws (no priority). A 22 t machine's two pumps give about 2 x 215
+    /// L/min (spec sheets of the class).
+    pub pump_flow_l_min: f64,
+    /// Q_j: the flow each joint draws at full speed (swing, boom, arm, bucket), L/min. An
+    /// engineering estimate for a 22 t machine: cylinder area x stroke speed at the default
+    /// speed limits (boom 2 x ø120 mm, arm ø140, bucket ø120; the swing motor about 200).
+    pub joint_flow_l_min: [f64; N_JOINTS],
+    /// Opt-in load dependence of the boom: raising slows and lowering speeds up by this
+    /// fraction times ρ, the bucket pivot's horizontal reach from the boom foot over L_boom +
+    /// L_arm (the gravity moment grows with it): v_raise·(1 - βρ), v_lower·(1 + βρ). About 0.2
+    /// with a full bucket on a pressure-limited pump: an engineering estimate.
+    pub boom_load_factor: f64,
 }
 
 impl ActuatorParams {
@@ -47,6 +63,16 @@ impl ActuatorParams {
         non_negative(self.lag_s, "actuator.lag_s")?;
         non_negative(self.swing_lag_s, "actuator.swing_lag_s")?;
         count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")?;
+        non_negative(self.pump_flow_l_min, "actuator.pump_flow_l_min")?;
+        for q in self.joint_flow_l_min {
+            crate::limits::positive(q, "actuator.joint_flow_l_min")?;
+        }
+        let b = self.boom_load_factor;
+        check(
+            (0.0..=0.9).contains(&b),
+            "actuator.boom_load_factor",
+            format!("must be in [0, 0.9], got {}", crate::limits::num(b)),
+        )?;
         let k = self.valve_exponent;
         check(
             (0.25..=4.0).contains(&k),
@@ -58,7 +84,17 @@ impl ActuatorParams {
 
 impl Default for ActuatorParams {
     fn default() -> Self {
-        Self { deadband: 0.05, dead_time_s: 0.15, lag_s: 0.15, swing_lag_s: 0.3, substeps: 10, valve_exponent: 1.0 }
+        Self {
+            deadband: 0.05,
+            dead_time_s: 0.15,
+            lag_s: 0.15,
+            swing_lag_s: 0.3,
+            substeps: 10,
+            valve_exponent: 1.0,
+            pump_flow_l_min: 0.0,
+            joint_flow_l_min: [200.0, 400.0, 420.0, 310.0],
+            boom_load_factor: 0.0,
+        }
     }
 }
 
@@ -79,6 +115,14 @@ pub struct Hydraulics {
     deadband: f64,
     /// Valve curve exponent k (`ActuatorParams::valve_exponent`).
     valve_exponent: f64,
+    /// Pump supply and the joints' full-speed draws, L/min (0 supply: unlimited).
+    #[serde(default)]
+    pump_flow_l_min: f64,
+    #[serde(default)]
+    joint_flow_l_min: [f64; N_JOINTS],
+    /// β of `ActuatorParams::boom_load_factor`, and L_boom, L_arm for ρ, m.
+    #[serde(default)]
+    boom_load: (f64, f64, f64),
     /// Sub-step h, s.
     h: f64,
     /// Delay line of speed targets, one slot per sub-step; `head` is the oldest.
@@ -101,6 +145,9 @@ impl Hydraulics {
             alpha,
             deadband: act.deadband,
             valve_exponent: act.valve_exponent,
+            pump_flow_l_min: act.pump_flow_l_min,
+            joint_flow_l_min: act.joint_flow_l_min,
+            boom_load: (act.boom_load_factor, exc.boom_m, exc.arm_m),
             h,
             delay: vec![[0.0; N_JOINTS]; n_delay],
             head: 0,
@@ -124,7 +171,11 @@ impl Hydraulics {
             && self.h > 0.0
             && self.h.is_finite()
             && (0.0..1.0).contains(&self.deadband)
-            && (0.25..=4.0).contains(&self.valve_exponent);
+            && (0.25..=4.0).contains(&self.valve_exponent)
+            && self.pump_flow_l_min >= 0.0
+            && (self.pump_flow_l_min == 0.0 || self.joint_flow_l_min.iter().all(|q| *q > 0.0))
+            && (0.0..=0.9).contains(&self.boom_load.0)
+            && (self.boom_load.0 == 0.0 || (self.boom_load.1 > 0.0 && self.boom_load.2 > 0.0));
         if !(limits_ok && ranges_ok && params_ok) {
             return Some("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
         }
@@ -159,7 +210,7 @@ impl Hydraulics {
 
     /// Advance one control period holding the commands `u` (normalised, clipped to [-1, 1]).
     pub fn step(&mut self, u: &[f64; N_JOINTS], substeps: usize) {
-        let target: [f64; N_JOINTS] = std::array::from_fn(|j| self.speed_target(j, u[j]));
+        let target = self.shared(std::array::from_fn(|j| self.speed_target(j, u[j])));
         // the state in locals over the sub-steps (kept in registers), and the swing's missing
         // range as ±∞ (clamping to it changes nothing), so that the four joints run as one
         // vector loop; the swing is wrapped after it
@@ -189,6 +240,33 @@ impl Hydraulics {
             q[0] = wrap_angle(q[0]);
         }
         (self.q, self.v) = (q, v);
+    }
+
+    /// The speed targets after the opt-in effects beyond the first-order model: the boom's
+    /// load dependence, then the pump's flow shared among the joints. Neutral: unchanged.
+    fn shared(&self, mut target: [f64; N_JOINTS]) -> [f64; N_JOINTS] {
+        let (beta, l_boom, l_arm) = self.boom_load;
+        if beta != 0.0 {
+            // ρ = (L_b cos θ_b + L_a cos(θ_b + θ_a)) / (L_b + L_a), the reach the moment grows with
+            let reach = l_boom * self.q[1].cos() + l_arm * (self.q[1] + self.q[2]).cos();
+            let rho = (reach / (l_boom + l_arm)).clamp(0.0, 1.0);
+            target[1] *= if target[1] > 0.0 { 1.0 - beta * rho } else { 1.0 + beta * rho };
+        }
+        if self.pump_flow_l_min > 0.0 {
+            // Σ_j Q_j |v*_j| / v_max_j against the supply
+            let draw: f64 = (0..N_JOINTS)
+                .map(|j| {
+                    let (pos, neg) = self.v_max[j];
+                    let full = if target[j] > 0.0 { pos } else { neg };
+                    if full > 0.0 { self.joint_flow_l_min[j] * target[j].abs() / full } else { 0.0 }
+                })
+                .sum();
+            if draw > self.pump_flow_l_min {
+                let share = self.pump_flow_l_min / draw;
+                target.iter_mut().for_each(|t| *t *= share);
+            }
+        }
+        target
     }
 
     /// Sub-step length h, s.
@@ -372,8 +450,9 @@ mod tests {
         assert!((v[0] - exc.swing_speed_rad_s).abs() < 1e-5 && v[2] == 0.0, "{v:?}");
     }
 
-    /// With every new effect at its neutral value (valve exponent 1, speed ratios 1) the
-    /// machine steps bit for bit as without the keys, for any commands.
+    /// With every new effect at its neutral value (valve exponent 1, speed ratios 1, no pump
+    /// limit whatever the joints' flows, no load dependence) the machine steps bit for bit as
+    /// without the keys, for any commands.
     #[test]
     fn neutral_effects_are_bit_identical() {
         use rand::{Rng, SeedableRng};
@@ -384,7 +463,17 @@ mod tests {
         let act = ActuatorParams::default();
         let (mut a, mut b) = (
             Hydraulics::new(&base, &act, DT),
-            Hydraulics::new(&neutral, &ActuatorParams { valve_exponent: 1.0, ..act.clone() }, DT),
+            Hydraulics::new(
+                &neutral,
+                &ActuatorParams {
+                    valve_exponent: 1.0,
+                    pump_flow_l_min: 0.0,
+                    boom_load_factor: 0.0,
+                    joint_flow_l_min: [1.0; N_JOINTS],
+                    ..act.clone()
+                },
+                DT,
+            ),
         );
         a.reset([0.0, 0.0, -1.5, 0.0]);
         b.reset([0.0, 0.0, -1.5, 0.0]);
@@ -398,5 +487,53 @@ mod tests {
                 assert_eq!(a.speed_target(j, x).to_bits(), b.speed_target(j, x).to_bits());
             }
         }
+    }
+
+    /// Flow sharing: one joint at full speed draws less than the pump gives and moves as with
+    /// no limit; boom and arm together draw 820 of 500 L/min and both move at 500/820 of
+    /// their unlimited speeds all along the response (the lag is linear).
+    #[test]
+    fn flow_sharing_slows_the_joints_together() {
+        let exc = ExcavatorParams::default();
+        let speeds = |pump: f64, u: [f64; N_JOINTS]| {
+            let act = ActuatorParams { pump_flow_l_min: pump, ..Default::default() };
+            let mut h = Hydraulics::new(&exc, &act, DT);
+            h.reset([0.0, -0.3, -2.2, -0.3]);
+            (0..20)
+                .map(|_| {
+                    h.step(&u, 10);
+                    h.v
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(speeds(500.0, [0.0, 1.0, 0.0, 0.0]), speeds(0.0, [0.0, 1.0, 0.0, 0.0]));
+        let share = 500.0 / 820.0;
+        let both = [0.0, 1.0, 1.0, 0.0];
+        for (v, free) in speeds(500.0, both).iter().zip(speeds(0.0, both)) {
+            for j in [1, 2] {
+                assert!((v[j] - share * free[j]).abs() <= 1e-12 * free[j].abs(), "{v:?} vs {free:?}");
+            }
+        }
+        assert!(speeds(0.0, both)[19][1] > 0.47, "the free boom is near its speed limit");
+    }
+
+    /// Load dependence: with the arm out horizontally (ρ near 1) the boom raises 20 % slower
+    /// and lowers 20 % faster; folded in (ρ = 0.28 here) by less.
+    #[test]
+    fn boom_speed_depends_on_the_reach() {
+        let exc = ExcavatorParams::default();
+        let act = ActuatorParams { boom_load_factor: 0.2, dead_time_s: 0.0, lag_s: 0.0, ..Default::default() };
+        let first_speed = |q: [f64; N_JOINTS], u: f64| {
+            let mut h = Hydraulics::new(&exc, &act, DT);
+            h.reset(q);
+            h.step(&[0.0, u, 0.0, 0.0], 1);
+            h.v[1]
+        };
+        let out = [0.0, 0.0, -0.7, 0.0]; // ρ = (5.7 + 2.9 cos 0.7) / 8.6
+        let rho = (5.7 + 2.9 * 0.7f64.cos()) / 8.6;
+        assert!((first_speed(out, 1.0) - (1.0 - 0.2 * rho) * exc.boom_raise_speed_rad_s).abs() < 1e-12);
+        assert!((first_speed(out, -1.0) + (1.0 + 0.2 * rho) * exc.boom_lower_speed_rad_s).abs() < 1e-12);
+        let folded = [0.0, 1.0, -2.6, 0.0];
+        assert!(first_speed(folded, 1.0) > first_speed(out, 1.0));
     }
 }
