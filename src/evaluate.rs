@@ -71,8 +71,8 @@ pub fn evaluate(
     // --controller-machine gives it another model (an identified machine)
     let model = a.controller_machine.as_deref().map(Config::load).transpose()?;
     let trained = match &model {
-        Some(m) => (m.excavator.clone(), m.actuator.clone()),
-        None => (cfg.excavator.clone(), cfg.actuator.clone()),
+        Some(m) => (m.excavator.clone(), m.actuator.deadband),
+        None => (cfg.excavator.clone(), cfg.actuator.deadband),
     };
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own

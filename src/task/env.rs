@@ -110,10 +110,9 @@ pub struct ExcavatorEnv {
     randomize: RandomizeParams,
     /// What the controller side assumes of the machine when it is not the configured one
     /// (`set_assumed`: a policy evaluated on another machine than it was trained for): the
-    /// geometry of the `joint_target` feature's IK, the deadband the action map inverts and
-    /// the timing `machine_timing` shows. None: the configured machine's geometry and
-    /// deadband, never a randomised episode's variant, and the episode machine's own timing.
-    assumed: Option<(ExcavatorParams, ActuatorParams)>,
+    /// geometry of the `joint_target` feature's IK and the deadband the action map inverts.
+    /// None: the configured machine's, never a randomised episode's variant.
+    assumed: Option<(ExcavatorParams, f64)>,
     target: Target,
     /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
     /// target, and the states between (the target's next ones, oldest first); the target
@@ -181,8 +180,8 @@ impl ExcavatorEnv {
 
     /// The geometry the IK view and the deadband the action map assume (default: the
     /// configured machine's).
-    pub fn set_assumed(&mut self, geometry: ExcavatorParams, actuator: ActuatorParams) {
-        self.assumed = Some((geometry, actuator));
+    pub fn set_assumed(&mut self, geometry: ExcavatorParams, deadband: f64) {
+        self.assumed = Some((geometry, deadband));
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -323,7 +322,7 @@ impl ExcavatorEnv {
     /// Deadband δ the action map inverts (0 without `deadband_compensation`).
     fn compensated_deadband(&self) -> f64 {
         // the configured machine's, never a randomised episode's variant
-        let assumed = self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1.deadband);
+        let assumed = self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1);
         if self.params.deadband_compensation { assumed } else { 0.0 }
     }
 
@@ -352,7 +351,6 @@ impl ExcavatorEnv {
             action: &self.action,
             past: &self.past,
             model: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
-            timing: self.assumed.as_ref().map_or(&self.machine.actuator, |a| &a.1),
         };
         self.params.obs.write(&view, obs);
     }

@@ -7,7 +7,7 @@
 
 use super::terms::TermErrors;
 use crate::sim::kinematics::wrap_angle;
-use crate::sim::{ActuatorParams, ExcavatorParams, N_JOINTS, Reading};
+use crate::sim::{ExcavatorParams, N_JOINTS, Reading};
 use nalgebra::Vector3;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::f64::consts::PI;
@@ -20,8 +20,6 @@ pub const ANGLE_SCALE_RAD: f64 = PI;
 pub const VEL_SCALE_M_S: f64 = 0.5;
 /// Observation scale of the tip error P̂ - P, m: finer than `POS_SCALE_M` (1 cm → 0.02).
 pub const ERR_SCALE_M: f64 = 0.5;
-/// Scale of the machine's dead time and lags, s.
-pub const TIMING_SCALE_S: f64 = 0.5;
 
 /// The `[env.obs]` config section.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -131,9 +129,6 @@ pub struct View<'a> {
     /// The machine the controller side assumes: the joint-space view's IK geometry and the
     /// speed limits that scale the joint speeds (never a randomised episode's variant).
     pub model: &'a ExcavatorParams,
-    /// The actuator whose timing `machine_timing` shows: the assumed machine's, or in
-    /// training the episode's own (a randomised draw included).
-    pub timing: &'a ActuatorParams,
 }
 
 /// One feature of the observation.
@@ -155,7 +150,7 @@ fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
 }
 
 /// Every feature there is, in the order of the recommended preset's observation.
-pub const FEATURES: [Feature; 14] = [
+pub const FEATURES: [Feature; 13] = [
     Feature {
         name: "tip",
         doc: "bucket tip position P (x, y, z) / scale",
@@ -291,19 +286,6 @@ pub const FEATURES: [Feature; 14] = [
         scale: |_| Some(ERR_SCALE_M),
         write: |v, _, o| put(o, (v.preview - v.target).iter().map(|x| x / ERR_SCALE_M)),
     },
-    Feature {
-        name: "machine_timing",
-        doc: "the machine's dead time, lag and swing lag / scale: in training the episode's \
-              own (randomised ones included), in evaluation those of the machine the policy \
-              assumes (`eval --controller-machine`, e.g. an identified one)",
-        unit: "s",
-        width: |_| 3,
-        scale: |_| Some(TIMING_SCALE_S),
-        write: |v, _, o| {
-            let t = v.timing;
-            put(o, [t.dead_time_s, t.lag_s, t.swing_lag_s].map(|x| x / TIMING_SCALE_S))
-        },
-    },
 ];
 
 /// The feature table of docs/config.md (a Markdown table, at the default settings).
@@ -404,7 +386,7 @@ mod tests {
         let p = e.params.obs.clone();
         let layout = p.layout();
         assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
-        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3 + 3);
+        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3);
         let mut obs = vec![f32::NAN; p.obs_dim()];
         let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
         e.reset_to(q, tgt, &mut obs);
@@ -424,26 +406,6 @@ mod tests {
             assert!(part.iter().any(|&v| v != 0.0), "{} is all zeros here", entry.name);
             k += entry.width;
         }
-    }
-
-    /// `machine_timing` shows a randomised episode's own dead time and lags in training, and
-    /// the assumed machine's once one is set (evaluation).
-    #[test]
-    fn machine_timing_is_the_episodes_or_the_assumed_machines() {
-        use crate::rl::env::Env;
-        use crate::sim::RandomizeParams;
-        let r = RandomizeParams { dead_time_factor: [1.5, 2.5], lag_factor: [0.5, 0.9], ..Default::default() };
-        let mut e = env(&["machine_timing"]).with_randomize(r);
-        let mut obs = vec![0.0f32; 20];
-        e.reset(3, &mut obs);
-        let act = e.machine().actuator.clone();
-        assert!(act.dead_time_s > 0.2 && act.lag_s < 0.15, "a drawn machine: {act:?}");
-        let want = [act.dead_time_s, act.lag_s, act.swing_lag_s].map(|x| (x / TIMING_SCALE_S) as f32);
-        assert_eq!(&obs[17..20], &want[..]);
-        let assumed = ActuatorParams { dead_time_s: 0.4, lag_s: 0.2, swing_lag_s: 0.35, ..act };
-        e.set_assumed(ExcavatorParams::default(), assumed);
-        e.reset(4, &mut obs);
-        assert_eq!(&obs[17..20], &[0.8f32, 0.4, 0.7][..]);
     }
 
     #[test]
@@ -506,7 +468,7 @@ mod tests {
         assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
         // an IK that assumes another geometry sees an error where there is none
         let mut e2 = e.clone();
-        e2.set_assumed(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() }, e.machine().actuator.clone());
+        e2.set_assumed(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() }, e.machine().actuator.deadband);
         e2.reset_to(q, target, &mut obs);
         assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
         // the boom 5 mrad low and the target moving at 0.3 m/s along -y
