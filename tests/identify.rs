@@ -92,6 +92,13 @@ fn warm_start_from_a_run_or_a_model() {
     let o = train(&["--out", "d", "--init", "td3_independent", "--set", "env.obs.past_commands=2"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--init td3_independent: its [env.obs] differs"), "{}", stderr(&o));
+    assert!(!dir.join("d").exists(), "a refused warm start claims no run directory");
     let o = train(&["--out", "e", "--init", "no_such_dir_or_model"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!dir.join("e").exists());
+    // networks that do not fit: refused before --force replaces the run already there
+    let o = train(&["--out", "b", "--force", "--init", "a", "--set", "agent.actor_hidden=[16]"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--init a: its actor is"), "{}", stderr(&o));
+    assert!(dir.join("b/final.safetensors").exists(), "the run in b is kept");
 }

@@ -236,7 +236,7 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
     let n_min = best.iter().map(|b| b.n).min().unwrap_or(1);
     let shared_interval = interval(&profiles[0], &joint_cost, joint_cost(shared), n_min);
 
-    let links = if log.has_tip() { Some(fit_links(log, holdout_from, &mut exc)?) } else { None };
+    let links = if log.has_tip() { Some(fit_links(file, log, holdout_from, &mut exc)?) } else { None };
     Ok(Report {
         rows,
         segments: log.segments.len(),
@@ -276,12 +276,12 @@ fn holdout_rmse(data: &JointData, fit: &Fit) -> (f64, f64) {
 }
 
 /// Fit the links on the fit rows and score them on the held-out rows; sets them in `exc`.
-fn fit_links(log: &Log, holdout_from: usize, exc: &mut ExcavatorParams) -> Result<LinksReport, Error> {
+fn fit_links(file: &str, log: &Log, holdout_from: usize, exc: &mut ExcavatorParams) -> Result<LinksReport, Error> {
     let q: Vec<[f64; N_JOINTS]> = log.segments.iter().flat_map(|s| s.q.iter().copied()).collect();
     let tip: Vec<[f64; 3]> = log.segments.iter().flat_map(|s| s.tip.iter().copied()).collect();
     let cut = holdout_from.min(q.len());
     let (x, se, fit_rmse_m) = fit::links(&q[..cut], &tip[..cut])
-        .ok_or_else(|| Error::Input("the log's joint angles do not vary enough to tell the link lengths".into()))?;
+        .ok_or_else(|| Error::Input(format!("{file}: the joint angles do not vary enough to tell the link lengths")))?;
     *exc = ExcavatorParams {
         boom_foot_x_m: x[0],
         boom_foot_z_m: x[1],

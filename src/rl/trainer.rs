@@ -337,12 +337,14 @@ mod tests {
                     (before, evaluate_return(&mut t.agent, &mut env, 20, 1000))
                 })
                 .collect();
-            eprintln!("{algo:?}: (before, after) {runs:?}");
             runs.sort_by(|a, b| a.1.total_cmp(&b.1));
             let (before, after) = runs[1];
             // mean start distance ≈ 0.75 over 50 steps; a policy moving straight at full speed
             // scores about -9, doing nothing about -38
-            assert!(after > -14.0 && after > before + 10.0, "{algo:?}: median {before} -> {after}");
+            assert!(
+                after > -14.0 && after > before + 10.0,
+                "{algo:?}: median {before} -> {after}, (before, after) {runs:?}"
+            );
         }
     }
 }

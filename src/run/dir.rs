@@ -5,6 +5,7 @@ use super::progress;
 use crate::config::Config;
 use crate::error::Error;
 use crate::rl::Trainer;
+use crate::rl::agent::WarmStart;
 use crate::setup;
 use crate::store::checkpoint::{self, RunState};
 use crate::task::env::ExcavatorEnv;
@@ -61,9 +62,23 @@ pub struct Opened {
     pub lock: std::fs::File,
 }
 
+/// A new run's warm start (`train --init`): what it starts from, and where that came from
+/// (recorded at the top of config.toml).
+pub struct Init {
+    pub from: WarmStart,
+    pub source: PathBuf,
+}
+
 /// A new run directory for `cfg` (config.toml and the progress header written): `out`, or
-/// `runs/<config stem>-s<seed>`. One that holds a run is refused unless `force`.
-pub fn start(cfg: Config, config_path: &Path, out: Option<PathBuf>, force: bool) -> Result<Opened, Error> {
+/// `runs/<config stem>-s<seed>`. One that holds a run is refused unless `force`; a warm start
+/// that does not fit the config's networks is refused before any file of it is replaced.
+pub fn start(
+    cfg: Config,
+    config_path: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+    init: Option<Init>,
+) -> Result<Opened, Error> {
     setup::check_memory(&cfg, 1, &config_path.display().to_string())?;
     let stem = config_path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
     let dir = out.unwrap_or_else(|| PathBuf::from(format!("runs/{stem}-s{}", cfg.train.seed)));
@@ -78,12 +93,20 @@ pub fn start(cfg: Config, config_path: &Path, out: Option<PathBuf>, force: bool)
         };
         return Err(Error::Input(format!("{d}: already holds a run ({}); {how}", existing.join(", "))));
     }
+    let mut trainer = setup::trainer(&cfg);
+    let mut header = String::new();
+    if let Some(Init { from, source }) = init {
+        let src = source.display().to_string();
+        trainer.agent.warm_start(from).map_err(|e| Error::Input(format!("--init {src}: {e}")))?;
+        header = format!("# warm start (train --init): {}\n", crate::limits::quote(&src));
+    }
     for f in existing {
         let p = dir.join(f);
         std::fs::remove_file(&p).map_err(|e| Error::io("remove", &p, e))?;
     }
     let cfg_path = dir.join("config.toml");
-    crate::files::write_atomic(&cfg_path, cfg.to_toml().as_bytes()).map_err(|e| Error::io("write", &cfg_path, e))?;
+    let text = header + &cfg.to_toml();
+    crate::files::write_atomic(&cfg_path, text.as_bytes()).map_err(|e| Error::io("write", &cfg_path, e))?;
     let prog = dir.join("progress.csv");
     crate::files::write_atomic(&prog, progress::header().as_bytes()).map_err(|e| Error::io("write", &prog, e))?;
     let state = RunState {
@@ -92,7 +115,6 @@ pub fn start(cfg: Config, config_path: &Path, out: Option<PathBuf>, force: bool)
         next_eval_step: cfg.train.eval_every_steps,
         next_checkpoint_step: cfg.train.checkpoint_every_steps,
     };
-    let trainer = setup::trainer(&cfg);
     Ok(Opened { cfg, trainer, state, dir, lock })
 }
 

@@ -117,15 +117,14 @@ fn open(opts: &TrainOptions) -> Result<dir::Opened, Error> {
     if let Some(s) = opts.seed {
         cfg.train.seed = s;
     }
-    let mut opened = dir::start(cfg, path, opts.out.clone(), opts.force)?;
-    if let Some(init) = &opts.init {
-        warm_start(&mut opened, init)?;
-    }
-    Ok(opened)
+    // the warm start is read and checked before the run directory is touched
+    let init = opts.init.as_deref().map(|p| warm_start(p, &cfg)).transpose()?;
+    dir::start(cfg, path, opts.out.clone(), opts.force, init)
 }
 
-/// Start `run`'s agent from `init` (`TrainOptions::init`); its config.toml records it.
-fn warm_start(run: &mut dir::Opened, init: &Path) -> Result<(), Error> {
+/// What `init` (`TrainOptions::init`) starts a run of `cfg` from: a run directory's agent or
+/// a policy's actor, with the same observation as `cfg`.
+fn warm_start(init: &Path, cfg: &Config) -> Result<dir::Init, Error> {
     use crate::rl::agent::WarmStart;
     let (from, obs) = if init.is_dir() {
         let ck = init.join("checkpoint.safetensors");
@@ -138,20 +137,13 @@ fn warm_start(run: &mut dir::Opened, init: &Path) -> Result<(), Error> {
         let p = policy::load_policy(init)?;
         (WarmStart::Policy(p.actor), p.config.env.obs)
     };
-    if obs != run.cfg.env.obs {
+    if obs != cfg.env.obs {
         return Err(Error::Input(format!(
             "--init {}: its [env.obs] differs from this config's: a warm start needs the same observation",
             init.display()
         )));
     }
-    run.trainer.agent.warm_start(from).map_err(|e| Error::Input(format!("--init {}: {e}", init.display())))?;
-    let path = run.dir.join("config.toml");
-    let text = format!(
-        "# warm start (train --init): {}\n{}",
-        crate::limits::quote(&init.display().to_string()),
-        run.cfg.to_toml()
-    );
-    crate::files::write_atomic(&path, text.as_bytes()).map_err(|e| Error::io("write", &path, e))
+    Ok(dir::Init { from, source: init.to_path_buf() })
 }
 
 /// A run in progress: its directory, config, trainer and bookkeeping.
