@@ -111,6 +111,13 @@ fn escape_controls(s: &str, keep_lines: bool) -> String {
     out
 }
 
+/// A CSV field of column `col` as a finite number, or why it is not one (for a message
+/// that adds the file and line).
+pub fn finite_field(field: &str, col: &str) -> Result<f64, String> {
+    let x: f64 = field.parse().map_err(|_| format!("column {col}: `{}` is not a number", quote(field)))?;
+    if x.is_finite() { Ok(x) } else { Err(format!("column {col}: `{}` is not finite", quote(field))) }
+}
+
 /// A short excerpt of `s` for a message: its first characters, marked when cut.
 pub fn quote(s: &str) -> String {
     let escaped = escape_controls(s, false);

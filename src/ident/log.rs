@@ -101,14 +101,7 @@ impl Log {
             rows += 1;
             let num = |name: &str, i: usize| -> Result<f64, Error> {
                 let field = rec.get(i).ok_or_else(|| bad(line, format!("column {name} is missing")))?;
-                let x: f64 = field
-                    .parse()
-                    .map_err(|_| bad(line, format!("column {name}: `{}` is not a number", quote(field))))?;
-                if x.is_finite() {
-                    Ok(x)
-                } else {
-                    Err(bad(line, format!("column {name}: `{}` is not finite", quote(field))))
-                }
+                limits::finite_field(field, name).map_err(|r| bad(line, r))
             };
             let t = num(TIME, cols.t)?;
             let mut u = [0.0; N_JOINTS];

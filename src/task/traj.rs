@@ -62,13 +62,7 @@ impl Trajectory {
             }
             let mut v = [0.0; 4];
             for (i, (field, col)) in rec.iter().zip(["t", "x", "y", "z"]).enumerate() {
-                let x: f64 = field
-                    .parse()
-                    .map_err(|_| bad(line, format!("column {col}: `{}` is not a number", quote(field))))?;
-                if !x.is_finite() {
-                    return Err(bad(line, format!("column {col}: `{}` is not finite", quote(field))));
-                }
-                v[i] = x;
+                v[i] = limits::finite_field(field, col).map_err(|r| bad(line, r))?;
             }
             match t.last() {
                 None if v[0] != 0.0 => {
