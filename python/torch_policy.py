@@ -5,7 +5,8 @@
 
 As a module: `policy, meta = load("models/td3_independent.safetensors")`, then
 `policy(obs)` with `obs` of shape (batch, obs_dim), laid out as `meta["obs_layout"]`, gives
-the actions (batch, 4) in [-1, 1] (swing, boom, arm, bucket): what `excavator-rl act` prints.
+the actions (batch, 4) in [-1, 1] (swing, boom, arm, bucket): what `excavator-rl act` prints
+(a residual policy's correction added to the observation's `reference_action`).
 """
 
 import argparse
@@ -21,17 +22,32 @@ LAYER = re.compile(r"^actor\.(\d+)\.(weight|bias)$")
 class Policy(torch.nn.Module):
     """The actor: linear layers, ReLU between them, tanh on the output. Its parameter names are
     the file's (`actor.{l}.weight` (n_out, n_in), `actor.{l}.bias`), so `load_state_dict`
-    takes the file's tensors as they are."""
+    takes the file's tensors as they are. `residual` = (offset of `reference_action` in the
+    observation, rho): the action is clamp(a_ref + rho * actor(obs), -1, 1) (`env.residual`)."""
 
-    def __init__(self, sizes):
+    def __init__(self, sizes, residual=None):
         super().__init__()
         self.actor = torch.nn.ModuleList(torch.nn.Linear(a, b) for a, b in zip(sizes, sizes[1:]))
+        self.residual = residual
 
     def forward(self, obs):  # (batch, obs_dim) -> (batch, act_dim)
         x = obs
         for layer in self.actor[:-1]:
             x = torch.relu(layer(x))
-        return torch.tanh(self.actor[-1](x))
+        a = torch.tanh(self.actor[-1](x))
+        if self.residual is not None:
+            at, rho = self.residual
+            a = torch.clamp(obs[:, at : at + a.shape[1]] + rho * a, -1.0, 1.0)
+        return a
+
+
+def residual_of(meta):
+    """(offset of `reference_action` in the observation, rho) of a residual policy's
+    metadata (its `residual` entry), else None."""
+    if "residual" not in meta:
+        return None
+    r = json.loads(meta["residual"])
+    return int(r["reference_action_offset"]), float(r["scale"])
 
 
 def load(path):
@@ -45,7 +61,7 @@ def load(path):
             raise ValueError(f"{path}: metadata `{key}` is {meta.get(key)!r}, expected {want!r}")
     layers = 1 + max(int(LAYER.match(k).group(1)) for k in state)
     sizes = [state["actor.0.weight"].shape[1]] + [state[f"actor.{l}.weight"].shape[0] for l in range(layers)]
-    policy = Policy(sizes)
+    policy = Policy(sizes, residual_of(meta))
     policy.load_state_dict(state)  # strict: every layer's weight and bias, nothing else
     return policy.eval(), meta
 

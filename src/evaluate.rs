@@ -61,7 +61,10 @@ pub fn evaluate(
             return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
         }
         (ControllerKind::Ik, None) => {
-            let c = over.clone().unwrap_or_default();
+            let mut c = over.clone().unwrap_or_default();
+            // the reference drives alone: a residual preset's actions are not added to its own
+            c.env.residual = false;
+            c.env.obs.features.retain(|&f| f != crate::task::obs::FeatureId::REFERENCE_ACTION);
             let g = c.eval.ik_gain_per_s;
             (c, Box::new(IkController::new(g)), "ik".to_string())
         }
@@ -71,8 +74,8 @@ pub fn evaluate(
     // --controller-machine gives it another model (an identified machine)
     let model = a.controller_machine.as_deref().map(Config::load).transpose()?;
     let trained = match &model {
-        Some(m) => (m.excavator.clone(), m.actuator.deadband),
-        None => (cfg.excavator.clone(), cfg.actuator.deadband),
+        Some(m) => (m.excavator.clone(), m.actuator.clone(), m.sensor.clone()),
+        None => (cfg.excavator.clone(), cfg.actuator.clone(), cfg.sensor.clone()),
     };
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own
@@ -129,7 +132,7 @@ pub fn evaluate(
         std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
     }
     let mut env = setup::env(&cfg);
-    env.set_assumed(trained.0, trained.1);
+    env.set_assumed(trained.0, trained.1, &trained.2);
     let mut who = who;
     if let (Some(m), Some(file)) = (model, &a.controller_machine) {
         who = format!("{who} assuming {}", file.display());

@@ -13,6 +13,7 @@ pub fn env(cfg: &Config) -> ExcavatorEnv {
     ExcavatorEnv::new(cfg.excavator.clone(), cfg.actuator.clone(), cfg.env.clone(), cfg.reward.clone())
         .with_randomize(cfg.randomize.clone())
         .with_sensors(cfg.sensor.clone())
+        .with_reference_gain(cfg.eval.ik_gain_per_s)
 }
 
 /// A fresh trainer for a config (seed from `cfg.train.seed`).

@@ -1,7 +1,8 @@
 //! `excavator-rl act`: the policy as a filter, for programs that drive it without Rust (a ROS
 //! node, a PLC bridge). One observation per stdin line, a JSON array of `obs_dim` numbers laid
 //! out as the model's `obs_layout`; one action per stdout line, a JSON array of 4 numbers in
-//! [-1, 1] (swing, boom, arm, bucket), flushed at once.
+//! [-1, 1] (swing, boom, arm, bucket), flushed at once. A residual policy's action is its
+//! correction added to the observation's `reference_action` (`env.residual`).
 
 use excavator_rl::error::Error;
 use excavator_rl::nn::Workspace;
@@ -24,7 +25,8 @@ pub fn act(model: &Path) -> Result<(), Error> {
                  overflows the network); nothing written for it"
             )));
         }
-        let action = serde_json::to_string(ws.output().as_slice()).expect("numbers serialise");
+        let action = p.config.env.action(obs, ws.output().as_slice());
+        let action = serde_json::to_string(&action).expect("numbers serialise");
         writeln!(output, "{action}")
             .and_then(|()| output.flush())
             .map_err(|e| Error::Io(format!("stdout: cannot write: {e}")))

@@ -55,7 +55,8 @@ fn reference_doc_matches_the_code() {
     for key in &code {
         assert!(documented.contains(key), "docs/config.md does not document `{key}`");
     }
-    assert_eq!(documented.len(), code.len() + 1, "documented keys: {documented:?}"); // + lr_end_factor (none)
+    // + lr_end_factor and actor_output_init (none)
+    assert_eq!(documented.len(), code.len() + 2, "documented keys: {documented:?}");
 }
 
 /// The embedded presets are the files of configs/, and a bare name finds them.

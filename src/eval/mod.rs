@@ -43,7 +43,7 @@ impl EvalParams {
 
 impl Default for EvalParams {
     fn default() -> Self {
-        Self { settle_s: 5.0, home_tip_m: [6.0, 0.0, 1.0], ik_gain_per_s: 2.5 }
+        Self { settle_s: 5.0, home_tip_m: [6.0, 0.0, 1.0], ik_gain_per_s: crate::task::reference::GAIN_PER_S }
     }
 }
 
@@ -66,7 +66,8 @@ pub struct StepRecord {
     pub u_boom: f64,
     pub u_arm: f64,
     pub u_bucket: f64,
-    /// The controller's raw action (actor units, before the valve map) of this step.
+    /// The action of this step (actor units, before the valve map): the controller's, or for
+    /// a residual policy a_ref + ρ·π (what `act` prints).
     pub action_0: f32,
     pub action_1: f32,
     pub action_2: f32,
@@ -206,7 +207,6 @@ pub fn rollout_observed(
     let mut obs = vec![0.0f32; env.params.obs.obs_dim()];
     env.reset_to(q0, traj.at(0.0), &mut obs);
     let n_settle = (p.settle_s / dt).round() as i64;
-    let preview_s = env.preview_steps() as f64 * dt;
     let n_track = (traj.duration_s() / dt).ceil() as i64;
     let mut out = Vec::with_capacity((n_settle + n_track) as usize);
     ctl.reset();
@@ -222,7 +222,7 @@ pub fn rollout_observed(
         } else {
             (traj.at(t_next + 0.5 * dt) - traj.at(t_next - 0.5 * dt)) / dt
         };
-        env.set_preview(traj.at(t_next + preview_s));
+        env.set_ahead(&|s| traj.at(t_next + s));
         env.step_driven(&u, target, vel, &mut obs);
         let m = env.machine();
         let (tip, q) = (m.pose().tip, m.q());
@@ -242,10 +242,10 @@ pub fn rollout_observed(
             u_boom: m.u[1],
             u_arm: m.u[2],
             u_bucket: m.u[3],
-            action_0: u[0],
-            action_1: u[1],
-            action_2: u[2],
-            action_3: u[3],
+            action_0: env.action()[0] as f32,
+            action_1: env.action()[1] as f32,
+            action_2: env.action()[2] as f32,
+            action_3: env.action()[3] as f32,
             err_m: (target - tip).norm(),
             scored: t_next >= -1e-9,
         });
@@ -317,6 +317,37 @@ mod tests {
             assert!(m.rmse_cm < 1.0 && m.max_err_cm < 4.0, "{m:?}");
             // scored: t = 0, dt, ..., ceil(T/dt)·dt
             assert_eq!(m.steps as f64, (tr.duration_s() / 0.05).ceil() + 1.0);
+        }
+    }
+
+    /// A residual env whose actor adds nothing drives as the IK controller designed on the
+    /// same model: on the nominal machine and on one the model is wrong about.
+    #[test]
+    fn a_zero_residual_is_the_ik_reference() {
+        struct Zero;
+        impl Controller for Zero {
+            fn act(&mut self, _: &ExcavatorEnv, _: &[f32], _: &Trajectory, _: f64) -> [f32; 4] {
+                [0.0; 4]
+            }
+        }
+        let p = EvalParams::default();
+        let (exc, nominal) = (ExcavatorParams::default(), ActuatorParams::default());
+        let slow = ActuatorParams { dead_time_s: 0.3, lag_s: 0.25, ..nominal.clone() };
+        let trajs: Vec<Trajectory> =
+            ["linear_lv3", "slope_lv0"].iter().flat_map(|n| Trajectory::resolve(n, &exc).unwrap()).collect();
+        for plant in [nominal.clone(), slow] {
+            let envp = EnvParams { residual: true, ..Default::default() };
+            let mut res = ExcavatorEnv::new(exc.clone(), plant.clone(), envp, RewardParams::default());
+            res.set_assumed(exc.clone(), nominal.clone(), &Default::default());
+            let mut ik_env = ExcavatorEnv::new(exc.clone(), plant, EnvParams::default(), RewardParams::default());
+            let model = crate::sim::Excavator::new(exc.clone(), nominal.clone(), 0.05);
+            let mut ik = IkController::with_model(p.ik_gain_per_s, model, Default::default());
+            for (a, b) in scores(&mut Zero, &trajs, &mut res, &p).iter().zip(scores(&mut ik, &trajs, &mut ik_env, &p)) {
+                assert!(
+                    (a.rmse_cm - b.rmse_cm).abs() < 1e-6 && (a.max_err_cm - b.max_err_cm).abs() < 1e-6,
+                    "{a:?} {b:?}"
+                );
+            }
         }
     }
 

@@ -75,6 +75,10 @@ pub struct AgentParams {
     /// averaging of the iterates); exploration still uses the online actor. 1e-4 averages
     /// over about 10,000 actor updates.
     pub actor_average_tau: f64,
+    /// Opt-in: the bound b of the actor's output layer at initialisation, W, b ~ U(-b, b)
+    /// (the DDPG paper's 3e-3: a first policy near zero, as a residual policy starts at its
+    /// reference). None: PyTorch's default, U(±1/√n_in).
+    pub actor_output_init: Option<f64>,
 }
 
 impl Default for AgentParams {
@@ -96,6 +100,7 @@ impl Default for AgentParams {
             critic_per_term: false,
             n_step: 1,
             actor_average_tau: 0.0,
+            actor_output_init: None,
         }
     }
 }
@@ -116,6 +121,9 @@ impl AgentParams {
         check(self.policy_delay >= 1, "agent.policy_delay", "must be >= 1")?;
         count(self.n_step, limits::MAX_N_STEP, "agent.n_step")?;
         probability(self.actor_average_tau, "agent.actor_average_tau")?;
+        if let Some(b) = self.actor_output_init {
+            check(b > 0.0 && b <= 1.0, "agent.actor_output_init", format!("must be in (0, 1], got {}", num(b)))?;
+        }
         non_negative(self.actor_smooth_temporal, "agent.actor_smooth_temporal")
     }
 
@@ -202,7 +210,15 @@ impl Agent {
     pub fn new(params: AgentParams, obs_dim: usize, act_dim: usize, rew_dim: usize, init_seed: u64) -> Self {
         let mut init = ChaCha8Rng::seed_from_u64(init_seed);
         let b = params.batch_size;
-        let actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
+        let mut actor = Net::new(&params.actor_sizes(obs_dim, act_dim), OutAct::Tanh, &params.actor_adam, b, &mut init);
+        if let Some(bound) = params.actor_output_init {
+            // rescale the drawn U(±1/√n_in) of the last layer: the critics' draws stay the same
+            let (l, m) = (actor.online.n_layers() - 1, &mut actor.online);
+            let (w_off, n_in) = (m.layer_offsets(l).0, m.sizes[l]);
+            let k = (bound * (n_in as f64).sqrt()) as f32;
+            m.params[w_off..].iter_mut().for_each(|p| *p *= k);
+            actor.target = actor.online.clone();
+        }
         let critics = (0..params.n_critics())
             .map(|k| {
                 let sizes = params.critic_sizes(k, obs_dim, act_dim, rew_dim);

@@ -17,7 +17,13 @@ use std::path::Path;
 /// Metadata every model file carries.
 pub fn policy_meta(cfg: &Config, obs_dim: usize, act_dim: usize) -> HashMap<String, String> {
     let layout = serde_json::to_string(&cfg.env.obs.layout()).expect("layout serialises");
-    HashMap::from([
+    let mut meta = HashMap::new();
+    if let Some(at) = cfg.env.reference_offset() {
+        // a residual policy: action = clamp(obs[at..at + 4] + scale·actor(obs), ±1)
+        let r = serde_json::json!({ "reference_action_offset": at, "scale": cfg.env.residual_scale });
+        meta.insert("residual".to_string(), r.to_string());
+    }
+    meta.extend([
         ("format".to_string(), POLICY.to_string()),
         ("config".to_string(), cfg.to_toml()),
         ("obs_dim".to_string(), obs_dim.to_string()),
@@ -33,7 +39,8 @@ pub fn policy_meta(cfg: &Config, obs_dim: usize, act_dim: usize) -> HashMap<Stri
                 if cfg.env.deadband_compensation { ", through the inverse of the valve deadband" } else { "" }
             ),
         ),
-    ])
+    ]);
+    meta
 }
 
 /// Save a policy file: the actor and its metadata.

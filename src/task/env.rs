@@ -3,6 +3,7 @@
 //! Each step computes the reward's term errors once, for the reward and the observation.
 
 use super::obs::{FeatureId, ObsParams, View};
+use super::reference::{self, Plan, Reference};
 use super::region::WorkRegion;
 use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::{Target, TargetParams};
@@ -36,6 +37,14 @@ pub struct EnvParams {
     /// |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is proportional to the
     /// action with no dead zone (a = 0 still gives u = 0).
     pub deadband_compensation: bool,
+    /// The actor's output is a correction to the model-based reference's action (residual
+    /// RL, Johannink et al. 2019): a = clamp(a_ref + ρ·π(o), ±1), the reference designed on the
+    /// assumed machine (the configured one; the identified one with `--controller-machine`).
+    pub residual: bool,
+    /// The correction's authority ρ, actor units (with `residual`).
+    pub residual_scale: f64,
+    /// The machine the reference is designed on in randomised training episodes.
+    pub residual_model: ResidualModel,
     /// Where targets and episode starts live.
     pub region: WorkRegion,
     pub targets: TargetParams,
@@ -68,10 +77,45 @@ impl EnvParams {
             let why = format!("entry {j} must be in (0, 1], got {}", limits::num(a));
             check(a > 0.0 && a <= 1.0, "env.action_scale", why)?;
         }
+        if self.obs.has(FeatureId::REFERENCE_ACTION) != self.residual {
+            let why = "lists `reference_action` if and only if env.residual = true (what the actor's output corrects)";
+            return Err(Bad("env.obs.features".into(), why.into()));
+        }
+        let rho = self.residual_scale;
+        check(rho > 0.0 && rho <= 2.0, "env.residual_scale", format!("must be in (0, 2], got {}", limits::num(rho)))?;
         match self.obs.invalid() {
             Some((k, why)) => Err(Bad(k.into(), why)),
             None => Ok(()),
         }
+    }
+}
+
+/// `EnvParams::residual_model`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResidualModel {
+    /// The configured machine, whatever the episode draws (the residual learns the gap).
+    Configured,
+    /// Each episode's drawn machine, as `identify` would give it: the residual learns what a
+    /// right first-order model leaves, as it meets it assuming an identified machine.
+    Episode,
+}
+
+impl EnvParams {
+    /// Where `reference_action` starts in the observation, for a residual policy.
+    pub fn reference_offset(&self) -> Option<usize> {
+        let layout = self.obs.layout();
+        self.residual.then(|| layout.iter().take_while(|l| l.name != "reference_action").map(|l| l.width).sum())
+    }
+
+    /// The action a policy's output `pi` stands for, given the observation `obs` it saw: `pi`
+    /// itself, or with `residual` clamp(a_ref + ρ·π, ±1), a_ref read from `reference_action`.
+    pub fn action(&self, obs: &[f32], pi: &[f32]) -> [f32; N_JOINTS] {
+        let Some(at) = self.reference_offset() else {
+            return std::array::from_fn(|j| pi[j]);
+        };
+        let rho = self.residual_scale;
+        std::array::from_fn(|j| (obs[at + j] as f64 + rho * pi[j] as f64).clamp(-1.0, 1.0) as f32)
     }
 }
 
@@ -82,6 +126,9 @@ impl Default for EnvParams {
             episode_steps: 2048,
             action_scale: [1.0; N_JOINTS],
             deadband_compensation: false,
+            residual: false,
+            residual_scale: 1.0,
+            residual_model: ResidualModel::Configured,
             region: WorkRegion::default(),
             targets: TargetParams::default(),
             obs: ObsParams::default(),
@@ -95,6 +142,21 @@ pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_
 /// The target generator running ahead and the (position, velocity) states between it and
 /// the target, oldest first.
 type Ahead = (Target, VecDeque<(Vector3<f64>, Vector3<f64>)>);
+
+/// The reference a residual policy corrects (`env.residual`).
+#[derive(Clone, Serialize, Deserialize)]
+struct Residual {
+    reference: Reference,
+    /// The machine it is designed on now (the assumed one, or a training episode's draw with
+    /// `ResidualModel::Episode`), the assumed one, and the sensor delay it assumes, steps.
+    model: Excavator,
+    assumed: Excavator,
+    delay_steps: usize,
+    /// The path points it reads for the next step.
+    plan: Plan,
+    /// a_ref, actor units, for the next step.
+    action: [f64; N_JOINTS],
+}
 
 /// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
 #[derive(Clone, Serialize, Deserialize)]
@@ -133,6 +195,8 @@ pub struct ExcavatorEnv {
     #[serde(default)]
     seen_errors: TermErrors,
     terms: RewardTerms,
+    #[serde(default)]
+    residual: Option<Residual>,
     comps: [f64; 5],
     /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
     parts: ([f64; 4], usize),
@@ -143,6 +207,14 @@ impl ExcavatorEnv {
         let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
         let target = Target::at(machine.pose().tip);
         let n_past = if params.obs.has(FeatureId::PAST_COMMANDS) { params.obs.past_commands } else { 0 };
+        let residual = params.residual.then(|| Residual {
+            reference: Reference::new(reference::GAIN_PER_S),
+            model: machine.clone(),
+            assumed: machine.clone(),
+            delay_steps: 0,
+            plan: [target.pos; 4],
+            action: [0.0; N_JOINTS],
+        });
         Self {
             params,
             machine,
@@ -161,6 +233,7 @@ impl ExcavatorEnv {
             seen_errors: TermErrors::default(),
             parts: RewardTerms::default().split(&reward),
             terms: RewardTerms::default(),
+            residual,
             comps: [0.0; 5],
             reward,
         }
@@ -172,16 +245,35 @@ impl ExcavatorEnv {
         self
     }
 
-    /// Read the machine through these sensors (noise, delay) instead of exactly.
+    /// Read the machine through these sensors (noise, delay) instead of exactly; the
+    /// residual's reference assumes their delay.
     pub fn with_sensors(mut self, s: SensorParams) -> Self {
+        if let Some(r) = &mut self.residual {
+            r.delay_steps = s.delay_steps(self.params.control_dt_s);
+        }
         self.sensors = Sensors::new(s);
         self
     }
 
-    /// The geometry the IK view and the deadband the action map assume (default: the
-    /// configured machine's).
-    pub fn set_assumed(&mut self, geometry: ExcavatorParams, deadband: f64) {
-        self.assumed = Some((geometry, deadband));
+    /// The residual's reference with position gain K (1/s) instead of the default.
+    pub fn with_reference_gain(mut self, gain_per_s: f64) -> Self {
+        if let Some(r) = &mut self.residual {
+            r.reference.gain_per_s = gain_per_s;
+        }
+        self
+    }
+
+    /// The machine the controller side assumes (default: the configured one): the geometry
+    /// of the IK view, the deadband of the action map, and all of it (with the sensor delay)
+    /// for the residual's reference.
+    pub fn set_assumed(&mut self, exc: ExcavatorParams, act: ActuatorParams, sensors: &SensorParams) {
+        let dt = self.params.control_dt_s;
+        if let Some(r) = &mut self.residual {
+            r.model = Excavator::new(exc.clone(), act.clone(), dt);
+            r.assumed = r.model.clone();
+            r.delay_steps = sensors.delay_steps(dt);
+        }
+        self.assumed = Some((exc, act.deadband));
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -219,6 +311,12 @@ impl ExcavatorEnv {
         self.preview = target;
         self.steps = 0;
         self.update_terms();
+        if let Some(r) = &mut self.residual {
+            r.reference.reset();
+            r.model = r.assumed.clone();
+            r.plan = [target; 4];
+        }
+        self.update_reference();
         self.observe(obs);
     }
 
@@ -233,16 +331,28 @@ impl ExcavatorEnv {
         }
     }
 
-    /// The target `preview_steps` ahead, for the next `step_driven` (evaluation: the path's).
-    pub fn set_preview(&mut self, preview: Vector3<f64>) {
-        self.preview = preview;
+    /// Steps the generator runs ahead of the target in training: the preview's, or as far
+    /// as the residual's reference reads the path.
+    fn ahead_steps(&self) -> usize {
+        let dt = self.params.control_dt_s;
+        let reads = |r: &Residual| (reference::plan_times(&r.model).into_iter().fold(0.0, f64::max) / dt).ceil();
+        self.residual.as_ref().map_or(0, |r| reads(r) as usize + 1).max(self.preview_steps())
     }
 
-    /// Run the target generator `preview_steps` ahead of a fresh target (training episodes);
+    /// The path ahead of the target for the next `step_driven` (evaluation): `path(s)` is
+    /// P̂ at s seconds after the target's time.
+    pub fn set_ahead(&mut self, path: &dyn Fn(f64) -> Vector3<f64>) {
+        self.preview = path(self.preview_steps() as f64 * self.params.control_dt_s);
+        if let Some(r) = &mut self.residual {
+            r.plan = reference::plan_times(&r.model).map(path);
+        }
+    }
+
+    /// Run the target generator `ahead_steps` ahead of a fresh target (training episodes);
     /// the buffer of states between is reused from episode to episode.
     fn start_preview(&mut self) {
         self.preview = self.target.pos;
-        let n = self.preview_steps();
+        let n = self.ahead_steps();
         if n == 0 {
             return;
         }
@@ -254,7 +364,25 @@ impl ExcavatorEnv {
             generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
             queue.push_back((generator.pos, generator.vel));
         }
-        self.preview = generator.pos;
+        self.read_ahead();
+    }
+
+    /// The preview and the reference's plan from the states ahead (training).
+    fn read_ahead(&mut self) {
+        let Some((_, queue)) = &self.ahead else { return };
+        let k = self.preview_steps();
+        if k > 0 {
+            self.preview = queue[k - 1].0;
+        }
+        if let Some(r) = &mut self.residual {
+            let dt = self.params.control_dt_s;
+            // P̂ at i steps ahead: the target (i = 0), then the queue; linear between steps
+            let at = |i: usize| if i == 0 { self.target.pos } else { queue[(i - 1).min(queue.len() - 1)].0 };
+            r.plan = reference::plan_times(&r.model).map(|s| {
+                let (i, f) = ((s / dt).floor(), s / dt - (s / dt).floor());
+                at(i as usize) * (1.0 - f) + at(i as usize + 1) * f
+            });
+        }
     }
 
     /// One step with the target given by the caller (evaluation along a path).
@@ -277,14 +405,41 @@ impl ExcavatorEnv {
             self.past[0] = self.action;
         }
         self.action = std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0));
+        if let Some(r) = &self.residual {
+            let rho = self.params.residual_scale;
+            self.action = std::array::from_fn(|j| (r.action[j] + rho * self.action[j]).clamp(-1.0, 1.0));
+        }
         let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
+        if let Some(r) = &mut self.residual {
+            r.reference.push(&r.model, r.delay_steps, &u);
+        }
         self.machine.step(&u);
         self.steps += 1;
+    }
+
+    /// a_ref of the next step, from the reading and the plan (`env.residual`).
+    fn update_reference(&mut self) {
+        let Some(r) = &self.residual else { return };
+        let u = r.reference.commands(&r.model, self.sensors.read(), &r.plan);
+        // as f32, as the observation shows it: `act` adds the same a_ref
+        let a = std::array::from_fn(|j| self.action_for_command(j, u[j]) as f32 as f64);
+        self.residual.as_mut().expect("checked above").action = a;
+    }
+
+    /// The action U of the last step, actor units (with `env.residual`: a_ref + ρ·π).
+    pub fn action(&self) -> &[f64; N_JOINTS] {
+        &self.action
+    }
+
+    /// The reference's action for the next step, actor units (zeros without `env.residual`).
+    pub fn reference_action(&self) -> [f64; N_JOINTS] {
+        self.residual.as_ref().map_or([0.0; N_JOINTS], |r| r.action)
     }
 
     fn finish(&mut self, obs: &mut [f32]) -> Step {
         self.sensors.record(&self.machine);
         self.update_terms();
+        self.update_reference();
         self.observe(obs);
         let tip = self.machine.pose().tip;
         let finite = tip.iter().all(|x| x.is_finite()) && self.terms.reward.is_finite();
@@ -349,6 +504,7 @@ impl ExcavatorEnv {
             preview: &self.preview,
             errors: &self.seen_errors,
             action: &self.action,
+            reference: &self.reference_action(),
             past: &self.past,
             model: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
         };
@@ -370,6 +526,9 @@ impl Env for ExcavatorEnv {
         if !self.randomize.is_off() {
             let (e, a) = self.randomize.sample(&self.nominal.0, &self.nominal.1, &mut self.rng);
             self.machine = Excavator::new(e, a, self.params.control_dt_s);
+            if let (Some(r), ResidualModel::Episode) = (&mut self.residual, self.params.residual_model) {
+                r.model = self.machine.clone();
+            }
         }
         // the region is validated reachable for the nominal and the extreme machines; a
         // variant that still misses a point gets another start point
@@ -387,8 +546,12 @@ impl Env for ExcavatorEnv {
         // its own stream, so the targets' draws are the same with and without sensor noise
         self.sensors.reset(&self.machine, seed ^ 0x5e50_5e50_5e50_5e50);
         self.clear_past();
+        if let Some(r) = &mut self.residual {
+            r.reference.reset();
+        }
         self.steps = 0;
         self.update_terms();
+        self.update_reference();
         self.observe(obs);
     }
 
@@ -402,7 +565,7 @@ impl Env for ExcavatorEnv {
                 (self.target.pos, self.target.vel) = queue.pop_front().expect("preview_steps >= 1 states ahead");
                 generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
                 queue.push_back((generator.pos, generator.vel));
-                self.preview = generator.pos;
+                self.read_ahead();
             }
         }
         self.finish(obs)
@@ -435,8 +598,12 @@ impl State for ExcavatorEnv {
         let dt = saved.machine.control_dt_s;
         let why = saved.machine.invalid().or_else(|| saved.sensors.invalid(dt)).or_else(|| {
             let past_ok = saved.past.len() == self.past.len();
-            let ahead_ok = saved.ahead.as_ref().is_none_or(|(_, q)| q.len() <= self.preview_steps() + 1);
-            (!(past_ok && ahead_ok)).then(|| "past commands or previewed targets of another length".into())
+            // an episode's drawn reference may look further ahead than the configured one
+            let n_ahead = self.ahead_steps().max(saved.ahead_steps());
+            let ahead_ok = saved.ahead.as_ref().is_none_or(|(_, q)| q.len() <= n_ahead + 1);
+            let residual_ok = saved.residual.is_some() == self.params.residual;
+            (!(past_ok && ahead_ok && residual_ok))
+                .then(|| "past commands or previewed targets of another length".into())
         });
         if let Some(why) = why {
             return Err(f.content_err(format!("the saved machine state is inconsistent: {why}")));

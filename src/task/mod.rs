@@ -4,6 +4,7 @@
 
 pub mod env;
 pub mod obs;
+pub mod reference;
 pub mod region;
 pub mod reward;
 pub mod shapes;

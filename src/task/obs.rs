@@ -126,6 +126,8 @@ pub struct View<'a> {
     pub action: &'a [f64; N_JOINTS],
     /// The actions before U, newest first (`past_commands` of them).
     pub past: &'a [[f64; N_JOINTS]],
+    /// The reference's action for the next step, actor units (`env.residual`).
+    pub reference: &'a [f64; N_JOINTS],
     /// The machine the controller side assumes: the joint-space view's IK geometry and the
     /// speed limits that scale the joint speeds (never a randomised episode's variant).
     pub model: &'a ExcavatorParams,
@@ -150,7 +152,7 @@ fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
 }
 
 /// Every feature there is, in the order of the recommended preset's observation.
-pub const FEATURES: [Feature; 13] = [
+pub const FEATURES: [Feature; 14] = [
     Feature {
         name: "tip",
         doc: "bucket tip position P (x, y, z) / scale",
@@ -286,6 +288,15 @@ pub const FEATURES: [Feature; 13] = [
         scale: |_| Some(ERR_SCALE_M),
         write: |v, _, o| put(o, (v.preview - v.target).iter().map(|x| x / ERR_SCALE_M)),
     },
+    Feature {
+        name: "reference_action",
+        doc: "the model-based reference's action a_ref for the next step, which the actor's \
+              output corrects (`env.residual`), actor units",
+        unit: "",
+        width: |_| N_JOINTS,
+        scale: |_| None,
+        write: |v, _, o| put(o, v.reference.iter().copied()),
+    },
 ];
 
 /// The feature table of docs/config.md (a Markdown table, at the default settings).
@@ -307,6 +318,7 @@ impl FeatureId {
     /// Features the environment reads settings of, checked when compiling.
     pub const PAST_COMMANDS: Self = Self::declared("past_commands");
     pub const TARGET_PREVIEW: Self = Self::declared("target_preview");
+    pub const REFERENCE_ACTION: Self = Self::declared("reference_action");
 
     /// The feature of that name; a name not in `FEATURES` does not compile.
     const fn declared(name: &str) -> Self {
@@ -382,17 +394,20 @@ mod tests {
     #[test]
     fn each_feature_fills_its_slice_of_the_layout() {
         let all: Vec<&str> = FEATURES.iter().map(|f| f.name).collect();
-        let mut e = env(&all[5..]);
+        let mut p = with_features(&all);
+        p.residual = true;
+        let mut e =
+            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default());
         let p = e.params.obs.clone();
         let layout = p.layout();
         assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
-        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3);
+        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3 + 4);
         let mut obs = vec![f32::NAN; p.obs_dim()];
         let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
         e.reset_to(q, tgt, &mut obs);
         for k in 0..30 {
             let a = [(k as f32 * 0.3).sin(), 0.5, -0.4, 0.2];
-            e.set_preview(tgt + Vector3::new(0.0, 0.01 * (k + 9) as f64, 0.0));
+            e.set_ahead(&|_| tgt + Vector3::new(0.0, 0.01 * (k + 9) as f64, 0.0));
             e.step_driven(&a, tgt + Vector3::new(0.0, 0.01 * k as f64, 0.0), Vector3::new(0.0, 0.2, 0.0), &mut obs);
         }
         assert!(obs.iter().all(|v| v.is_finite()));
@@ -468,7 +483,11 @@ mod tests {
         assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
         // an IK that assumes another geometry sees an error where there is none
         let mut e2 = e.clone();
-        e2.set_assumed(ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() }, e.machine().actuator.deadband);
+        e2.set_assumed(
+            ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() },
+            e.machine().actuator.clone(),
+            &Default::default(),
+        );
         e2.reset_to(q, target, &mut obs);
         assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
         // the boom 5 mrad low and the target moving at 0.3 m/s along -y

@@ -398,3 +398,24 @@ fn warm_start_and_held_actor() {
     let err = wide.warm_start(WarmStart::Policy(trained.policy().clone())).unwrap_err();
     assert!(err.contains("actor is [2, 8, 1]"), "{err}");
 }
+
+/// `actor_output_init` shrinks only the actor's last layer: its first policy is near zero,
+/// its hidden layers and the critics are those of the default draw.
+#[test]
+fn a_small_output_init_starts_the_policy_near_zero() {
+    let p = AgentParams { actor_hidden: vec![16, 16], ..tiny(Algo::Td3) };
+    let small = AgentParams { actor_output_init: Some(3e-3), ..p.clone() };
+    let (a, b) = (Agent::new(p, 6, 3, 1, 7), Agent::new(small, 6, 3, 1, 7));
+    let (w_off, _) = a.actor.online.layer_offsets(2);
+    assert_eq!(a.actor.online.params[..w_off], b.actor.online.params[..w_off]);
+    assert!(b.actor.online.params[w_off..].iter().all(|w| w.abs() <= 3e-3));
+    assert!(a.actor.online.params[w_off..].iter().any(|w| w.abs() > 0.1), "the default draw is wider");
+    for (c, d) in a.critics.iter().zip(&b.critics) {
+        assert_eq!(c.online.params, d.online.params);
+    }
+    assert_eq!(b.actor.target.params, b.actor.online.params);
+    let (mut ws, obs) = (b.policy().workspace(1), [0.5f32, -1.0, 0.3, 2.0, 0.0, 1.0]);
+    ws.input_mut().copy_from_slice(&obs);
+    b.policy().forward(&mut ws);
+    assert!(ws.output().iter().all(|a| a.abs() < 0.05), "{:?}", ws.output());
+}

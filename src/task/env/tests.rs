@@ -194,6 +194,45 @@ fn the_preview_is_where_the_target_goes() {
     assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
 }
 
+/// With `env.residual` in training, the reference reads the generator's own future: its plan
+/// points are where the target is T_d + τ_j (and one step more) later; the preview is unchanged
+/// by the longer look-ahead; the machine gets a_ref + ρ·the actor's output.
+#[test]
+fn the_residual_reference_reads_the_targets_ahead_and_adds_to_the_action() {
+    let mut p = with_features(&["tip", "target", "target_preview", "reference_action"]);
+    p.targets.static_prob = 0.0;
+    (p.residual, p.residual_scale) = (true, 0.5);
+    let mut e = env(p);
+    let ahead = e.ahead_steps();
+    // swing: 0.15 s dead time + 0.3 s lag + one step = 10 steps; the queue holds 0.5 s more
+    assert_eq!((e.preview_steps(), ahead), (9, 11));
+    let mut obs = vec![0.0f32; e.obs_dim()];
+    e.reset(3, &mut obs);
+    let (mut plans, mut targets, mut previews) = (vec![], vec![], vec![e.preview]);
+    for k in 0..200 {
+        plans.push(e.residual.as_ref().unwrap().plan);
+        let a_ref = e.reference_action();
+        let a = [0.1f32, -0.2, 0.0, 0.05];
+        e.step(&a, &mut obs);
+        for j in 0..N_JOINTS {
+            let want = (a_ref[j] + 0.5 * a[j] as f64).clamp(-1.0, 1.0);
+            assert!((e.action[j] - want).abs() < 1e-12, "step {k}, joint {j}");
+        }
+        targets.push(e.target.pos);
+        previews.push(e.preview);
+        assert_eq!(&obs[9..13], &e.reference_action().map(|x| x as f32)[..]);
+        if k >= 9 {
+            assert_eq!(e.target.pos, previews[k - 8], "the preview is still 9 steps ahead");
+        }
+    }
+    // targets[i] is the target i + 1 steps after plans[0] was made; plan times 0.45, 0.5, 0.3, 0.35 s
+    for (k, plan) in plans.iter().enumerate().take(150) {
+        for (point, steps) in plan.iter().zip([9, 10, 6, 7]) {
+            assert!((point - targets[k + steps - 1]).norm() < 1e-9, "step {k}");
+        }
+    }
+}
+
 /// A delayed sensor shows the machine-state features of `delay` steps before, while the
 /// commands, the target and the reward stay current and true.
 #[test]
@@ -231,10 +270,12 @@ fn e_tip(e: &ExcavatorEnv) -> Vector3<f64> {
 /// Noisy, late sensors are part of the saved episode: a copy restored mid-episode goes on
 /// with the same noise and the same readings in flight.
 #[test]
-fn sensors_resume_mid_episode_exactly() {
+fn sensors_and_the_residual_resume_mid_episode_exactly() {
     let sensors = SensorParams { joint_noise_rad: 0.002, tip_noise_m: 0.01, delay_s: 0.1 };
-    let mut e = env(with_features(&[&TABLE_I[..], &["tip_error"]].concat())).with_sensors(sensors);
-    let mut obs = vec![0.0f32; 20];
+    let mut p = with_features(&[&TABLE_I[..], &["tip_error", "reference_action"]].concat());
+    p.residual = true;
+    let mut e = env(p).with_sensors(sensors);
+    let mut obs = vec![0.0f32; 24];
     e.reset(3, &mut obs);
     let a = |k: usize| [(k as f32 * 0.2).sin(), 0.4, -0.3, 0.2];
     for k in 0..40 {
@@ -247,4 +288,25 @@ fn sensors_resume_mid_episode_exactly() {
         assert_eq!((obs.clone(), s1.reward), (o2.clone(), s2.reward), "step {k}");
     }
     assert_ne!(obs[0] as f64, e.machine().pose().tip.x / 5.0, "the tip read is not the tip");
+}
+
+/// `residual_model = "episode"`: each training episode's reference is designed on the drawn
+/// machine; an evaluation's on the assumed one again.
+#[test]
+fn an_episode_reference_is_designed_on_the_drawn_machine() {
+    let mut p = with_features(&[&TABLE_I[..], &["reference_action"]].concat());
+    (p.residual, p.residual_model) = (true, ResidualModel::Episode);
+    let r = RandomizeParams { dead_time_factor: [1.5, 2.5], speed_factor: [0.8, 1.2], ..Default::default() };
+    let mut e = env(p).with_randomize(r);
+    let mut obs = vec![0.0f32; e.obs_dim()];
+    for seed in 0..3 {
+        e.reset(seed, &mut obs);
+        let m = &e.residual.as_ref().unwrap().model;
+        assert_eq!((&m.params, &m.actuator), (&e.machine().params, &e.machine().actuator));
+        assert!(m.actuator.dead_time_s >= 0.15 * 1.5, "a drawn machine");
+        assert_eq!(e.ahead_steps(), ((m.actuator.dead_time_s + 0.3 + 0.05) / 0.05).ceil() as usize + 1);
+    }
+    at_rest(&mut e, &mut obs);
+    let m = &e.residual.as_ref().unwrap().model;
+    assert_eq!((&m.params, &m.actuator), (&ExcavatorParams::default(), &ActuatorParams::default()));
 }
