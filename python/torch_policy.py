@@ -82,7 +82,7 @@ def export_onnx(policy, meta, out):
         dynamo=True,  # torch.export, the exporter of torch >= 2.9 (needs onnxscript)
     )
     model = onnx.load(out)
-    for key in ("format", "obs_dim", "act_dim", "obs_layout", "action"):
+    for key in ("format", "obs_dim", "act_dim", "obs_layout", "action", "residual"):
         if key in meta:
             model.metadata_props.add(key=key, value=meta[key])
     onnx.checker.check_model(model)

@@ -37,7 +37,7 @@ pub enum ControllerArg {
 pub struct EvalArgs {
     /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
     /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent,
-    /// td3_independent_randomized, td3_independent_17
+    /// td3_independent_randomized, td3_independent_17, td3_independent_adaptive
     #[arg(long)]
     model: Option<PathBuf>,
     /// policy: the trained actor of --model; ik: the model-based reference
@@ -110,7 +110,7 @@ pub enum Cmd {
     Train {
         /// Experiment config (TOML), or an embedded preset by name: td3_independent,
         /// td3_euclidean, ddpg_independent, td3_independent_17, td3_independent_randomize,
-        /// paper, quick (a file wins over a name)
+        /// td3_independent_adaptive, paper, quick (a file wins over a name)
         #[arg(long)]
         config: Option<PathBuf>,
         /// Master seed (overrides [train] seed; 0 to 2^63 - 1, what TOML can hold).

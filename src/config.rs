@@ -47,13 +47,14 @@ fn invalid(file: &str, limits::Bad(key, reason): limits::Bad) -> Error {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 17] = [
+pub const PRESETS: [(&str, &str); 18] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
     ("td3_independent_17", include_str!("../configs/td3_independent_17.toml")),
     ("td3_independent_randomize", include_str!("../configs/td3_independent_randomize.toml")),
     ("td3_independent_finetune", include_str!("../configs/td3_independent_finetune.toml")),
+    ("td3_independent_adaptive", include_str!("../configs/td3_independent_adaptive.toml")),
     ("paper", include_str!("../configs/paper.toml")),
     ("quick", include_str!("../configs/quick.toml")),
     ("robust_links_plus10", include_str!("../configs/robust_links_plus10.toml")),

@@ -260,34 +260,41 @@ fn completions_and_man_page() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("Examples:"));
 }
 
-/// eval --out --log-obs logs each step's observation and the policy's raw action; fed back
-/// through `act`, the observations give the logged actions bit for bit.
+/// eval --out --log-obs logs each step's observation and the action taken; fed back through
+/// `act`, the observations give the logged actions bit for bit: the recommended policy's, and
+/// the adaptive residual's (its correction added to the observation's `reference_action`).
 #[test]
 fn logged_observations_replay_through_act() {
     use std::io::Write;
     let d = tmp("obslog");
-    let o = run_in(&d, &["eval", "--traj", "linear_lv0", "--out", "steps", "--log-obs"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let text = std::fs::read_to_string(d.join("steps/linear_lv0.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let (a0, o0) =
-        (header.iter().position(|h| *h == "action_0").unwrap(), header.iter().position(|h| *h == "obs_0").unwrap());
-    assert_eq!(header.len() - o0, 58, "the recommended policy's 58 inputs");
-    let rows: Vec<Vec<&str>> = lines.take(50).map(|l| l.split(',').collect()).collect();
-    let mut child =
-        bin().args(["act"]).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
-    let mut input = child.stdin.take().unwrap();
-    for r in &rows {
-        writeln!(input, "[{}]", r[o0..].join(",")).unwrap();
-    }
-    drop(input);
-    let out = child.wait_with_output().unwrap();
-    let actions: Vec<Vec<f32>> =
-        String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(actions.len(), rows.len());
-    for (r, a) in rows.iter().zip(&actions) {
-        let logged: Vec<f32> = r[a0..a0 + 4].iter().map(|v| v.parse().unwrap()).collect();
-        assert_eq!(&logged, a);
+    for (model, inputs) in [("td3_independent", 58), ("td3_independent_adaptive", 82)] {
+        let o = run_in(&d, &["eval", "--model", model, "--traj", "linear_lv0", "--out", model, "--log-obs"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = std::fs::read_to_string(d.join(format!("{model}/linear_lv0.csv"))).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let (a0, o0) = (column("action_0"), column("obs_0"));
+        assert_eq!(header.len() - o0, inputs, "{model}'s inputs");
+        let rows: Vec<Vec<&str>> = lines.take(50).map(|l| l.split(',').collect()).collect();
+        let mut child = bin()
+            .args(["act", "--model", model])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut input = child.stdin.take().unwrap();
+        for r in &rows {
+            writeln!(input, "[{}]", r[o0..].join(",")).unwrap();
+        }
+        drop(input);
+        let out = child.wait_with_output().unwrap();
+        let actions: Vec<Vec<f32>> =
+            String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(actions.len(), rows.len());
+        for (r, a) in rows.iter().zip(&actions) {
+            let logged: Vec<f32> = r[a0..a0 + 4].iter().map(|v| v.parse().unwrap()).collect();
+            assert_eq!(&logged, a, "{model}");
+        }
     }
 }

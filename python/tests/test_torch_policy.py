@@ -23,7 +23,10 @@ sys.path.insert(0, str(ROOT / "python"))
 import torch_policy  # noqa: E402
 
 BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
-MODELS = ["td3_independent", "td3_euclidean", "ddpg_independent", "td3_independent_randomized", "td3_independent_17"]
+MODELS = [
+    "td3_independent", "td3_euclidean", "ddpg_independent", "td3_independent_randomized", "td3_independent_17",
+    "td3_independent_adaptive",
+]
 
 
 def logged(model, tmp_path):
@@ -62,7 +65,7 @@ def test_torch_matches_the_tool(model, tmp_path):
     assert np.abs(taken).max() > 0.1, "the logged actions are not all near zero"
 
 
-@pytest.mark.parametrize("model", MODELS[:1])
+@pytest.mark.parametrize("model", [MODELS[0], MODELS[-1]])
 def test_onnx_export_matches_torch(model, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
