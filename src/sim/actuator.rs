@@ -82,6 +82,14 @@ impl ActuatorParams {
     }
 }
 
+impl ActuatorParams {
+    /// The same actuator with the effects beyond the first-order model neutral (linear valve,
+    /// unlimited pump, no load dependence): the model class `identify` fits.
+    pub fn first_order(&self) -> Self {
+        Self { valve_exponent: 1.0, pump_flow_l_min: 0.0, boom_load_factor: 0.0, ..self.clone() }
+    }
+}
+
 impl Default for ActuatorParams {
     fn default() -> Self {
         Self {

@@ -96,8 +96,9 @@ impl EnvParams {
 pub enum ResidualModel {
     /// The configured machine, whatever the episode draws (the residual learns the gap).
     Configured,
-    /// Each episode's drawn machine, as `identify` would give it: the residual learns what a
-    /// right first-order model leaves, as it meets it assuming an identified machine.
+    /// Each episode's drawn machine, as `identify` would give it (its first-order part): the
+    /// residual learns what a right first-order model leaves, as it meets it assuming an
+    /// identified machine.
     Episode,
 }
 
@@ -527,7 +528,8 @@ impl Env for ExcavatorEnv {
             let (e, a) = self.randomize.sample(&self.nominal.0, &self.nominal.1, &mut self.rng);
             self.machine = Excavator::new(e, a, self.params.control_dt_s);
             if let (Some(r), ResidualModel::Episode) = (&mut self.residual, self.params.residual_model) {
-                r.model = self.machine.clone();
+                let m = &self.machine;
+                r.model = Excavator::new(m.params.clone(), m.actuator.first_order(), self.params.control_dt_s);
             }
         }
         // the region is validated reachable for the nominal and the extreme machines; a
