@@ -34,15 +34,9 @@ fn reference_doc_matches_the_code() {
         let cells: Vec<&str> = row.split(" | ").collect();
         let key = cells[0].trim_start_matches("| `").trim_end_matches('`');
         let (section, name) = key.rsplit_once('.').expect("section.key");
-        // a key without a default parses with a value of its type: a number or a range
-        let text = |value: &str| format!("[{section}]\n{name} = {value}\n");
-        let cfg = match cells[1] {
-            "none" => {
-                Config::parse("doc.toml", &text("1.0")).or_else(|_| Config::parse("doc.toml", &text("[0.5, 0.5]")))
-            }
-            v => Config::parse("doc.toml", &text(v)),
-        }
-        .unwrap_or_else(|e| panic!("{key}: {e}"));
+        let value = if cells[1] == "none" { "1.0" } else { cells[1] };
+        let text = format!("[{section}]\n{name} = {value}\n");
+        let cfg = Config::parse("doc.toml", &text).unwrap_or_else(|e| panic!("{key}: {e}"));
         if cells[1] != "none" {
             assert_eq!(cfg, Config::default(), "{key}: the documented default {} is not the code's", cells[1]);
         }
@@ -61,8 +55,8 @@ fn reference_doc_matches_the_code() {
     for key in &code {
         assert!(documented.contains(key), "docs/config.md does not document `{key}`");
     }
-    // + the keys without a default (none): lr_end_factor, actor_output_init, four effect ranges
-    assert_eq!(documented.len(), code.len() + 6, "documented keys: {documented:?}");
+    // + lr_end_factor and actor_output_init (none)
+    assert_eq!(documented.len(), code.len() + 2, "documented keys: {documented:?}");
 }
 
 /// The embedded presets are the files of configs/, and a bare name finds them.

@@ -1,7 +1,6 @@
 //! Per-episode randomisation of the machine (the `[randomize]` config section), so a policy
 //! can be trained for "another excavator": each factor is drawn uniformly from its range at
-//! every training episode and multiplies the nominal value (all ranges [1, 1] = off); the
-//! effects beyond the first-order model are drawn as values (absent = the configured one).
+//! every training episode and multiplies the nominal value. All ranges [1, 1] = off.
 
 use super::actuator::ActuatorParams;
 use super::kinematics::ExcavatorParams;
@@ -21,20 +20,6 @@ pub struct RandomizeParams {
     pub speed_factor: [f64; 2],
     /// The valve deadband (the action map keeps inverting the nominal one).
     pub deadband_factor: [f64; 2],
-    /// `actuator.valve_exponent` k, drawn as a value.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub valve_exponent: Option<[f64; 2]>,
-    /// `actuator.pump_flow_l_min`, L/min, drawn as a value (above the joints' summed flows
-    /// the pump never limits).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub pump_flow_l_min: Option<[f64; 2]>,
-    /// `actuator.boom_load_factor` β, drawn as a value.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub boom_load_factor: Option<[f64; 2]>,
-    /// Arm and bucket retracting speed ratios (`excavator.*_speed_ratio_negative`), one
-    /// common value drawn.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub retract_speed_ratio: Option<[f64; 2]>,
 }
 
 impl Default for RandomizeParams {
@@ -45,10 +30,6 @@ impl Default for RandomizeParams {
             lag_factor: [1.0; 2],
             speed_factor: [1.0; 2],
             deadband_factor: [1.0; 2],
-            valve_exponent: None,
-            pump_flow_l_min: None,
-            boom_load_factor: None,
-            retract_speed_ratio: None,
         }
     }
 }
@@ -68,29 +49,11 @@ impl RandomizeParams {
         ]
     }
 
-    /// The value ranges and the interval each must lie in (that of its own key).
-    fn values(&self) -> [(&'static str, Option<[f64; 2]>, [f64; 2]); 4] {
-        [
-            ("valve_exponent", self.valve_exponent, [0.25, 4.0]),
-            ("pump_flow_l_min", self.pump_flow_l_min, [0.0, 1e6]),
-            ("boom_load_factor", self.boom_load_factor, [0.0, 0.9]),
-            ("retract_speed_ratio", self.retract_speed_ratio, [0.05, 20.0]),
-        ]
-    }
-
-    /// The first range that is not `0 < lo <= hi` (a value range: inside its key's bounds),
-    /// as (key, reason).
+    /// The first range that is not `0 < lo <= hi`, as (key, reason).
     pub fn invalid(&self) -> Option<(&'static str, String)> {
-        let factor = self.ranges().into_iter().find_map(|(k, [lo, hi])| {
+        self.ranges().into_iter().find_map(|(k, [lo, hi])| {
             (!(lo > 0.0 && lo <= hi && hi.is_finite()))
                 .then(|| (k, format!("must be [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]")))
-        });
-        factor.or_else(|| {
-            self.values().into_iter().find_map(|(k, r, [a, b])| {
-                let [lo, hi] = r?;
-                (!(a <= lo && lo <= hi && hi <= b))
-                    .then(|| (k, format!("must be [lo, hi] with {a} <= lo <= hi <= {b}, got [{lo}, {hi}]")))
-            })
         })
     }
 
@@ -118,25 +81,13 @@ impl RandomizeParams {
         // drawn last: a range of [1, 1] draws nothing, so the other factors' draws are those
         // of a config without it
         let fb = draw(self.deadband_factor);
-        let mut a = ActuatorParams {
+        let a = ActuatorParams {
             dead_time_s: act.dead_time_s * fd,
             lag_s: act.lag_s * fg,
             swing_lag_s: act.swing_lag_s * fg,
             deadband: act.deadband * fb,
             ..act.clone()
         };
-        // the effects after: an absent range draws nothing
-        let mut value = |r: Option<[f64; 2]>, x: &mut f64| {
-            if let Some(r) = r {
-                *x = draw(r);
-            }
-        };
-        value(self.valve_exponent, &mut a.valve_exponent);
-        value(self.pump_flow_l_min, &mut a.pump_flow_l_min);
-        value(self.boom_load_factor, &mut a.boom_load_factor);
-        value(self.retract_speed_ratio, &mut e.arm_speed_ratio_negative);
-        e.bucket_speed_ratio_negative =
-            if self.retract_speed_ratio.is_some() { e.arm_speed_ratio_negative } else { e.bucket_speed_ratio_negative };
         (e, a)
     }
 }
@@ -166,34 +117,5 @@ mod tests {
         let (_, a) = r.sample(&exc, &act, &mut rng);
         assert!(a.deadband > act.deadband && a.deadband <= 2.0 * act.deadband && a.lag_s == act.lag_s);
         assert!(RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.invalid().is_some());
-    }
-
-    /// The effect ranges draw values inside them, after the factors (whose draws stay those of
-    /// a config without them); out-of-bounds ranges are refused by key.
-    #[test]
-    fn effects_draw_values_after_the_factors() {
-        let (exc, act) = (ExcavatorParams::default(), ActuatorParams::default());
-        let factors = RandomizeParams { dead_time_factor: [1.0, 2.0], ..Default::default() };
-        let effects = RandomizeParams {
-            valve_exponent: Some([1.0, 1.8]),
-            pump_flow_l_min: Some([350.0, 1500.0]),
-            boom_load_factor: Some([0.0, 0.3]),
-            retract_speed_ratio: Some([0.7, 1.0]),
-            ..factors.clone()
-        };
-        let (mut r1, mut r2) = (rand_chacha::ChaCha8Rng::seed_from_u64(4), rand_chacha::ChaCha8Rng::seed_from_u64(4));
-        for _ in 0..200 {
-            let ((e1, a1), (e2, a2)) = (factors.sample(&exc, &act, &mut r1), effects.sample(&exc, &act, &mut r2));
-            assert_eq!(a1.dead_time_s, a2.dead_time_s);
-            assert!((1.0..=1.8).contains(&a2.valve_exponent) && (350.0..=1500.0).contains(&a2.pump_flow_l_min));
-            assert!((0.0..=0.3).contains(&a2.boom_load_factor) && a2.check().is_ok() && e2.check().is_ok());
-            assert!((0.7..=1.0).contains(&e2.arm_speed_ratio_negative));
-            assert_eq!(e2.arm_speed_ratio_negative, e2.bucket_speed_ratio_negative);
-            assert_eq!((a1.valve_exponent, e1.arm_speed_ratio_negative), (1.0, 1.0));
-            r1 = r2.clone(); // realign: the effects drew four more numbers
-        }
-        let bad = RandomizeParams { boom_load_factor: Some([0.0, 1.5]), ..Default::default() };
-        assert_eq!(bad.invalid().map(|(k, _)| k), Some("boom_load_factor"));
-        assert!(!bad.is_off());
     }
 }

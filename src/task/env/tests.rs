@@ -297,7 +297,7 @@ fn an_episode_reference_is_designed_on_the_drawn_machine() {
     let mut p = with_features(&[&TABLE_I[..], &["reference_action"]].concat());
     (p.residual, p.residual_model) = (true, ResidualModel::Episode);
     let r = RandomizeParams { dead_time_factor: [1.5, 2.5], speed_factor: [0.8, 1.2], ..Default::default() };
-    let mut e = env(p).with_randomize(r);
+    let mut e = env(p).with_randomize(r.clone());
     let mut obs = vec![0.0f32; e.obs_dim()];
     for seed in 0..3 {
         e.reset(seed, &mut obs);
@@ -309,4 +309,15 @@ fn an_episode_reference_is_designed_on_the_drawn_machine() {
     at_rest(&mut e, &mut obs);
     let m = &e.residual.as_ref().unwrap().model;
     assert_eq!((&m.params, &m.actuator), (&ExcavatorParams::default(), &ActuatorParams::default()));
+    // on a machine beyond the first-order model the reference gets its first-order part
+    let heavy =
+        ActuatorParams { valve_exponent: 1.6, pump_flow_l_min: 430.0, boom_load_factor: 0.2, ..Default::default() };
+    let mut p = e.params.clone();
+    p.residual_model = ResidualModel::Episode;
+    let mut e =
+        ExcavatorEnv::new(ExcavatorParams::default(), heavy.clone(), p, RewardParams::default()).with_randomize(r);
+    e.reset(5, &mut obs);
+    let (m, drawn) = (&e.residual.as_ref().unwrap().model.actuator, &e.machine().actuator);
+    assert_eq!((m.valve_exponent, m.pump_flow_l_min, m.boom_load_factor), (1.0, 0.0, 0.0));
+    assert_eq!((m.dead_time_s, drawn.valve_exponent), (drawn.dead_time_s, 1.6));
 }
