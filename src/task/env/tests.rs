@@ -1,6 +1,7 @@
 //! Tests of `task::env`.
 
 use super::*;
+use crate::task::region::WorkRegion;
 
 const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
 
