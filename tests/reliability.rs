@@ -3,6 +3,7 @@
 mod common;
 use common::*;
 
+use excavator_rl::run::tensorboard;
 use excavator_rl::store::policy::policy_meta;
 use excavator_rl::tensors::{State, TensorBag};
 use std::path::{Path, PathBuf};
@@ -20,6 +21,12 @@ fn long_tiny(dir: &Path, agent: &str) -> PathBuf {
     let p = dir.join("long.toml");
     std::fs::write(&p, text).unwrap();
     p
+}
+
+/// The steps of a run's progress.csv rows.
+fn progress_steps(dir: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap();
+    text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
 }
 
 fn weights(p: &Path) -> Vec<f32> {
@@ -67,6 +74,7 @@ fn sigint_then_resume_is_bit_identical() {
         let prog = std::fs::read_to_string(part.join("progress.csv")).unwrap();
         let full_prog = std::fs::read_to_string(full.join("progress.csv")).unwrap();
         assert_eq!(prog.lines().count(), full_prog.lines().count());
+        assert_eq!(tensorboard::steps(&part), progress_steps(&part), "{sig}: events once per row");
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -96,6 +104,8 @@ fn sigkill_at_random_moments_leaves_a_loadable_checkpoint() {
             if i == 0 {
                 let o = bin().args(["train", "--resume", out.to_str().unwrap()]).output().unwrap();
                 assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+                // the rows after the checkpoint were dropped from both logs, then written once
+                assert_eq!(tensorboard::steps(&out), progress_steps(&out));
             }
         }
     }

@@ -1,7 +1,7 @@
 //! The run directory: its files, the lock that gives it to one process, and opening it for
 //! a new run or a resume.
 
-use super::progress;
+use super::{progress, tensorboard};
 use crate::config::Config;
 use crate::error::Error;
 use crate::rl::Trainer;
@@ -12,7 +12,7 @@ use crate::task::env::ExcavatorEnv;
 use std::path::{Path, PathBuf};
 
 /// The files a run writes into its directory.
-pub const RUN_FILES: [&str; 7] = [
+pub const RUN_FILES: [&str; 8] = [
     "config.toml",
     "progress.csv",
     "checkpoint.safetensors",
@@ -20,6 +20,7 @@ pub const RUN_FILES: [&str; 7] = [
     "final.safetensors",
     "eval.json",
     "learning_curve.svg",
+    tensorboard::FILE,
 ];
 
 /// Take the run directory for this process: create it, check it can be written, lock it for
@@ -109,6 +110,7 @@ pub fn start(
     crate::files::write_atomic(&cfg_path, text.as_bytes()).map_err(|e| Error::io("write", &cfg_path, e))?;
     let prog = dir.join("progress.csv");
     crate::files::write_atomic(&prog, progress::header().as_bytes()).map_err(|e| Error::io("write", &prog, e))?;
+    tensorboard::create(&dir)?;
     let state = RunState {
         best_val_rmse_cm: None,
         wall_s: 0.0,
@@ -158,6 +160,7 @@ pub fn resume(dir: &Path, total_steps: Option<u64>) -> Result<Opened, Error> {
             .map_err(|e| Error::io("write", &cfg_path, e))?;
     }
     progress::truncate(&dir.join("progress.csv"), trainer.step)?;
+    tensorboard::truncate(dir, trainer.step)?;
     Ok(Opened { cfg, trainer, state, dir: dir.to_path_buf(), lock })
 }
 

@@ -11,10 +11,13 @@
 //! best.safetensors         actor with the lowest validation rmse (random lines, not the shipped paths)
 //! final.safetensors        actor at the end of training
 //! eval.json                final evaluation of final.safetensors on the shipped paths
+//! learning_curve.svg       evaluation rmse so far
+//! events.out.tfevents.excavator-rl   progress.csv's rows for TensorBoard
 //! ```
 
 mod dir;
 pub mod progress;
+pub mod tensorboard;
 
 use crate::config::Config;
 use crate::error::Error;
@@ -212,6 +215,7 @@ fn train_here(
     let prog_path = run.dir.join("progress.csv");
     let mut progress =
         std::fs::OpenOptions::new().append(true).open(&prog_path).map_err(|e| Error::io("open", &prog_path, e))?;
+    let mut events = tensorboard::Writer::open(&run.dir)?;
 
     let total = run.cfg.train.total_steps;
     let mut status = Status { step: run.t.step, total_steps: total, last_return: None, last_eval_cm: None };
@@ -251,6 +255,7 @@ fn train_here(
         }
         let row = Row { step: run.t.step, ep: &ep, losses, evals, wall_s, steps_per_s };
         writeln!(progress, "{}", row.to_csv()).map_err(|e| Error::io("write", &prog_path, e))?;
+        events.write(&row)?;
         if evals.is_some() {
             timed(&mut phases.curve_s, || {
                 progress.flush().map_err(|e| Error::io("write", &prog_path, e))?;

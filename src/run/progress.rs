@@ -66,16 +66,31 @@ pub struct Row<'a> {
 }
 
 impl Row<'_> {
+    /// Its values in `columns`' order; none for the evaluations of a row without them.
+    pub fn values(&self) -> Vec<Option<f64>> {
+        let mut v = vec![Some(self.step as f64), Some(self.ep.episode as f64), Some(self.ep.ret)];
+        v.extend(self.ep.components.iter().map(|&c| Some(c)));
+        v.extend([Some(self.losses.0), Some(self.losses.1)]);
+        v.extend(self.evals.map_or([None; 3], |e| e.map(Some)));
+        v.extend([Some(self.wall_s), Some(self.steps_per_s)]);
+        v
+    }
+
     pub fn to_csv(&self) -> String {
-        let mut row = vec![self.step.to_string(), self.ep.episode.to_string(), format!("{:.3}", self.ep.ret)];
-        row.extend(self.ep.components.iter().map(|c| format!("{c:.5}")));
-        row.extend([format!("{:.5}", self.losses.0), format!("{:.5}", self.losses.1)]);
-        match self.evals {
-            Some(e) => row.extend(e.map(|v| format!("{v:.3}"))),
-            None => row.extend(["", "", ""].map(String::from)),
-        }
-        row.extend([format!("{:.2}", self.wall_s), format!("{:.1}", self.steps_per_s)]);
-        row.join(",")
+        let field = |(c, v): (&str, Option<f64>)| v.map_or(String::new(), |v| format!("{v:.*}", decimals(c)));
+        columns().into_iter().zip(self.values()).map(field).collect::<Vec<_>>().join(",")
+    }
+}
+
+/// The decimals a column is written with.
+fn decimals(column: &str) -> usize {
+    match column {
+        "step" | "episode" => 0,
+        "return" => 3,
+        "wall_s" => 2,
+        "steps_per_s" => 1,
+        c if c.starts_with("eval_") => 3,
+        _ => 5,
     }
 }
 
