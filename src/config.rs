@@ -100,6 +100,19 @@ impl Config {
         let file = path.display().to_string();
         let text = match preset(path) {
             Some(text) => text.to_string(),
+            // a name that is neither a file nor a preset (a file path keeps the OS's error)
+            None if !crate::files::on_disk(path)
+                && path.parent().is_none_or(|p| ["", "machines", "configs"].contains(&p.to_str().unwrap_or("/"))) =>
+            {
+                let names: Vec<String> = PRESETS
+                    .iter()
+                    .map(|(n, _)| n.to_string())
+                    .chain(MACHINES.iter().map(|(n, _)| format!("machines/{n}")))
+                    .collect();
+                let names: Vec<&str> = names.iter().map(String::as_str).collect();
+                let hint = crate::files::no_such_name(path, ".toml", &names);
+                return Err(Error::Input(format!("{file}: no such file, and not a preset: {hint}")));
+            }
             None => limits::read_text_bounded(path, limits::MAX_CONFIG_BYTES, "config")?,
         };
         // the file as it resolves, to find loops; as given where it cannot be resolved (a

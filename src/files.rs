@@ -39,6 +39,36 @@ pub fn embedded<'a, T>(spec: &Path, dirs: &[&str], ext: &str, table: &'a [(&'a s
     table.iter().find(|(n, _)| *n == name).map(|(_, t)| t)
 }
 
+/// What to say of `spec`, which is neither on disk nor one of the embedded `names`: the
+/// nearest name when it is a slip away (two edits, or a quarter of its letters), then all
+/// of them.
+pub fn no_such_name(spec: &Path, ext: &str, names: &[&str]) -> String {
+    // the whole spec (`machines/wron`) and its file name (`configs/qiuck.toml`)
+    let whole = spec.to_str().unwrap_or_default();
+    let file = spec.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let given = [whole, file].map(|g| g.strip_suffix(ext).unwrap_or(g));
+    let dist = |n: &str| given.iter().map(|g| edit_distance(g, n)).min().unwrap_or(usize::MAX);
+    let near = names.iter().map(|n| (dist(n), *n)).min().filter(|(d, _)| *d <= (given[1].len() / 4).max(2));
+    let near = near.map_or(String::new(), |(_, n)| format!("did you mean `{n}`? "));
+    format!("{near}the embedded names: {}", names.join(", "))
+}
+
+/// Levenshtein distance between two names (single-character insertions, deletions and
+/// substitutions).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diag = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let next = (row[j + 1] + 1).min(row[j] + 1).min(diag + usize::from(ca != cb));
+            (diag, row[j + 1]) = (row[j + 1], next);
+        }
+    }
+    row[b.len()]
+}
+
 /// The temporary file `write_atomic` writes `name` through: `.{name}.tmp{pid}`.
 pub fn temp_name(name: &str) -> String {
     format!(".{name}.tmp{}", std::process::id())
@@ -108,6 +138,17 @@ mod tests {
         #[cfg(unix)]
         assert_eq!(embedded(&link, &[dir.to_str().unwrap()], ".toml", &table), None);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A slip of a letter or two gets the nearest name; a different word only the list.
+    #[test]
+    fn a_misspelled_name_gets_the_nearest_one() {
+        let names = ["td3_independent", "td3_euclidean", "quick"];
+        let msg = |s: &str| no_such_name(Path::new(s), ".toml", &names);
+        assert!(msg("td3_independant").starts_with("did you mean `td3_independent`?"));
+        assert!(msg("qiuck.toml").starts_with("did you mean `quick`?"));
+        assert!(msg("sac").starts_with("the embedded names: td3_independent, td3_euclidean, quick"));
+        assert_eq!((edit_distance("", "ab"), edit_distance("kitten", "sitting")), (2, 3));
     }
 
     #[test]

@@ -61,10 +61,22 @@ fn eval_takes_several_paths_and_folders() {
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(
-        err.contains("--traj `slopee`: no such file or folder, and not a name: linear, slope, all, unseen"),
+        err.contains("--traj `slopee`: no such file or folder, and not a name: did you mean `slope`? the embedded names: linear, slope, all, unseen"),
         "{err}"
     );
     assert!(err.contains("slope_lv2"), "{err}");
+    // a misspelled preset or model: the nearest name and the list
+    for (args, want) in [
+        (
+            &["train", "--config", "td3_independant"][..],
+            "did you mean `td3_independent`? the embedded names: td3_independent,",
+        ),
+        (&["eval", "--model", "td3_independent_adaptiv"][..], "did you mean `td3_independent_adaptive`?"),
+        (&["eval", "--controller", "ik", "--config", "machines/wron"][..], "did you mean `machines/worn`?"),
+    ] {
+        let o = run_in(&d, args);
+        assert!(o.status.code() == Some(2) && stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+    }
     std::fs::create_dir_all(d.join("none")).unwrap();
     let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "none"]);
     assert!(o.status.code() == Some(2) && stderr(&o).contains("no .csv trajectory files"), "{}", stderr(&o));

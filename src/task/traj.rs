@@ -122,12 +122,10 @@ impl Trajectory {
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
-                    let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
-                    Err(Error::Input(format!(
-                        "--traj `{}`: no such file or folder, and not a name: linear, slope, all, unseen, fast, shapes, {}",
-                        quote(s),
-                        names.join(", ")
-                    )))
+                    let sets = ["linear", "slope", "all", "unseen", "fast", "shapes"];
+                    let names: Vec<&str> = sets.into_iter().chain(SHIPPED.iter().map(|(n, _)| *n)).collect();
+                    let hint = crate::files::no_such_name(Path::new(s), ".csv", &names);
+                    Err(Error::Input(format!("--traj `{}`: no such file or folder, and not a name: {hint}", quote(s))))
                 }
             },
         }
