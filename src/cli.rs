@@ -101,7 +101,7 @@ impl From<EvalArgs> for EvalCommand {
 pub enum Cmd {
     /// Train a policy; writes a run directory.
     #[command(after_help = "Examples:
-  excavator-rl train --config td3_independent            the recommended setting, about 4 min
+  excavator-rl train --config td3_independent            the recommended setting (6.5 min on 2 Zen 3 cores)
   excavator-rl train --config quick --seed 3 --out runs/q3
   excavator-rl train --config my.toml --set agent.gamma=0.9
   excavator-rl train --config on_my_machine.toml --init td3_independent   a warm start

@@ -310,3 +310,18 @@ fn logged_observations_replay_through_act() {
         }
     }
 }
+
+/// The README runs one binary one way (installed: `excavator-rl`, never
+/// `./target/release/...`), and states the recommended training's time as `train --help`
+/// does.
+#[test]
+fn readme_runs_the_installed_binary_and_agrees_with_help_on_the_time() {
+    let readme = include_str!("../README.md");
+    assert!(readme.contains("cargo install --locked --path ."), "the documented install");
+    assert!(!readme.contains("./target/release/excavator-rl"), "one way to run the binary");
+    let help = bin().args(["train", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout).into_owned();
+    let line = help.lines().find(|l| l.contains("the recommended setting")).expect("help's recommended example");
+    let time = line.split('(').nth(1).and_then(|t| t.split(" on ").next()).expect("a time in parentheses");
+    assert!(readme.contains(&format!("excavator-rl train --config td3_independent    # {time} on")), "{time}");
+}

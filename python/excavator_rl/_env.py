@@ -1,12 +1,5 @@
-"""The excavator-rl simulator as gymnasium environments, stepped in Rust.
-
-    env = excavator_rl.ExcavatorEnv(config="td3_independent", overrides=["env.episode_steps=512"])
-    obs, info = env.reset(seed=0)
-    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-
-`config` is a config file, a preset name (as `excavator-rl train --config NAME`) or TOML text;
-`overrides` are `--set`-style `section.key=value` strings, validated as the CLI validates them.
-"""
+"""The gymnasium environments (one excavator, a vector of them) and `evaluate`, on the Rust
+core."""
 
 import json
 
@@ -16,8 +9,6 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import _core
-
-__all__ = ["ExcavatorEnv", "VectorEnv", "evaluate"]
 
 DEFAULT_CONFIG = "td3_independent"
 
@@ -34,6 +25,8 @@ class ExcavatorEnv(gym.Env):
         self._env = _core.Env(config, _overrides(overrides))
         self.obs_layout = json.loads(self._env.obs_layout)
         self.config = self._env.config
+        # the env truncates its episodes itself at the config's episode length
+        self.max_episode_steps = self._env.max_episode_steps
         n = self._env.obs_dim
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
@@ -61,6 +54,14 @@ class ExcavatorEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         return _side_view(self._env.points())
+
+
+def make_env(config=DEFAULT_CONFIG, overrides=None, render_mode=None):
+    """gymnasium.make's entry point: an `ExcavatorEnv` under a `TimeLimit` at its config's
+    episode length (where it truncates anyway), so `env.spec.max_episode_steps` is the
+    config's."""
+    env = ExcavatorEnv(config, overrides, render_mode)
+    return gym.wrappers.TimeLimit(env, env.max_episode_steps)
 
 
 def _side_view(points, size=256):

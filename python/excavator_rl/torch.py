@@ -1,9 +1,9 @@
 """An excavator-rl policy file in PyTorch, and its export to ONNX.
 
     pip install torch safetensors onnx onnxscript     # the last two only for --onnx
-    python python/torch_policy.py models/td3_independent.safetensors --onnx policy.onnx
+    python -m excavator_rl.torch models/td3_independent.safetensors --onnx policy.onnx
 
-As a module: `policy, meta = load("models/td3_independent.safetensors")`, then
+As a module: `policy, meta = excavator_rl.torch.load("models/td3_independent.safetensors")`, then
 `policy(obs)` with `obs` of shape (batch, obs_dim), laid out as `meta["obs_layout"]`, gives
 the actions (batch, 4) in [-1, 1] (swing, boom, arm, bucket): what `excavator-rl act` prints
 (a residual policy's correction added to the observation's `reference_action`).

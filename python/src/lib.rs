@@ -35,6 +35,7 @@ struct Env {
     obs: Vec<f32>,
     layout: String,
     config: String,
+    episode_steps: usize,
 }
 
 #[pymethods]
@@ -45,7 +46,8 @@ impl Env {
         let cfg = load_config(config, &overrides)?;
         let env = setup::env(&cfg);
         let layout = serde_json::to_string(&cfg.env.obs.layout()).expect("layout serialises");
-        Ok(Self { obs: vec![0.0; env.obs_dim()], env, layout, config: cfg.to_toml() })
+        let episode_steps = cfg.env.episode_steps;
+        Ok(Self { obs: vec![0.0; env.obs_dim()], env, layout, config: cfg.to_toml(), episode_steps })
     }
 
     #[getter]
@@ -63,6 +65,12 @@ impl Env {
     #[getter]
     fn config(&self) -> &str {
         &self.config
+    }
+
+    /// The config's episode length (`env.episode_steps`): the env truncates there.
+    #[getter]
+    fn max_episode_steps(&self) -> usize {
+        self.episode_steps
     }
 
     #[getter]
@@ -259,9 +267,65 @@ fn evaluate(
     Ok(serde_json::to_string(&metrics).expect("metrics serialise"))
 }
 
+/// A policy file or shipped model, acting as `excavator-rl act` does (the same loader, the
+/// same forward pass, one observation at a time: the same f32 bits).
+#[pyclass(unsendable)]
+struct Policy {
+    policy: excavator_rl::store::policy::Policy,
+    ws: excavator_rl::nn::Workspace,
+    layout: String,
+}
+
+#[pymethods]
+impl Policy {
+    #[new]
+    fn new(model: PathBuf) -> PyResult<Self> {
+        let policy = excavator_rl::store::policy::load_policy(&model).map_err(py_err)?;
+        let layout = serde_json::to_string(&policy.config.env.obs.layout()).expect("layout serialises");
+        Ok(Self { ws: policy.actor.workspace(1), policy, layout })
+    }
+
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.policy.actor.sizes[0]
+    }
+
+    /// The observation layout (JSON), as in the file's `obs_layout`.
+    #[getter]
+    fn obs_layout(&self) -> &str {
+        &self.layout
+    }
+
+    /// The actions (n, 4) on observations (n, obs_dim).
+    fn act<'py>(&mut self, py: Python<'py>, obs: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (n, dim) = (obs.shape()[0], obs.shape()[1]);
+        if dim != self.obs_dim() {
+            return Err(PyValueError::new_err(format!(
+                "observations: {dim} columns, the policy takes {}",
+                self.obs_dim()
+            )));
+        }
+        let obs = obs.as_array();
+        let mut out = vec![0f32; n * 4];
+        let mut row = vec![0f32; dim];
+        for (i, o) in obs.outer_iter().enumerate() {
+            row.iter_mut().zip(o.iter()).for_each(|(r, v)| *r = *v);
+            let a = self.policy.act(&mut self.ws, &row).ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "observation {i}: the policy's action is not finite (an input far outside the observation's scale)"
+                ))
+            })?;
+            out[i * 4..i * 4 + 4].copy_from_slice(&a);
+        }
+        Ok(PyArray1::from_vec(py, out).reshape([n, 4])?)
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<Env>()?;
+    m.add_class::<Policy>()?;
     m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     Ok(())

@@ -1,7 +1,7 @@
 """The gymnasium binding against the CLI: the same episodes bit for bit, the same evaluation,
 gymnasium's own checks, the vector env's autoreset and errors that name what is wrong.
 
-    pip install ./python pytest && cargo build --release && pytest python/tests
+    pip install "./python[test]" && cargo build --release && pytest python/tests
 """
 
 import csv

@@ -17,15 +17,12 @@ pub fn act(model: &Path) -> Result<(), Error> {
     let stdout = std::io::stdout();
     let mut output = stdout.lock();
     super::json_rows(obs_dim, "the model's obs_layout", |n, obs| {
-        ws.input_mut().copy_from_slice(obs);
-        p.actor.forward(&mut ws);
-        if !ws.output().iter().all(|a| a.is_finite()) {
+        let Some(action) = p.act(&mut ws, obs) else {
             return Err(Error::NonFinite(format!(
                 "stdin line {n}: the policy's action is not finite (an input far outside the observation's scale \
                  overflows the network); nothing written for it"
             )));
-        }
-        let action = p.config.env.action(obs, ws.output().as_slice());
+        };
         let action = serde_json::to_string(&action).expect("numbers serialise");
         writeln!(output, "{action}")
             .and_then(|()| output.flush())

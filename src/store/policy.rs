@@ -56,6 +56,18 @@ pub struct Policy {
     pub config: Config,
 }
 
+impl Policy {
+    /// The action on one observation (`obs_dim` values laid out as the model's
+    /// `obs_layout`), as `act` gives it: the actor's output in [-1, 1], a residual policy's
+    /// added to its observation's `reference_action` (`EnvParams::action`); none when the
+    /// network's output is not finite. `ws`: `actor.workspace(1)`.
+    pub fn act(&self, ws: &mut crate::nn::Workspace, obs: &[f32]) -> Option<[f32; N_JOINTS]> {
+        ws.input_mut().copy_from_slice(obs);
+        self.actor.forward(ws);
+        ws.output().iter().all(|a| a.is_finite()).then(|| self.config.env.action(obs, ws.output().as_slice()))
+    }
+}
+
 /// The config a policy or checkpoint file carries, checked against its other metadata.
 pub fn file_config(f: &Loaded, formats: &[&str]) -> Result<Config, Error> {
     let format = f.meta("format")?;
