@@ -47,7 +47,7 @@ fn invalid(file: &str, limits::Bad(key, reason): limits::Bad) -> Error {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 18] = [
+pub const PRESETS: [(&str, &str); 19] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
@@ -56,6 +56,7 @@ pub const PRESETS: [(&str, &str); 18] = [
     ("td3_independent_finetune", include_str!("../configs/td3_independent_finetune.toml")),
     ("td3_independent_adaptive", include_str!("../configs/td3_independent_adaptive.toml")),
     ("paper", include_str!("../configs/paper.toml")),
+    ("paper_protocol", include_str!("../configs/paper_protocol.toml")),
     ("quick", include_str!("../configs/quick.toml")),
     ("robust_links_plus10", include_str!("../configs/robust_links_plus10.toml")),
     ("robust_lag_x2", include_str!("../configs/robust_lag_x2.toml")),

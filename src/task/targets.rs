@@ -1,7 +1,8 @@
 //! The training-target generator: static points re-sampled during the episode and targets
 //! moving along random straight segments at random speeds (0 to `max_speed_m_s`), all inside
-//! the working region, so training covers what evaluation asks. Evaluation drives the target
-//! itself along a path instead.
+//! the working region, so training covers what evaluation asks; or (`paths = "task"`) the
+//! task's own family of paths, as the paper trained. Evaluation drives the target itself
+//! along a path instead.
 
 use super::region::WorkRegion;
 use nalgebra::Vector3;
@@ -25,6 +26,48 @@ pub struct TargetParams {
     pub jump_max_m: f64,
     /// Episodes start with the target on the tip (else at a random point of the region).
     pub start_on_tip: bool,
+    /// Where the targets come from: random points and segments, or the task's paths.
+    pub paths: PathSource,
+}
+
+/// The `env.targets.paths` choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PathSource {
+    /// Static points and straight segments anywhere in the working region.
+    Random,
+    /// The task's family (the paper, section IV-A: "parts of the pre-defined trajectory ...
+    /// sequentially invoked"): pulls like the shipped linear and slope paths with their
+    /// start, end, level, rise and speed drawn (`task_path`), each held at its start first,
+    /// then at its end, then the next one.
+    Task,
+}
+
+/// The shipped paths' pull in the horizontal plane, m (trajectories/linear_*.csv, slope_*.csv).
+pub const TASK_PULL_FROM_XY: [f64; 2] = [7.5, 2.0];
+pub const TASK_PULL_TO_XY: [f64; 2] = [4.5, -1.0];
+
+/// A path of the task's family: start and end each within ±0.4 m of the shipped pull's in x
+/// and y, the start's level in [-1, 0.7] m, flat (linear) or rising 0.5-1.2 m (slope) with
+/// even odds, at 0.2-0.4 m/s (the shipped: levels -0.9..0.6 m, rise 0 or 1 m, 0.3 m/s); the
+/// whole pull inside `region`. (start, end, speed m/s).
+pub fn task_path(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let jitter = |rng: &mut ChaCha8Rng| rng.random_range(-0.4..=0.4);
+    for _ in 0..64 {
+        let z0 = rng.random_range(-1.0..=0.7);
+        let rise = if rng.random_bool(0.5) { 0.0 } else { rng.random_range(0.5..=1.2) };
+        let [fx, fy] = TASK_PULL_FROM_XY;
+        let [tx, ty] = TASK_PULL_TO_XY;
+        let start = Vector3::new(fx + jitter(rng), fy + jitter(rng), z0);
+        let end = Vector3::new(tx + jitter(rng), ty + jitter(rng), z0 + rise);
+        let speed = rng.random_range(0.2..=0.4);
+        if region.contains_segment(&start, &end) {
+            return (start, end, speed);
+        }
+    }
+    // a region that holds none of the family: its centre, still
+    let c = region.sample(rng);
+    (c, c, 0.3)
 }
 
 impl Default for TargetParams {
@@ -36,6 +79,7 @@ impl Default for TargetParams {
             static_hold_max_s: 8.0,
             jump_max_m: 100.0,
             start_on_tip: false,
+            paths: PathSource::Random,
         }
     }
 }
@@ -48,12 +92,22 @@ pub struct Target {
     /// Control steps left in the current segment (an integer, so the target stops exactly on
     /// the segment's end and never outside the region).
     segment_left_steps: u64,
+    /// A task path's next leg after the current one (`PathSource::Task`).
+    #[serde(default)]
+    next_leg: Option<Leg>,
+}
+
+/// The legs of a task path after the hold at its start.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+enum Leg {
+    Pull { end: Vector3<f64>, speed_m_s: f64 },
+    HoldEnd,
 }
 
 impl Target {
     /// A still target at `pos` whose next `advance` starts a new segment.
     pub fn at(pos: Vector3<f64>) -> Self {
-        Self { pos, vel: Vector3::zeros(), segment_left_steps: 0 }
+        Self { pos, vel: Vector3::zeros(), segment_left_steps: 0, next_leg: None }
     }
 
     /// Move the target by one control period `dt_s` (drawing a new segment when one ends).
@@ -72,6 +126,9 @@ impl Target {
     }
 
     fn new_segment(&mut self, p: &TargetParams, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
+        if p.paths == PathSource::Task {
+            return self.next_task_leg(region, dt_s, rng);
+        }
         if rng.random_bool(p.static_prob) {
             let from = self.pos;
             self.pos = (0..64).map(|_| region.sample(rng)).find(|c| (c - from).norm() <= p.jump_max_m).unwrap_or(from);
@@ -107,10 +164,81 @@ impl Target {
     }
 }
 
+impl Target {
+    /// A task path's next leg: a new path's start held 2-5 s (as `eval.settle_s` holds a
+    /// path's), its pull, its end held 1-3 s.
+    fn next_task_leg(&mut self, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
+        let steps = |s: f64| ((s / dt_s).round() as u64).max(1);
+        self.vel = Vector3::zeros();
+        match self.next_leg.take() {
+            Some(Leg::Pull { end, speed_m_s }) => {
+                let len = (end - self.pos).norm();
+                // whole control periods: the target stops on (not past) the end
+                self.segment_left_steps = (len / speed_m_s / dt_s).floor() as u64;
+                if self.segment_left_steps > 0 {
+                    self.vel = (end - self.pos) * (speed_m_s / len);
+                }
+                self.next_leg = Some(Leg::HoldEnd);
+            }
+            Some(Leg::HoldEnd) => self.segment_left_steps = steps(rng.random_range(1.0..=3.0)),
+            None => {
+                let (start, end, speed_m_s) = task_path(region, rng);
+                self.pos = start;
+                self.segment_left_steps = steps(rng.random_range(2.0..=5.0));
+                self.next_leg = Some(Leg::Pull { end, speed_m_s });
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// The task family's pull is the shipped paths' (their first and last rows).
+    #[test]
+    fn the_task_pull_is_the_shipped_paths() {
+        for (name, text) in crate::task::traj::SHIPPED {
+            let rows: Vec<Vec<f64>> = text
+                .lines()
+                .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
+                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+                .collect();
+            let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+            assert_eq!([first[1], first[2]], TASK_PULL_FROM_XY, "{name}");
+            assert_eq!([last[1], last[2]], TASK_PULL_TO_XY, "{name}");
+        }
+    }
+
+    /// Task paths: held, pulled at 0.2-0.4 m/s along a straight line inside the region, held,
+    /// then the next one; flat and rising ones, the shipped levels inside the drawn range.
+    #[test]
+    fn task_paths_hold_pull_and_hold_inside_the_region() {
+        let p = TargetParams { paths: PathSource::Task, ..Default::default() };
+        let (mut speeds, mut jumps, mut flat, mut rising) = (Vec::new(), 0, 0, 0);
+        let mut last: Option<Target> = None;
+        run(&p, 100_000, |t| {
+            if let Some(l) = &last {
+                let v = (t.pos - l.pos).norm() / 0.05;
+                if v > 1.0 {
+                    jumps += 1;
+                } else if v > 1e-9 {
+                    speeds.push(v);
+                    let dir = (t.pos - l.pos).normalize();
+                    // pulls go from far to near, towards -y, with a non-negative rise
+                    assert!(dir.x < 0.0 && dir.y < 0.0 && dir.z > -1e-9, "{dir:?}");
+                    if dir.z.abs() < 1e-9 { flat += 1 } else { rising += 1 }
+                }
+            }
+            last = Some(t.clone());
+        });
+        let (lo, hi) = speeds.iter().fold((f64::MAX, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        assert!(lo >= 0.2 - 1e-9 && hi <= 0.4 + 1e-9 && hi - lo > 0.15, "{lo} {hi}");
+        // a path lasts 3.5 m / 0.3 m/s + 2-5 s + 1-3 s, about 16 s: 5000 s give ~300
+        assert!((200..500).contains(&jumps), "{jumps}");
+        assert!(flat > 10_000 && rising > 10_000, "{flat} {rising}");
+    }
 
     fn run(p: &TargetParams, steps: usize, mut f: impl FnMut(&Target)) {
         let region = WorkRegion::default();

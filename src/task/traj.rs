@@ -118,11 +118,12 @@ impl Trajectory {
             // the default working region, whatever region a policy trained in: one fixed set
             "unseen" => Ok(unseen_set(&WorkRegion::default())),
             "fast" => fast_set(exc),
+            "reversed" => Ok(pick("")?.into_iter().map(Self::reversed).collect()),
             "shapes" => Ok(shapes_set(&WorkRegion::default())),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
-                    let sets = ["linear", "slope", "all", "unseen", "fast", "shapes"];
+                    let sets = ["linear", "slope", "all", "unseen", "fast", "reversed", "shapes"];
                     let names: Vec<&str> = sets.into_iter().chain(SHIPPED.iter().map(|(n, _)| *n)).collect();
                     let hint = crate::files::no_such_name(Path::new(s), ".csv", &names);
                     Err(Error::Input(format!("--traj `{}`: no such file or folder, and not a name: {hint}", quote(s))))
@@ -271,6 +272,16 @@ pub fn unseen_set(region: &WorkRegion) -> Vec<Trajectory> {
     v
 }
 
+impl Trajectory {
+    /// The path run backwards (`NAME_rev`): the `reversed` set pushes where the shipped paths
+    /// pull, a direction the task family of training (`env.targets.paths = "task"`) never draws.
+    pub fn reversed(self) -> Trajectory {
+        let end = *self.t.last().expect("a path has points");
+        let t = self.t.iter().rev().map(|t| end - t).collect();
+        Trajectory { name: format!("{}_rev", self.name), t, p: self.p.into_iter().rev().collect() }
+    }
+}
+
 /// Speeds of the `fast` set, m/s (the shipped paths move at 0.3; training targets at most 0.5).
 pub const FAST_SPEEDS_M_S: [f64; 3] = [0.4, 0.45, 0.5];
 
@@ -354,6 +365,13 @@ mod tests {
         let f040 = fast.iter().find(|t| t.name == "linear_lv1_v040").unwrap();
         assert_eq!(f040.p, base.p);
         assert!((f040.duration_s() * 0.4 - base.duration_s() * 0.3).abs() < 1e-9);
+        // the reversed set: each path backwards, same duration, its end first
+        let rev = Trajectory::resolve("reversed", &exc()).unwrap();
+        assert_eq!(rev.len(), 7);
+        let r = rev.iter().find(|t| t.name == "linear_lv1_rev").unwrap();
+        assert_eq!((r.p[0], *r.p.last().unwrap()), (*base.p.last().unwrap(), base.p[0]));
+        assert!((r.duration_s() - base.duration_s()).abs() < 1e-12 && r.t.windows(2).all(|w| w[1] > w[0]));
+        assert!((r.at(r.duration_s() - 1.0) - base.at(1.0)).norm() < 1e-9);
     }
 
     #[test]
