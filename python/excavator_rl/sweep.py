@@ -25,6 +25,7 @@ working region, never the shipped paths), to be minimised.
 
 import argparse
 import csv
+import io
 import json
 import math
 import os
@@ -101,12 +102,14 @@ def toml_value(v):
 
 
 def validation_curve(run):
-    """(step, validation rmse) of a run's evaluation rows so far."""
+    """(step, validation rmse) of a run's evaluation rows so far (a row still being written,
+    without its newline, is left for the next look)."""
     try:
-        with open(run / "progress.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
-    except (OSError, csv.Error):
+        text = (run / "progress.csv").read_text()
+    except OSError:
         return []
+    whole = text[: text.rfind("\n") + 1]
+    rows = csv.DictReader(io.StringIO(whole))
     return [(int(r["step"]), float(r[VALIDATION])) for r in rows if r.get(VALIDATION)]
 
 

@@ -69,3 +69,8 @@ def test_a_bad_space_file_names_its_key(tmp_path, text, why):
     p.write_text(text)
     with pytest.raises(sweep.SpaceError, match=why):
         sweep.load_space(p)
+
+
+def test_a_row_being_written_is_not_read(tmp_path):
+    (tmp_path / "progress.csv").write_text("step,eval_val_rmse_cm\n10,\n20,3.5\n30,31")
+    assert sweep.validation_curve(tmp_path) == [(20, 3.5)]
