@@ -102,9 +102,7 @@ impl Config {
         let text = match preset(path) {
             Some(text) => text.to_string(),
             // a name that is neither a file nor a preset (a file path keeps the OS's error)
-            None if !crate::files::on_disk(path)
-                && path.parent().is_none_or(|p| ["", "machines", "configs"].contains(&p.to_str().unwrap_or("/"))) =>
-            {
+            None if crate::files::is_missing_name(path, &["machines", "configs"]) => {
                 let names: Vec<String> = PRESETS
                     .iter()
                     .map(|(n, _)| n.to_string())

@@ -30,13 +30,23 @@ pub fn on_disk(path: &Path) -> bool {
 /// file name less `ext`, with `spec` bare or inside one of `dirs` (`models/NAME`). A file
 /// always wins.
 pub fn embedded<'a, T>(spec: &Path, dirs: &[&str], ext: &str, table: &'a [(&'a str, T)]) -> Option<&'a T> {
-    let parent_ok = spec.parent().is_none_or(|p| p.as_os_str().is_empty() || dirs.iter().any(|d| p == Path::new(d)));
     let name = spec.file_name()?.to_str()?;
     let name = name.strip_suffix(ext).unwrap_or(name);
-    if !parent_ok || on_disk(spec) {
+    if !in_name_place(spec, dirs) || on_disk(spec) {
         return None;
     }
     table.iter().find(|(n, _)| *n == name).map(|(_, t)| t)
+}
+
+/// Whether `spec` stands where an embedded entry's name would: bare, or inside one of `dirs`.
+fn in_name_place(spec: &Path, dirs: &[&str]) -> bool {
+    spec.parent().is_none_or(|p| p.as_os_str().is_empty() || dirs.iter().any(|d| p == Path::new(d)))
+}
+
+/// Whether `spec` is a name (`in_name_place`) with nothing on disk under it: one that is not
+/// an embedded entry then gets `no_such_name`, a file path the OS's error.
+pub fn is_missing_name(spec: &Path, dirs: &[&str]) -> bool {
+    in_name_place(spec, dirs) && !on_disk(spec)
 }
 
 /// What to say of `spec`, which is neither on disk nor one of the embedded `names`: the

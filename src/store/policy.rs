@@ -128,9 +128,7 @@ pub fn load_policy(path: &Path) -> Result<Policy, Error> {
     let f = match shipped_model(path) {
         Some(bytes) => Loaded::from_bytes(path.display().to_string(), bytes.to_vec())?,
         // a name that is neither a file nor shipped (a file path keeps the OS's error)
-        None if !crate::files::on_disk(path)
-            && path.parent().is_none_or(|p| ["", "models"].contains(&p.to_str().unwrap_or("/"))) =>
-        {
+        None if crate::files::is_missing_name(path, &["models"]) => {
             let names: Vec<&str> = SHIPPED_MODELS.iter().map(|(n, _)| *n).collect();
             let hint = crate::files::no_such_name(path, ".safetensors", &names);
             return Err(Error::Input(format!("{}: no such file, and not a shipped model: {hint}", path.display())));

@@ -119,10 +119,20 @@ impl Target {
         self.segment_left_steps = self.segment_left_steps.saturating_sub(1);
     }
 
-    /// A random hold time of a static target, in control steps (at least one).
-    fn hold_steps(p: &TargetParams, dt_s: f64, rng: &mut ChaCha8Rng) -> u64 {
-        let s = rng.random_range(p.static_hold_min_s..=p.static_hold_max_s);
+    /// A hold of a uniform time in [min_s, max_s], in control steps (at least one).
+    fn hold_steps(min_s: f64, max_s: f64, dt_s: f64, rng: &mut ChaCha8Rng) -> u64 {
+        let s = rng.random_range(min_s..=max_s);
         ((s / dt_s).round() as u64).max(1)
+    }
+
+    /// Head for `end` at `speed_m_s` in whole control periods, so the target stops on (not
+    /// past) it; false (and still) when that is not one period.
+    fn move_to(&mut self, end: Vector3<f64>, speed_m_s: f64, dt_s: f64) -> bool {
+        let len = (end - self.pos).norm();
+        let n_steps = (len / speed_m_s.max(1e-9) / dt_s).floor();
+        (self.vel, self.segment_left_steps) =
+            if n_steps < 1.0 { (Vector3::zeros(), 0) } else { ((end - self.pos) * (speed_m_s / len), n_steps as u64) };
+        n_steps >= 1.0
     }
 
     fn new_segment(&mut self, p: &TargetParams, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
@@ -133,7 +143,7 @@ impl Target {
             let from = self.pos;
             self.pos = (0..64).map(|_| region.sample(rng)).find(|c| (c - from).norm() <= p.jump_max_m).unwrap_or(from);
             self.vel = Vector3::zeros();
-            self.segment_left_steps = Self::hold_steps(p, dt_s, rng);
+            self.segment_left_steps = Self::hold_steps(p.static_hold_min_s, p.static_hold_max_s, dt_s, rng);
             return;
         }
         // a moving segment from the current target to a new point whose chord stays inside;
@@ -150,16 +160,10 @@ impl Target {
             end = self.pos;
         }
         let speed = rng.random_range(0.0..=p.max_speed_m_s);
-        let len = (end - self.pos).norm();
-        let n_steps = (len / speed.max(1e-9) / dt_s).floor();
-        if speed < 0.01 || n_steps < 1.0 {
+        if speed < 0.01 || !self.move_to(end, speed, dt_s) {
             // too slow to matter: hold the current point instead
             self.vel = Vector3::zeros();
-            self.segment_left_steps = Self::hold_steps(p, dt_s, rng);
-        } else {
-            self.vel = (end - self.pos) * (speed / len);
-            // whole control periods, so the target stops on (not past) the end point
-            self.segment_left_steps = n_steps as u64;
+            self.segment_left_steps = Self::hold_steps(p.static_hold_min_s, p.static_hold_max_s, dt_s, rng);
         }
     }
 }
@@ -168,23 +172,17 @@ impl Target {
     /// A task path's next leg: a new path's start held 2-5 s (as `eval.settle_s` holds a
     /// path's), its pull, its end held 1-3 s.
     fn next_task_leg(&mut self, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
-        let steps = |s: f64| ((s / dt_s).round() as u64).max(1);
         self.vel = Vector3::zeros();
         match self.next_leg.take() {
             Some(Leg::Pull { end, speed_m_s }) => {
-                let len = (end - self.pos).norm();
-                // whole control periods: the target stops on (not past) the end
-                self.segment_left_steps = (len / speed_m_s / dt_s).floor() as u64;
-                if self.segment_left_steps > 0 {
-                    self.vel = (end - self.pos) * (speed_m_s / len);
-                }
+                self.move_to(end, speed_m_s, dt_s);
                 self.next_leg = Some(Leg::HoldEnd);
             }
-            Some(Leg::HoldEnd) => self.segment_left_steps = steps(rng.random_range(1.0..=3.0)),
+            Some(Leg::HoldEnd) => self.segment_left_steps = Self::hold_steps(1.0, 3.0, dt_s, rng),
             None => {
                 let (start, end, speed_m_s) = task_path(region, rng);
                 self.pos = start;
-                self.segment_left_steps = steps(rng.random_range(2.0..=5.0));
+                self.segment_left_steps = Self::hold_steps(2.0, 5.0, dt_s, rng);
                 self.next_leg = Some(Leg::Pull { end, speed_m_s });
             }
         }
@@ -199,15 +197,11 @@ mod tests {
     /// The task family's pull is the shipped paths' (their first and last rows).
     #[test]
     fn the_task_pull_is_the_shipped_paths() {
-        for (name, text) in crate::task::traj::SHIPPED {
-            let rows: Vec<Vec<f64>> = text
-                .lines()
-                .filter(|l| !l.starts_with('#') && !l.starts_with('t'))
-                .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-                .collect();
-            let (first, last) = (&rows[0], &rows[rows.len() - 1]);
-            assert_eq!([first[1], first[2]], TASK_PULL_FROM_XY, "{name}");
-            assert_eq!([last[1], last[2]], TASK_PULL_TO_XY, "{name}");
+        let exc = crate::sim::ExcavatorParams::default();
+        for tr in crate::task::traj::Trajectory::resolve("all", &exc).unwrap() {
+            let (first, last) = (tr.p[0], *tr.p.last().unwrap());
+            assert_eq!([first.x, first.y], TASK_PULL_FROM_XY, "{}", tr.name);
+            assert_eq!([last.x, last.y], TASK_PULL_TO_XY, "{}", tr.name);
         }
     }
 

@@ -132,7 +132,6 @@ mod tests {
         let handles: Vec<_> = [1u64, 2].into_iter().map(|s| std::thread::spawn(move || (s, train(s)))).collect();
         for h in handles {
             let (seed, ret) = h.join().unwrap();
-            eprintln!("pendulum seed {seed}: mean eval return {ret:.1}");
             assert!(ret > -250.0, "seed {seed}: {ret}");
         }
     }
