@@ -7,19 +7,15 @@ gymnasium's own checks, the vector env's autoreset and errors that name what is 
 import csv
 import io
 import json
-import os
-import pathlib
 import subprocess
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from _cli import BIN, ROOT
 from gymnasium.utils.env_checker import check_env
 
 import excavator_rl
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
 
 
 def cli(*args, stdin=None):

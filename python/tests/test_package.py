@@ -1,21 +1,14 @@
 """The package as users meet it: gymnasium's registry, a policy without torch equal to
 `excavator-rl act` bit for bit, and a namespace of its own names only."""
 
-import csv
 import importlib.metadata
-import json
-import os
-import pathlib
-import subprocess
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from _cli import ROOT, act_cli, logged
 
 import excavator_rl
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
 
 
 def test_make_and_make_vec_reach_the_two_env_classes():
@@ -35,23 +28,10 @@ def test_make_and_make_vec_reach_the_two_env_classes():
     assert vec.reset(seed=1)[0].shape == (3, env.observation_space.shape[0])
 
 
-def logged_obs(model, tmp_path):
-    """Every 3rd observation of `eval --log-obs` on slope_lv1, float32 (n, obs_dim)."""
-    out = tmp_path / model
-    subprocess.run([BIN, "eval", "--model", model, "--traj", "slope_lv1", "--out", str(out), "--log-obs"],
-                   check=True, capture_output=True)
-    with open(out / "slope_lv1.csv") as f:
-        rows = list(csv.DictReader(f))[::3]
-    cols = sorted((c for c in rows[0] if c.startswith("obs_")), key=lambda c: int(c[4:]))
-    return np.array([[float(r[c]) for c in cols] for r in rows], np.float32)
-
-
 @pytest.mark.parametrize("model", ["td3_independent", "td3_independent_adaptive"])
 def test_load_policy_acts_as_the_cli_bit_for_bit(model, tmp_path):
-    obs = logged_obs(model, tmp_path)
-    lines = "".join(json.dumps([float(v) for v in o]) + "\n" for o in obs)
-    done = subprocess.run([BIN, "act", "--model", model], input=lines, text=True, check=True, capture_output=True)
-    want = np.array([json.loads(l) for l in done.stdout.splitlines()], np.float32)
+    obs, _ = logged(model, tmp_path, every=3)
+    want = act_cli(model, obs)
     policy = excavator_rl.load_policy(model)
     assert policy.obs_dim == obs.shape[1] and sum(e["width"] for e in policy.obs_layout) == policy.obs_dim
     got = policy(obs)

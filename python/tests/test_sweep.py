@@ -1,13 +1,13 @@
 """Two sweep workers on one journal-file storage share a study: 4 tiny trials between them,
 each finished or pruned, each with its run directories."""
 
-import os
 import pathlib
 import subprocess
 import sys
 
 import optuna
 import pytest
+from _cli import BIN
 
 try:
     import tomllib
@@ -17,8 +17,6 @@ from optuna.storages.journal import JournalFileBackend
 
 from excavator_rl import sweep
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
 SPACE = """
 ["agent.actor_adam.lr"]
 type = "float"

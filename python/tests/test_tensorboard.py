@@ -4,16 +4,10 @@ appends without repeating a step."""
 
 import csv
 import math
-import os
-import pathlib
 import subprocess
 
-import pytest
-
+from _cli import BIN
 from tensorboard.backend.event_processing import event_accumulator
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-BIN = os.environ.get("EXCAVATOR_RL_BIN", str(ROOT / "target" / "release" / "excavator-rl"))
 
 
 def train(*args):
