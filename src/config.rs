@@ -33,6 +33,39 @@ pub struct Config {
     pub train: TrainParams,
     pub eval: EvalParams,
     pub randomize: RandomizeParams,
+    /// `controller_machine = "m.toml"` (relative to this file, or a preset name): the machine
+    /// the controller side assumes, read from that file's machine sections into `controller`
+    /// by `load`, so never set in a loaded or saved config.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_machine: Option<String>,
+    /// The machine the controller side assumes when it is not the plant (an `identify`
+    /// output): the residual's reference is designed on it, the IK view and the action map
+    /// take its geometry and deadband, in training and in every evaluation of the model.
+    /// None: the plant's own.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller: Option<Machine>,
+}
+
+/// A machine's sections: what a controller can assume of a plant (`Config::controller`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Machine {
+    pub excavator: ExcavatorParams,
+    pub actuator: ActuatorParams,
+    pub sensor: SensorParams,
+}
+
+impl Machine {
+    /// A config's machine sections.
+    pub fn of(cfg: &Config) -> Self {
+        Self { excavator: cfg.excavator.clone(), actuator: cfg.actuator.clone(), sensor: cfg.sensor.clone() }
+    }
+
+    fn check(&self) -> Result<(), Bad> {
+        self.excavator.check()?;
+        self.actuator.check()?;
+        self.sensor.check()
+    }
 }
 
 /// A config problem as an input error: the file and what is wrong (the parser's message
@@ -128,24 +161,37 @@ impl Config {
         let parse = |e: toml::de::Error| parse_err(&file, e);
         let layer: Config = toml::from_str(&text).map_err(parse)?;
         let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
+        if let Some(m) = &layer.controller_machine {
+            check(layer.controller.is_none(), "controller", "is given by `controller_machine` in this file already")
+                .map_err(|b| invalid(&file, b))?;
+            let machine = Machine::of(&Self::load(&Self::beside(path, m))?);
+            table.remove("controller_machine");
+            table.insert("controller".into(), toml::Value::try_from(machine).expect("a machine is a table"));
+        }
         let Some(base) = layer.base else { return Ok(table) };
         table.remove("base");
-        let base_path = path.parent().unwrap_or(Path::new(".")).join(&base);
-        // a bare base name that is no file beside this one is an embedded preset
-        let base_path = if !crate::files::on_disk(&base_path) && preset(Path::new(&base)).is_some() {
-            base.into()
-        } else {
-            base_path
-        };
-        let mut merged = Self::load_table(&base_path, chain)?;
+        let mut merged = Self::load_table(&Self::beside(path, &base), chain)?;
+        // a controller machine replaces the base's whole, never key by key
+        if table.contains_key("controller") {
+            merged.remove("controller");
+        }
         merge(&mut merged, table);
         Ok(merged)
+    }
+
+    /// A file `name` refers to (`base`, `controller_machine`): beside `path`, or an embedded
+    /// preset when a bare name is no file there.
+    fn beside(path: &Path, name: &str) -> std::path::PathBuf {
+        let near = path.parent().unwrap_or(Path::new(".")).join(name);
+        if !crate::files::on_disk(&near) && preset(Path::new(name)).is_some() { name.into() } else { near }
     }
 
     /// Parse and validate a config given as text (a model file's resolved config).
     pub fn parse(file: &str, text: &str) -> Result<Self, Error> {
         let cfg: Config = toml::from_str(text).map_err(|e| parse_err(file, e))?;
         check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here")
+            .map_err(|b| invalid(file, b))?;
+        check(cfg.controller_machine.is_none(), "controller_machine", "is resolved by reading a config file, not here")
             .map_err(|b| invalid(file, b))?;
         cfg.validate().map_err(|b| invalid(file, b))?;
         Ok(cfg)
@@ -214,12 +260,22 @@ impl Config {
         if let Some((k, why)) = self.randomize.invalid() {
             return Err(Bad(format!("randomize.{k}"), why));
         }
+        if let Some(m) = &self.controller {
+            m.check().map_err(|Bad(k, why)| Bad(format!("controller.{k}"), why))?;
+        }
         self.validate_across()
     }
 
     /// Checks of keys of several sections.
     fn validate_across(&self) -> Result<(), Bad> {
         let (a, e) = (&self.actuator, &self.env);
+        let episode = e.residual && e.residual_model == crate::task::env::ResidualModel::Episode;
+        check(
+            self.controller.is_none() || !episode || self.randomize.is_off(),
+            "controller",
+            "fixes the machine the reference is designed on, and env.residual_model = \"episode\" redesigns it \
+             on each episode's draw of [randomize]: keep one",
+        )?;
         // the dead-time line holds one slot per sub-step of the dead time
         let h = e.control_dt_s / a.substeps as f64;
         let slots = a.dead_time_s / h;

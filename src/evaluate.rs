@@ -2,7 +2,7 @@
 //! runs on (which config sections belong to the machine and which to the policy), the
 //! paths, and the per-step logs when asked for.
 
-use crate::config::Config;
+use crate::config::{Config, Machine};
 use crate::error::Error;
 use crate::eval;
 use crate::eval::{Controller, IkController, Metrics, PolicyController};
@@ -33,8 +33,9 @@ pub struct EvalOptions {
     /// `--set` overrides of the machine and protocol: [excavator], [actuator], [sensor],
     /// [eval], env.control_dt_s.
     pub sets: Vec<String>,
-    /// With the IK controller: the config whose [excavator] and [actuator] it is designed
-    /// on (`None`: the plant's own, the truth).
+    /// The config whose [excavator], [actuator] and [sensor] the controller assumes (`None`:
+    /// the policy's `controller` or trained machine; for IK the config's `controller` or the
+    /// plant's own, the truth).
     pub controller_machine: Option<PathBuf>,
 }
 
@@ -69,13 +70,14 @@ pub fn evaluate(
             (c, Box::new(IkController::new(g)), "ik".to_string())
         }
     };
-    // the machine the policy was trained on: on another, its IK view keeps that geometry and
-    // its action map that deadband (a controller keeps its nominal model), unless
-    // --controller-machine gives it another model (an identified machine)
+    // the machine the policy was trained to assume (its plant, or its config's `controller`):
+    // on another, its IK view keeps that geometry and its action map that deadband (a
+    // controller keeps its nominal model), unless --controller-machine gives it another
+    // model (an identified machine)
     let model = a.controller_machine.as_deref().map(Config::load).transpose()?;
     let trained = match &model {
-        Some(m) => (m.excavator.clone(), m.actuator.clone(), m.sensor.clone()),
-        None => (cfg.excavator.clone(), cfg.actuator.clone(), cfg.sensor.clone()),
+        Some(m) => Machine::of(m),
+        None => cfg.controller.clone().unwrap_or_else(|| Machine::of(&cfg)),
     };
     if let Some(o) = over {
         // another machine: geometry, hydraulics and evaluation protocol; the policy's own
@@ -132,16 +134,16 @@ pub fn evaluate(
         std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
     }
     let mut env = setup::env(&cfg);
-    env.set_assumed(trained.0, trained.1, &trained.2);
-    let mut who = who;
-    if let (Some(m), Some(file)) = (model, &a.controller_machine) {
-        who = format!("{who} assuming {}", file.display());
-        if a.controller == ControllerKind::Ik {
-            // designed on another machine, run on this plant at the plant's control period
-            let model = crate::sim::Excavator::new(m.excavator, m.actuator, cfg.env.control_dt_s);
-            ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, model, m.sensor));
-        }
+    env.set_assumed(trained.excavator.clone(), trained.actuator.clone(), &trained.sensor);
+    if a.controller == ControllerKind::Ik && (model.is_some() || cfg.controller.is_some()) {
+        // designed on another machine, run on this plant at the plant's control period
+        let m = crate::sim::Excavator::new(trained.excavator, trained.actuator, cfg.env.control_dt_s);
+        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, m, trained.sensor));
     }
+    let who = match &a.controller_machine {
+        Some(file) => format!("{who} assuming {}", file.display()),
+        None => who,
+    };
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
     for tr in &trajs {

@@ -70,6 +70,11 @@ fn ik_designed_on_another_machine() {
     let longer = ["--config", "robust_links_plus10"];
     let (truth, wrong) = (rmse(&longer), rmse(&[&nominal[..], &longer[..]].concat()));
     assert!(truth < 1.0 && wrong > 20.0, "true model {truth} cm, nominal model {wrong} cm");
+    // the same model held in the config (`controller_machine`), as a training run saves it
+    let d = tmp("controller_machine");
+    let cfg = d.join("plant.toml");
+    std::fs::write(&cfg, "base = \"robust_links_plus10\"\ncontroller_machine = \"td3_independent\"\n").unwrap();
+    assert_eq!(rmse(&["--config", cfg.to_str().unwrap()]), wrong, "the config's controller machine");
     // a policy assuming the machine it was trained on is the policy as it is; assuming the
     // longer machine on it, its IK view and action map follow the truth
     let policy = |args: &[&str]| {
@@ -222,6 +227,37 @@ fn train_then_eval_round_trip_and_determinism() {
     let run_c = d.join("c");
     assert!(train_tiny(&run_c, "6").status.success());
     assert!(weights(&model) != weights(&run_c.join("final.safetensors")), "other seed, same weights");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A run whose config names a `controller_machine` trains and evaluates assuming it, and its
+/// model carries it: `eval` of the model is `eval --controller-machine` of that machine.
+#[test]
+fn a_run_assumes_its_controller_machine() {
+    let d = tmp("assume");
+    let cfg = d.join("assume.toml");
+    // a residual: its reference is designed on the machine assumed
+    let text = format!(
+        "base = {:?}\ncontroller_machine = \"robust_links_plus10\"\n[env]\nresidual = true\nresidual_scale = 0.25\n\
+         [env.obs]\nfeatures = [\"tip\", \"target\", \"joint_angles\", \"reference_action\"]\n",
+        data("tiny.toml")
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let out = d.join("run");
+    let o = run(&["train", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let model = out.join("final.safetensors");
+    let eval = |args: &[&str]| {
+        let o = run(&[&["eval", "--model", model.to_str().unwrap(), "--format", "json"][..], args].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        results(&json(&o))
+    };
+    let own = eval(&[]);
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(own, results(&written), "the run's evaluation assumed it too");
+    assert_eq!(own, eval(&["--controller-machine", "robust_links_plus10"]));
+    assert_ne!(own, eval(&["--controller-machine", "td3_independent"]), "a reference on other links");
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -139,6 +139,54 @@ fn base_files_merge_and_errors_name_the_file() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `controller_machine` reads another file's machine sections into `[controller]`: the
+/// saved config holds them, a base's controller is replaced whole, errors name the file.
+#[test]
+fn controller_machine_is_read_into_the_config() {
+    let dir = std::env::temp_dir().join(format!("exrl-config-ctl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        std::fs::write(dir.join(name), text).unwrap();
+        dir.join(name)
+    };
+    write(
+        "m.toml",
+        "[excavator]\nboom_m = 5.9\n[actuator]\ndeadband = 0.19\n[sensor]\ndelay_s = 0.05\n[env]\nepisode_steps = 7\n",
+    );
+    let c =
+        Config::load(&write("p.toml", "controller_machine = \"m.toml\"\n[actuator]\nvalve_exponent = 1.6\n")).unwrap();
+    let m = c.controller.as_ref().expect("a controller machine");
+    assert_eq!((m.excavator.boom_m, m.actuator.deadband, m.sensor.delay_s), (5.9, 0.19, 0.05));
+    assert_eq!(
+        (c.actuator.valve_exponent, c.excavator.boom_m, c.env.episode_steps),
+        (1.6, 5.7, 2048),
+        "the plant's own"
+    );
+    assert_eq!(c.controller_machine, None);
+    assert_eq!(Config::parse("saved.toml", &c.to_toml()).unwrap(), c, "the saved config carries the machine");
+    // a base's controller is replaced, not merged key by key
+    write("m2.toml", "[actuator]\nlag_s = 0.4\n");
+    let d = Config::load(&write("q.toml", "base = \"p.toml\"\ncontroller_machine = \"m2.toml\"\n")).unwrap();
+    let m = d.controller.unwrap();
+    assert_eq!((m.excavator.boom_m, m.actuator.deadband, m.actuator.lag_s), (5.7, 0.05, 0.4));
+    let msg = |p: &Path| Config::load(p).unwrap_err().to_string();
+    assert!(msg(&write("gone.toml", "controller_machine = \"none.toml\"\n")).contains("none.toml: cannot read"));
+    let both = "controller_machine = \"m.toml\"\n[controller.actuator]\nlag_s = 0.3\n";
+    assert!(msg(&write("both.toml", both)).contains("both.toml: [controller] is given by `controller_machine`"));
+    let episode = "base = \"p.toml\"\n[env]\nresidual = true\nresidual_model = \"episode\"\n\
+                   [env.obs]\nfeatures = [\"tip\", \"target\", \"reference_action\"]\n[randomize]\nlag_factor = [1.0, 2.0]\n";
+    assert!(
+        msg(&write("ep.toml", episode)).contains("ep.toml: [controller] fixes the machine"),
+        "{}",
+        msg(&dir.join("ep.toml"))
+    );
+    assert!(
+        err("controller_machine = \"m.toml\"\n").contains("[controller_machine] is resolved by reading a config file")
+    );
+    assert!(err("[controller.actuator]\nlag_s = -1\n").contains("[controller.actuator.lag_s]"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn errors_name_file_and_key() {
     assert!(err("[env]\nepisode_stepz = 3\n").contains("unknown field `episode_stepz`"));
