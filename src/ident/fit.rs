@@ -1,17 +1,17 @@
 //! Fitting one joint's first-order channel (the simulator's actuator model) to a log, and the
 //! link lengths to the tip.
 //!
-//! The channel: speed target v*(u) = v+·o(u) for u > δ, -v-·o(-u) for u < -δ, o(a) = (a - δ)/(1 - δ);
+//! The channel: speed target v*(u) = v+·o(u) for u > δ, -v-·o(-u) for u < -δ, o(a) = ((a - δ)/(1 - δ))^k;
 //! dead time d sub-steps; lag v ← v + α(v*(t - d) - v), α = 1 - exp(-h/τ); Δq = Σ v·h per
-//! control period. For fixed (d, τ, δ) the increments are linear in (v+, v-), so those come
+//! control period. For fixed (d, τ, δ, k) the increments are linear in (v+, v-), so those come
 //! from a 2x2 least-squares solve (variable projection) and only (τ, δ) are searched, by
-//! Nelder-Mead, for each d on the grid of sub-steps.
+//! Nelder-Mead, for each d on the grid of sub-steps with k = 1; then (τ, δ, k) at one d.
 
 use super::log::Log;
 use crate::sim::{N_JOINTS, kinematics::wrap_angle};
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
-use nalgebra::{Matrix4, SMatrix, SVector};
+use nalgebra::{DMatrix, SMatrix, SVector};
 
 /// Longest dead time searched, s.
 pub const MAX_DEAD_TIME_S: f64 = 1.0;
@@ -19,6 +19,8 @@ pub const MAX_DEAD_TIME_S: f64 = 1.0;
 const LAG_RANGE_S: (f64, f64) = (0.005, 3.0);
 /// Largest deadband searched.
 const MAX_DEADBAND: f64 = 0.5;
+/// Range of the valve exponent searched (the simulator's `actuator.valve_exponent` range).
+const VALVE_RANGE: (f64, f64) = (0.25, 4.0);
 
 /// One joint's data: per segment, its commands and measured increments, and which rows fit.
 pub struct JointData {
@@ -45,6 +47,8 @@ pub struct Shape {
     pub delay: usize,
     pub lag_s: f64,
     pub deadband: f64,
+    /// The valve curve's exponent k (1: linear).
+    pub valve_exponent: f64,
 }
 
 /// A fitted channel: shape, speeds and the residual sum of squares over the fit rows.
@@ -100,7 +104,11 @@ impl JointData {
     /// The increments' responses (a_r, b_r) to unit speed limits: Δq_r = v+·a_r + v-·b_r.
     pub fn responses(&self, s: &Shape) -> Vec<(Vec<f64>, Vec<f64>)> {
         let alpha = if s.lag_s > 0.0 { 1.0 - (-self.h / s.lag_s).exp() } else { 1.0 };
-        let open = |a: f64| (a - s.deadband) / (1.0 - s.deadband);
+        let k = s.valve_exponent;
+        let open = |a: f64| {
+            let ramp = (a - s.deadband) / (1.0 - s.deadband);
+            if k == 1.0 { ramp } else { ramp.powf(k) }
+        };
         self.segments
             .iter()
             .map(|(u, _, _)| {
@@ -172,7 +180,7 @@ impl JointData {
             .collect()
     }
 
-    /// Best (τ, δ) at a fixed dead time, searched from `start`.
+    /// Best (τ, δ) at a fixed dead time and a linear valve, searched from `start`.
     pub fn fit_at(&self, delay: usize, start: (f64, f64)) -> Option<Fit> {
         let cost = ShapeCost { data: self, delay };
         let x0 = vec![start.0.clamp(LAG_RANGE_S.0, LAG_RANGE_S.1).ln(), start.1.clamp(0.0, MAX_DEADBAND)];
@@ -180,7 +188,25 @@ impl JointData {
         let solver = NelderMead::new(simplex).with_sd_tolerance(1e-12).ok()?;
         let res = Executor::new(cost, solver).configure(|s| s.max_iters(80)).run().ok()?;
         let best = res.state().best_param.clone()?;
-        self.solve(&Shape { delay, lag_s: best[0].exp(), deadband: best[1] })
+        self.solve(&Shape { delay, lag_s: best[0].exp(), deadband: best[1], valve_exponent: 1.0 })
+    }
+
+    /// Best (τ, δ, k) at `start`'s dead time, searched from `start` (a linear-valve fit).
+    pub fn fit_valve(&self, start: &Fit) -> Option<Fit> {
+        let cost = ShapeCost { data: self, delay: start.shape.delay };
+        let x0 = vec![start.shape.lag_s.ln(), start.shape.deadband, 0.0];
+        let step = |i: usize, d: f64| {
+            let mut x = x0.clone();
+            x[i] += d;
+            x
+        };
+        let simplex = vec![x0.clone(), step(0, 0.4), step(1, -0.03), step(2, 0.3)];
+        let solver = NelderMead::new(simplex).with_sd_tolerance(1e-12).ok()?;
+        let res = Executor::new(cost, solver).configure(|s| s.max_iters(200)).run().ok()?;
+        let best = res.state().best_param.clone()?;
+        let shape =
+            Shape { delay: start.shape.delay, lag_s: best[0].exp(), deadband: best[1], valve_exponent: best[2].exp() };
+        self.solve(&shape).filter(|f| f.ssr <= start.ssr)
     }
 
     /// The fit at each dead time of the grid 0..=MAX_DEAD_TIME_S, in sub-steps (each search
@@ -199,13 +225,16 @@ impl JointData {
             .collect()
     }
 
-    /// Standard errors of (τ, δ, v+, v-) at `fit` from the Jacobian of the residuals,
-    /// σ²(JᵀJ)⁻¹ with σ² = SSR/(n - 4) (independent errors assumed: an approximation, the
-    /// increments of noisy angles are correlated).
-    pub fn standard_errors(&self, fit: &Fit) -> [f64; 4] {
-        let theta = [fit.shape.lag_s, fit.shape.deadband, fit.v_pos, fit.v_neg];
-        let residuals = |t: &[f64; 4]| -> Vec<f64> {
-            let f = Fit { shape: Shape { lag_s: t[0], deadband: t[1], ..fit.shape }, v_pos: t[2], v_neg: t[3], ..*fit };
+    /// Standard errors of (τ, δ, v+, v-, k) at `fit` from the Jacobian of the residuals,
+    /// σ²(JᵀJ)⁻¹ with σ² = SSR/(n - p) (independent errors assumed: an approximation, the
+    /// increments of noisy angles are correlated); k's is 0 with `free_valve` false (held at
+    /// the fit's, the others' taken at it).
+    pub fn standard_errors(&self, fit: &Fit, free_valve: bool) -> [f64; 5] {
+        let p = if free_valve { 5 } else { 4 };
+        let theta = [fit.shape.lag_s, fit.shape.deadband, fit.v_pos, fit.v_neg, fit.shape.valve_exponent];
+        let residuals = |t: &[f64; 5]| -> Vec<f64> {
+            let shape = Shape { lag_s: t[0], deadband: t[1], valve_exponent: t[4], ..fit.shape };
+            let f = Fit { shape, v_pos: t[2], v_neg: t[3], ..*fit };
             let pred = self.predict(&f);
             let mut out = Vec::new();
             for ((_, y, roles), p) in self.segments.iter().zip(&pred) {
@@ -213,7 +242,7 @@ impl JointData {
             }
             out
         };
-        let cols: Vec<Vec<f64>> = (0..4)
+        let cols: Vec<Vec<f64>> = (0..p)
             .map(|i| {
                 let step = 1e-5 * theta[i].abs().max(1e-3);
                 let (mut up, mut down) = (theta, theta);
@@ -222,16 +251,17 @@ impl JointData {
                 residuals(&up).iter().zip(residuals(&down)).map(|(u, d)| (u - d) / (2.0 * step)).collect()
             })
             .collect();
-        let jtj = Matrix4::from_fn(|a, b| cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum::<f64>());
-        let sigma2 = fit.ssr / (fit.n.saturating_sub(4).max(1)) as f64;
+        let jtj = DMatrix::from_fn(p, p, |a, b| cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum::<f64>());
+        let sigma2 = fit.ssr / (fit.n.saturating_sub(p).max(1)) as f64;
         match jtj.try_inverse() {
-            Some(inv) => std::array::from_fn(|i| (sigma2 * inv[(i, i)]).max(0.0).sqrt()),
-            None => [f64::INFINITY; 4],
+            Some(inv) => std::array::from_fn(|i| if i < p { (sigma2 * inv[(i, i)]).max(0.0).sqrt() } else { 0.0 }),
+            None => [f64::INFINITY; 5],
         }
     }
 }
 
-/// The residual sum of squares as a function of (ln τ, δ) at a fixed dead time.
+/// The residual sum of squares as a function of (ln τ, δ) at a fixed dead time, or of
+/// (ln τ, δ, ln k).
 struct ShapeCost<'a> {
     data: &'a JointData,
     delay: usize,
@@ -243,12 +273,14 @@ impl CostFunction for ShapeCost<'_> {
 
     fn cost(&self, x: &Self::Param) -> Result<f64, argmin::core::Error> {
         let (ln_lag, deadband) = (x[0], x[1]);
-        let inside =
-            (LAG_RANGE_S.0.ln()..=LAG_RANGE_S.1.ln()).contains(&ln_lag) && (0.0..=MAX_DEADBAND).contains(&deadband);
+        let valve_exponent = x.get(2).map_or(1.0, |ln_k| ln_k.exp());
+        let inside = (LAG_RANGE_S.0.ln()..=LAG_RANGE_S.1.ln()).contains(&ln_lag)
+            && (0.0..=MAX_DEADBAND).contains(&deadband)
+            && (VALVE_RANGE.0..=VALVE_RANGE.1).contains(&valve_exponent);
         if !inside {
             return Ok(f64::MAX);
         }
-        let s = Shape { delay: self.delay, lag_s: ln_lag.exp(), deadband };
+        let s = Shape { delay: self.delay, lag_s: ln_lag.exp(), deadband, valve_exponent };
         Ok(self.data.solve(&s).map_or(f64::MAX, |f| f.ssr))
     }
 }
@@ -291,8 +323,14 @@ mod tests {
     #[test]
     fn channel_model_is_the_simulators_actuator() {
         let exc = ExcavatorParams { arm_speed_ratio_negative: 0.7, ..Default::default() };
-        let act =
-            ActuatorParams { dead_time_s: 0.12, lag_s: 0.2, swing_lag_s: 0.35, deadband: 0.08, ..Default::default() };
+        let act = ActuatorParams {
+            dead_time_s: 0.12,
+            lag_s: 0.2,
+            swing_lag_s: 0.35,
+            deadband: 0.08,
+            valve_exponent: 1.6,
+            ..Default::default()
+        };
         let dt = 0.05;
         let mut m = Excavator::new(exc.clone(), act.clone(), dt);
         let q0 = [0.2, 0.1, -1.6, -0.5];
@@ -310,7 +348,8 @@ mod tests {
             let data = JointData::new(&log, j, usize::MAX, 0, act.substeps);
             let (v_pos, v_neg) = exc.speed_limits(j);
             let lag_s = if j == 0 { act.swing_lag_s } else { act.lag_s };
-            let shape = Shape { delay: (act.dead_time_s / data.h).round() as usize, lag_s, deadband: act.deadband };
+            let delay = (act.dead_time_s / data.h).round() as usize;
+            let shape = Shape { delay, lag_s, deadband: act.deadband, valve_exponent: act.valve_exponent };
             let pred = data.predict(&Fit { shape, v_pos, v_neg, ssr: 0.0, n: 0 });
             let y = &data.segments[0].1;
             for r in 1..y.len() {

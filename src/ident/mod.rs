@@ -16,6 +16,8 @@ use serde::Serialize;
 pub const HOLDOUT: f64 = 0.25;
 /// Shortest log, s.
 pub const MIN_LOG_S: f64 = 20.0;
+/// Smallest departure of the valve exponent from 1 the machine file records.
+const VALVE_TOL: f64 = 0.05;
 /// Least travel of a joint each way over the fit rows, rad.
 const MIN_TRAVEL_RAD: f64 = 0.05;
 /// Rows skipped at a segment's start, s: the state before the log (the dead-time line, the
@@ -40,6 +42,10 @@ pub struct JointReport {
     /// At the machine's one dead time:
     pub lag_s: Estimate,
     pub deadband: Estimate,
+    /// This joint's valve exponent k fitted beside its lag and deadband (the file holds one
+    /// only when the machine's fit needs it, and then the lags and deadbands above are those
+    /// fitted with it).
+    pub valve_exponent: Estimate,
     /// Toward larger and smaller angles, at the machine file's shared lag and deadband.
     pub speed_pos_rad_s: Estimate,
     pub speed_neg_rad_s: Estimate,
@@ -147,9 +153,19 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         let inside: Vec<usize> = (0..p.len()).filter(|&d| cost(d) <= bound).collect();
         [inside.first().copied().unwrap_or(0) as f64 * h, inside.last().copied().unwrap_or(0) as f64 * h]
     };
-    let at_shared: Vec<Fit> =
+    let linear: Vec<Fit> =
         profiles.iter().enumerate().map(|(j, p)| p[shared].ok_or_else(|| no_fit(j))).collect::<Result<_, _>>()?;
-    let se: Vec<[f64; 4]> = data.iter().zip(&at_shared).map(|(d, f)| d.standard_errors(f)).collect();
+    // the valve curve's exponent k, freed at that dead time: kept when it fits better than one
+    // extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ²₄ = 9.49)
+    // and differs from the linear valve by more than VALVE_TOL
+    let curved: Vec<Fit> = data.iter().zip(&linear).map(|(d, f)| d.fit_valve(f).unwrap_or(*f)).collect();
+    let k_se: Vec<[f64; 5]> = data.iter().zip(&curved).map(|(d, f)| d.standard_errors(f, true)).collect();
+    let lr: f64 = linear.iter().zip(&curved).map(|(a, b)| a.n as f64 * (a.ssr / b.ssr.max(1e-300)).ln()).sum();
+    let w: Vec<f64> = k_se.iter().map(|e| 1.0 / e[4].powi(2).max(1e-30)).collect();
+    let k_mean = curved.iter().zip(&w).map(|(f, w)| w * f.shape.valve_exponent).sum::<f64>() / w.iter().sum::<f64>();
+    let valve_curved = lr > 9.49 && (k_mean - 1.0).abs() > VALVE_TOL;
+    let at_shared = if valve_curved { curved.clone() } else { linear };
+    let se: Vec<[f64; 5]> = data.iter().zip(&at_shared).map(|(d, f)| d.standard_errors(f, valve_curved)).collect();
 
     // the machine file's keys: one lag for boom, arm and bucket, one deadband for all
     let mut notes = Vec::new();
@@ -179,14 +195,18 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, 0, 0.15 * at_shared[2].shape.lag_s, &mut notes);
     let deadband = combine("the deadband", &[0, 1, 2, 3], &deadband, 1, 0.01, &mut notes);
     let swing_lag_s = at_shared[0].shape.lag_s;
+    let valve = |f: &Fit| f.shape.valve_exponent;
+    let valve_exponent =
+        if valve_curved { combine("the valve exponent", &[0, 1, 2, 3], &valve, 4, 0.1, &mut notes) } else { 1.0 };
 
     // the speeds at the file's shared shape
     let mut finals = Vec::new();
     for (j, d) in data.iter().enumerate() {
-        let shape = fit::Shape { delay: shared, lag_s: if j == 0 { swing_lag_s } else { lag_s }, deadband };
+        let lag_s = if j == 0 { swing_lag_s } else { lag_s };
+        let shape = fit::Shape { delay: shared, lag_s, deadband, valve_exponent };
         finals.push(d.solve(&shape).ok_or_else(|| no_fit(j))?);
     }
-    let f_se: Vec<[f64; 4]> = data.iter().zip(&finals).map(|(d, f)| d.standard_errors(f)).collect();
+    let f_se: Vec<[f64; 5]> = data.iter().zip(&finals).map(|(d, f)| d.standard_errors(f, valve_curved)).collect();
     let (sp, sn) = (finals[0].v_pos, finals[0].v_neg);
     if ((sp - sn) / (sp + sn)).abs() > 0.015 + 3.0 * (f_se[0][2] + f_se[0][3]) / (sp + sn) {
         notes.push(format!(
@@ -211,7 +231,7 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         )));
     }
     let dead_time_s = (loop_delay_s - sensor_delay_s).max(0.0);
-    let act = ActuatorParams { dead_time_s, lag_s, swing_lag_s, deadband, ..act0 };
+    let act = ActuatorParams { dead_time_s, lag_s, swing_lag_s, deadband, valve_exponent, ..act0 };
     let sensor = SensorParams { delay_s: sensor_delay_s, ..SensorParams::default() };
 
     let joints = (0..N_JOINTS)
@@ -226,6 +246,7 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
                 dead_time_interval_s: interval(p, &cost, best[j].ssr, best[j].n),
                 lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][0] },
                 deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][1] },
+                valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][4] },
                 speed_pos_rad_s: Estimate { value: finals[j].v_pos, se: f_se[j][2] },
                 speed_neg_rad_s: Estimate { value: finals[j].v_neg, se: f_se[j][3] },
                 one_step_rmse_rad: one,
@@ -339,7 +360,10 @@ impl Report {
         let links = ["boom_foot_x_m", "boom_foot_z_m", "boom_m", "arm_m", "bucket_m"];
         let mut exc_keys: Vec<&str> = if self.links.is_some() { links.to_vec() } else { Vec::new() };
         exc_keys.extend(speeds.iter().chain(&ratios));
-        let act_keys = ["dead_time_s", "lag_s", "swing_lag_s", "deadband"];
+        let mut act_keys = vec!["dead_time_s", "lag_s", "swing_lag_s", "deadband"];
+        if self.actuator.valve_exponent != 1.0 {
+            act_keys.push("valve_exponent");
+        }
         let section = |name: &str, table: toml::Table, keys: &[&str], s: &mut String| {
             *s += &format!("[{name}]\n");
             for k in keys {
@@ -375,17 +399,26 @@ impl Report {
             self.sensor_delay_s
         );
         s += &format!(
-            "{:<7} {:>13} {:>15} {:>15} {:>17} {:>17} {:>10} {:>10}\n",
-            "joint", "delay_s", "lag_s", "deadband", "speed_pos_rad_s", "speed_neg_rad_s", "1step_rad", "free_rad"
+            "{:<7} {:>13} {:>15} {:>15} {:>15} {:>17} {:>17} {:>10} {:>10}\n",
+            "joint",
+            "delay_s",
+            "lag_s",
+            "deadband",
+            "valve_k",
+            "speed_pos_rad_s",
+            "speed_neg_rad_s",
+            "1step_rad",
+            "free_rad"
         );
         let pm = |e: &Estimate| format!("{:.4}±{:.4}", e.value, e.se);
         for j in &self.joints {
             s += &format!(
-                "{:<7} {:>13} {:>15} {:>15} {:>17} {:>17} {:>10.5} {:>10.4}\n",
+                "{:<7} {:>13} {:>15} {:>15} {:>15} {:>17} {:>17} {:>10.5} {:>10.4}\n",
                 j.joint,
                 format!("{:.3}", j.dead_time_s),
                 pm(&j.lag_s),
                 pm(&j.deadband),
+                pm(&j.valve_exponent),
                 pm(&j.speed_pos_rad_s),
                 pm(&j.speed_neg_rad_s),
                 j.one_step_rmse_rad,

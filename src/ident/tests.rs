@@ -25,6 +25,8 @@ fn assert_recovers(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorP
     rel(a.lag_s, act.lag_s, 0.15, "lag_s");
     rel(a.swing_lag_s, act.swing_lag_s, 0.15, "swing_lag_s");
     assert!((a.deadband - act.deadband).abs() <= 0.01, "deadband {} vs {}\n{}", a.deadband, act.deadband, rep.table());
+    let k = (a.valve_exponent, act.valve_exponent);
+    assert!((k.0 - k.1).abs() <= 0.05 && (k.0 == 1.0) == (k.1 == 1.0), "valve exponent {k:?}\n{}", rep.table());
     for j in 0..N_JOINTS {
         let (gp, gn) = e.speed_limits(j);
         let (wp, wn) = exc.speed_limits(j);
@@ -86,6 +88,26 @@ fn lively_machine_is_recovered() {
     let act =
         ActuatorParams { dead_time_s: 0.08, lag_s: 0.08, swing_lag_s: 0.18, deadband: 0.02, ..Default::default() };
     assert_recovers(&exc, &act, &SensorParams { joint_noise_rad: 0.0005, tip_noise_m: 0.0, delay_s: 0.0 });
+}
+
+/// A progressive valve (outside the first-order class, inside the fit's): its exponent is
+/// kept, and the deadband and speeds come back with it; the file says so.
+#[test]
+fn progressive_valve_is_recovered() {
+    let act = ActuatorParams {
+        dead_time_s: 0.2,
+        lag_s: 0.25,
+        swing_lag_s: 0.45,
+        deadband: 0.07,
+        valve_exponent: 1.6,
+        ..Default::default()
+    };
+    let rep = assert_recovers(
+        &ExcavatorParams::default(),
+        &act,
+        &SensorParams { joint_noise_rad: 0.001, ..Default::default() },
+    );
+    assert!(rep.machine_toml("test.csv").contains("\nvalve_exponent = 1."), "{}", rep.machine_toml("test.csv"));
 }
 
 #[test]

@@ -62,9 +62,10 @@ impl Reference {
             let q_pred = q[j] + v[j] * lag + in_pipeline;
             let ff = wrap_angle(q_b[j] - q_a[j]) / dt;
             let qdot = ff + self.gain_per_s * wrap_angle(q_a[j] - q_pred);
-            // invert u → speed: the speed target is sign(u)(|u| - δ)/(1 - δ)·v_max
+            // invert u → speed: the speed target is sign(u)((|u| - δ)/(1 - δ))^k·v_max
             let v_max = if qdot >= 0.0 { m.speed_target(j, 1.0) } else { -m.speed_target(j, -1.0) };
             let mag = (qdot.abs() / v_max).min(1.0);
+            let mag = if act.valve_exponent == 1.0 { mag } else { mag.powf(1.0 / act.valve_exponent) };
             // below 1 mrad/s stay inside the deadband: no hunting around the target
             if qdot.abs() < 1e-3 { 0.0 } else { qdot.signum() * (db + (1.0 - db) * mag) }
         })
@@ -79,6 +80,33 @@ impl Reference {
                 self.pipeline.remove(0);
             }
             self.pipeline.push(std::array::from_fn(|j| m.speed_target(j, u[j])));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{ActuatorParams, ExcavatorParams};
+
+    /// At rest on the path with no dead time, q̇_cmd is the feed-forward alone: the command
+    /// inverts the valve curve exactly, the progressive one (k = 1.6) as the linear one.
+    #[test]
+    fn commands_give_the_speeds_asked_through_the_valve_curve() {
+        for k in [1.0, 1.6] {
+            let act = ActuatorParams { dead_time_s: 0.0, valve_exponent: k, ..Default::default() };
+            let mut m = Excavator::new(ExcavatorParams::default(), act, 0.05);
+            let p = Vector3::new(6.0, 1.0, 0.5);
+            let q = m.params.inverse_vertical(&p).unwrap();
+            m.reset(q);
+            let next = p + Vector3::new(-0.01, 0.01, 0.005);
+            let u = Reference::new(GAIN_PER_S).commands(&m, &Reading::of(&m), &[p, next, p, next]);
+            let q_next = m.params.inverse_vertical(&next).unwrap();
+            for j in 0..N_JOINTS {
+                let want = wrap_angle(q_next[j] - q[j]) / m.control_dt_s;
+                let got = m.speed_target(j, u[j]);
+                assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "k {k} joint {j}: {got} vs {want}");
+            }
         }
     }
 }
