@@ -27,11 +27,11 @@ fn assert_recovers(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorP
     assert!((a.deadband - act.deadband).abs() <= 0.01, "deadband {} vs {}\n{}", a.deadband, act.deadband, rep.table());
     let k = (a.valve_exponent, act.valve_exponent);
     assert!((k.0 - k.1).abs() <= 0.05 && (k.0 == 1.0) == (k.1 == 1.0), "valve exponent {k:?}\n{}", rep.table());
-    for j in 0..N_JOINTS {
+    for (j, name) in JOINT_NAMES.iter().enumerate() {
         let (gp, gn) = e.speed_limits(j);
         let (wp, wn) = exc.speed_limits(j);
-        rel(gp, wp, 0.03, &format!("{} speed +", JOINT_NAMES[j]));
-        rel(gn, wn, 0.03, &format!("{} speed -", JOINT_NAMES[j]));
+        rel(gp, wp, 0.03, &format!("{name} speed +"));
+        rel(gn, wn, 0.03, &format!("{name} speed -"));
     }
     for (got, want, what) in
         [(e.boom_m, exc.boom_m, "boom_m"), (e.arm_m, exc.arm_m, "arm_m"), (e.bucket_m, exc.bucket_m, "bucket_m")]

@@ -83,7 +83,8 @@ impl Trajectory {
             return Err(Error::Input(format!("{file}: needs at least 2 rows, found {}", t.len())));
         }
         let name = Path::new(file).file_stem().map_or(file.to_string(), |s| s.to_string_lossy().into_owned());
-        (t.shrink_to_fit(), p.shrink_to_fit());
+        t.shrink_to_fit();
+        p.shrink_to_fit();
         Ok(Self { name, t, p })
     }
 
