@@ -61,6 +61,9 @@ pub struct ExcavatorEnv {
     /// geometry of the `joint_target` feature's IK and the deadband the action map inverts.
     /// None: the configured machine's, never a randomised episode's variant.
     assumed: Option<(ExcavatorParams, f64)>,
+    /// The assumed machine's valve exponent k (`set_assumed`; None: the configured one's).
+    #[serde(default)]
+    assumed_valve_exponent: Option<f64>,
     target: Target,
     /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
     /// target, and the states between (the target's next ones, oldest first); the target
@@ -106,6 +109,7 @@ impl ExcavatorEnv {
             machine,
             sensors: Sensors::default(),
             assumed: None,
+            assumed_valve_exponent: None,
             nominal: (exc, act),
             randomize: RandomizeParams::default(),
             ahead: None,
@@ -160,6 +164,7 @@ impl ExcavatorEnv {
             r.delay_steps = sensors.delay_steps(dt);
         }
         self.assumed = Some((exc, act.deadband));
+        self.assumed_valve_exponent = Some(act.valve_exponent);
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -361,23 +366,30 @@ impl ExcavatorEnv {
         self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
 
-    /// Deadband δ the action map inverts (0 without `deadband_compensation`).
-    fn compensated_deadband(&self) -> f64 {
-        // the configured machine's, never a randomised episode's variant
-        let assumed = self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1);
-        if self.params.deadband_compensation { assumed } else { 0.0 }
+    /// Deadband δ and valve exponent k the action map inverts (0 and 1 without
+    /// `deadband_compensation`): the assumed machine's, else the configured one's, never a
+    /// randomised episode's variant.
+    fn compensated_valve(&self) -> (f64, f64) {
+        if !self.params.deadband_compensation {
+            return (0.0, 1.0);
+        }
+        let k = self.assumed_valve_exponent.unwrap_or(self.nominal.1.valve_exponent);
+        (self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1), k)
     }
 
-    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)|a|·scale_j).
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)(|a|·scale_j)^(1/k)),
+    /// so the speed is |a|·scale_j of full speed through the valve curve ((|u| - δ)/(1 - δ))^k.
     pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
-        let (db, a) = (self.compensated_deadband(), a * self.params.action_scale[j]);
-        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * a.abs()) }
+        let ((db, k), a) = (self.compensated_valve(), a * self.params.action_scale[j]);
+        let open = if k == 1.0 { a.abs() } else { a.abs().powf(1.0 / k) };
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * open) }
     }
 
     /// The action that gives valve command `u` (the inverse map, saturating at ±1).
     pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
-        let db = self.compensated_deadband();
-        let mag = ((u.abs() - db) / (1.0 - db)).max(0.0) / self.params.action_scale[j];
+        let (db, k) = self.compensated_valve();
+        let ramp = ((u.abs() - db) / (1.0 - db)).max(0.0);
+        let mag = if k == 1.0 { ramp } else { ramp.powf(k) } / self.params.action_scale[j];
         (u.signum() * mag).clamp(-1.0, 1.0)
     }
 

@@ -20,9 +20,9 @@ pub struct EnvParams {
     /// fraction of the valve's full stroke: u_j = a_j · action_scale_j. 1 = the paper's
     /// direct command. The shipped 0.3 m/s paths need 9-27 % of the stroke.
     pub action_scale: [f64; N_JOINTS],
-    /// Invert the valve deadband δ of the machine driven, as a calibrated valve map would:
-    /// |u| = δ + (1 - δ)·|a|·scale for a ≠ 0, so the joint speed is proportional to the
-    /// action with no dead zone (a = 0 still gives u = 0).
+    /// Invert the valve deadband δ and curve k of the machine driven (the assumed one), as a
+    /// calibrated valve map would: |u| = δ + (1 - δ)·(|a|·scale)^(1/k) for a ≠ 0, so the joint
+    /// speed is proportional to the action with no dead zone (a = 0 still gives u = 0).
     pub deadband_compensation: bool,
     /// The actor's output is a correction to the model-based reference's action (residual
     /// RL, Johannink et al. 2019): a = clamp(a_ref + ρ·π(o), ±1), the reference designed on the

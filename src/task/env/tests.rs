@@ -46,7 +46,7 @@ fn action_scale_joint_speeds_and_past_commands() {
 #[test]
 fn deadband_compensation_makes_speed_proportional_to_the_action() {
     let params = EnvParams { deadband_compensation: true, action_scale: [0.5; 4], ..Default::default() };
-    let mut e = env(params);
+    let mut e = env(params.clone());
     let mut obs = vec![0.0f32; 17];
     let q = [0.2, 0.3, -1.7, 0.1];
     let tgt = Vector3::new(6.0, 1.0, -0.5);
@@ -71,6 +71,21 @@ fn deadband_compensation_makes_speed_proportional_to_the_action() {
         plain.step_driven(&[0.0, 0.0, 0.05, 0.0], tgt, Vector3::zeros(), &mut obs);
     }
     assert_eq!(plain.machine().q()[2], -1.7);
+    // through a progressive valve the map inverts its curve too: the configured machine's,
+    // or the assumed one's
+    let curved = ActuatorParams { valve_exponent: 1.6, ..Default::default() };
+    let on_curved =
+        ExcavatorEnv::new(ExcavatorParams::default(), curved.clone(), params.clone(), RewardParams::default());
+    let mut assuming = env(params.clone());
+    assuming.set_assumed(ExcavatorParams::default(), curved.clone(), &Default::default());
+    let valve = Excavator::new(ExcavatorParams::default(), curved, 0.05);
+    for e in [&on_curved, &assuming] {
+        for a in [-0.7, -0.01, 0.01, 0.3] {
+            let got = valve.speed_target(2, e.command_for_action(2, a));
+            assert!((got - a * full).abs() < 1e-12, "a = {a}: {got}");
+            assert!((e.action_for_command(2, e.command_for_action(2, a)) - a).abs() < 1e-12);
+        }
+    }
 }
 
 #[test]
