@@ -79,6 +79,11 @@ pub struct AgentParams {
     /// (the DDPG paper's 3e-3: a first policy near zero, as a residual policy starts at its
     /// reference). None: PyTorch's default, U(±1/√n_in).
     pub actor_output_init: Option<f64>,
+    /// Opt-in (0 = off): α of TD3+BC's actor loss (Fujimoto & Gu 2021) with the zero action
+    /// as the behaviour, L_π = -(α / mean|Q|)·mean Q + mean ||π(s)||² (mean|Q| of the batch,
+    /// held fixed): for a residual policy zero is its reference's action, so the actor
+    /// departs from the reference only as far as Q's gain outweighs the pull.
+    pub bc_alpha: f64,
 }
 
 impl Default for AgentParams {
@@ -101,6 +106,7 @@ impl Default for AgentParams {
             n_step: 1,
             actor_average_tau: 0.0,
             actor_output_init: None,
+            bc_alpha: 0.0,
         }
     }
 }
@@ -124,6 +130,7 @@ impl AgentParams {
         if let Some(b) = self.actor_output_init {
             check(b > 0.0 && b <= 1.0, "agent.actor_output_init", format!("must be in (0, 1], got {}", num(b)))?;
         }
+        non_negative(self.bc_alpha, "agent.bc_alpha")?;
         non_negative(self.actor_smooth_temporal, "agent.actor_smooth_temporal")
     }
 
@@ -363,7 +370,8 @@ impl Agent {
             return UpdateStats { critic_loss, actor_loss: None };
         }
         // L_π = -mean Q_1(s, π(s)) + λ_T mean ||π(s) - π(s')||², through the updated Q_1
-        let actor_loss = actor_step(actor, &critics[0].online, &b.obs, buf, p.actor_smooth_temporal as f32, x);
+        let terms = ActorTerms { lambda_t: p.actor_smooth_temporal as f32, bc_alpha: p.bc_alpha as f32 };
+        let actor_loss = actor_step(actor, &critics[0].online, &b.obs, buf, terms, x);
         // θ' ← θ' + τ(θ - θ') for every target, θ̄ ← θ̄ + τ̄(θ - θ̄): the actor's ‖ the critics'
         let avg = &mut self.actor_avg;
         x.join(
@@ -424,10 +432,18 @@ fn td_targets(y: &mut DMatrix<f32>, b: &Batch, critics: &[Net]) {
     }
 }
 
-/// The deterministic policy gradient ∂L_π/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ (plus the CAPS term
-/// 2λ_T(π(s) - π(s'))/B, π(s') held fixed), with π(s) in the actor's workspace, and the
-/// actor's Adam step. Q_1 and ∂Q_1/∂a run on the batch's halves ‖. Returns L_π.
-fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, lambda_t: f32, x: Exec) -> f64 {
+/// The actor loss's terms beside -mean Q: CAPS's λ_T and TD3+BC's α (`AgentParams`).
+#[derive(Clone, Copy)]
+struct ActorTerms {
+    lambda_t: f32,
+    bc_alpha: f32,
+}
+
+/// The deterministic policy gradient ∂L_π/∂θ = -mean ∂Q_1/∂a · ∂π/∂θ (with TD3+BC's α, the Q
+/// part scaled by α/mean|Q| plus 2π(s)/B; plus the CAPS term 2λ_T(π(s) - π(s'))/B, π(s') held
+/// fixed), with π(s) in the actor's workspace, and the actor's Adam step. Q_1 and ∂Q_1/∂a run
+/// on the batch's halves ‖. Returns -mean Q.
+fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, t: ActorTerms, x: Exec) -> f64 {
     let (b, o) = (obs.nrows(), obs.ncols());
     let pi = actor.ws.output();
     x.each(&mut buf.q1_halves, |(r0, ws, d)| {
@@ -450,10 +466,21 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
             col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
         }
     }
-    if lambda_t > 0.0 {
+    if t.bc_alpha > 0.0 {
+        // mean over the batch of |Σ_j Q_j(s, π(s))|
+        let mut abs_q = 0.0f64;
+        for (_, ws, _) in &buf.q1_halves {
+            ws.output().row_iter().for_each(|r| abs_q += (r.sum() as f64).abs());
+        }
+        let lambda = t.bc_alpha / (abs_q / b as f64).max(1e-6) as f32;
+        for (d, &a) in actor.d_out.iter_mut().zip(actor.ws.output().iter()) {
+            *d = lambda * *d + 2.0 * a / b as f32;
+        }
+    }
+    if t.lambda_t > 0.0 {
         let (now, next) = (actor.ws.output().iter(), buf.ws_next.output().iter());
         for ((d, &a), &a_next) in actor.d_out.iter_mut().zip(now).zip(next) {
-            *d += 2.0 * lambda_t * (a - a_next) / b as f32;
+            *d += 2.0 * t.lambda_t * (a - a_next) / b as f32;
         }
     }
     actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);

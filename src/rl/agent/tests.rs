@@ -131,6 +131,28 @@ fn temporal_smoothness_pulls_successive_actions_together() {
     assert_eq!(before, after);
 }
 
+/// With a critic blind to the action, TD3+BC's term alone pulls the actor's output to 0.
+#[test]
+fn bc_term_pulls_the_actor_to_the_zero_action() {
+    let (mut ag, mut l) = with_blind_critic(AgentParams { bc_alpha: 2.5, ..tiny(Algo::Td3) });
+    let s = [0.8f32, -0.5];
+    let mut rb = Replay::new(4, 2, 1, 1);
+    for _ in 0..4 {
+        rb.push(&s, &[0.0], &[0.0], &s, false, false);
+    }
+    let out = |ag: &mut Agent| {
+        let mut a = [0.0f32];
+        ag.act(&s, &mut a);
+        a[0].abs()
+    };
+    let before = out(&mut ag);
+    for _ in 0..300 {
+        l.update(&mut ag, &rb, None);
+    }
+    let after = out(&mut ag);
+    assert!(before > 0.05 && after < 0.2 * before, "{before} -> {after}");
+}
+
 /// θ̄ follows the online actor by τ̄ per actor update: with τ̄ = 1 it is the actor, with
 /// τ̄ = 0.5 it lies strictly between its old value and the actor; it never explores.
 #[test]
@@ -214,7 +236,14 @@ fn close(got: &[f32], want: &[f64], what: &str) {
 /// the updated Q_1, and Polyak averaging.
 #[test]
 fn update_agrees_with_a_plain_f64_reference() {
-    let p = AgentParams { policy_delay: 1, batch_size: 7, policy_noise: 0.3, noise_clip: 0.4, ..tiny(Algo::Td3) };
+    update_agrees_with_plain_f64(0.0);
+    // TD3+BC's actor loss toward the zero action
+    update_agrees_with_plain_f64(2.5);
+}
+
+fn update_agrees_with_plain_f64(bc_alpha: f64) {
+    let p =
+        AgentParams { policy_delay: 1, batch_size: 7, policy_noise: 0.3, noise_clip: 0.4, bc_alpha, ..tiny(Algo::Td3) };
     let (o, a) = (3, 2);
     let (mut ag, mut l) = agent(p, o, a, 1, 5, 6);
     let mut rb = Replay::new(40, o, a, 1);
@@ -254,7 +283,12 @@ fn update_agrees_with_a_plain_f64_reference() {
     let q1 = &ag.critics[0].online; // after its step, as TD3 uses it
     let qa = plain_forward(q1, &cat(&s, pi.last().unwrap()));
     let (_, dx) = plain_backward(q1, &qa, &DMatrix::from_element(7, 1, -1.0 / 7.0));
-    let d_pi = dx.columns(o, a).into_owned();
+    let mut d_pi = dx.columns(o, a).into_owned();
+    if bc_alpha > 0.0 {
+        // L = -(α/mean|Q|)·mean Q + mean ||π||²
+        let mean_abs_q = qa.last().unwrap().iter().map(|q| q.abs()).sum::<f64>() / 7.0;
+        d_pi = d_pi * (bc_alpha / mean_abs_q) + pi.last().unwrap() * (2.0 / 7.0);
+    }
     close(&ag.actor.grads, &plain_backward(&before.1, &pi, &d_pi).0, "actor grads");
     let polyak = |t: &Mlp, on: &Mlp| -> Vec<f64> {
         t.params.iter().zip(&on.params).map(|(&t, &o)| t as f64 + 0.005 * (o as f64 - t as f64)).collect()
