@@ -160,12 +160,14 @@ def test_evaluate_stops_on_ctrl_c(tmp_path):
     # many paths of 4 h each at 20 Hz: seconds of rollouts, checked for Ctrl-C between them
     for i in range(30):
         (tmp_path / f"p{i:02}.csv").write_text("t,x,y,z\n0,6,0,0\n15000,6.5,0,0\n")
+    # Python installs its KeyboardInterrupt handler only where SIGINT is not ignored, and a
+    # job a script starts in the background inherits it ignored: install it as a terminal would
     code = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
         "import excavator_rl; print('imported', flush=True); "
         f"excavator_rl.evaluate(controller='ik', traj={str(tmp_path)!r})"
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # the signal goes to the evaluation, not to an interpreter still starting on a busy machine
     assert p.stdout.readline() == "imported\n"
     time.sleep(1.5)
     assert p.poll() is None, "the evaluation ended before the signal"
