@@ -95,8 +95,10 @@ fn steady_state_allocations() {
             excavator_rl::rl::with_threads(threads, || {
                 rayon::broadcast(|_| track_this_thread()); // every thread of the pool
                 // a new pool's first steps may allocate once per worker (the pool's per-thread
-                // state, set up whenever timing first makes a worker steal): not steady state
-                for _ in 0..20 {
+                // state, set up whenever timing first makes a worker steal), and the learner's
+                // gather probe (its first 1,000 updates on two threads) starts its helper
+                // thread once per block: not steady state
+                for _ in 0..if threads == 2 { 1_050 } else { 20 } {
                     t.step();
                 }
                 let (a0, g0) = (allocs(), gemm::calls());

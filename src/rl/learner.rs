@@ -8,6 +8,11 @@
 //! ones gathered (same replay length), it gathers again only the rows that read a slot
 //! written in between. The batches are those of a plain sample, bit for bit, and nothing of
 //! this needs saving: after a resume the first batch is gathered in line.
+//!
+//! Whether a second thread gathering ahead pays depends on the CPU (on some 2-vCPU VMs the
+//! helper's spinning costs the loop more than the gather it hides), so with tasks in order the
+//! learner times both ways over its first updates, in alternating blocks from one update's
+//! start to the next (the loop's env steps included), and keeps the faster.
 
 use super::agent::{Agent, UpdateStats};
 use super::parallel::Exec;
@@ -19,6 +24,26 @@ use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+use std::time::Instant;
+
+/// Updates per timed block, and blocks per way, of the gather probe.
+const PROBE_BLOCK: u32 = 100;
+const PROBE_ROUNDS: u32 = 5;
+/// How much faster in line must be to be kept over gathering ahead.
+const PROBE_MARGIN: f64 = 0.03;
+
+/// How the next batch is gathered when the pool has two threads and the update runs its tasks
+/// in order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Gather {
+    /// Timing both: update `n` of the probe, and each way's block times, s.
+    Probe {
+        n: u32,
+        blocks: [[f64; PROBE_ROUNDS as usize]; 2],
+    },
+    Ahead,
+    InLine,
+}
 
 pub struct Learner {
     /// Batches' rows and the smoothing noise.
@@ -33,6 +58,9 @@ pub struct Learner {
     /// Gathers ahead when the update runs its tasks in order and the pool has two threads;
     /// spins between updates.
     spinner: Option<Spinner>,
+    gather: Gather,
+    /// When the last update started and whether it gathered ahead (the probe's clock).
+    last: Option<(Instant, bool)>,
     exec: Exec,
     n_step: usize,
     gamma: f32,
@@ -50,6 +78,8 @@ impl Learner {
             ahead: Batch::new(b, o, a, k),
             ahead_at: None,
             spinner: None,
+            gather: Gather::Probe { n: 0, blocks: [[0.0; PROBE_ROUNDS as usize]; 2] },
+            last: None,
             exec: Exec::for_flop(agent.flops_per_update()),
             n_step: p.n_step,
             gamma: p.gamma as f32,
@@ -60,13 +90,16 @@ impl Learner {
     /// the next update, that update's rows are gathered beside this one.
     pub fn update(&mut self, agent: &mut Agent, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
         self.draw(replay);
-        let Some(len) = next_len.map(|n| n.clamp(1, replay.capacity)) else {
-            return self.exec.run(|| agent.update(&self.batch, &self.eps, self.exec));
+        let x = self.exec;
+        let in_order_on_two = !x.side_by_side && rayon::current_num_threads() > 1;
+        let ahead = next_len.is_some() && (!in_order_on_two || self.gather_ahead());
+        let Some(len) = next_len.filter(|_| ahead).map(|n| n.clamp(1, replay.capacity)) else {
+            return x.run(|| agent.update(&self.batch, &self.eps, x));
         };
         draw(&mut self.rng.clone(), &mut self.ahead.idx, len);
         self.ahead_at = Some((len, replay.head));
-        let (n, gamma, x) = (self.n_step, self.gamma, self.exec);
-        if !x.side_by_side && self.spinner.is_none() && rayon::current_num_threads() > 1 {
+        let (n, gamma) = (self.n_step, self.gamma);
+        if in_order_on_two && self.spinner.is_none() {
             self.spinner = Some(Spinner::new());
         }
         let (batch, eps, ahead) = (&self.batch, &self.eps, &mut self.ahead);
@@ -75,6 +108,41 @@ impl Learner {
             Some(sp) => sp.gather(replay, ahead, n, gamma, update),
             None => rayon::join(update, || replay.gather(ahead, n, gamma, |_| true)).0,
         }
+    }
+
+    /// Whether this update gathers the next one's rows on the helper thread: the probe's way
+    /// for its block, then the faster (by the median block; in line by a margin).
+    fn gather_ahead(&mut self) -> bool {
+        let now = Instant::now();
+        if let (Gather::Probe { n, blocks }, Some((t, was_ahead))) = (&mut self.gather, self.last) {
+            // the interval since the last update's start is that update's way
+            let block = (*n - 1) / PROBE_BLOCK;
+            blocks[usize::from(!was_ahead)][(block / 2) as usize] += (now - t).as_secs_f64();
+            if *n == 2 * PROBE_BLOCK * PROBE_ROUNDS {
+                let median = |b: &[f64; PROBE_ROUNDS as usize]| {
+                    let mut b = *b;
+                    b.sort_by(f64::total_cmp);
+                    b[b.len() / 2]
+                };
+                // in line only when clearly faster: blocks' noise here is a few per cent
+                let in_line = median(&blocks[1]) < (1.0 - PROBE_MARGIN) * median(&blocks[0]);
+                self.gather = if in_line { Gather::InLine } else { Gather::Ahead };
+            }
+        }
+        let ahead = match &mut self.gather {
+            Gather::Probe { n, .. } => {
+                *n += 1;
+                ((*n - 1) / PROBE_BLOCK).is_multiple_of(2)
+            }
+            Gather::Ahead => true,
+            Gather::InLine => false,
+        };
+        if !ahead {
+            // in line: no helper spinning beside the loop
+            self.spinner = None;
+        }
+        self.last = Some((now, ahead));
+        ahead
     }
 
     /// This update's rows (those gathered ahead where they are the ones drawn), then ε.
@@ -91,6 +159,12 @@ impl Learner {
         for e in self.eps.iter_mut() {
             *e = self.rng.sample(StandardNormal);
         }
+    }
+
+    /// Whether the gather probe has decided (for tests).
+    #[cfg(test)]
+    pub fn probed(&self) -> bool {
+        !matches!(self.gather, Gather::Probe { .. })
     }
 
     /// The last update's batch (for tests).

@@ -363,6 +363,26 @@ fn batches_gathered_ahead_are_those_of_a_plain_sample() {
     assert_eq!(on(2, Some(true)), on(1, None));
 }
 
+/// On two threads the learner times gathering ahead against in line over its first 1,000
+/// updates, switching between them, and keeps one: the weights are those of one thread.
+#[test]
+fn the_gather_probe_decides_and_changes_no_number() {
+    let run = || {
+        let (mut ag, mut l) = agent(tiny(Algo::Td3), 2, 1, 1, 4, 5);
+        let mut rb = Replay::new(64, 2, 1, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for k in 0..1_100 {
+            let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            rb.push(&s, &[rng.random_range(-1.0..1.0)], &[s[0]], &[s[1], s[0]], k % 7 == 6, false);
+            l.update(&mut ag, &rb, Some(rb.len_after_push()));
+        }
+        (l.probed(), ag.actor.online.params.clone(), ag.critics[1].online.params.clone())
+    };
+    let (one, two) = (crate::rl::with_threads(1, run).expect("pool"), crate::rl::with_threads(2, run).expect("pool"));
+    assert!(!one.0 && two.0, "the probe runs on two threads only, and ends");
+    assert_eq!((one.1, one.2), (two.1, two.2));
+}
+
 /// A row reads slots i..i+n-1: it changes when those meet the slots written since it was
 /// gathered or the newest slot of then (where its walk stopped).
 #[test]
