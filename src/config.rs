@@ -1,5 +1,6 @@
 //! The experiment configuration: one TOML file with the sections
-//! `[excavator] [actuator] [sensor] [env] [reward] [agent] [train] [eval] [randomize]`. Every key has a
+//! `[excavator] [actuator] [sensor] [env] [reward] [agent] [train] [eval] [randomize]` (and
+//! `[controller.*]`, the machine the controller assumes, read from `controller_machine`). Every key has a
 //! default, documented on its struct and in docs/config.md (a test keeps the two in step);
 //! unknown keys are errors; `validate` names the key.
 //! A file may start with `base = "other.toml"` (relative to itself): the other file's keys
