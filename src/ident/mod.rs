@@ -161,18 +161,21 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
     let curved: Vec<Fit> = data.iter().zip(&linear).map(|(d, f)| d.fit_valve(f).unwrap_or(*f)).collect();
     let k_se: Vec<[f64; 5]> = data.iter().zip(&curved).map(|(d, f)| d.standard_errors(f, true)).collect();
     let lr: f64 = linear.iter().zip(&curved).map(|(a, b)| a.n as f64 * (a.ssr / b.ssr.max(1e-300)).ln()).sum();
-    let w: Vec<f64> = k_se.iter().map(|e| 1.0 / e[4].powi(2).max(1e-30)).collect();
-    let k_mean = curved.iter().zip(&w).map(|(f, w)| w * f.shape.valve_exponent).sum::<f64>() / w.iter().sum::<f64>();
+    let valve = |f: &Fit| f.shape.valve_exponent;
+    let k_mean = weighted_mean(&curved, &k_se, &[0, 1, 2, 3], &valve, 4);
     let valve_curved = lr > 9.49 && (k_mean - 1.0).abs() > VALVE_TOL;
-    let at_shared = if valve_curved { curved.clone() } else { linear };
-    let se: Vec<[f64; 5]> = data.iter().zip(&at_shared).map(|(d, f)| d.standard_errors(f, valve_curved)).collect();
+    let (at_shared, se) = if valve_curved {
+        (curved.clone(), k_se.clone())
+    } else {
+        let se: Vec<[f64; 5]> = data.iter().zip(&linear).map(|(d, f)| d.standard_errors(f, false)).collect();
+        (linear, se)
+    };
 
     // the machine file's keys: one lag for boom, arm and bucket, one deadband for all
     let mut notes = Vec::new();
     let combine =
         |what: &str, js: &[usize], value: &dyn Fn(&Fit) -> f64, k: usize, tol: f64, notes: &mut Vec<String>| {
-            let w: Vec<f64> = js.iter().map(|&j| 1.0 / se[j][k].powi(2).max(1e-30)).collect();
-            let mean = js.iter().zip(&w).map(|(&j, w)| w * value(&at_shared[j])).sum::<f64>() / w.iter().sum::<f64>();
+            let mean = weighted_mean(&at_shared, &se, js, value, k);
             let off: Vec<String> = js
                 .iter()
                 .filter(|&&j| {
@@ -195,7 +198,6 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, 0, 0.15 * at_shared[2].shape.lag_s, &mut notes);
     let deadband = combine("the deadband", &[0, 1, 2, 3], &deadband, 1, 0.01, &mut notes);
     let swing_lag_s = at_shared[0].shape.lag_s;
-    let valve = |f: &Fit| f.shape.valve_exponent;
     let valve_exponent =
         if valve_curved { combine("the valve exponent", &[0, 1, 2, 3], &valve, 4, 0.1, &mut notes) } else { 1.0 };
 
@@ -275,6 +277,13 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         actuator: act,
         sensor,
     })
+}
+
+/// The inverse-variance weighted mean of `value` over the fits of joints `js`, parameter `k`'s
+/// standard errors `se` the weights.
+fn weighted_mean(fits: &[Fit], se: &[[f64; 5]], js: &[usize], value: &dyn Fn(&Fit) -> f64, k: usize) -> f64 {
+    let w: Vec<f64> = js.iter().map(|&j| 1.0 / se[j][k].powi(2).max(1e-30)).collect();
+    js.iter().zip(&w).map(|(&j, w)| w * value(&fits[j])).sum::<f64>() / w.iter().sum::<f64>()
 }
 
 /// One-step and free-run rmse of the angle over the held-out rows, rad.
