@@ -8,7 +8,7 @@
 //! Nelder-Mead, for each d on the grid of sub-steps with k = 1; then (τ, δ, k) at one d.
 
 use super::log::Log;
-use crate::sim::{N_JOINTS, kinematics::wrap_angle};
+use crate::sim::{N_JOINTS, actuator::valve_curve, kinematics::wrap_angle};
 use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
 use nalgebra::{DMatrix, SMatrix, SVector};
@@ -104,11 +104,7 @@ impl JointData {
     /// The increments' responses (a_r, b_r) to unit speed limits: Δq_r = v+·a_r + v-·b_r.
     pub fn responses(&self, s: &Shape) -> Vec<(Vec<f64>, Vec<f64>)> {
         let alpha = if s.lag_s > 0.0 { 1.0 - (-self.h / s.lag_s).exp() } else { 1.0 };
-        let k = s.valve_exponent;
-        let open = |a: f64| {
-            let ramp = (a - s.deadband) / (1.0 - s.deadband);
-            if k == 1.0 { ramp } else { ramp.powf(k) }
-        };
+        let open = |a: f64| valve_curve((a - s.deadband) / (1.0 - s.deadband), s.valve_exponent);
         self.segments
             .iter()
             .map(|(u, _, _)| {

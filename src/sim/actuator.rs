@@ -202,16 +202,14 @@ impl Hydraulics {
         self.head = 0;
     }
 
-    /// Speed target v* of a command after deadband and speed limit, rad/s.
+    /// Speed target v* of a command after deadband, valve curve and speed limit, rad/s.
     pub fn speed_target(&self, j: usize, u: f64) -> f64 {
         let u = u.clamp(-1.0, 1.0);
         let mag = u.abs();
         if mag <= self.deadband {
             return 0.0;
         }
-        let ramp = (mag - self.deadband) / (1.0 - self.deadband);
-        // the valve curve ramp^k; k = 1 takes no power, so the linear valve is unchanged
-        let scaled = if self.valve_exponent == 1.0 { ramp } else { ramp.powf(self.valve_exponent) };
+        let scaled = valve_curve((mag - self.deadband) / (1.0 - self.deadband), self.valve_exponent);
         let (pos, neg) = self.v_max[j];
         if u > 0.0 { scaled * pos } else { -scaled * neg }
     }
@@ -281,6 +279,17 @@ impl Hydraulics {
     pub fn substep_s(&self) -> f64 {
         self.h
     }
+}
+
+/// The valve curve: a command's opening beyond the deadband, (|u| - δ)/(1 - δ) ∈ [0, 1], to
+/// its fraction of full speed, opening^k (k = 1 takes no power: the linear valve is exact).
+pub fn valve_curve(opening: f64, k: f64) -> f64 {
+    if k == 1.0 { opening } else { opening.powf(k) }
+}
+
+/// The opening that gives `speed_fraction` of full speed: the inverse of `valve_curve`.
+pub fn valve_opening(speed_fraction: f64, k: f64) -> f64 {
+    if k == 1.0 { speed_fraction } else { speed_fraction.powf(1.0 / k) }
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use super::targets::Target;
 use super::terms::TermErrors;
 use crate::error::Error;
 use crate::rl::env::{Env, Step};
+use crate::sim::actuator::{valve_curve, valve_opening};
 use crate::sim::{
     ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors,
 };
@@ -381,15 +382,13 @@ impl ExcavatorEnv {
     /// so the speed is |a|·scale_j of full speed through the valve curve ((|u| - δ)/(1 - δ))^k.
     pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
         let ((db, k), a) = (self.compensated_valve(), a * self.params.action_scale[j]);
-        let open = if k == 1.0 { a.abs() } else { a.abs().powf(1.0 / k) };
-        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * open) }
+        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * valve_opening(a.abs(), k)) }
     }
 
     /// The action that gives valve command `u` (the inverse map, saturating at ±1).
     pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
         let (db, k) = self.compensated_valve();
-        let ramp = ((u.abs() - db) / (1.0 - db)).max(0.0);
-        let mag = if k == 1.0 { ramp } else { ramp.powf(k) } / self.params.action_scale[j];
+        let mag = valve_curve(((u.abs() - db) / (1.0 - db)).max(0.0), k) / self.params.action_scale[j];
         (u.signum() * mag).clamp(-1.0, 1.0)
     }
 

@@ -11,6 +11,7 @@
 //! is what `eval --controller ik` drives with and what a residual policy (`env.residual`)
 //! corrects.
 
+use crate::sim::actuator::valve_opening;
 use crate::sim::kinematics::wrap_angle;
 use crate::sim::{Excavator, N_JOINTS, Reading};
 use nalgebra::Vector3;
@@ -65,7 +66,7 @@ impl Reference {
             // invert u → speed: the speed target is sign(u)((|u| - δ)/(1 - δ))^k·v_max
             let v_max = if qdot >= 0.0 { m.speed_target(j, 1.0) } else { -m.speed_target(j, -1.0) };
             let mag = (qdot.abs() / v_max).min(1.0);
-            let mag = if act.valve_exponent == 1.0 { mag } else { mag.powf(1.0 / act.valve_exponent) };
+            let mag = valve_opening(mag, act.valve_exponent);
             // below 1 mrad/s stay inside the deadband: no hunting around the target
             if qdot.abs() < 1e-3 { 0.0 } else { qdot.signum() * (db + (1.0 - db) * mag) }
         })
