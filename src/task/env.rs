@@ -2,7 +2,7 @@
 //! targets come from `targets`; evaluation drives the target along a path (`step_driven`).
 //! Each step computes the reward's term errors once, for the reward and the observation.
 
-use super::obs::{FeatureId, View};
+use super::obs::{FeatureId, IkMemo, View};
 use super::reference::{self, Plan, Reference};
 use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::Target;
@@ -90,6 +90,9 @@ pub struct ExcavatorEnv {
     comps: [f64; 5],
     /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
     parts: ([f64; 4], usize),
+    /// A cache of the observation's IK, not state: a resumed run rebuilds it.
+    #[serde(skip)]
+    ik: IkMemo,
 }
 
 impl ExcavatorEnv {
@@ -123,6 +126,7 @@ impl ExcavatorEnv {
             errors: TermErrors::default(),
             seen_errors: TermErrors::default(),
             parts: RewardTerms::default().split(&reward),
+            ik: IkMemo::default(),
             terms: RewardTerms::default(),
             residual,
             comps: [0.0; 5],
@@ -166,6 +170,7 @@ impl ExcavatorEnv {
         }
         self.assumed = Some((exc, act.deadband));
         self.assumed_valve_exponent = Some(act.valve_exponent);
+        self.ik.clear();
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -405,6 +410,7 @@ impl ExcavatorEnv {
             reference: &self.reference_action(),
             past: &self.past,
             model: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
+            ik: &self.ik,
         };
         self.params.obs.write(&view, obs);
     }

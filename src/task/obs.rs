@@ -10,6 +10,7 @@ use crate::sim::kinematics::wrap_angle;
 use crate::sim::{ExcavatorParams, N_JOINTS, Reading};
 use nalgebra::Vector3;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::cell::Cell;
 use std::f64::consts::PI;
 
 /// Observation scale of positions, m (positions are divided by it).
@@ -131,6 +132,37 @@ pub struct View<'a> {
     /// The machine the controller side assumes: the joint-space view's IK geometry and the
     /// speed limits that scale the joint speeds (never a randomised episode's variant).
     pub model: &'a ExcavatorParams,
+    /// The last IK of `joint_target`, kept by the env between steps.
+    pub ik: &'a IkMemo,
+}
+
+/// One IK result of `model` kept with the bits of its point. `joint_target` solves for P̂ and
+/// P̂ + v̂·dt, and the target moves by exactly v̂·dt (`Target::advance`) or holds still, so
+/// the step after asks for the point just solved: half the IK calls (each two atan2, an acos)
+/// become a lookup, bit for bit. The owner clears it when `model` changes.
+#[derive(Clone, Debug, Default)]
+pub struct IkMemo(Cell<Option<IkEntry>>);
+
+/// A point's bits and its IK (None: out of reach).
+type IkEntry = ([u64; 3], Option<[f64; N_JOINTS]>);
+
+impl IkMemo {
+    /// `model.vertical_angles(p)`, None out of reach.
+    pub fn vertical_angles(&self, model: &ExcavatorParams, p: &Vector3<f64>) -> Option<[f64; N_JOINTS]> {
+        let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        match self.0.get() {
+            Some((k, q)) if k == key => q,
+            _ => {
+                let q = model.vertical_angles(p).ok();
+                self.0.set(Some((key, q)));
+                q
+            }
+        }
+    }
+
+    pub fn clear(&self) {
+        self.0.set(None);
+    }
 }
 
 /// One feature of the observation.
@@ -249,8 +281,8 @@ pub const FEATURES: [Feature; 14] = [
         write: |v, p, o| {
             let (q, exc, dt) = (&v.reading.q, v.model, v.control_dt_s);
             let ahead = v.target + v.target_vel * dt;
-            let (err, vel) = match (exc.vertical_angles(v.target), exc.vertical_angles(&ahead)) {
-                (Ok(qt), Ok(qa)) => {
+            let (err, vel) = match (v.ik.vertical_angles(exc, v.target), v.ik.vertical_angles(exc, &ahead)) {
+                (Some(qt), Some(qa)) => {
                     let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
                     let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], q[j], j));
                     let vel: [f64; N_JOINTS] = std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / exc.speed_limits(j).0);
@@ -498,6 +530,29 @@ mod tests {
         let ahead = exc.inverse_vertical(&(target + vel * 0.05)).unwrap();
         let swing_speed = (ahead[0] - q[0]) / 0.05 / exc.speed_limits(0).0;
         assert!(swing_speed < -0.01 && (obs[21] as f64 - swing_speed).abs() < 1e-6, "{} {swing_speed}", obs[21]);
+    }
+
+    /// The memo answers what `vertical_angles` answers, bit for bit, along a moving and a
+    /// held target, out of reach included, and forgets on `clear`.
+    #[test]
+    fn the_ik_memo_is_vertical_angles() {
+        let (exc, memo, dt) = (ExcavatorParams::default(), IkMemo::default(), 0.05);
+        let direct = |p: &Vector3<f64>| exc.vertical_angles(p).ok().map(|q| q.map(f64::to_bits));
+        let (mut p, v) = (Vector3::new(6.0, 0.5, -0.6), Vector3::new(0.01, -0.3, 0.02));
+        for k in 0..400 {
+            let vel = if k % 100 < 30 { Vector3::zeros() } else { v * (1.0 + k as f64 * 0.05) };
+            let ahead = p + vel * dt;
+            for x in [p, ahead] {
+                assert_eq!(memo.vertical_angles(&exc, &x).map(|q| q.map(f64::to_bits)), direct(&x), "step {k}");
+            }
+            p += vel * dt;
+        }
+        assert!(direct(&p).is_none(), "the walk ends out of reach");
+        let longer = ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() };
+        let q = Vector3::new(6.0, 0.5, -0.6);
+        memo.vertical_angles(&exc, &q);
+        memo.clear();
+        assert_eq!(memo.vertical_angles(&longer, &q), longer.vertical_angles(&q).ok());
     }
 
     #[test]
