@@ -43,8 +43,9 @@ pub struct EvalArgs {
     /// policy: the trained actor of --model; ik: the model-based reference
     #[arg(long, value_enum, default_value = "policy")]
     controller: ControllerArg,
-    /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear,
-    /// slope, all, unseen, fast, shapes, linear_lv0..3, slope_lv0..2 (a file wins over a name)
+    /// Paths to follow, repeatable: a CSV file, a folder of them, or a name: linear, slope,
+    /// all, unseen, fast, reversed, shapes, family, linear_lv0..3, slope_lv0..2 (a file wins
+    /// over a name)
     #[arg(long, default_value = "all")]
     traj: Vec<String>,
     /// Machine, actuator, sensor and eval sections to evaluate on (another excavator).

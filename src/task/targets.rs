@@ -28,6 +28,9 @@ pub struct TargetParams {
     pub start_on_tip: bool,
     /// Where the targets come from: random points and segments, or the task's paths.
     pub paths: PathSource,
+    /// With `paths = "task"`: the probability that a path is one of the shipped ones as it
+    /// is (the paper trained on those alone), else one drawn from their family.
+    pub shipped_prob: f64,
 }
 
 /// The `env.targets.paths` choice.
@@ -70,6 +73,17 @@ pub fn task_path(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Ve
     (c, c, 0.3)
 }
 
+/// One of the shipped paths, uniformly: (start, end, speed m/s); a family path when that one
+/// leaves `region`.
+fn shipped_pull(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let pulls = super::traj::shipped_pulls();
+    let (start, end) = pulls[rng.random_range(0..pulls.len())];
+    match region.contains_segment(&start, &end) {
+        true => (start, end, super::traj::SHIPPED_SPEED_M_S),
+        false => task_path(region, rng),
+    }
+}
+
 impl Default for TargetParams {
     fn default() -> Self {
         Self {
@@ -80,6 +94,7 @@ impl Default for TargetParams {
             jump_max_m: 100.0,
             start_on_tip: false,
             paths: PathSource::Random,
+            shipped_prob: 0.0,
         }
     }
 }
@@ -137,7 +152,7 @@ impl Target {
 
     fn new_segment(&mut self, p: &TargetParams, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
         if p.paths == PathSource::Task {
-            return self.next_task_leg(region, dt_s, rng);
+            return self.next_task_leg(p.shipped_prob, region, dt_s, rng);
         }
         if rng.random_bool(p.static_prob) {
             let from = self.pos;
@@ -170,8 +185,8 @@ impl Target {
 
 impl Target {
     /// A task path's next leg: a new path's start held 2-5 s (as `eval.settle_s` holds a
-    /// path's), its pull, its end held 1-3 s.
-    fn next_task_leg(&mut self, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
+    /// path's), its pull, its end held 1-3 s; the path a shipped one with `shipped_prob`.
+    fn next_task_leg(&mut self, shipped_prob: f64, region: &WorkRegion, dt_s: f64, rng: &mut ChaCha8Rng) {
         self.vel = Vector3::zeros();
         match self.next_leg.take() {
             Some(Leg::Pull { end, speed_m_s }) => {
@@ -180,7 +195,12 @@ impl Target {
             }
             Some(Leg::HoldEnd) => self.segment_left_steps = Self::hold_steps(1.0, 3.0, dt_s, rng),
             None => {
-                let (start, end, speed_m_s) = task_path(region, rng);
+                // no draw at 0, so the family alone stays the run it was
+                let shipped = shipped_prob > 0.0 && rng.random_bool(shipped_prob);
+                let (start, end, speed_m_s) = match shipped {
+                    true => shipped_pull(region, rng),
+                    false => task_path(region, rng),
+                };
                 self.pos = start;
                 self.segment_left_steps = Self::hold_steps(2.0, 5.0, dt_s, rng);
                 self.next_leg = Some(Leg::Pull { end, speed_m_s });
@@ -232,6 +252,39 @@ mod tests {
         // a path lasts 3.5 m / 0.3 m/s + 2-5 s + 1-3 s, about 16 s: 5000 s give ~300
         assert!((200..500).contains(&jumps), "{jumps}");
         assert!(flat > 10_000 && rising > 10_000, "{flat} {rising}");
+    }
+
+    /// `shipped_prob`: at 1 every pull starts and ends where a shipped path does, at their 0.3
+    /// m/s; at 0.5 about half do and the rest are the family's.
+    #[test]
+    fn shipped_prob_draws_the_shipped_pulls_as_they_are() {
+        let pulls = crate::task::traj::shipped_pulls();
+        // the target stops on the last whole control period before the end: within 0.3 m/s x 0.05 s
+        let is_shipped =
+            |a: &Vector3<f64>, b: &Vector3<f64>| pulls.iter().any(|(s, e)| s == a && (e - b).norm() < 0.015);
+        for (prob, lo, hi) in [(1.0, 1.0, 1.0), (0.5, 0.35, 0.65)] {
+            let p = TargetParams { paths: PathSource::Task, shipped_prob: prob, ..Default::default() };
+            let (mut pull_start, mut last, mut n, mut shipped) = (None, None::<Target>, 0, 0);
+            run(&p, 100_000, |t| {
+                let v = last.as_ref().map_or(0.0, |l| (t.pos - l.pos).norm() / 0.05);
+                let pulling = v > 1e-9 && v < 1.0; // not held, not jumped to a new start
+                match (pulling, pull_start) {
+                    (true, None) => pull_start = last.as_ref().map(|l| (l.pos, v)),
+                    (false, Some((start, speed))) => {
+                        n += 1;
+                        if is_shipped(&start, &last.as_ref().unwrap().pos) {
+                            shipped += 1;
+                            assert!((speed - 0.3).abs() < 1e-9, "{speed}");
+                        }
+                        pull_start = None;
+                    }
+                    _ => {}
+                }
+                last = Some(t.clone());
+            });
+            let share = shipped as f64 / n as f64;
+            assert!(n > 200 && share >= lo && share <= hi, "{prob}: {shipped} of {n}");
+        }
     }
 
     fn run(p: &TargetParams, steps: usize, mut f: impl FnMut(&Target)) {

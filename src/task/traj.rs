@@ -95,8 +95,8 @@ impl Trajectory {
     }
 
     /// Resolve a `--traj` argument: a CSV file, a folder of them (every `*.csv`, by name),
-    /// or a name: `linear`, `slope`, `all`, `unseen`, `fast`, `shapes`, a shipped path
-    /// (`linear_lv0`). A file wins over a name.
+    /// or a name: `linear`, `slope`, `all`, `unseen`, `fast`, `reversed`, `shapes`, `family`,
+    /// a shipped path (`linear_lv0`). A file wins over a name.
     pub fn resolve(spec: &str, exc: &ExcavatorParams) -> Result<Vec<Self>, Error> {
         let path = Path::new(spec);
         if path.is_dir() {
@@ -121,10 +121,11 @@ impl Trajectory {
             "fast" => fast_set(exc),
             "reversed" => Ok(pick("")?.into_iter().map(Self::reversed).collect()),
             "shapes" => Ok(shapes_set(&WorkRegion::default())),
+            "family" => Ok(family_set(&WorkRegion::default())),
             s => match SHIPPED.iter().find(|(n, _)| *n == s) {
                 Some((n, text)) => Ok(vec![Self::parse(&format!("{n}.csv"), text, exc)?]),
                 None => {
-                    let sets = ["linear", "slope", "all", "unseen", "fast", "reversed", "shapes"];
+                    let sets = ["linear", "slope", "all", "unseen", "fast", "reversed", "shapes", "family"];
                     let names: Vec<&str> = sets.into_iter().chain(SHIPPED.iter().map(|(n, _)| *n)).collect();
                     let hint = crate::files::no_such_name(Path::new(s), ".csv", &names);
                     Err(Error::Input(format!("--traj `{}`: no such file or folder, and not a name: {hint}", quote(s))))
@@ -330,8 +331,34 @@ pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
     v
 }
 
+/// Seed of the `family` set (never used in training).
+const FAMILY_SEED: u64 = 2028;
+
+/// The `family` set: 10 seeded draws of the task family (`targets::task_path`: the shipped
+/// pull moved, raised, tilted, sped up or slowed down), `family_00` ...: paths like those a
+/// run trained with `env.targets.paths = "task"` saw, but not those.
+pub fn family_set(region: &WorkRegion) -> Vec<Trajectory> {
+    let mut rng = ChaCha8Rng::seed_from_u64(FAMILY_SEED);
+    (0..10)
+        .map(|i| {
+            let (a, b, v) = super::targets::task_path(region, &mut rng);
+            Trajectory::line(&format!("family_{i:02}"), a, b, v, 0.25)
+        })
+        .collect()
+}
+
 /// The speed of the shipped paths, m/s.
-const SHIPPED_SPEED_M_S: f64 = 0.3;
+pub const SHIPPED_SPEED_M_S: f64 = 0.3;
+
+/// The shipped paths' (first, last) points, m, in `SHIPPED` order: each is one straight pull.
+pub fn shipped_pulls() -> &'static [(Vector3<f64>, Vector3<f64>)] {
+    static PULLS: std::sync::OnceLock<Vec<(Vector3<f64>, Vector3<f64>)>> = std::sync::OnceLock::new();
+    PULLS.get_or_init(|| {
+        let exc = ExcavatorParams::default();
+        let parse = |(n, text): &(&str, &str)| Trajectory::parse(n, text, &exc).expect("the shipped paths parse");
+        SHIPPED.iter().map(parse).map(|t| (t.p[0], *t.p.last().unwrap())).collect()
+    })
+}
 
 #[cfg(test)]
 mod tests {
@@ -397,6 +424,26 @@ mod tests {
         assert!(err("t,x,y,z\n1,5,0,0\n2,5,0,0\n").contains("line 2: time must start at 0"));
         assert!(err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n").contains("line 4: point (30, 0, 0) m is unreachable"));
         assert!(err("t,x,y,z\n0,5,0,0\n").contains("at least 2 rows"));
+    }
+
+    /// The family set: reproducible straight pulls inside and reachable, flat and rising ones,
+    /// none a shipped path.
+    #[test]
+    fn the_family_set_is_reproducible_pulls_not_the_shipped() {
+        let r = WorkRegion::default();
+        let (a, b) = (family_set(&r), family_set(&r));
+        assert_eq!(a.len(), 10);
+        let pulls = shipped_pulls();
+        let mut flat = 0;
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!((&x.name, &x.p, &x.t), (&y.name, &y.p, &y.t));
+            let (s, e) = (x.p[0], *x.p.last().unwrap());
+            assert!(r.contains_segment(&s, &e) && x.p.iter().all(|p| exc().inverse_vertical(p).is_ok()), "{}", x.name);
+            assert!(e.x < s.x && e.y < s.y && e.z >= s.z, "{}: a pull", x.name);
+            assert!(pulls.iter().all(|(ps, pe)| (ps - s).norm() > 0.05 || (pe - e).norm() > 0.05), "{}", x.name);
+            flat += usize::from(e.z == s.z);
+        }
+        assert!((1..10).contains(&flat), "{flat} flat of 10");
     }
 
     #[test]

@@ -56,6 +56,7 @@ impl EnvParams {
         let g = &self.targets;
         non_negative(g.max_speed_m_s, "env.targets.max_speed_m_s")?;
         probability(g.static_prob, "env.targets.static_prob")?;
+        probability(g.shipped_prob, "env.targets.shipped_prob")?;
         positive(g.static_hold_min_s, "env.targets.static_hold_min_s")?;
         let (lo, hi) = (g.static_hold_min_s, g.static_hold_max_s + 1e-12);
         range(lo, hi, "env.targets.static_hold_min_s", "env.targets.static_hold_max_s")?;
