@@ -5,6 +5,7 @@
 //! along a path instead.
 
 use super::region::WorkRegion;
+use super::traj::{self, task_path};
 use nalgebra::Vector3;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -46,40 +47,13 @@ pub enum PathSource {
     Task,
 }
 
-/// The shipped paths' pull in the horizontal plane, m (trajectories/linear_*.csv, slope_*.csv).
-pub const TASK_PULL_FROM_XY: [f64; 2] = [7.5, 2.0];
-pub const TASK_PULL_TO_XY: [f64; 2] = [4.5, -1.0];
-
-/// A path of the task's family: start and end each within ±0.4 m of the shipped pull's in x
-/// and y, the start's level in [-1, 0.7] m, flat (linear) or rising 0.5-1.2 m (slope) with
-/// even odds, at 0.2-0.4 m/s (the shipped: levels -0.9..0.6 m, rise 0 or 1 m, 0.3 m/s); the
-/// whole pull inside `region`. (start, end, speed m/s).
-pub fn task_path(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, f64) {
-    let jitter = |rng: &mut ChaCha8Rng| rng.random_range(-0.4..=0.4);
-    for _ in 0..64 {
-        let z0 = rng.random_range(-1.0..=0.7);
-        let rise = if rng.random_bool(0.5) { 0.0 } else { rng.random_range(0.5..=1.2) };
-        let [fx, fy] = TASK_PULL_FROM_XY;
-        let [tx, ty] = TASK_PULL_TO_XY;
-        let start = Vector3::new(fx + jitter(rng), fy + jitter(rng), z0);
-        let end = Vector3::new(tx + jitter(rng), ty + jitter(rng), z0 + rise);
-        let speed = rng.random_range(0.2..=0.4);
-        if region.contains_segment(&start, &end) {
-            return (start, end, speed);
-        }
-    }
-    // a region that holds none of the family: its centre, still
-    let c = region.sample(rng);
-    (c, c, 0.3)
-}
-
 /// One of the shipped paths, uniformly: (start, end, speed m/s); a family path when that one
 /// leaves `region`.
 fn shipped_pull(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, f64) {
-    let pulls = super::traj::shipped_pulls();
+    let pulls = traj::shipped_pulls();
     let (start, end) = pulls[rng.random_range(0..pulls.len())];
     match region.contains_segment(&start, &end) {
-        true => (start, end, super::traj::SHIPPED_SPEED_M_S),
+        true => (start, end, traj::SHIPPED_SPEED_M_S),
         false => task_path(region, rng),
     }
 }
@@ -214,17 +188,6 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    /// The task family's pull is the shipped paths' (their first and last rows).
-    #[test]
-    fn the_task_pull_is_the_shipped_paths() {
-        let exc = crate::sim::ExcavatorParams::default();
-        for tr in crate::task::traj::Trajectory::resolve("all", &exc).unwrap() {
-            let (first, last) = (tr.p[0], *tr.p.last().unwrap());
-            assert_eq!([first.x, first.y], TASK_PULL_FROM_XY, "{}", tr.name);
-            assert_eq!([last.x, last.y], TASK_PULL_TO_XY, "{}", tr.name);
-        }
-    }
-
     /// Task paths: held, pulled at 0.2-0.4 m/s along a straight line inside the region, held,
     /// then the next one; flat and rising ones, the shipped levels inside the drawn range.
     #[test]
@@ -258,7 +221,7 @@ mod tests {
     /// m/s; at 0.5 about half do and the rest are the family's.
     #[test]
     fn shipped_prob_draws_the_shipped_pulls_as_they_are() {
-        let pulls = crate::task::traj::shipped_pulls();
+        let pulls = traj::shipped_pulls();
         // the target stops on the last whole control period before the end: within 0.3 m/s x 0.05 s
         let is_shipped =
             |a: &Vector3<f64>, b: &Vector3<f64>| pulls.iter().any(|(s, e)| s == a && (e - b).norm() < 0.015);
@@ -274,7 +237,7 @@ mod tests {
                         n += 1;
                         if is_shipped(&start, &last.as_ref().unwrap().pos) {
                             shipped += 1;
-                            assert!((speed - 0.3).abs() < 1e-9, "{speed}");
+                            assert!((speed - traj::SHIPPED_SPEED_M_S).abs() < 1e-9, "{speed}");
                         }
                         pull_start = None;
                     }

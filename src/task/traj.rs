@@ -331,17 +331,40 @@ pub fn shapes_set(region: &WorkRegion) -> Vec<Trajectory> {
     v
 }
 
+/// A path of the task's family: start and end each within ±0.4 m of the shipped pull's
+/// (`shipped_pulls`, one start and one end in the horizontal plane) in x and y, the start's
+/// level in [-1, 0.7] m, flat (linear) or rising 0.5-1.2 m (slope) with even odds, at 0.2-0.4
+/// m/s (the shipped: levels -0.9..0.6 m, rise 0 or 1 m, 0.3 m/s); the whole pull inside
+/// `region`. (start, end, speed m/s).
+pub fn task_path(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>, f64) {
+    let (from, to) = shipped_pulls()[0];
+    let jitter = |rng: &mut ChaCha8Rng| rng.random_range(-0.4..=0.4);
+    for _ in 0..64 {
+        let z0 = rng.random_range(-1.0..=0.7);
+        let rise = if rng.random_bool(0.5) { 0.0 } else { rng.random_range(0.5..=1.2) };
+        let start = Vector3::new(from.x + jitter(rng), from.y + jitter(rng), z0);
+        let end = Vector3::new(to.x + jitter(rng), to.y + jitter(rng), z0 + rise);
+        let speed = rng.random_range(0.2..=0.4);
+        if region.contains_segment(&start, &end) {
+            return (start, end, speed);
+        }
+    }
+    // a region that holds none of the family: its centre, still
+    let c = region.sample(rng);
+    (c, c, 0.3)
+}
+
 /// Seed of the `family` set (never used in training).
 const FAMILY_SEED: u64 = 2028;
 
-/// The `family` set: 10 seeded draws of the task family (`targets::task_path`: the shipped
+/// The `family` set: 10 seeded draws of the task family (`task_path`: the shipped
 /// pull moved, raised, tilted, sped up or slowed down), `family_00` ...: paths like those a
 /// run trained with `env.targets.paths = "task"` saw, but not those.
 pub fn family_set(region: &WorkRegion) -> Vec<Trajectory> {
     let mut rng = ChaCha8Rng::seed_from_u64(FAMILY_SEED);
     (0..10)
         .map(|i| {
-            let (a, b, v) = super::targets::task_path(region, &mut rng);
+            let (a, b, v) = task_path(region, &mut rng);
             Trajectory::line(&format!("family_{i:02}"), a, b, v, 0.25)
         })
         .collect()
@@ -424,6 +447,16 @@ mod tests {
         assert!(err("t,x,y,z\n1,5,0,0\n2,5,0,0\n").contains("line 2: time must start at 0"));
         assert!(err("# c\nt,x,y,z\n0,5,0,0\n1,30,0,0\n").contains("line 4: point (30, 0, 0) m is unreachable"));
         assert!(err("t,x,y,z\n0,5,0,0\n").contains("at least 2 rows"));
+    }
+
+    /// The shipped paths share one pull in the horizontal plane, the family's centre.
+    #[test]
+    fn the_shipped_paths_share_one_pull() {
+        let (from, to) = shipped_pulls()[0];
+        for (n, (s, e)) in SHIPPED.iter().map(|(n, _)| n).zip(shipped_pulls()) {
+            assert_eq!([s.x, s.y, e.x, e.y], [from.x, from.y, to.x, to.y], "{n}");
+        }
+        assert_eq!([from.x, from.y, to.x, to.y], [7.5, 2.0, 4.5, -1.0]);
     }
 
     /// The family set: reproducible straight pulls inside and reachable, flat and rising ones,
