@@ -206,7 +206,7 @@ fn runs_report_progress_without_a_terminal() {
     assert!(!lines.is_empty(), "{err}");
     assert!(lines.iter().all(|l| l.contains("/12000") && l.contains("steps/s ETA")), "{lines:?}");
     let svg = std::fs::read_to_string(d.join("a/learning_curve.svg")).unwrap();
-    assert!(svg.contains("validation lines") && svg.contains("10k"), "k ticks and the three curves");
+    assert!(svg.contains("validation paths") && svg.contains("10k"), "k ticks and the three curves");
     let o = run_in(&d, &["train", "--config", "t.toml", "--out", "b", "--quiet"]);
     assert!(o.status.success() && o.stderr.is_empty(), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&d);

@@ -19,8 +19,8 @@ space file maps config keys to ranges:
     type = "categorical"
     choices = [64, 128, 256]
 
-The objective is the mean over seeds of the final `eval_val_rmse_cm` (random lines in the
-working region, never the shipped paths), to be minimised.
+The objective is the mean over seeds of the final `eval_val_rmse_cm` (paths drawn like the
+training targets, never the shipped ones), to be minimised.
 """
 
 import argparse

@@ -8,7 +8,7 @@
 //! config.toml              resolved config (every key)
 //! progress.csv             one row per episode (and evaluation results when evaluated)
 //! checkpoint.safetensors   full training state, every `checkpoint_every_steps` and on Ctrl-C
-//! best.safetensors         actor with the lowest validation rmse (random lines, not the shipped paths)
+//! best.safetensors         actor with the lowest validation rmse (paths drawn like training's, never the shipped)
 //! final.safetensors        actor at the end of training
 //! eval.json                final evaluation of final.safetensors on the shipped paths
 //! learning_curve.svg       evaluation rmse so far
@@ -28,6 +28,7 @@ use crate::setup;
 use crate::store::checkpoint::{self, RunState};
 use crate::store::policy;
 use crate::task::env::ExcavatorEnv;
+use crate::task::targets::PathSource;
 use crate::task::traj::{self, Trajectory};
 pub use dir::RUN_FILES;
 use progress::{EvalSet, Row};
@@ -208,7 +209,7 @@ fn train_here(
     let sets = [
         Trajectory::resolve("linear", &cfg.excavator)?,
         Trajectory::resolve("slope", &cfg.excavator)?,
-        traj::validation_set(&cfg.env.region),
+        traj::validation_set(&cfg.env.region, cfg.env.targets.paths == PathSource::Task),
     ];
     let eval_env = setup::env(&cfg);
     let mut run = Run { dir, cfg, t, state, sets, eval_env };

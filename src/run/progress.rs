@@ -34,7 +34,7 @@ impl EvalSet {
         match self {
             EvalSet::Linear => "linear paths",
             EvalSet::Slope => "slope paths",
-            EvalSet::Validation => "validation lines",
+            EvalSet::Validation => "validation paths",
         }
     }
 }

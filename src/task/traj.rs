@@ -259,10 +259,14 @@ pub const VALIDATION_SEED: u64 = 1;
 /// Seed of the unseen test set of docs/results.md (never used in training).
 pub const UNSEEN_SEED: u64 = 2026;
 
-/// 8 random lines at 0.1-0.4 m/s used to pick the best model during training: not the
-/// shipped evaluation paths, so model selection never sees them.
-pub fn validation_set(region: &WorkRegion) -> Vec<Trajectory> {
-    let mut v = random_lines(region, VALIDATION_SEED, 8, 0.1, 0.4, 1.5);
+/// The 8 paths that pick the best model during training, drawn like the training targets
+/// (`family`: the task family, as `env.targets.paths = "task"` trains; else random lines at
+/// 0.1-0.4 m/s) but never the shipped evaluation paths, so model selection never sees them.
+pub fn validation_set(region: &WorkRegion, family: bool) -> Vec<Trajectory> {
+    let mut v = match family {
+        true => family_paths(region, VALIDATION_SEED, 8),
+        false => random_lines(region, VALIDATION_SEED, 8, 0.1, 0.4, 1.5),
+    };
     v.iter_mut().enumerate().for_each(|(i, t)| t.name = format!("val_{i:02}"));
     v
 }
@@ -361,8 +365,13 @@ const FAMILY_SEED: u64 = 2028;
 /// pull moved, raised, tilted, sped up or slowed down), `family_00` ...: paths like those a
 /// run trained with `env.targets.paths = "task"` saw, but not those.
 pub fn family_set(region: &WorkRegion) -> Vec<Trajectory> {
-    let mut rng = ChaCha8Rng::seed_from_u64(FAMILY_SEED);
-    (0..10)
+    family_paths(region, FAMILY_SEED, 10)
+}
+
+/// `n` seeded draws of `task_path`, named `family_NN`.
+fn family_paths(region: &WorkRegion, seed: u64, n: usize) -> Vec<Trajectory> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
         .map(|i| {
             let (a, b, v) = task_path(region, &mut rng);
             Trajectory::line(&format!("family_{i:02}"), a, b, v, 0.25)
@@ -477,6 +486,25 @@ mod tests {
             flat += usize::from(e.z == s.z);
         }
         assert!((1..10).contains(&flat), "{flat} flat of 10");
+    }
+
+    /// Validation follows the training targets: task-family pulls for a task-trained run,
+    /// random lines otherwise; never a path of the `family` set it is reported beside.
+    #[test]
+    fn validation_is_drawn_like_the_training_targets_and_held_out() {
+        let r = WorkRegion::default();
+        let (fam, lines, held) = (validation_set(&r, true), validation_set(&r, false), family_set(&r));
+        assert_eq!((fam.len(), lines.len()), (8, 8));
+        let (from, to) = shipped_pulls()[0];
+        for v in &fam {
+            let (s, e) = (v.p[0], *v.p.last().unwrap());
+            assert!(v.name.starts_with("val_") && r.contains_segment(&s, &e), "{}", v.name);
+            // within the family's ±0.4 m of the shipped pull in x and y
+            assert!([s.x - from.x, s.y - from.y, e.x - to.x, e.y - to.y].iter().all(|d| d.abs() <= 0.4), "{}", v.name);
+            assert!(held.iter().all(|h| h.p != v.p), "{} is a family path", v.name);
+        }
+        // random lines range over the region, far beyond the family's pull
+        assert!(lines.iter().any(|v| (v.p[0] - from).norm() > 1.0), "random lines");
     }
 
     #[test]
