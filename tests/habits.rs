@@ -241,6 +241,18 @@ fn plan_run_merge_equals_compare() {
     assert!(String::from_utf8_lossy(&merged.stdout).contains("TD3-independent"));
     let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
     assert_eq!(read("merged/compare.csv"), read("direct/compare.csv"));
+    // the `best` rows are what `eval --model RUN/best.safetensors` gives
+    let (run, seed) = (&dirs[0], if dirs[0].ends_with("-s0") { "0" } else { "1" });
+    let o = run_in(&d, &["eval", "--model", &format!("{run}/best.safetensors"), "--traj", "all", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let csv = read("merged/compare.csv");
+    let method = if run.contains("DDPG") { "DDPG" } else { "TD3-" };
+    for r in j["results"].as_array().unwrap() {
+        let want = format!(",best,{seed},{},{:.4},", r["trajectory"].as_str().unwrap(), r["rmse_cm"].as_f64().unwrap());
+        assert!(csv.lines().any(|l| l.starts_with(method) && l.contains(&want)), "{want} in\n{csv}");
+    }
+    assert_eq!(String::from_utf8_lossy(&merged.stdout).matches("TD3-independent").count(), 4, "two tables");
     assert!(d.join("merged/learning_curve.svg").exists());
     // the runs of some methods only: the others say so
     let some: Vec<&str> = dirs.iter().map(|s| s.as_str()).filter(|s| !s.contains("Euclidean")).collect();
@@ -248,7 +260,7 @@ fn plan_run_merge_equals_compare() {
     assert!(part.status.success(), "{}", stderr(&part));
     let table = String::from_utf8_lossy(&part.stdout).into_owned();
     let euc: Vec<&str> = table.lines().filter(|l| l.contains("TD3-Euclidean")).collect();
-    assert!(euc.len() == 2 && euc.iter().all(|l| l.contains("no runs")), "{table}");
+    assert!(euc.len() == 4 && euc.iter().all(|l| l.contains("no runs")), "{table}");
     assert!(!table.contains("NaN"), "{table}");
     let _ = std::fs::remove_dir_all(&d);
 }

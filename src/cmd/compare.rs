@@ -5,6 +5,7 @@
 use super::line;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
+use excavator_rl::evaluate::{ControllerKind, EvalOptions, evaluate};
 use excavator_rl::eval::{self, IkController, Metrics};
 use excavator_rl::rl::Algo;
 use excavator_rl::run::progress::EvalSet;
@@ -268,70 +269,38 @@ pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
 }
 
 /// Table I, compare.csv and the learning curves of finished runs (method, seed, directory,
-/// final metrics), sorted by method and seed.
+/// final metrics), sorted by method and seed; then Table I of each run's best.safetensors.
 fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out: &Path) -> Result<(), Error> {
     let seeds = (0..METHODS.len()).map(|k| results.iter().filter(|r| r.0 == k).count()).max().unwrap_or(0);
     // the model-based reference on the same paths and machine
     let trajs = Trajectory::resolve("all", &base.excavator)?;
     let mut env = setup::env(base);
     let ik = eval::scores(&mut IkController::new(base.eval.ik_gain_per_s), &trajs, &mut env, &base.eval);
-    let mut csv = String::from("method,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
-    let mut row = |name: &str, seed: &str, m: &Metrics| {
+    // the policy each run chose on its validation paths, scored as `eval --model` scores it
+    let best = results.iter().map(|(.., dir, _)| best_metrics(dir)).collect::<Result<Vec<_>, Error>>()?;
+    let mut csv = String::from("method,model,seed,trajectory,rmse_cm,max_err_cm,mean_err_cm,steps\n");
+    let mut row = |name: &str, model: &str, seed: &str, m: &Metrics| {
         csv += &format!(
-            "{name},{seed},{},{:.4},{:.4},{:.4},{}\n",
+            "{name},{model},{seed},{},{:.4},{:.4},{:.4},{}\n",
             m.trajectory, m.rmse_cm, m.max_err_cm, m.mean_err_cm, m.steps
         )
     };
-    for (k, seed, _, r) in &results {
-        for m in r {
-            row(METHODS[*k].0, &seed.to_string(), m);
-        }
+    for ((k, seed, _, r), b) in results.iter().zip(&best) {
+        r.iter().for_each(|m| row(METHODS[*k].0, "final", &seed.to_string(), m));
+        b.iter().for_each(|m| row(METHODS[*k].0, "best", &seed.to_string(), m));
     }
     for m in &ik {
-        row("IK-reference", "-", m);
+        row("IK-reference", "-", "-", m);
     }
     let csv_path = out.join("compare.csv");
     std::fs::write(&csv_path, csv).map_err(|e| Error::io("write", &csv_path, e))?;
 
-    let mut table = String::new();
-    line!(table, "Table I — mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
-    line!(table, "{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
-    for (t, task) in ["linear", "slope"].iter().enumerate() {
-        for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
-            let per_seed: Vec<(f64, f64)> = results.iter().filter(|r| r.0 == k).map(|r| group(&r.3, task)).collect();
-            if per_seed.is_empty() {
-                // `--from` runs of some methods only
-                line!(
-                    table,
-                    "{:<8} {:<16} {:>16} {:>16}   {:>6.2} / {:<6.2}",
-                    task,
-                    name,
-                    "no runs",
-                    "-",
-                    paper[t].0,
-                    paper[t].1
-                );
-                continue;
-            }
-            let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
-            let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
-            line!(
-                table,
-                "{:<8} {:<16} {:>8.2} ± {:<5.2} {:>8.2} ± {:<5.2}   {:>6.2} / {:<6.2}",
-                task,
-                name,
-                rm,
-                rs,
-                mm,
-                ms,
-                paper[t].0,
-                paper[t].1
-            );
-        }
-        let (ir, im) = group(&ik, task);
-        line!(table, "{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
-    }
-    super::out(&table)?;
+    let finals: Vec<(usize, &[Metrics])> = results.iter().map(|r| (r.0, &r.3[..])).collect();
+    let bests: Vec<(usize, &[Metrics])> = results.iter().zip(&best).map(|(r, b)| (r.0, &b[..])).collect();
+    let title = format!("mean (rmse over levels) / max error, cm; mean ± std over {seeds} seed(s)");
+    let mut text = table_i(&format!("Table I — {title}"), &finals, &ik);
+    text += &table_i(&format!("\nbest.safetensors (lowest validation rmse during training) — {title}"), &bests, &ik);
+    super::out(&text)?;
     // learning curves: validation rmse, mean and min-max over seeds, aligned by evaluation index
     let mut series = Vec::new();
     for (k, (name, ..)) in METHODS.iter().enumerate() {
@@ -368,6 +337,51 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
         .map_err(Error::Io)?;
     }
     super::note(&format!("wrote {} and {}", csv_path.display(), svg.display()))
+}
+
+/// The scores of a run's best.safetensors on the shipped paths, on the machine it trained on.
+fn best_metrics(dir: &Path) -> Result<Vec<Metrics>, Error> {
+    let opts = EvalOptions {
+        model: Some(dir.join("best.safetensors")),
+        controller: ControllerKind::Policy,
+        traj: vec!["all".into()],
+        config: None,
+        out: None,
+        log_obs: false,
+        sets: Vec::new(),
+        controller_machine: None,
+    };
+    Ok(evaluate(&opts, &mut || Ok(()))?.1)
+}
+
+/// Table I of the runs' metrics (method index, metrics), each method's mean ± std over its
+/// seeds beside the paper's values, and the IK reference.
+fn table_i(title: &str, runs: &[(usize, &[Metrics])], ik: &[Metrics]) -> String {
+    let mut table = String::new();
+    line!(table, "{title}");
+    line!(table, "{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
+    for (t, task) in ["linear", "slope"].iter().enumerate() {
+        for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
+            let per_seed: Vec<(f64, f64)> = runs.iter().filter(|r| r.0 == k).map(|r| group(r.1, task)).collect();
+            if per_seed.is_empty() {
+                // `--from` runs of some methods only
+                let (no, dash) = ("no runs", "-");
+                line!(table, "{task:<8} {name:<16} {no:>16} {dash:>16}   {:>6.2} / {:<6.2}", paper[t].0, paper[t].1);
+                continue;
+            }
+            let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
+            let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
+            line!(
+                table,
+                "{task:<8} {name:<16} {rm:>8.2} ± {rs:<5.2} {mm:>8.2} ± {ms:<5.2}   {:>6.2} / {:<6.2}",
+                paper[t].0,
+                paper[t].1
+            );
+        }
+        let (ir, im) = group(ik, task);
+        line!(table, "{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
+    }
+    table
 }
 
 #[cfg(test)]
