@@ -5,8 +5,8 @@
 use super::line;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
-use excavator_rl::evaluate::{ControllerKind, EvalOptions, evaluate};
 use excavator_rl::eval::{self, IkController, Metrics};
+use excavator_rl::evaluate::{ControllerKind, EvalOptions, evaluate};
 use excavator_rl::rl::Algo;
 use excavator_rl::run::progress::EvalSet;
 use excavator_rl::run::{self, Finished, TrainOptions};

@@ -355,7 +355,7 @@ pub fn task_path(region: &WorkRegion, rng: &mut ChaCha8Rng) -> (Vector3<f64>, Ve
     }
     // a region that holds none of the family: its centre, still
     let c = region.sample(rng);
-    (c, c, 0.3)
+    (c, c, SHIPPED_SPEED_M_S)
 }
 
 /// Seed of the `family` set (never used in training).
