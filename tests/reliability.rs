@@ -29,6 +29,20 @@ fn progress_steps(dir: &Path) -> Vec<u64> {
     text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
 }
 
+/// Waits until the run in `dir` has logged an evaluation at or after `step` (30 s at most).
+fn wait_logged(dir: &Path, step: u64) {
+    let started = std::time::Instant::now();
+    let logged = || {
+        let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
+        // a half-written last row reads as a smaller step, never a larger one
+        text.lines().skip(1).filter_map(|l| l.split(',').next()?.parse::<u64>().ok()).any(|s| s >= step)
+    };
+    while !logged() {
+        assert!(started.elapsed() < Duration::from_secs(30), "{}: no evaluation at step {step}", dir.display());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 fn weights(p: &Path) -> Vec<f32> {
     excavator_rl::store::policy::load_policy(p).unwrap().actor.params
 }
@@ -50,14 +64,14 @@ fn sigint_then_resume_is_bit_identical() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for (i, (sig, wait_ms)) in [("-INT", 700u64), ("-TERM", 1500)].into_iter().enumerate() {
+    for (i, (sig, at_step)) in [("-INT", 10_000u64), ("-TERM", 30_000)].into_iter().enumerate() {
         let part = d.join(format!("part{i}"));
         let child = bin()
             .args(["train", "--config", cfg.to_str().unwrap(), "--seed", "3", "--out", part.to_str().unwrap()])
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(wait_ms));
+        wait_logged(&part, at_step);
         signal(child.id(), sig);
         let o = child.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
@@ -217,7 +231,13 @@ fn interrupted_compare_resumes_to_the_same_table() {
     let o = bin().args(args("full")).current_dir(&d).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let child = bin().args(args("part")).current_dir(&d).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(1000));
+    // signalled once a run has logged its first evaluation: the runs take well under a second
+    let started = std::time::Instant::now();
+    let part = d.join("part");
+    while !(part.exists() && walk(&part).iter().any(|n| n.ends_with("progress.csv"))) {
+        assert!(started.elapsed() < Duration::from_secs(30), "no run of the compare started");
+        std::thread::sleep(Duration::from_millis(5));
+    }
     signal(child.id(), "-INT");
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

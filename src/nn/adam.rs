@@ -5,6 +5,7 @@
 //! θ ← θ - lr/(1-β1^t) · m / (sqrt(v)/sqrt(1-β2^t) + ε)
 //! ```
 
+use super::kernels::multiversion;
 use crate::error::Error;
 use crate::limits::{Bad, check, num, positive};
 use crate::tensors::{Loaded, State, TensorBag};
@@ -63,16 +64,37 @@ impl Adam {
         let step = (self.p.lr / (1.0 - self.p.beta1.powi(self.t as i32))) as f32;
         let inv_bc2 = (1.0 / (1.0 - self.p.beta2.powi(self.t as i32)).sqrt()) as f32;
         let eps = self.p.eps as f32;
-        for i in 0..params.len() {
+        let k = Coefs { b1, b2, c1, c2, step, inv_bc2, eps };
+        adam_step(params, grads, &mut self.m, &mut self.v, k);
+    }
+}
+
+/// One step's scalars: β1, β2, 1-β1, 1-β2, lr/(1-β1^t), 1/sqrt(1-β2^t), ε.
+#[derive(Clone, Copy)]
+struct Coefs {
+    b1: f32,
+    b2: f32,
+    c1: f32,
+    c2: f32,
+    step: f32,
+    inv_bc2: f32,
+    eps: f32,
+}
+
+multiversion! {
+    fn adam_step(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], k: Coefs) {
+        let n = params.len();
+        let (grads, m, v) = (&grads[..n], &mut m[..n], &mut v[..n]);
+        for i in 0..n {
             let g = grads[i];
             // moments of parameters whose gradient vanishes decay geometrically into subnormal
             // floats, whose arithmetic is ~100x slower on x86: measured, Adam grew from 4 % to
             // 37 % of a training step after 150k steps. Flush them to zero (far below ε).
-            let m = b1 * self.m[i] + c1 * g;
-            let v = b2 * self.v[i] + c2 * g * g;
-            self.m[i] = if m.abs() < TINY { 0.0 } else { m };
-            self.v[i] = if v < TINY { 0.0 } else { v };
-            params[i] -= step * self.m[i] / (self.v[i].sqrt() * inv_bc2 + eps);
+            let mi = k.b1 * m[i] + k.c1 * g;
+            let vi = k.b2 * v[i] + k.c2 * g * g;
+            m[i] = if mi.abs() < TINY { 0.0 } else { mi };
+            v[i] = if vi < TINY { 0.0 } else { vi };
+            params[i] -= k.step * m[i] / (v[i].sqrt() * k.inv_bc2 + k.eps);
         }
     }
 }

@@ -8,18 +8,15 @@
 //! and model files see one slice. Hidden layers use ReLU; the output is linear or tanh.
 
 use super::gemm::{MatRef, matmul};
+use super::kernels::{self, Act};
 use crate::error::Error;
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::{DMatrix, RealField};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-fn relu<T: Real>(x: T) -> T {
-    if x > T::zero() { x } else { T::zero() }
-}
-
 /// Scalars the MLP runs on (f32 for training, f64 for gradient checks).
-pub trait Real: RealField + super::gemm::Element {}
+pub trait Real: RealField + super::gemm::Element + kernels::Scalar {}
 impl Real for f32 {}
 impl Real for f64 {}
 
@@ -113,7 +110,6 @@ impl<T: Real> Mlp<T> {
     /// Forward pass over `ws.acts[0]`; the result is `ws.output()`.
     pub fn forward(&self, ws: &mut Workspace<T>) {
         let last = self.n_layers() - 1;
-        let batch = ws.batch;
         for l in 0..=last {
             let (w, b) = self.layer(l);
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
@@ -121,15 +117,12 @@ impl<T: Real> Mlp<T> {
             let (x, y) = (&prev[l], &mut rest[0]);
             matmul(y.as_mut_slice(), x.into(), MatRef::col_major(w, n_in, n_out), false); // (B, n_out)
             // + bias and activation, one contiguous column per output unit
-            for (col, &bj) in y.as_mut_slice().chunks_exact_mut(batch).zip(b) {
-                if l < last {
-                    col.iter_mut().for_each(|v| *v = relu(*v + bj));
-                } else if self.out_act == OutAct::Tanh {
-                    col.iter_mut().for_each(|v| *v = (*v + bj).tanh());
-                } else {
-                    col.iter_mut().for_each(|v| *v += bj);
-                }
-            }
+            let act = match self.out_act {
+                _ if l < last => Act::Relu,
+                OutAct::Linear => Act::Linear,
+                OutAct::Tanh => Act::Tanh,
+            };
+            kernels::bias_act(y.as_mut_slice(), b, act);
         }
     }
 
@@ -144,7 +137,7 @@ impl<T: Real> Mlp<T> {
         let delta = &mut ws.deltas[last];
         match self.out_act {
             OutAct::Linear => delta.copy_from(d_out),
-            OutAct::Tanh => delta.zip_zip_apply(d_out, y, |d, g, y| *d = g * (T::one() - y * y)),
+            OutAct::Tanh => kernels::tanh_grad(delta.as_mut_slice(), d_out.as_slice(), y.as_slice()),
         }
         let ones = MatRef::col_major(&ws.ones, 1, ws.batch);
         for l in (0..last).rev() {
@@ -168,9 +161,7 @@ impl<T: Real> Mlp<T> {
                     if let Some(dx) = dx {
                         matmul(dx.as_mut_slice(), delta.into(), w, false);
                         if l > 0 {
-                            for (d, &a) in dx.as_mut_slice().iter_mut().zip(x.as_slice()) {
-                                *d = if a > T::zero() { *d } else { T::zero() };
-                            }
+                            kernels::relu_grad(dx.as_mut_slice(), x.as_slice());
                         }
                     }
                 },
@@ -180,9 +171,7 @@ impl<T: Real> Mlp<T> {
 
     /// Polyak averaging θ' ← τθ + (1 - τ)θ'.
     pub fn polyak_from(&mut self, online: &Self, tau: T) {
-        for (t, &o) in self.params.iter_mut().zip(&online.params) {
-            *t += tau * (o - *t);
-        }
+        kernels::polyak(&mut self.params, &online.params, tau);
     }
 
     pub fn is_finite(&self) -> bool {
