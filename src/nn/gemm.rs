@@ -63,12 +63,11 @@ impl<'a, T> MatRef<'a, T> {
         Self { data: self.data, rows: self.cols, cols: self.rows, rs: self.cs, cs: self.rs }
     }
 
-    pub fn rows(&self) -> usize {
-        self.rows
-    }
-
-    pub fn cols(&self) -> usize {
-        self.cols
+    /// Columns `c` of this view, as a view.
+    pub fn cols(self, c: std::ops::Range<usize>) -> Self {
+        assert!(c.start <= c.end && c.end <= self.cols, "columns {c:?} of {}", self.cols);
+        let start = if c.is_empty() { 0 } else { c.start * self.cs as usize };
+        Self { data: &self.data[start..], cols: c.len(), ..self }
     }
 }
 

@@ -14,6 +14,7 @@ use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::{DMatrix, RealField};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use std::ops::Range;
 
 /// Scalars the MLP runs on (f32 for training, f64 for gradient checks).
 pub trait Real: RealField + super::gemm::Element + kernels::Scalar {}
@@ -127,9 +128,16 @@ impl<T: Real> Mlp<T> {
     }
 
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
-    /// Writes ∂L/∂params into `grads` (overwriting) when given, and ∂L/∂input into
-    /// `ws.deltas[0]` when `input_grad` (used for the actor's ∂Q/∂a).
-    pub fn backward(&self, ws: &mut Workspace<T>, d_out: &DMatrix<T>, mut grads: Option<&mut [T]>, input_grad: bool) {
+    /// Writes ∂L/∂params into `grads` (overwriting) when given, and the columns `input_grad`
+    /// of ∂L/∂input into the first B × len of `ws.deltas[0]` (the actor's ∂Q/∂a: only the
+    /// action's columns of the critic's input).
+    pub fn backward(
+        &self,
+        ws: &mut Workspace<T>,
+        d_out: &DMatrix<T>,
+        mut grads: Option<&mut [T]>,
+        input_grad: Option<Range<usize>>,
+    ) {
         let last = self.n_layers();
         assert!(grads.as_ref().is_none_or(|g| g.len() == self.params.len()));
         // δ_L = d_out ⊙ act'(y)
@@ -147,8 +155,12 @@ impl<T: Real> Mlp<T> {
             let (delta, x) = (&d_hi[0], &ws.acts[l]); // (B, n_out), (B, n_in)
             let param_grads = grads.as_deref_mut().map(|g| g[w_off..b_off + n_out].split_at_mut(b_off - w_off));
             // ∂L/∂X = δ·Wᵀ (B, n_in), then through the ReLU of the layer below
-            let dx = (l > 0 || input_grad).then(|| &mut d_lo[l]);
-            let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t();
+            let dx = (l > 0 || input_grad.is_some()).then(|| &mut d_lo[l]);
+            let w = MatRef::col_major(&self.params[w_off..b_off], n_in, n_out).t(); // (n_out, n_in)
+            let w = match &input_grad {
+                Some(cols) if l == 0 => w.cols(cols.clone()),
+                _ => w,
+            };
             // the two products of a layer are independent: side by side in a pool of two
             super::par::join(
                 || {
@@ -232,8 +244,11 @@ mod tests {
             loss(&net, &x, &mut ws);
             let d_out = ws.output() - &target;
             let mut grads = vec![0.0; net.params.len()];
-            net.backward(&mut ws, &d_out, Some(&mut grads), true);
+            net.backward(&mut ws, &d_out, Some(&mut grads), Some(0..5));
             let dx = ws.input_grad().clone();
+            // a range of the input's columns: those columns, at the start of the buffer
+            net.backward(&mut ws, &d_out, None, Some(2..4));
+            assert_eq!(&ws.input_grad().as_slice()[..2 * batch], &dx.as_slice()[2 * batch..4 * batch]);
             let h = 1e-6;
             for (i, &g) in grads.iter().enumerate() {
                 let (mut p, mut m) = (net.clone(), net.clone());

@@ -397,8 +397,10 @@ impl Agent {
         let critics = |f: &dyn Fn(&Mlp) -> f64| self.critics.iter().map(|c| f(&c.online)).sum::<f64>();
         // targets π'(s'), Q'_k; critics forward, ∂W everywhere, ∂X except the input layer
         let every = macs(actor) + critics(&macs) + critics(&|n| 3.0 * macs(n) - first(n));
-        // actor step: π forward, Q_1 forward, Q_1 ∂X only, π backward without ∂input
-        let delayed = macs(actor) + 2.0 * macs(c0) + 2.0 * macs(actor) - first(actor);
+        // actor step: π forward, Q_1 forward, Q_1 ∂X only (of the action at its input), π
+        // backward without ∂input
+        let to_action = (self.act_dim * c0.sizes[1]) as f64 * b;
+        let delayed = macs(actor) + 2.0 * macs(c0) - first(c0) + to_action + 2.0 * macs(actor) - first(actor);
         2.0 * (every + delayed / self.params.delay() as f64)
     }
 
@@ -450,7 +452,7 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
         write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
         q1.forward(ws);
         d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
-        q1.backward(ws, d, None, true);
+        q1.backward(ws, d, None, Some(o..o + pi.ncols())); // ∂/∂a only
     });
     // L_π = -mean Σ_j Q_j, summed in the full batch's order
     let mut sum = 0.0f64;
@@ -459,11 +461,11 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
             ws.output().column(j).iter().for_each(|&q| sum += q as f64);
         }
     }
-    // ∂L/∂π(s) (B, act_dim): the last act_dim columns of each half's input gradient
+    // ∂L/∂π(s) (B, act_dim): each half's input gradient, of the action's columns only
     for (r0, ws, _) in &buf.q1_halves {
         let (h, g) = (ws.batch, ws.input_grad().as_slice());
         for (j, col) in actor.d_out.as_mut_slice().chunks_exact_mut(b).enumerate() {
-            col[*r0..][..h].copy_from_slice(&g[(o + j) * h..][..h]);
+            col[*r0..][..h].copy_from_slice(&g[j * h..][..h]);
         }
     }
     if t.bc_alpha > 0.0 {
@@ -483,7 +485,7 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
             *d += 2.0 * t.lambda_t * (a - a_next) / b as f32;
         }
     }
-    actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), false);
+    actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), None);
     actor.step();
     -sum / b as f64
 }

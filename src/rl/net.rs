@@ -61,7 +61,7 @@ impl Net {
             loss += (e * e) as f64;
             *d = 2.0 * e / b; // ∂L/∂q
         }
-        self.online.backward(&mut self.ws, &self.d_out, Some(&mut self.grads), false);
+        self.online.backward(&mut self.ws, &self.d_out, Some(&mut self.grads), None);
         self.step();
         loss / b as f64
     }
