@@ -3,7 +3,6 @@
 //! on it or one after the other. Each task touches only its own buffers, so the numbers are
 //! the same either way.
 
-use super::spinner;
 use crate::nn::par;
 
 /// Run `f` inside a rayon pool of `threads` threads. Every thread of the pool allocates its
@@ -23,9 +22,9 @@ pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// FLOP per update from which an update's tasks go side by side on two threads: 2 x 64
-/// nets at batch 128 (23 MFLOP) run as fast on one thread, Table I's (400 MFLOP) 1.3-1.5x
-/// faster on two (docs/performance.md).
+/// FLOP per update from which an update's tasks go side by side on rayon's two threads:
+/// for 2 x 64 nets at batch 128 (21 MFLOP) its wake-ups cost what the split saves, Table I's
+/// (400 MFLOP) run 1.3-1.5x faster on two (docs/performance.md).
 const SIDE_BY_SIDE_MIN_FLOP: f64 = 1e8;
 
 /// How an update's independent tasks run.
@@ -56,7 +55,7 @@ impl Exec {
     pub fn each<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) + Sync) {
         match items {
             [a, b] => {
-                spinner::join(|| f(a), || f(b));
+                par::join(|| f(a), || f(b));
             }
             _ => items.iter_mut().for_each(f),
         }
@@ -66,7 +65,7 @@ impl Exec {
     pub fn sum<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
         match items {
             [a, b] => {
-                let (x, y) = spinner::join(|| f(a), || f(b));
+                let (x, y) = par::join(|| f(a), || f(b));
                 x + y
             }
             _ => items.iter_mut().map(f).sum(),
