@@ -93,19 +93,27 @@ impl Learner {
         let x = self.exec;
         let in_order_on_two = !x.side_by_side && rayon::current_num_threads() > 1;
         let ahead = next_len.is_some() && (!in_order_on_two || self.gather_ahead());
+        // tasks in order on two threads: a spinning helper takes one twin critic's passes
+        // (`Exec::each`) and the gather ahead, unless the probe's block or verdict is in line
+        let helper = in_order_on_two && (ahead || next_len.is_none());
+        if helper && self.spinner.is_none() {
+            self.spinner = Some(Spinner::new());
+        }
+        let sp = self.spinner.as_ref().filter(|_| helper);
         let Some(len) = next_len.filter(|_| ahead).map(|n| n.clamp(1, replay.capacity)) else {
-            return x.run(|| agent.update(&self.batch, &self.eps, x));
+            let mut update = || x.run(|| agent.update(&self.batch, &self.eps, x));
+            return match sp {
+                Some(sp) => sp.beside(update),
+                None => update(),
+            };
         };
         draw(&mut self.rng.clone(), &mut self.ahead.idx, len);
         self.ahead_at = Some((len, replay.head));
         let (n, gamma) = (self.n_step, self.gamma);
-        if in_order_on_two && self.spinner.is_none() {
-            self.spinner = Some(Spinner::new());
-        }
         let (batch, eps, ahead) = (&self.batch, &self.eps, &mut self.ahead);
         let update = || x.run(|| agent.update(batch, eps, x));
-        match &self.spinner {
-            Some(sp) => sp.gather(replay, ahead, n, gamma, update),
+        match sp {
+            Some(sp) => sp.beside(|| sp.gather(replay, ahead, n, gamma, update)),
             None => rayon::join(update, || replay.gather(ahead, n, gamma, |_| true)).0,
         }
     }

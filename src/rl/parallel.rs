@@ -3,6 +3,7 @@
 //! on it or one after the other. Each task touches only its own buffers, so the numbers are
 //! the same either way.
 
+use super::spinner;
 use crate::nn::par;
 
 /// Run `f` inside a rayon pool of `threads` threads. Every thread of the pool allocates its
@@ -55,7 +56,7 @@ impl Exec {
     pub fn each<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) + Sync) {
         match items {
             [a, b] => {
-                par::join(|| f(a), || f(b));
+                spinner::join(|| f(a), || f(b));
             }
             _ => items.iter_mut().for_each(f),
         }
@@ -65,7 +66,7 @@ impl Exec {
     pub fn sum<T: Send>(self, items: &mut [T], f: impl Fn(&mut T) -> f64 + Sync) -> f64 {
         match items {
             [a, b] => {
-                let (x, y) = par::join(|| f(a), || f(b));
+                let (x, y) = spinner::join(|| f(a), || f(b));
                 x + y
             }
             _ => items.iter_mut().map(f).sum(),

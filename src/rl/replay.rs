@@ -9,6 +9,7 @@ use crate::error::Error;
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
 use rand::Rng;
+use std::ops::Range;
 
 pub struct Replay {
     pub capacity: usize,
@@ -100,6 +101,18 @@ impl Replay {
     /// Copy the n-step samples starting at the slots `b.idx` into `b`, the rows whose slot
     /// `i` has `take(i)`.
     pub fn gather(&self, b: &mut Batch, n_step: usize, gamma: f32, take: impl Fn(usize) -> bool) {
+        self.gather_rows(b, 0..b.idx.len(), n_step, gamma, take);
+    }
+
+    /// `gather` of the batch's rows `part` only.
+    pub fn gather_rows(
+        &self,
+        b: &mut Batch,
+        part: Range<usize>,
+        n_step: usize,
+        gamma: f32,
+        take: impl Fn(usize) -> bool,
+    ) {
         assert!(self.len > 0, "sampling an empty replay buffer");
         let (o, a, k) = (self.obs_dim, self.act_dim, self.rew_dim);
         let newest = (self.head + self.capacity - 1) % self.capacity;
@@ -107,14 +120,14 @@ impl Replay {
         let rows = b.idx.len();
         // every row's cache lines requested at once before the copies: a large buffer does
         // not fit the caches, and copying row by row waited on one miss after another
-        for &i in b.idx.iter().filter(|&&i| take(i)) {
+        for &i in b.idx[part.clone()].iter().filter(|&&i| take(i)) {
             prefetch(&self.obs[i * o..(i + 1) * o]);
             let last = (i + n - 1).min(self.capacity - 1);
             prefetch(&self.next_obs[last * o..(last + 1) * o]);
         }
         let (obs, act, rew, next) =
             (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
-        for (r, &i) in b.idx.iter().enumerate().filter(|&(_, &i)| take(i)) {
+        for (r, &i) in b.idx.iter().enumerate().skip(part.start).take(part.len()).filter(|&(_, &i)| take(i)) {
             // column-major batches: element (r, j) is at j·rows + r
             for (j, &v) in self.obs[i * o..(i + 1) * o].iter().enumerate() {
                 obs[j * rows + r] = v;

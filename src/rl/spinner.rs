@@ -1,49 +1,86 @@
-//! A helper thread for one kind of job, the next batch's gather, that spins between jobs
-//! instead of sleeping. Waking a sleeping thread costs the waker tens of µs on a VM (the
+//! A helper thread that spins between jobs instead of sleeping, for the update's tasks at
+//! sizes too small to pay for waking a sleeping thread: the next batch's gather and one of
+//! the twin critics' passes. Waking a sleeping thread costs the waker tens of µs on a VM (the
 //! idle vCPU halts; the wake is an inter-processor interrupt through the hypervisor), as much
-//! as the gather it would hide; a spinning thread takes the job within a few hundred ns.
-//! When the helper gets no core (more busy threads than cores), the caller takes back the
-//! job it has not started and gathers in line: the result is the same either way.
+//! as the job it would take; a spinning thread takes the job within a few hundred ns.
+//! When the helper gets no core (more busy threads than cores) or is busy, the caller runs
+//! the job itself: the result is the same either way.
 
 use super::replay::{Batch, Replay};
+use std::cell::Cell;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicU8, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 const IDLE: u8 = 0;
 /// A job is posted; the helper or, once done with its own work, the caller claims it.
 const READY: u8 = 1;
-/// The helper claimed the job and is gathering.
+/// The helper claimed the job and runs it.
 const RUNNING: u8 = 2;
 const STOP: u8 = 3;
-/// The gather panicked: the batch is not whole.
+/// The job panicked: its results are not whole.
 const FAILED: u8 = 4;
 
-/// The gather to run: pointers valid while `Spinner::gather` runs.
+/// The job to run: a closure on the poster's stack, valid while `Spinner::join` runs.
+type Job = *mut (dyn FnMut() + Send);
+
+/// The next batch's gather, in chunks of rows the helper runs between jobs.
 #[derive(Clone, Copy)]
-struct Job {
+struct Gather {
     replay: *const Replay,
     batch: *mut Batch,
     n_step: usize,
     gamma: f32,
 }
 
-impl Job {
-    /// SAFETY: the pointers are those `Spinner::gather` was given, and it has not returned.
-    unsafe fn run(self) {
-        unsafe { (*self.replay).gather(&mut *self.batch, self.n_step, self.gamma, |_| true) }
-    }
-}
+/// Rows per chunk of the background gather: a job posted meanwhile waits at most one chunk.
+const CHUNK_ROWS: usize = 16;
 
 struct Shared {
     state: AtomicU8,
-    job: std::cell::UnsafeCell<Job>,
+    job: std::cell::UnsafeCell<Option<Job>>,
+    /// The background gather's generation (bits 32-63), chunks (16-31) and next chunk
+    /// (0-15); its chunks done; its pointers (written by the owner before it publishes a
+    /// generation).
+    cursor: AtomicU64,
+    done: AtomicU32,
+    gather: std::cell::UnsafeCell<Option<Gather>>,
 }
 
 impl Shared {
     fn idle() -> Arc<Self> {
-        let job = Job { replay: std::ptr::null(), batch: std::ptr::null_mut(), n_step: 1, gamma: 0.0 };
-        Arc::new(Self { state: AtomicU8::new(IDLE), job: job.into() })
+        Arc::new(Self {
+            state: AtomicU8::new(IDLE),
+            job: None.into(),
+            cursor: AtomicU64::new(0),
+            done: AtomicU32::new(0),
+            gather: None.into(),
+        })
+    }
+
+    /// Claims and runs one chunk of the current background gather; false if none is left.
+    fn gather_chunk(&self) -> bool {
+        let cur = self.cursor.load(Ordering::Acquire);
+        let (chunks, next) = ((cur >> 16) & 0xffff, cur & 0xffff);
+        if next >= chunks || self.cursor.compare_exchange(cur, cur + 1, Ordering::AcqRel, Ordering::Acquire).is_err() {
+            return false;
+        }
+        // SAFETY: the claim orders this after the generation's pointers were written, and
+        // they are rewritten only once all its chunks, this one too, are done; only the
+        // helper writes the batch while a generation runs (the owner waits)
+        let g = unsafe { (*self.gather.get()).expect("a posted gather") };
+        let (replay, batch) = unsafe { (&*g.replay, &mut *g.batch) };
+        let rows = (next as usize * CHUNK_ROWS)..((next as usize + 1) * CHUNK_ROWS).min(batch.idx.len());
+        replay.gather_rows(batch, rows, g.n_step, g.gamma, |_| true);
+        self.done.fetch_add(1, Ordering::Release);
+        true
+    }
+
+    /// SAFETY: the caller claimed the posted job (READY → RUNNING or READY → IDLE), whose
+    /// poster is still inside `join`.
+    unsafe fn run(&self) {
+        let job = unsafe { (*self.job.get()).expect("a posted job") };
+        unsafe { (&mut *job)() }
     }
 }
 
@@ -52,6 +89,11 @@ impl Shared {
 // release/acquire orders the accesses.
 unsafe impl Sync for Shared {}
 unsafe impl Send for Shared {}
+
+thread_local! {
+    /// The spinner whose helper takes this thread's `Exec::each` tasks (`beside`).
+    static BESIDE: Cell<Option<*const Spinner>> = const { Cell::new(None) };
+}
 
 pub struct Spinner {
     shared: Arc<Shared>,
@@ -63,48 +105,63 @@ impl Spinner {
         let shared = Shared::idle();
         let s = shared.clone();
         let thread = std::thread::spawn(move || {
-            let mut idle_since = Instant::now();
-            loop {
-                match s.state.load(Ordering::Acquire) {
-                    READY if s.state.compare_exchange(READY, RUNNING, Ordering::AcqRel, Ordering::Acquire).is_ok() => {
-                        // SAFETY: claimed; the owner waits in `gather` until the state leaves RUNNING
-                        let j = unsafe { *s.job.get() };
-                        let ok = std::panic::catch_unwind(|| unsafe { j.run() }).is_ok();
-                        s.state.store(if ok { IDLE } else { FAILED }, Ordering::Release);
-                        idle_since = Instant::now();
+            // the jobs' own joins run in order here; the product buffer is allocated now
+            crate::nn::par::in_order(true, || {
+                crate::nn::gemm::warm_up();
+                let mut idle_since = Instant::now();
+                loop {
+                    match s.state.load(Ordering::Acquire) {
+                        READY
+                            if s.state
+                                .compare_exchange(READY, RUNNING, Ordering::AcqRel, Ordering::Acquire)
+                                .is_ok() =>
+                        {
+                            // SAFETY: claimed; the owner waits in `join` until the state leaves RUNNING
+                            let ok =
+                                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { s.run() })).is_ok();
+                            s.state.store(if ok { IDLE } else { FAILED }, Ordering::Release);
+                            idle_since = Instant::now();
+                        }
+                        STOP => return,
+                        IDLE if s.gather_chunk() => idle_since = Instant::now(),
+                        // idle for long (an evaluation, a checkpoint): spin politely
+                        _ if idle_since.elapsed() > Duration::from_millis(2) => std::thread::yield_now(),
+                        _ => std::hint::spin_loop(),
                     }
-                    STOP => return,
-                    // idle for long (an evaluation, a checkpoint): spin politely
-                    _ if idle_since.elapsed() > Duration::from_millis(2) => std::thread::yield_now(),
-                    _ => std::hint::spin_loop(),
                 }
-            }
+            })
         });
         Self { shared, thread: Some(thread) }
     }
 
-    /// `replay.gather(batch, n_step, gamma, all rows)` on the helper ‖ `f` on this thread (in
-    /// line after `f` if the helper has not started it by then).
-    pub fn gather<R>(&self, replay: &Replay, batch: &mut Batch, n_step: usize, gamma: f32, f: impl FnOnce() -> R) -> R {
+    /// `a` on this thread ‖ `b` on the helper; `b` in line after `a` when the helper is busy
+    /// with another job or has not started `b` by then.
+    pub fn join<A, B: Send>(&self, a: impl FnOnce() -> A, b: impl FnOnce() -> B + Send) -> (A, B) {
         let s = &self.shared;
-        // SAFETY: IDLE: nobody reads the job
-        unsafe { *s.job.get() = Job { replay, batch, n_step, gamma } };
+        if s.state.load(Ordering::Acquire) != IDLE {
+            return (a(), b());
+        }
+        let (mut b, mut out) = (Some(b), None);
+        let mut job = || out = Some((b.take().expect("run once"))());
+        let job: &mut (dyn FnMut() + Send + '_) = &mut job;
+        // SAFETY: IDLE: nobody reads the slot. The closure outlives its use: `Wait` below
+        // returns only once the job is done or taken back, also when `a` unwinds.
+        unsafe { *s.job.get() = Some(std::mem::transmute::<*mut (dyn FnMut() + Send + '_), Job>(job)) };
         s.state.store(READY, Ordering::Release);
-        // waits even if `f` unwinds, so the borrowed replay and batch outlive the job
         struct Wait<'a>(&'a Shared);
         impl Drop for Wait<'_> {
             fn drop(&mut self) {
                 let state = &self.0.state;
                 if state.compare_exchange(READY, IDLE, Ordering::AcqRel, Ordering::Acquire).is_ok() {
-                    // taken back unstarted; SAFETY: claimed by this thread, pointers still live
+                    // taken back unstarted; SAFETY: claimed by this thread, the closure still live
                     if !std::thread::panicking() {
-                        unsafe { (*self.0.job.get()).run() };
+                        unsafe { self.0.run() };
                     }
                     return;
                 }
                 let t = Instant::now();
                 while state.load(Ordering::Acquire) == RUNNING {
-                    // the helper may have lost its core mid-gather: give it this one
+                    // the helper may have lost its core mid-job: give it this one
                     if t.elapsed() > Duration::from_micros(50) {
                         std::thread::yield_now()
                     } else {
@@ -114,10 +171,79 @@ impl Spinner {
             }
         }
         let wait = Wait(s);
+        let ra = a();
+        drop(wait);
+        assert!(
+            s.state.compare_exchange(FAILED, IDLE, Ordering::AcqRel, Ordering::Acquire).is_err(),
+            "a job on the helper thread panicked"
+        );
+        (ra, out.expect("the job ran"))
+    }
+
+    /// `replay.gather(batch, n_step, gamma, all rows)` on the helper, a chunk of rows at a
+    /// time between the jobs `f` gives it, ‖ `f` on this thread; in line if the helper has
+    /// not started it by the end of `f`.
+    pub fn gather<R>(&self, replay: &Replay, batch: &mut Batch, n_step: usize, gamma: f32, f: impl FnOnce() -> R) -> R {
+        let s = &self.shared;
+        let chunks = batch.idx.len().div_ceil(CHUNK_ROWS) as u64;
+        assert!(chunks < 1 << 16, "a batch of {} rows", batch.idx.len());
+        let start = (((s.cursor.load(Ordering::Acquire) >> 32) + 1) << 32) | chunks << 16;
+        // SAFETY: no chunk of the previous generation runs (all were done before it ended)
+        unsafe { *s.gather.get() = Some(Gather { replay, batch, n_step, gamma }) };
+        s.done.store(0, Ordering::Relaxed);
+        s.cursor.store(start, Ordering::Release);
+        // waits even if `f` unwinds, so the borrowed replay and batch outlive the chunks
+        struct Wait<'a>(&'a Shared, u64);
+        impl Drop for Wait<'_> {
+            fn drop(&mut self) {
+                let (s, start) = (self.0, self.1);
+                let chunks = (start >> 16) & 0xffff;
+                // none started: take them all
+                if s.cursor.compare_exchange(start, start | chunks, Ordering::AcqRel, Ordering::Acquire).is_ok() {
+                    if !std::thread::panicking() {
+                        // SAFETY: every chunk claimed by this thread, the pointers live
+                        let g = unsafe { (*s.gather.get()).expect("posted") };
+                        unsafe { (*g.replay).gather(&mut *g.batch, g.n_step, g.gamma, |_| true) };
+                    }
+                    return;
+                }
+                let t = Instant::now();
+                while (s.done.load(Ordering::Acquire) as u64) < chunks {
+                    // the helper may have lost its core mid-chunk: give it this one
+                    if t.elapsed() > Duration::from_micros(50) {
+                        std::thread::yield_now()
+                    } else {
+                        std::hint::spin_loop()
+                    }
+                }
+            }
+        }
+        let wait = Wait(s, start);
         let r = f();
         drop(wait);
-        assert_ne!(s.state.load(Ordering::Acquire), FAILED, "the helper thread's gather panicked");
         r
+    }
+
+    /// `f`, with the `Exec::each` tasks it makes on this thread offered to this helper.
+    pub fn beside<R>(&self, f: impl FnOnce() -> R) -> R {
+        let before = BESIDE.replace(Some(self));
+        struct Restore(Option<*const Spinner>);
+        impl Drop for Restore {
+            fn drop(&mut self) {
+                BESIDE.set(self.0);
+            }
+        }
+        let _restore = Restore(before);
+        f()
+    }
+}
+
+/// `a` ‖ `b`: on the helper of the enclosing `Spinner::beside`, else as `par::join`.
+pub fn join<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    match BESIDE.get() {
+        // SAFETY: set by `beside` for the duration of its call, on this thread, from a live reference
+        Some(sp) => unsafe { &*sp }.join(a, b),
+        None => crate::nn::par::join(a, b),
     }
 }
 
@@ -168,6 +294,25 @@ mod tests {
                 (&a.obs, &a.act, &a.rew, &a.next_obs, &a.discount),
                 (&b.obs, &b.act, &b.rew, &b.next_obs, &b.discount)
             );
+        }
+    }
+
+    /// `join` gives both results whether the helper runs the job, is busy with another or
+    /// never runs; inside `beside`, `spinner::join` goes to the helper, outside to `par::join`.
+    #[test]
+    fn joins_give_both_results_on_any_thread() {
+        let (sp, idle) = (Spinner::new(), Spinner::without_helper());
+        let work = |k: u64| (0..1_000 + k).fold(k, |h, i| h.wrapping_mul(31).wrapping_add(i));
+        for k in 0..200u64 {
+            let want = (work(k), work(k + 1));
+            assert_eq!(sp.join(|| work(k), || work(k + 1)), want);
+            assert_eq!(idle.join(|| work(k), || work(k + 1)), want);
+            // the helper busy with the outer job: the inner one runs in line
+            let (inner, outer) = sp.join(|| sp.join(|| work(k), || work(k + 1)), || work(k + 2));
+            assert_eq!((inner, outer), (want, work(k + 2)));
+            let on_helper = sp.beside(|| join(|| std::thread::current().id(), || std::thread::current().id()));
+            assert_eq!(on_helper.0, std::thread::current().id());
+            assert_eq!(join(|| work(k), || work(k + 1)), want);
         }
     }
 }
