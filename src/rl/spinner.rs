@@ -1,6 +1,7 @@
 //! A helper thread that spins between jobs instead of sleeping, for the update's tasks at
-//! sizes too small to pay for waking a sleeping thread: the next batch's gather and one of
-//! the twin critics' passes. Waking a sleeping thread costs the waker tens of µs on a VM (the
+//! sizes too small to pay for waking a sleeping thread: one of the twin critics' passes
+//! (jobs) and, between them, the next batch's gather in chunks of rows, so that the critic
+//! always runs on the same core as its buffers. Waking a sleeping thread costs the waker tens of µs on a VM (the
 //! idle vCPU halts; the wake is an inter-processor interrupt through the hypervisor), as much
 //! as the job it would take; a spinning thread takes the job within a few hundred ns.
 //! When the helper gets no core (more busy threads than cores) or is busy, the caller runs
