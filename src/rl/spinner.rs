@@ -1,16 +1,17 @@
 //! A helper thread that spins between jobs instead of sleeping, for the update's tasks at
 //! sizes too small to pay for waking a sleeping thread: one of the twin critics' passes
 //! (jobs) and, between them, the next batch's gather in chunks of rows, so that the critic
-//! always runs on the same core as its buffers. Waking a sleeping thread costs the waker tens of µs on a VM (the
-//! idle vCPU halts; the wake is an inter-processor interrupt through the hypervisor), as much
-//! as the job it would take; a spinning thread takes the job within a few hundred ns.
+//! always runs on the same core as its buffers. Waking a sleeping thread costs the waker
+//! tens of µs on a VM (the idle vCPU halts; the wake is an inter-processor interrupt through
+//! the hypervisor), as much as the job it would take; a spinning thread takes the job within
+//! a few hundred ns.
 //! When the helper gets no core (more busy threads than cores) or is busy, the caller runs
 //! the job itself: the result is the same either way.
 
 use super::replay::{Batch, Replay};
 use std::cell::Cell;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 const IDLE: u8 = 0;
@@ -45,6 +46,8 @@ struct Shared {
     /// generation).
     cursor: AtomicU64,
     done: AtomicU32,
+    /// A chunk of the current generation panicked: the batch is not whole.
+    gather_failed: AtomicBool,
     gather: std::cell::UnsafeCell<Option<Gather>>,
 }
 
@@ -55,6 +58,7 @@ impl Shared {
             job: None.into(),
             cursor: AtomicU64::new(0),
             done: AtomicU32::new(0),
+            gather_failed: AtomicBool::new(false),
             gather: None.into(),
         })
     }
@@ -72,7 +76,11 @@ impl Shared {
         let g = unsafe { (*self.gather.get()).expect("a posted gather") };
         let (replay, batch) = unsafe { (&*g.replay, &mut *g.batch) };
         let rows = (next as usize * CHUNK_ROWS)..((next as usize + 1) * CHUNK_ROWS).min(batch.idx.len());
-        replay.gather_rows(batch, rows, g.n_step, g.gamma, |_| true);
+        // a panic still counts the chunk done, so the owner's wait ends and reports it
+        let gather = || replay.gather_rows(batch, rows, g.n_step, g.gamma, |_| true);
+        if std::panic::catch_unwind(std::panic::AssertUnwindSafe(gather)).is_err() {
+            self.gather_failed.store(true, Ordering::Relaxed);
+        }
         self.done.fetch_add(1, Ordering::Release);
         true
     }
@@ -160,15 +168,7 @@ impl Spinner {
                     }
                     return;
                 }
-                let t = Instant::now();
-                while state.load(Ordering::Acquire) == RUNNING {
-                    // the helper may have lost its core mid-job: give it this one
-                    if t.elapsed() > Duration::from_micros(50) {
-                        std::thread::yield_now()
-                    } else {
-                        std::hint::spin_loop()
-                    }
-                }
+                wait_while(|| state.load(Ordering::Acquire) == RUNNING);
             }
         }
         let wait = Wait(s);
@@ -208,20 +208,13 @@ impl Spinner {
                     }
                     return;
                 }
-                let t = Instant::now();
-                while (s.done.load(Ordering::Acquire) as u64) < chunks {
-                    // the helper may have lost its core mid-chunk: give it this one
-                    if t.elapsed() > Duration::from_micros(50) {
-                        std::thread::yield_now()
-                    } else {
-                        std::hint::spin_loop()
-                    }
-                }
+                wait_while(|| (s.done.load(Ordering::Acquire) as u64) < chunks);
             }
         }
         let wait = Wait(s, start);
         let r = f();
         drop(wait);
+        assert!(!s.gather_failed.swap(false, Ordering::Relaxed), "the helper thread's gather panicked");
         r
     }
 
@@ -236,6 +229,15 @@ impl Spinner {
         }
         let _restore = Restore(before);
         f()
+    }
+}
+
+/// Spins while `busy()`; after 50 µs yields, since the helper may have lost its core
+/// mid-job and this one can give it back.
+fn wait_while(busy: impl Fn() -> bool) {
+    let t = Instant::now();
+    while busy() {
+        if t.elapsed() > Duration::from_micros(50) { std::thread::yield_now() } else { std::hint::spin_loop() }
     }
 }
 
@@ -296,6 +298,23 @@ mod tests {
                 (&b.obs, &b.act, &b.rew, &b.next_obs, &b.discount)
             );
         }
+    }
+
+    /// A gather that panics on the helper ends the owner's `gather` with a panic, not a hang.
+    #[test]
+    fn a_gather_panicking_on_the_helper_is_reported() {
+        let sp = Spinner::new();
+        let empty = Replay::new(10, 3, 1, 1); // gathering from it asserts
+        let mut b = Batch::new(32, 3, 1, 1);
+        let shared = sp.shared.clone();
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            // wait in `f` until the helper has run a chunk, so none is taken back
+            sp.gather(&empty, &mut b, 1, 0.9, || wait_while(|| shared.done.load(Ordering::Acquire) == 0))
+        }));
+        let msg = r.expect_err("must panic");
+        assert_eq!(msg.downcast_ref::<&str>(), Some(&"the helper thread's gather panicked"));
+        // and the helper still serves
+        assert_eq!(sp.join(|| 1, || 2), (1, 2));
     }
 
     /// `join` gives both results whether the helper runs the job, is busy with another or
