@@ -29,18 +29,22 @@ fn progress_steps(dir: &Path) -> Vec<u64> {
     text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
 }
 
-/// Waits until the run in `dir` has logged an evaluation at or after `step` (30 s at most).
-fn wait_logged(dir: &Path, step: u64) {
+/// Polls `done` every 5 ms until it holds; fails naming `what` after 30 s.
+fn wait_until(what: &str, done: impl Fn() -> bool) {
     let started = std::time::Instant::now();
-    let logged = || {
+    while !done() {
+        assert!(started.elapsed() < Duration::from_secs(30), "{what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Waits until the run in `dir` has logged an evaluation at or after `step`.
+fn wait_logged(dir: &Path, step: u64) {
+    wait_until(&format!("{}: no evaluation at step {step}", dir.display()), || {
         let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
         // a half-written last row reads as a smaller step, never a larger one
         text.lines().skip(1).filter_map(|l| l.split(',').next()?.parse::<u64>().ok()).any(|s| s >= step)
-    };
-    while !logged() {
-        assert!(started.elapsed() < Duration::from_secs(30), "{}: no evaluation at step {step}", dir.display());
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    });
 }
 
 fn weights(p: &Path) -> Vec<f32> {
@@ -231,13 +235,11 @@ fn interrupted_compare_resumes_to_the_same_table() {
     let o = bin().args(args("full")).current_dir(&d).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let child = bin().args(args("part")).current_dir(&d).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    // signalled once a run has logged its first evaluation: the runs take well under a second
-    let started = std::time::Instant::now();
+    // signalled once a run has started its log: the runs take well under a second
     let part = d.join("part");
-    while !(part.exists() && walk(&part).iter().any(|n| n.ends_with("progress.csv"))) {
-        assert!(started.elapsed() < Duration::from_secs(30), "no run of the compare started");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    wait_until("no run of the compare started", || {
+        part.exists() && walk(&part).iter().any(|n| n.ends_with("progress.csv"))
+    });
     signal(child.id(), "-INT");
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);

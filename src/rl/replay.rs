@@ -127,7 +127,7 @@ impl Replay {
         }
         let (obs, act, rew, next) =
             (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
-        for (r, &i) in b.idx.iter().enumerate().skip(part.start).take(part.len()).filter(|&(_, &i)| take(i)) {
+        for (r, &i) in part.clone().zip(&b.idx[part]).filter(|&(_, &i)| take(i)) {
             // column-major batches: element (r, j) is at j·rows + r
             for (j, &v) in self.obs[i * o..(i + 1) * o].iter().enumerate() {
                 obs[j * rows + r] = v;
