@@ -1,7 +1,8 @@
-//! `cargo bench --bench gemm_shapes`: GFLOP/s of each matrix-product shape of a Table I
-//! update at batch 256 (the products `nn::gemm::matmul` makes in `Mlp::forward` and
-//! `Mlp::backward`), on one thread, against the FMA ceiling `bench` measures. Tells how far
-//! the GEMM kernels themselves are from the ceiling, apart from the rest of the update.
+//! `cargo bench --bench gemm_shapes`: GFLOP/s of each matrix-product shape of an update (the
+//! products `nn::gemm::matmul` makes in `Mlp::forward` and `Mlp::backward`) with the
+//! recommended nets (62 critic inputs, 2 x 64, batch 128) and Table I's (21, 3 x 180, batch
+//! 256), on one thread, against the FMA ceiling `bench` measures. Tells how far the GEMM
+//! kernels themselves are from the ceiling, apart from the rest of the update.
 
 use excavator_rl::nn::gemm::{MatRef, matmul};
 use excavator_rl::perf::{fma_peak_gflops, median_rate};
@@ -18,7 +19,7 @@ fn gflops(m: usize, k: usize, n: usize, ta: bool, tb: bool) -> f64 {
     let reps = (1e9 / flop) as usize + 1; // about 1 GFLOP per timing
     median_rate(7, flop * reps as f64 / 1e9, || {
         for _ in 0..reps {
-            matmul(&mut c, av, bv, false);
+            matmul(&mut c, av, bv);
         }
         std::hint::black_box(&c);
     })
@@ -29,6 +30,13 @@ fn main() {
     let before = peak();
     // (what, m, k, n, a transposed, b transposed); 21 = 17 observations + 4 actions
     let shapes = [
+        ("forward X·W, input 62 -> 64", 128, 62, 64, false, false),
+        ("forward X·W, hidden 64 -> 64", 128, 64, 64, false, false),
+        ("forward X·W, output 64 -> 4", 128, 64, 4, false, false),
+        ("dW = Xᵀ·δ, input 62 x 64", 62, 128, 64, true, false),
+        ("dW = Xᵀ·δ, hidden 64 x 64", 64, 128, 64, true, false),
+        ("dX = δ·Wᵀ, hidden 64 <- 64", 128, 64, 64, false, true),
+        ("dX = δ·Wᵀ, output 64 <- 4", 128, 4, 64, false, true),
         ("forward X·W, hidden 180 -> 180", 256, 180, 180, false, false),
         ("forward X·W, input 21 -> 180", 256, 21, 180, false, false),
         ("forward X·W, output 180 -> 4", 256, 180, 4, false, false),

@@ -7,7 +7,7 @@
 //! All parameters live in one flat vector (W_1, b_1, W_2, b_2, ...) so Adam, Polyak averaging
 //! and model files see one slice. Hidden layers use ReLU; the output is linear or tanh.
 
-use super::gemm::{MatRef, matmul};
+use super::gemm::{MatRef, affine, matmul};
 use super::kernels::{self, Act};
 use crate::error::Error;
 use crate::tensors::{Loaded, State, TensorBag};
@@ -116,14 +116,12 @@ impl<T: Real> Mlp<T> {
             let (n_in, n_out) = (self.sizes[l], self.sizes[l + 1]);
             let (prev, rest) = ws.acts.split_at_mut(l + 1);
             let (x, y) = (&prev[l], &mut rest[0]);
-            matmul(y.as_mut_slice(), x.into(), MatRef::col_major(w, n_in, n_out), false); // (B, n_out)
-            // + bias and activation, one contiguous column per output unit
             let act = match self.out_act {
                 _ if l < last => Act::Relu,
                 OutAct::Linear => Act::Linear,
                 OutAct::Tanh => Act::Tanh,
             };
-            kernels::bias_act(y.as_mut_slice(), b, act);
+            affine(y.as_mut_slice(), x.into(), MatRef::col_major(w, n_in, n_out), b, act); // (B, n_out)
         }
     }
 
@@ -165,13 +163,13 @@ impl<T: Real> Mlp<T> {
             super::par::join(
                 || {
                     if let Some((gw, gb)) = param_grads {
-                        matmul(gw, MatRef::from(x).t(), delta.into(), false); // Xᵀ·δ (n_in, n_out)
-                        matmul(gb, ones, delta.into(), false); // 1ᵀ·δ (1, n_out)
+                        matmul(gw, MatRef::from(x).t(), delta.into()); // Xᵀ·δ (n_in, n_out)
+                        matmul(gb, ones, delta.into()); // 1ᵀ·δ (1, n_out)
                     }
                 },
                 || {
                     if let Some(dx) = dx {
-                        matmul(dx.as_mut_slice(), delta.into(), w, false);
+                        matmul(dx.as_mut_slice(), delta.into(), w);
                         if l > 0 {
                             kernels::relu_grad(dx.as_mut_slice(), x.as_slice());
                         }

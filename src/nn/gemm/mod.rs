@@ -1,0 +1,327 @@
+//! Matrix products on column-major storage (nalgebra's layout), transposes as stride swaps.
+//!
+//! nalgebra's own `tr_mul`/`gemm_tr` are loops of dot products about 10x slower, and its
+//! small-dimension fallback mis-handles strided operands, so products
+//! go to one of two AVX-512 GEMMs by the same author, on the same storage, with no copy made
+//! for a transposed operand:
+//! - matrix · matrix: `private-gemm-x86` (faer's x86-64 kernels). It packs into one buffer per
+//!   thread, allocated on the thread's first product, so a product in steady state allocates
+//!   nothing; the `gemm` crate allocates its packing flags (and often its packing buffer) in
+//!   every such product.
+//! - a row or a column (m = 1 or n = 1: the acting forward pass, a width-1 output layer,
+//!   bias gradients): the `gemm` crate's gemv paths, which allocate nothing and ran at 0.8x
+//!   (a width-1 layer's forward pass) to 9x (bias gradients) the speed of `private-gemm-x86`
+//!   on these shapes (a scratch benchmark of the Table I shapes; docs/performance.md).
+//!
+//! - f32 with A's columns contiguous (X·W, δ·Wᵀ) on AVX-512: `avx512.rs`, unpacked tiles
+//!   for these small operands; the same bits as `private-gemm-x86` and 1.1-1.6x its speed at
+//!   the recommended widths (docs/performance.md).
+//!
+//! All run on one thread here; the second core is used by splitting the update into
+//! independent tasks (`Agent::update`).
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
+use super::kernels::{self, Act, Scalar};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static CALLS: AtomicU64 = AtomicU64::new(0);
+
+/// Products computed so far by `matmul` (all threads): lets tests and benchmarks attribute work.
+pub fn calls() -> u64 {
+    CALLS.load(Ordering::Relaxed)
+}
+
+/// Element types of the products: f32 (training) and f64 (gradient checks).
+pub trait Element: Copy + 'static + num_traits::One {
+    #[cfg(target_arch = "x86_64")]
+    const DTYPE: private_gemm_x86::DType;
+
+    /// `dst = a·b` (+ `bias` on each row, then ReLU if `relu`) by this crate's own kernel where
+    /// it has one for the type, the shape and the CPU; false: not computed.
+    fn own_kernel(
+        _dst: &mut [Self],
+        _a: MatRef<'_, Self>,
+        _b: MatRef<'_, Self>,
+        _bias: Option<&[Self]>,
+        _relu: bool,
+    ) -> bool {
+        false
+    }
+}
+
+impl Element for f32 {
+    #[cfg(target_arch = "x86_64")]
+    const DTYPE: private_gemm_x86::DType = private_gemm_x86::DType::F32;
+
+    #[cfg(target_arch = "x86_64")]
+    fn own_kernel(dst: &mut [f32], a: MatRef<'_, f32>, b: MatRef<'_, f32>, bias: Option<&[f32]>, relu: bool) -> bool {
+        if a.rs != 1 || a.rows < 2 || b.cols < 2 || b.rs < 0 || !std::arch::is_x86_feature_detected!("avx512f") {
+            return false;
+        }
+        assert!(bias.is_none_or(|bias| bias.len() == b.cols));
+        let ep = avx512::Epilogue { bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), relu };
+        // SAFETY: the CPU has AVX-512F; `check` and the views keep every element of a
+        // (m × k, column stride cs), b and dst (m × n) inside their slices, the assert above
+        // the bias's n.
+        unsafe {
+            let (shape, bs) = ((a.rows, a.cols, b.cols), (b.rs as usize, b.cs as usize));
+            avx512::matmul(shape, (a.data.as_ptr(), a.cs as usize), b.data.as_ptr(), bs, dst.as_mut_ptr(), ep);
+        }
+        true
+    }
+}
+
+impl Element for f64 {
+    #[cfg(target_arch = "x86_64")]
+    const DTYPE: private_gemm_x86::DType = private_gemm_x86::DType::F64;
+}
+
+/// A read-only matrix view: element (i, j) is `data[i·rs + j·cs]`.
+#[derive(Clone, Copy)]
+pub struct MatRef<'a, T> {
+    data: &'a [T],
+    rows: usize,
+    cols: usize,
+    rs: isize,
+    cs: isize,
+}
+
+impl<'a, T> MatRef<'a, T> {
+    /// A column-major `rows × cols` block at the start of `data`.
+    pub fn col_major(data: &'a [T], rows: usize, cols: usize) -> Self {
+        assert!(data.len() >= rows * cols, "slice of {} too short for {rows}x{cols}", data.len());
+        Self { data, rows, cols, rs: 1, cs: rows as isize }
+    }
+
+    /// The transpose, as a view (no copy).
+    pub fn t(self) -> Self {
+        Self { data: self.data, rows: self.cols, cols: self.rows, rs: self.cs, cs: self.rs }
+    }
+
+    /// Columns `c` of this view, as a view.
+    pub fn cols(self, c: std::ops::Range<usize>) -> Self {
+        assert!(c.start <= c.end && c.end <= self.cols, "columns {c:?} of {}", self.cols);
+        let start = if c.is_empty() { 0 } else { c.start * self.cs as usize };
+        Self { data: &self.data[start..], cols: c.len(), ..self }
+    }
+}
+
+impl<'a, T: nalgebra::Scalar> From<&'a nalgebra::DMatrix<T>> for MatRef<'a, T> {
+    fn from(m: &'a nalgebra::DMatrix<T>) -> Self {
+        Self::col_major(m.as_slice(), m.nrows(), m.ncols())
+    }
+}
+
+/// A layer's forward pass: `y (B × n, column-major) = act(x·w + 1·bᵀ)`, the bias and a ReLU
+/// applied in the product's kernel where it can (the same bits as applying them after).
+pub fn affine<T: Element + Scalar>(y: &mut [T], x: MatRef<'_, T>, w: MatRef<'_, T>, b: &[T], act: Act) {
+    check(y, x, w);
+    let fused = match act {
+        Act::Relu => T::own_kernel(y, x, w, Some(b), true),
+        Act::Linear => T::own_kernel(y, x, w, Some(b), false),
+        Act::Tanh => false,
+    };
+    if !fused {
+        product(y, x, w);
+        kernels::bias_act(y, b, act);
+    }
+}
+
+/// `dst (m × n, column-major) = a·b`.
+pub fn matmul<T: Element>(dst: &mut [T], a: MatRef<'_, T>, b: MatRef<'_, T>) {
+    check(dst, a, b);
+    if !T::own_kernel(dst, a, b, None, false) {
+        product(dst, a, b);
+    }
+}
+
+fn check<T>(dst: &[T], a: MatRef<'_, T>, b: MatRef<'_, T>) {
+    assert_eq!(a.cols, b.rows, "inner dimensions {} vs {}", a.cols, b.rows);
+    assert!(dst.len() >= a.rows * b.cols);
+    CALLS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// `dst = a·b` by the two crates (after `check`).
+fn product<T: Element>(dst: &mut [T], a: MatRef<'_, T>, b: MatRef<'_, T>) {
+    let (m, k, n) = (a.rows, a.cols, b.cols);
+    #[cfg(target_arch = "x86_64")]
+    if m > 1
+        && n > 1
+        && let Some(isa) = x86_isa()
+    {
+        // SAFETY: `check` and the views keep every index inside the slices;
+        // the kernel reads `a`, `b` and writes `dst` (m × n, strides 1 and m) only.
+        unsafe { private_gemm(isa, dst, a, b) };
+        return;
+    }
+    // SAFETY: as above.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            m as isize,
+            1,
+            false,
+            a.data.as_ptr(),
+            a.cs,
+            a.rs,
+            b.data.as_ptr(),
+            b.cs,
+            b.rs,
+            T::one(),
+            T::one(),
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// The widest instruction set `private-gemm-x86` has kernels for on this CPU (checked once
+/// by std, then a cached flag).
+#[cfg(target_arch = "x86_64")]
+fn x86_isa() -> Option<private_gemm_x86::InstrSet> {
+    use private_gemm_x86::InstrSet;
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        Some(InstrSet::Avx512)
+    } else if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        Some(InstrSet::Avx256)
+    } else {
+        None
+    }
+}
+
+/// # Safety
+/// `a` (m × k), `b` (k × n) and `dst` (m × n) must lie inside their slices (checked by the caller).
+#[cfg(target_arch = "x86_64")]
+unsafe fn private_gemm<T: Element>(isa: private_gemm_x86::InstrSet, dst: &mut [T], a: MatRef<'_, T>, b: MatRef<'_, T>) {
+    use private_gemm_x86::{Accum, DstKind, IType};
+    let (m, k, n) = (a.rows, a.cols, b.cols);
+    let alpha = T::one();
+    let null = std::ptr::null();
+    unsafe {
+        private_gemm_x86::gemm(
+            T::DTYPE,
+            IType::U64,
+            isa,
+            m,
+            n,
+            k,
+            dst.as_mut_ptr().cast(),
+            1,
+            m as isize,
+            null,
+            null,
+            DstKind::Full,
+            Accum::Replace,
+            a.data.as_ptr().cast(),
+            a.rs,
+            a.cs,
+            false,
+            null,
+            0,
+            b.data.as_ptr().cast(),
+            b.rs,
+            b.cs,
+            false,
+            (&raw const alpha).cast(),
+            1, // threads
+        )
+    }
+}
+
+/// Allocates this thread's packing buffer now (a first product), so that later products
+/// allocate nothing; `rl::with_threads` calls it on every thread of its pool.
+pub fn warm_up() {
+    let x = [1.0f32; 4];
+    let mut y = [0.0f32; 4];
+    matmul(&mut y, MatRef::col_major(&x, 2, 2).t(), MatRef::col_major(&x, 2, 2));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    fn mat(r: usize, c: usize, s: f32) -> DMatrix<f32> {
+        DMatrix::from_fn(r, c, |i, j| ((i * 7 + j * 3) as f32 * s).sin())
+    }
+
+    /// Agrees with nalgebra's plain products for every transpose combination and for the
+    /// small shapes (widths 1 and 4) where nalgebra's fast path is not used.
+    #[test]
+    fn agrees_with_nalgebra_reference() {
+        for &(m, k, n) in &[(256, 21, 180), (180, 256, 4), (256, 180, 1), (3, 5, 2), (1, 17, 180), (256, 1, 180)] {
+            let (a, b) = (mat(m, k, 0.37), mat(k, n, 0.11));
+            let (at, bt) = (a.transpose(), b.transpose());
+            let want = &a * &b;
+            let check = |got: &[f32]| {
+                for (g, w) in got.iter().zip(want.as_slice()) {
+                    assert!((g - w).abs() < 1e-4 * (1.0 + w.abs()), "{m}x{k}x{n}: {g} vs {w}");
+                }
+            };
+            let mut got = vec![0.0f32; m * n];
+            for (a, b) in [(&a, &b), (&at, &b), (&a, &bt), (&at, &bt)] {
+                let av = if a.nrows() == m { MatRef::from(a) } else { MatRef::from(a).t() };
+                let bv = if b.nrows() == k { MatRef::from(b) } else { MatRef::from(b).t() };
+                got.fill(f32::NAN);
+                matmul(&mut got, av, bv);
+                check(&got);
+            }
+        }
+    }
+
+    /// The own AVX-512 kernel gives `private-gemm-x86`'s bits (every element one FMA chain
+    /// over k from +0) on row counts around its 16-lane vectors and 64-row blocks, column
+    /// counts around its 6-column tiles, B plain and transposed: the shipped models stay.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn own_kernel_gives_private_gemm_bits() {
+        let Some(isa) = x86_isa().filter(|_| std::arch::is_x86_feature_detected!("avx512f")) else {
+            eprintln!("no AVX-512 on this CPU: the own kernel is not used");
+            return;
+        };
+        let mut checked = 0;
+        for m in [2, 5, 16, 17, 31, 58, 62, 64, 65, 100, 128, 130] {
+            for (k, n) in [(1, 2), (4, 64), (62, 64), (64, 4), (64, 7), (33, 13), (180, 180)] {
+                let a = mat(m, k, 0.37);
+                let (b, bt) = (mat(k, n, 0.11), mat(n, k, 0.23));
+                for bv in [MatRef::from(&b), MatRef::from(&bt).t()] {
+                    let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
+                    assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
+                    // SAFETY: shapes as asserted by `matmul`.
+                    unsafe { private_gemm(isa, &mut theirs, (&a).into(), bv) };
+                    let same = own.iter().zip(&theirs).all(|(x, y)| x.to_bits() == y.to_bits());
+                    assert!(same, "{m}x{k}x{n}: bits differ");
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 12 * 7 * 2);
+    }
+
+    /// The bias and ReLU applied inside the kernel give the bits of applying them after the
+    /// product (`kernels::bias_act`), zeros, negative zeros and NaN among the sums.
+    #[test]
+    fn fused_bias_and_relu_give_the_separate_passes_bits() {
+        for (m, k, n) in [(128, 62, 64), (17, 5, 7), (1, 4, 3)] {
+            let (mut x, w) = (mat(m, k, 0.37), mat(k, n, 0.11));
+            x.row_mut(0).fill(0.0); // sums of +0 and -0 products
+            x[(m - 1, 0)] = f32::NAN;
+            let b: Vec<f32> = (0..n).map(|j| if j % 3 == 0 { -0.0 } else { (j as f32 * 0.7).cos() }).collect();
+            for act in [Act::Relu, Act::Linear, Act::Tanh] {
+                let (mut fused, mut apart) = (vec![0.0f32; m * n], vec![0.0f32; m * n]);
+                affine(&mut fused, (&x).into(), (&w).into(), &b, act);
+                product(&mut apart, (&x).into(), (&w).into());
+                kernels::bias_act(&mut apart, &b, act);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fused), bits(&apart), "{m}x{k}x{n} {act:?}");
+            }
+        }
+    }
+}
