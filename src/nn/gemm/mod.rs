@@ -57,7 +57,7 @@ impl Element for f32 {
 
     #[cfg(target_arch = "x86_64")]
     fn own_kernel(dst: &mut [f32], a: MatRef<'_, f32>, b: MatRef<'_, f32>, bias: Option<&[f32]>, relu: bool) -> bool {
-        if a.rs != 1 || a.rows < 2 || b.cols < 2 || b.rs < 0 || !std::arch::is_x86_feature_detected!("avx512f") {
+        if a.rs != 1 || a.rows < 2 || b.rs < 0 || !std::arch::is_x86_feature_detected!("avx512f") {
             return false;
         }
         assert!(bias.is_none_or(|bias| bias.len() == b.cols));
@@ -276,40 +276,45 @@ mod tests {
         }
     }
 
-    /// The own AVX-512 kernel gives `private-gemm-x86`'s bits (every element one FMA chain
-    /// over k from +0) on row counts around its 16-lane vectors and 64-row blocks, column
-    /// counts around its 6-column tiles, B plain and transposed: the shipped models stay.
+    /// The own AVX-512 kernel gives the bits of the crates' paths it replaces (every element
+    /// one FMA chain over k from +0: `private-gemm-x86`, and the `gemm` crate's gemv for one
+    /// column) on row counts around its 16-lane vectors and 64-row blocks, column counts
+    /// around its 6-column tiles, B plain and transposed: the shipped models stay.
     #[test]
-    #[cfg(target_arch = "x86_64")]
-    fn own_kernel_gives_private_gemm_bits() {
-        let Some(isa) = x86_isa().filter(|_| std::arch::is_x86_feature_detected!("avx512f")) else {
+    fn own_kernel_gives_the_crates_bits() {
+        if !f32::own_kernel(
+            &mut [0.0; 4],
+            MatRef::col_major(&[1.0; 4], 2, 2),
+            MatRef::col_major(&[1.0; 4], 2, 2),
+            None,
+            false,
+        ) {
             eprintln!("no AVX-512 on this CPU: the own kernel is not used");
             return;
-        };
+        }
         let mut checked = 0;
         for m in [2, 5, 16, 17, 31, 58, 62, 64, 65, 100, 128, 130] {
-            for (k, n) in [(1, 2), (4, 64), (62, 64), (64, 4), (64, 7), (33, 13), (180, 180)] {
+            for (k, n) in [(1, 2), (4, 64), (62, 64), (64, 4), (64, 7), (33, 13), (180, 180), (64, 1)] {
                 let a = mat(m, k, 0.37);
                 let (b, bt) = (mat(k, n, 0.11), mat(n, k, 0.23));
                 for bv in [MatRef::from(&b), MatRef::from(&bt).t()] {
                     let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
                     assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
-                    // SAFETY: shapes as asserted by `matmul`.
-                    unsafe { private_gemm(isa, &mut theirs, (&a).into(), bv) };
+                    product(&mut theirs, (&a).into(), bv);
                     let same = own.iter().zip(&theirs).all(|(x, y)| x.to_bits() == y.to_bits());
                     assert!(same, "{m}x{k}x{n}: bits differ");
                     checked += 1;
                 }
             }
         }
-        assert_eq!(checked, 12 * 7 * 2);
+        assert_eq!(checked, 12 * 8 * 2);
     }
 
     /// The bias and ReLU applied inside the kernel give the bits of applying them after the
     /// product (`kernels::bias_act`), zeros, negative zeros and NaN among the sums.
     #[test]
     fn fused_bias_and_relu_give_the_separate_passes_bits() {
-        for (m, k, n) in [(128, 62, 64), (17, 5, 7), (1, 4, 3)] {
+        for (m, k, n) in [(128, 62, 64), (128, 64, 1), (17, 5, 7), (1, 4, 3)] {
             let (mut x, w) = (mat(m, k, 0.37), mat(k, n, 0.11));
             x.row_mut(0).fill(0.0); // sums of +0 and -0 products
             x[(m - 1, 0)] = f32::NAN;
