@@ -127,6 +127,85 @@ multiversion! {
     }
 }
 
+/// Rows into a column-major block: `dst[j·ld + r0 + t] = rows[t][j]` for every row given
+/// (at most 16, all of one width); the rows given as None are left as they were. A replay's
+/// transitions are rows, a batch's matrices columns: AVX-512 turns 16 × 16 of them at a time
+/// in registers instead of 256 scattered stores.
+pub fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>]) {
+    let Some(w) = rows.iter().flatten().map(|r| r.len()).next() else { return };
+    assert!(rows.len() <= 16 && r0 + rows.len() <= ld && w * ld <= dst.len());
+    assert!(rows.iter().flatten().all(|r| r.len() == w), "rows of different widths");
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F; the asserts keep every store inside `dst`, every
+        // load inside its row.
+        unsafe { avx512::rows_to_columns(dst, ld, r0, rows, w) };
+        return;
+    }
+    for (t, row) in rows.iter().enumerate() {
+        for (j, &v) in row.iter().flat_map(|r| r.iter().enumerate()) {
+            dst[j * ld + r0 + t] = v;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// r[q] ← column q of the 16 × 16 block whose rows are r.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn transpose16(r: &mut [__m512; 16]) {
+        let mut t = [_mm512_setzero_ps(); 16];
+        for i in 0..8 {
+            t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+            t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+        }
+        for b in (0..16).step_by(4) {
+            r[b] = _mm512_shuffle_ps::<0x44>(t[b], t[b + 2]);
+            r[b + 1] = _mm512_shuffle_ps::<0xEE>(t[b], t[b + 2]);
+            r[b + 2] = _mm512_shuffle_ps::<0x44>(t[b + 1], t[b + 3]);
+            r[b + 3] = _mm512_shuffle_ps::<0xEE>(t[b + 1], t[b + 3]);
+        }
+        for b in [0, 8] {
+            for i in 0..4 {
+                t[b + i] = _mm512_shuffle_f32x4::<0x88>(r[b + i], r[b + 4 + i]);
+                t[b + 4 + i] = _mm512_shuffle_f32x4::<0xDD>(r[b + i], r[b + 4 + i]);
+            }
+        }
+        for i in 0..8 {
+            r[i] = _mm512_shuffle_f32x4::<0x88>(t[i], t[8 + i]);
+            r[8 + i] = _mm512_shuffle_f32x4::<0xDD>(t[i], t[8 + i]);
+        }
+    }
+
+    /// `super::rows_to_columns` (w the rows' width) in blocks of 16 columns.
+    ///
+    /// # Safety
+    /// AVX-512F; `dst` holds `(w - 1)·ld + r0 + rows.len()` elements.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>], w: usize) {
+        let given = rows.iter().enumerate().fold(0u16, |m, (t, r)| m | ((r.is_some() as u16) << t));
+        let ptrs: [*const f32; 16] =
+            std::array::from_fn(|t| rows.get(t).copied().flatten().map_or(std::ptr::null(), |r| r.as_ptr()));
+        for j0 in (0..w).step_by(16) {
+            let cols = (w - j0).min(16);
+            let lanes = (u32::MAX >> (32 - cols)) as __mmask16;
+            // SAFETY (here and below): a row's loads stay inside its w elements (lanes), the
+            // stores inside dst's columns j0..j0 + cols at the given rows only (mask).
+            let mut r: [__m512; 16] = std::array::from_fn(|t| {
+                let mask = if given >> t & 1 == 1 { lanes } else { 0 };
+                unsafe { _mm512_maskz_loadu_ps(mask, ptrs[t].wrapping_add(j0)) }
+            });
+            transpose16(&mut r);
+            for (q, &col) in r.iter().enumerate().take(cols) {
+                unsafe { _mm512_mask_storeu_ps(dst.as_mut_ptr().add((j0 + q) * ld + r0), given, col) };
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,6 +244,26 @@ mod tests {
             polyak(&mut t, &g, 0.005);
             let want: Vec<f32> = y.iter().zip(&g).map(|(&t, &o)| t + 0.005 * (o - t)).collect();
             assert_eq!(bits(&t), bits(&want));
+        }
+    }
+
+    /// 16 × 16 blocks and their edges (widths past 16, blocks of fewer rows, rows skipped)
+    /// land where the plain loop puts them, other elements untouched.
+    #[test]
+    fn rows_to_columns_is_the_plain_copy() {
+        for (w, ld, r0, n) in [(58, 128, 0, 16), (58, 128, 112, 16), (4, 100, 96, 4), (17, 33, 5, 9), (1, 16, 0, 16)] {
+            let src: Vec<Vec<f32>> = (0..n).map(|t| (0..w).map(|j| (t * 1000 + j) as f32).collect()).collect();
+            let rows: Vec<Option<&[f32]>> =
+                src.iter().enumerate().map(|(t, r)| (t % 3 != 1).then_some(&r[..])).collect();
+            let mut got = vec![-1.0f32; w * ld];
+            rows_to_columns(&mut got, ld, r0, &rows);
+            let mut want = vec![-1.0f32; w * ld];
+            for (t, r) in rows.iter().enumerate() {
+                for (j, &v) in r.iter().flat_map(|r| r.iter().enumerate()) {
+                    want[j * ld + r0 + t] = v;
+                }
+            }
+            assert_eq!(got, want, "w {w} ld {ld} r0 {r0} n {n}");
         }
     }
 }

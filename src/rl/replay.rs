@@ -6,6 +6,7 @@
 //! true end.
 
 use crate::error::Error;
+use crate::nn::kernels::rows_to_columns;
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -127,35 +128,37 @@ impl Replay {
         }
         let (obs, act, rew, next) =
             (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
-        for (r, &i) in part.clone().zip(&b.idx[part]).filter(|&(_, &i)| take(i)) {
-            // column-major batches: element (r, j) is at j·rows + r
-            for (j, &v) in self.obs[i * o..(i + 1) * o].iter().enumerate() {
-                obs[j * rows + r] = v;
-            }
-            for (j, &v) in self.act[i * a..(i + 1) * a].iter().enumerate() {
-                act[j * rows + r] = v;
-            }
-            // walk the episode forward from slot i: R = Σ γ^m r, until n steps, its end or
-            // the newest transition
-            let (mut slot, mut g) = (i, 1.0f32);
-            for j in 0..k {
-                rew[j * rows + r] = 0.0;
-            }
-            for m in 0..n {
+        // column-major batches: element (r, j) is at j·rows + r; rows 16 at a time
+        for start in part.clone().step_by(16) {
+            let block = start..(start + 16).min(part.end);
+            let (mut obs_rows, mut act_rows, mut next_rows) = ([None; 16], [None; 16], [None; 16]);
+            for (t, (r, &i)) in block.clone().zip(&b.idx[block.clone()]).enumerate().filter(|(_, (_, i))| take(**i)) {
+                obs_rows[t] = Some(&self.obs[i * o..(i + 1) * o]);
+                act_rows[t] = Some(&self.act[i * a..(i + 1) * a]);
+                // walk the episode forward from slot i: R = Σ γ^m r, until n steps, its end or
+                // the newest transition
+                let (mut slot, mut g) = (i, 1.0f32);
                 for j in 0..k {
-                    rew[j * rows + r] += g * self.rew[slot * k + j];
+                    rew[j * rows + r] = 0.0;
                 }
-                g *= gamma;
-                let end = self.terminated[slot] || self.truncated[slot];
-                if end || m + 1 == n || slot == newest {
-                    break;
+                for m in 0..n {
+                    for j in 0..k {
+                        rew[j * rows + r] += g * self.rew[slot * k + j];
+                    }
+                    g *= gamma;
+                    let end = self.terminated[slot] || self.truncated[slot];
+                    if end || m + 1 == n || slot == newest {
+                        break;
+                    }
+                    slot = (slot + 1) % self.capacity;
                 }
-                slot = (slot + 1) % self.capacity;
+                next_rows[t] = Some(&self.next_obs[slot * o..(slot + 1) * o]);
+                b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
             }
-            for (j, &v) in self.next_obs[slot * o..(slot + 1) * o].iter().enumerate() {
-                next[j * rows + r] = v;
-            }
-            b.discount[r] = if self.terminated[slot] { 0.0 } else { g };
+            let n_rows = block.len();
+            rows_to_columns(obs, rows, start, &obs_rows[..n_rows]);
+            rows_to_columns(act, rows, start, &act_rows[..n_rows]);
+            rows_to_columns(next, rows, start, &next_rows[..n_rows]);
         }
     }
 
