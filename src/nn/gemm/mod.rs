@@ -1,10 +1,14 @@
 //! Matrix products on column-major storage (nalgebra's layout), transposes as stride swaps.
 //!
 //! nalgebra's own `tr_mul`/`gemm_tr` are loops of dot products about 10x slower, and its
-//! small-dimension fallback mis-handles strided operands, so products
-//! go to one of two AVX-512 GEMMs by the same author, on the same storage, with no copy made
-//! for a transposed operand:
-//! - matrix · matrix: `private-gemm-x86` (faer's x86-64 kernels). It packs into one buffer per
+//! small-dimension fallback mis-handles strided operands, so products go to this crate's
+//! tiles or to one of two GEMM crates by the same author, on the same storage, with no copy
+//! made for a transposed operand:
+//! - f32 with A's columns contiguous (X·W, δ·Wᵀ) on AVX-512 or AVX2: `tiles.rs`, unpacked
+//!   tiles for these small operands; the same bits as the crates below and 1.1-1.6x
+//!   `private-gemm-x86`'s speed at the recommended widths on AVX-512, 1.07x on AVX2
+//!   (docs/performance.md).
+//! - matrix · matrix otherwise: `private-gemm-x86` (faer's x86-64 kernels). It packs into one buffer per
 //!   thread, allocated on the thread's first product, so a product in steady state allocates
 //!   nothing; the `gemm` crate allocates its packing flags (and often its packing buffer) in
 //!   every such product.
@@ -13,15 +17,11 @@
 //!   (a width-1 layer's forward pass) to 9x (bias gradients) the speed of `private-gemm-x86`
 //!   on these shapes (a scratch benchmark of the Table I shapes; docs/performance.md).
 //!
-//! - f32 with A's columns contiguous (X·W, δ·Wᵀ) on AVX-512: `avx512.rs`, unpacked tiles
-//!   for these small operands; the same bits as `private-gemm-x86` and 1.1-1.6x its speed at
-//!   the recommended widths (docs/performance.md).
-//!
 //! All run on one thread here; the second core is used by splitting the update into
 //! independent tasks (`Agent::update`).
 
 #[cfg(target_arch = "x86_64")]
-mod avx512;
+mod tiles;
 
 use super::kernels::{self, Act, Scalar};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -57,19 +57,46 @@ impl Element for f32 {
 
     #[cfg(target_arch = "x86_64")]
     fn own_kernel(dst: &mut [f32], a: MatRef<'_, f32>, b: MatRef<'_, f32>, bias: Option<&[f32]>, relu: bool) -> bool {
-        if a.rs != 1 || a.rows < 2 || b.rs < 0 || !std::arch::is_x86_feature_detected!("avx512f") {
+        if a.rs != 1 || a.rows < 2 || b.rs < 0 {
             return false;
         }
+        // the AVX2 tiles stop at two columns: the one-column gemv they would replace is not
+        // known to sum in their order on such CPUs
+        let run = match own_isa() {
+            Some(OwnIsa::Avx512) => tiles::matmul_avx512,
+            Some(OwnIsa::Avx2) if b.cols > 1 => tiles::matmul_avx2,
+            _ => return false,
+        };
         assert!(bias.is_none_or(|bias| bias.len() == b.cols));
-        let ep = avx512::Epilogue { bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), relu };
-        // SAFETY: the CPU has AVX-512F; `check` and the views keep every element of a
-        // (m × k, column stride cs), b and dst (m × n) inside their slices, the assert above
-        // the bias's n.
+        let ep = tiles::Epilogue { bias: bias.map_or(std::ptr::null(), |b| b.as_ptr()), relu };
+        // SAFETY: the CPU has the tiles' features (`own_isa`); `check` and the views keep
+        // every element of a (m × k, column stride cs), b and dst (m × n) inside their slices,
+        // the assert above the bias's n.
         unsafe {
             let (shape, bs) = ((a.rows, a.cols, b.cols), (b.rs as usize, b.cs as usize));
-            avx512::matmul(shape, (a.data.as_ptr(), a.cs as usize), b.data.as_ptr(), bs, dst.as_mut_ptr(), ep);
+            run(shape, (a.data.as_ptr(), a.cs as usize), (b.data.as_ptr(), bs), dst.as_mut_ptr(), ep);
         }
         true
+    }
+}
+
+/// The instruction sets of the own tiles.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum OwnIsa {
+    Avx512,
+    Avx2,
+}
+
+/// The widest own tiles this CPU runs (std caches the feature checks).
+#[cfg(target_arch = "x86_64")]
+fn own_isa() -> Option<OwnIsa> {
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        Some(OwnIsa::Avx512)
+    } else if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        Some(OwnIsa::Avx2)
+    } else {
+        None
     }
 }
 
@@ -276,38 +303,61 @@ mod tests {
         }
     }
 
-    /// The own AVX-512 kernel gives the bits of the crates' paths it replaces (every element
-    /// one FMA chain over k from +0: `private-gemm-x86`, and the `gemm` crate's gemv for one
-    /// column) on row counts around its 16-lane vectors and 64-row blocks, column counts
-    /// around its 6-column tiles, B plain and transposed: the shipped models stay.
-    #[test]
-    fn own_kernel_gives_the_crates_bits() {
-        if !f32::own_kernel(
-            &mut [0.0; 4],
-            MatRef::col_major(&[1.0; 4], 2, 2),
-            MatRef::col_major(&[1.0; 4], 2, 2),
-            None,
-            false,
-        ) {
-            eprintln!("no AVX-512 on this CPU: the own kernel is not used");
-            return;
-        }
-        let mut checked = 0;
-        for m in [2, 5, 16, 17, 31, 58, 62, 64, 65, 100, 128, 130] {
+    /// (m, k, n), A, B and whether B is stored transposed.
+    type Case = ((usize, usize, usize), DMatrix<f32>, DMatrix<f32>, bool);
+
+    /// Row counts around the tiles' vectors and row blocks, column counts around their
+    /// 6-column tiles, B plain and transposed.
+    fn tile_cases() -> Vec<Case> {
+        let mut cases = Vec::new();
+        for m in [2, 5, 8, 9, 16, 17, 31, 58, 62, 64, 65, 100, 128, 130] {
             for (k, n) in [(1, 2), (4, 64), (62, 64), (64, 4), (64, 7), (33, 13), (180, 180), (64, 1)] {
-                let a = mat(m, k, 0.37);
-                let (b, bt) = (mat(k, n, 0.11), mat(n, k, 0.23));
-                for bv in [MatRef::from(&b), MatRef::from(&bt).t()] {
-                    let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
-                    assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
-                    product(&mut theirs, (&a).into(), bv);
-                    let same = own.iter().zip(&theirs).all(|(x, y)| x.to_bits() == y.to_bits());
-                    assert!(same, "{m}x{k}x{n}: bits differ");
-                    checked += 1;
+                for transposed in [false, true] {
+                    let b = if transposed { mat(n, k, 0.23) } else { mat(k, n, 0.11) };
+                    cases.push(((m, k, n), mat(m, k, 0.37), b, transposed));
                 }
             }
         }
-        assert_eq!(checked, 12 * 8 * 2);
+        cases
+    }
+
+    fn same_bits(x: &[f32], y: &[f32]) -> bool {
+        x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    /// The own tiles give the bits of the crates' paths they replace (every element one FMA
+    /// chain over k from +0): on AVX-512 those `matmul` takes there (`private-gemm-x86`, the
+    /// `gemm` crate's gemv for one column), on AVX2 `private-gemm-x86`'s AVX2 kernels; so the
+    /// shipped models stay.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn own_tiles_give_the_crates_bits() {
+        let isa = own_isa();
+        if isa == Some(OwnIsa::Avx512) {
+            for ((m, k, n), a, b, t) in tile_cases() {
+                let bv = if t { MatRef::from(&b).t() } else { MatRef::from(&b) };
+                let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
+                assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
+                product(&mut theirs, (&a).into(), bv);
+                assert!(same_bits(&own, &theirs), "AVX-512 {m}x{k}x{n}: bits differ");
+            }
+        }
+        if isa.is_none() {
+            eprintln!("neither AVX-512 nor AVX2 with FMA: no own tiles on this CPU");
+            return;
+        }
+        for ((m, k, n), a, b, t) in tile_cases().into_iter().filter(|c| c.0.2 > 1) {
+            let bv = if t { MatRef::from(&b).t() } else { MatRef::from(&b) };
+            let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
+            let ep = tiles::Epilogue { bias: std::ptr::null(), relu: false };
+            // SAFETY: AVX2 and FMA are there (own_isa); shapes as `matmul` asserts them.
+            unsafe {
+                let (bp, bs) = (bv.data.as_ptr(), (bv.rs as usize, bv.cs as usize));
+                tiles::matmul_avx2((m, k, n), (a.as_slice().as_ptr(), m), (bp, bs), own.as_mut_ptr(), ep);
+                private_gemm(private_gemm_x86::InstrSet::Avx256, &mut theirs, (&a).into(), bv);
+            }
+            assert!(same_bits(&own, &theirs), "AVX2 {m}x{k}x{n}: bits differ");
+        }
     }
 
     /// The bias and ReLU applied inside the kernel give the bits of applying them after the
