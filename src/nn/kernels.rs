@@ -130,18 +130,25 @@ multiversion! {
 /// Rows into a column-major block: `dst[j·ld + r0 + t] = rows[t][j]` for every row given
 /// (at most 16, all of one width); the rows given as None are left as they were. A replay's
 /// transitions are rows, a batch's matrices columns: AVX-512 turns 16 × 16 of them at a time
-/// in registers instead of 256 scattered stores.
+/// in registers (AVX2 8 × 8) instead of 256 scattered stores.
 pub fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>]) {
     let Some(w) = rows.iter().flatten().map(|r| r.len()).next() else { return };
     assert!(rows.len() <= 16 && r0 + rows.len() <= ld && w * ld <= dst.len());
     assert!(rows.iter().flatten().all(|r| r.len() == w), "rows of different widths");
+    // SAFETY (both): the CPU has the features; the asserts keep every store inside `dst`,
+    // every load inside its row.
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has AVX-512F; the asserts keep every store inside `dst`, every
-        // load inside its row.
         unsafe { avx512::rows_to_columns(dst, ld, r0, rows, w) };
         return;
+    } else if std::is_x86_feature_detected!("avx2") {
+        unsafe { avx2::rows_to_columns(dst, ld, r0, rows, w) };
+        return;
     }
+    plain_rows_to_columns(dst, ld, r0, rows);
+}
+
+fn plain_rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>]) {
     for (t, row) in rows.iter().enumerate() {
         for (j, &v) in row.iter().flat_map(|r| r.iter().enumerate()) {
             dst[j * ld + r0 + t] = v;
@@ -206,6 +213,63 @@ mod avx512 {
     }
 }
 
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// r[q] ← column q of the 8 × 8 block whose rows are r.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn transpose8(r: &mut [__m256; 8]) {
+        let mut t = [_mm256_setzero_ps(); 8];
+        for i in 0..4 {
+            t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+            t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+        }
+        for b in [0, 4] {
+            r[b] = _mm256_shuffle_ps::<0x44>(t[b], t[b + 2]);
+            r[b + 1] = _mm256_shuffle_ps::<0xEE>(t[b], t[b + 2]);
+            r[b + 2] = _mm256_shuffle_ps::<0x44>(t[b + 1], t[b + 3]);
+            r[b + 3] = _mm256_shuffle_ps::<0xEE>(t[b + 1], t[b + 3]);
+        }
+        for i in 0..4 {
+            t[i] = _mm256_permute2f128_ps::<0x20>(r[i], r[4 + i]);
+            t[4 + i] = _mm256_permute2f128_ps::<0x31>(r[i], r[4 + i]);
+        }
+        *r = t;
+    }
+
+    /// `super::rows_to_columns` (w the rows' width) in blocks of 8 rows by 8 columns.
+    ///
+    /// # Safety
+    /// AVX2; `dst` holds `(w - 1)·ld + r0 + rows.len()` elements.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>], w: usize) {
+        let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let first = |n: usize| _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), lane); // lanes < n
+        for (h, part) in rows.chunks(8).enumerate() {
+            let ptrs: [*const f32; 8] =
+                std::array::from_fn(|t| part.get(t).copied().flatten().map_or(std::ptr::null(), |r| r.as_ptr()));
+            let given: [i32; 8] = std::array::from_fn(|t| -i32::from(!ptrs[t].is_null())); // lanes of the rows given
+            // SAFETY: 8 i32 read from an array of 8
+            let given = unsafe { _mm256_loadu_si256(given.as_ptr().cast()) };
+            for j0 in (0..w).step_by(8) {
+                let cols = (w - j0).min(8);
+                // SAFETY (here and below): a row's loads stay inside its w elements (mask),
+                // the stores inside dst's columns j0..j0 + cols at the given rows only.
+                let mut r: [__m256; 8] = std::array::from_fn(|t| {
+                    let mask = if ptrs[t].is_null() { _mm256_setzero_si256() } else { first(cols) };
+                    unsafe { _mm256_maskload_ps(ptrs[t].wrapping_add(j0), mask) }
+                });
+                transpose8(&mut r);
+                for (q, &col) in r.iter().enumerate().take(cols) {
+                    unsafe { _mm256_maskstore_ps(dst.as_mut_ptr().add((j0 + q) * ld + r0 + 8 * h), given, col) };
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,15 +319,23 @@ mod tests {
             let src: Vec<Vec<f32>> = (0..n).map(|t| (0..w).map(|j| (t * 1000 + j) as f32).collect()).collect();
             let rows: Vec<Option<&[f32]>> =
                 src.iter().enumerate().map(|(t, r)| (t % 3 != 1).then_some(&r[..])).collect();
-            let mut got = vec![-1.0f32; w * ld];
-            rows_to_columns(&mut got, ld, r0, &rows);
             let mut want = vec![-1.0f32; w * ld];
             for (t, r) in rows.iter().enumerate() {
                 for (j, &v) in r.iter().flat_map(|r| r.iter().enumerate()) {
                     want[j * ld + r0 + t] = v;
                 }
             }
+            let mut got = vec![-1.0f32; w * ld];
+            rows_to_columns(&mut got, ld, r0, &rows);
             assert_eq!(got, want, "w {w} ld {ld} r0 {r0} n {n}");
+            // the AVX2 blocks too where the CPU would take the AVX-512 ones
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") {
+                let mut got = vec![-1.0f32; w * ld];
+                // SAFETY: AVX2 is there; the sizes are those `rows_to_columns` asserts.
+                unsafe { avx2::rows_to_columns(&mut got, ld, r0, &rows, w) };
+                assert_eq!(got, want, "AVX2: w {w} ld {ld} r0 {r0} n {n}");
+            }
         }
     }
 }
