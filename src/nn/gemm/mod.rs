@@ -88,7 +88,7 @@ enum OwnIsa {
     Avx2,
 }
 
-/// The widest own tiles this CPU runs (std caches the feature checks).
+/// The widest own tiles this CPU runs (std checks once, then reads a cached flag).
 #[cfg(target_arch = "x86_64")]
 fn own_isa() -> Option<OwnIsa> {
     if std::arch::is_x86_feature_detected!("avx512f") {
@@ -209,18 +209,14 @@ fn product<T: Element>(dst: &mut [T], a: MatRef<'_, T>, b: MatRef<'_, T>) {
     }
 }
 
-/// The widest instruction set `private-gemm-x86` has kernels for on this CPU (checked once
-/// by std, then a cached flag).
+/// The widest instruction set `private-gemm-x86` has kernels for on this CPU: that of the
+/// own tiles.
 #[cfg(target_arch = "x86_64")]
 fn x86_isa() -> Option<private_gemm_x86::InstrSet> {
-    use private_gemm_x86::InstrSet;
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        Some(InstrSet::Avx512)
-    } else if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        Some(InstrSet::Avx256)
-    } else {
-        None
-    }
+    own_isa().map(|isa| match isa {
+        OwnIsa::Avx512 => private_gemm_x86::InstrSet::Avx512,
+        OwnIsa::Avx2 => private_gemm_x86::InstrSet::Avx256,
+    })
 }
 
 /// # Safety
