@@ -311,8 +311,9 @@ mod tests {
         }
     }
 
-    /// 16 × 16 blocks and their edges (widths past 16, blocks of fewer rows, rows skipped)
-    /// land where the plain loop puts them, other elements untouched.
+    /// 16 × 16 and 8 × 8 blocks and their edges (widths past a block, blocks of fewer rows,
+    /// rows skipped) land where a plain loop puts them, other elements untouched, on every
+    /// path this CPU has.
     #[test]
     fn rows_to_columns_is_the_plain_copy() {
         for (w, ld, r0, n) in [(58, 128, 0, 16), (58, 128, 112, 16), (4, 100, 96, 4), (17, 33, 5, 9), (1, 16, 0, 16)] {
@@ -328,6 +329,9 @@ mod tests {
             let mut got = vec![-1.0f32; w * ld];
             rows_to_columns(&mut got, ld, r0, &rows);
             assert_eq!(got, want, "w {w} ld {ld} r0 {r0} n {n}");
+            let mut got = vec![-1.0f32; w * ld];
+            plain_rows_to_columns(&mut got, ld, r0, &rows);
+            assert_eq!(got, want, "plain: w {w} ld {ld} r0 {r0} n {n}");
             // the AVX2 blocks too where the CPU would take the AVX-512 ones
             #[cfg(target_arch = "x86_64")]
             if std::is_x86_feature_detected!("avx2") {
