@@ -255,10 +255,11 @@ mod avx2 {
             let given = unsafe { _mm256_loadu_si256(given.as_ptr().cast()) };
             for j0 in (0..w).step_by(8) {
                 let cols = (w - j0).min(8);
-                // SAFETY (here and below): a row's loads stay inside its w elements (mask),
+                let lanes = first(cols);
+                // SAFETY (here and below): a row's loads stay inside its w elements (lanes),
                 // the stores inside dst's columns j0..j0 + cols at the given rows only.
                 let mut r: [__m256; 8] = std::array::from_fn(|t| {
-                    let mask = if ptrs[t].is_null() { _mm256_setzero_si256() } else { first(cols) };
+                    let mask = if ptrs[t].is_null() { _mm256_setzero_si256() } else { lanes };
                     unsafe { _mm256_maskload_ps(ptrs[t].wrapping_add(j0), mask) }
                 });
                 transpose8(&mut r);

@@ -259,7 +259,8 @@ unsafe fn private_gemm<T: Element>(isa: private_gemm_x86::InstrSet, dst: &mut [T
 }
 
 /// Allocates this thread's packing buffer now (a first product), so that later products
-/// allocate nothing; `rl::with_threads` calls it on every thread of its pool.
+/// allocate nothing; `rl::with_threads` calls it on every thread of its pool. A is
+/// transposed so that the product goes to `private-gemm-x86` (the own tiles allocate nothing).
 pub fn warm_up() {
     let x = [1.0f32; 4];
     let mut y = [0.0f32; 4];
@@ -339,8 +340,7 @@ mod tests {
             }
         }
         if isa.is_none() {
-            eprintln!("neither AVX-512 nor AVX2 with FMA: no own tiles on this CPU");
-            return;
+            return; // neither AVX-512 nor AVX2 with FMA: `matmul` never takes the own tiles
         }
         for ((m, k, n), a, b, t) in tile_cases().into_iter().filter(|c| c.0.2 > 1) {
             let bv = if t { MatRef::from(&b).t() } else { MatRef::from(&b) };
