@@ -263,15 +263,17 @@ fn signals_end_every_command_within_two_seconds() {
     let c = cfg.to_str().unwrap();
     // a path of 8 h at 20 Hz: its rollout and its per-step CSV take seconds
     std::fs::write(d.join("long.csv"), "t,x,y,z\n0,6,0,0\n30000,6.5,0,0\n").unwrap();
-    let commands: [&[&str]; 6] = [
-        &["eval", "--controller", "ik", "--traj", "long.csv", "--out", "ev"],
-        &["bench", "--reps", "50"],
-        &["act", "--model", "td3_independent"],
-        &["train", "--config", c, "--out", "tr"],
-        &["compare", "--config", c, "--seeds", "1", "--out", "cmp"],
-        &["paths", "--n", "10000", "--out", "pa"],
+    // each with the time to reach its slow phase: `paths` writes from the start and takes about
+    // 0.6 s in all (a signal during its exit would find it done, with exit 0)
+    let commands: [(&[&str], u64); 6] = [
+        (&["eval", "--controller", "ik", "--traj", "long.csv", "--out", "ev"], 700),
+        (&["bench", "--reps", "50"], 700),
+        (&["act", "--model", "td3_independent"], 700),
+        (&["train", "--config", c, "--out", "tr"], 700),
+        (&["compare", "--config", c, "--seeds", "1", "--out", "cmp"], 700),
+        (&["paths", "--n", "10000", "--out", "pa"], 100),
     ];
-    for (i, args) in commands.iter().enumerate() {
+    for (i, (args, wait_ms)) in commands.iter().enumerate() {
         let sig = if i % 2 == 0 { "-INT" } else { "-TERM" };
         let mut child = bin()
             .args(*args)
@@ -281,7 +283,7 @@ fn signals_end_every_command_within_two_seconds() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(700));
+        std::thread::sleep(Duration::from_millis(*wait_ms));
         if let Ok(Some(s)) = child.try_wait() {
             // finished before the signal: nothing to check for this command
             eprintln!("{}: done before the signal ({s})", args[0]);
