@@ -127,13 +127,15 @@ pub fn fma_peak_gflops(reps: usize) -> Option<f64> {
 }
 
 /// A trainer of `cfg` (with `batch` if given) whose replay holds its first 1,000 transitions
-/// (random actions, as at the start of training).
+/// (random actions, as at the start of training), its updates the full ones: an actor hold
+/// (`train.actor_hold_steps`, critic-only updates) would time the cheaper update of a phase.
 fn warm_trainer(cfg: &Config, batch: Option<usize>) -> Trainer<ExcavatorEnv> {
     let mut cfg = cfg.clone();
     if let Some(b) = batch {
         cfg.agent.batch_size = b;
     }
     cfg.train.learning_starts = cfg.agent.batch_size.max(1_000) as u64;
+    cfg.train.actor_hold_steps = 0;
     cfg.train.buffer_size = 100_000;
     let mut t = setup::trainer(&cfg);
     for _ in 0..cfg.train.learning_starts {
@@ -229,6 +231,15 @@ fn private_temp_dir() -> Result<std::path::PathBuf, Error> {
 
 #[cfg(test)]
 mod tests {
+    /// The timed update of a preset that holds its actor at first is the full one.
+    #[test]
+    fn warm_trainer_times_the_full_update() {
+        let cfg = crate::config::Config::load(std::path::Path::new("td3_independent_adaptive")).expect("preset");
+        assert!(cfg.train.actor_hold_steps > 0);
+        let t = super::warm_trainer(&cfg, Some(32));
+        assert!(!t.agent.hold_actor);
+    }
+
     /// Each FMA chain follows x ← x·a + b from 0: after r rounds x = (1 - aʳ)·b/(1 - a), so the
     /// loops compute what is counted (12 chains × lanes of them), on each path the CPU has.
     #[cfg(target_arch = "x86_64")]
