@@ -81,7 +81,7 @@ fn invalid(file: &str, limits::Bad(key, reason): limits::Bad) -> Error {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 19] = [
+pub const PRESETS: [(&str, &str); 20] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
@@ -101,6 +101,7 @@ pub const PRESETS: [(&str, &str); 19] = [
     ("robust_combined", include_str!("../configs/robust_combined.toml")),
     ("robust_sensors", include_str!("../configs/robust_sensors.toml")),
     ("bench_peers", include_str!("../configs/bench_peers.toml")),
+    ("bench_peers_recommended", include_str!("../configs/bench_peers_recommended.toml")),
 ];
 
 /// The machine presets of configs/machines/, found as `NAME` or `machines/NAME`.

@@ -3,8 +3,9 @@ Stable-Baselines3 (PyTorch), SBX (JAX) and RLtools (C++, OpenBLAS), with the sam
 batch, for two shapes:
 - table1: actor 17-180-180-180-4, two critics 21-180-180-180-1, batch 256
   (configs/bench_peers.toml); with it, excavator-rl with Table I's nets (critic 2 64-180-180);
-- recommended: actor 58-64-64-4, critics 62-64-64, batch 128 (configs/td3_independent.toml,
-  whose update also carries its recipe: per-term critic outputs, 3-step targets, CAPS);
+- recommended: actor 58-64-64-4, critics 62-64-64, batch 128 (configs/bench_peers_recommended.toml:
+  plain TD3, as the peers run it); with it, excavator-rl's preset configs/td3_independent.toml,
+  whose update also carries its recipe (3-step targets, the CAPS term, an averaged actor);
 on one thread (`taskset -c 0`) and two (`taskset -c 0,1`), in ROUNDS interleaved rounds, so
 that all of them see the same state of a machine whose speed changes within minutes. Prints
 a Markdown table: medians (range) of the rounds and the median of the per-round ratios.
@@ -28,8 +29,9 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-# "table1": excavator-rl with Table I's nets (critic 2 64-180-180), for the table1 shape only
-LIBS = {"table1": ["ours", "sb3", "sbx", "rltools", "table1"], "recommended": ["ours", "sb3", "sbx", "rltools"]}
+# "own": excavator-rl's own preset at the shape, Table I's nets (critic 2 64-180-180) for
+# table1, the recipe of configs/td3_independent.toml for recommended
+LIBS = {s: ["ours", "sb3", "sbx", "rltools", "own"] for s in ("table1", "recommended")}
 CONFIGS = os.path.join(HERE, "..", "..", "configs")
 # RLtools' build per shape: observation width, hidden width, layers (its count includes the
 # output layer), batch
@@ -58,12 +60,12 @@ def run(lib, shape, threads, binary, rltools_exe):
         cmd = [rltools_exe[shape], steps, "5"]
         env = {**os.environ, "OPENBLAS_NUM_THREADS": str(threads)}
         rate = lambda out: json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["updates_per_s"]
-    elif lib in ("ours", "table1"):
+    elif lib in ("ours", "own"):
         cmd = [binary, "bench", "--format", "json", "--threads", str(threads)]
-        if lib == "ours" and shape == "table1":
-            cmd += ["--config", os.path.join(CONFIGS, "bench_peers.toml"), "--loop-steps", "0"]
-        if lib == "ours" and shape == "recommended":
-            cmd += ["--config", os.path.join(CONFIGS, "td3_independent.toml"), "--loop-steps", "0"]
+        config = {("ours", "table1"): "bench_peers.toml", ("ours", "recommended"): "bench_peers_recommended.toml",
+                  ("own", "recommended"): "td3_independent.toml"}.get((lib, shape))
+        if config:
+            cmd += ["--config", os.path.join(CONFIGS, config), "--loop-steps", "0"]
         key = "td3_updates_per_s_b256" if shape == "table1" else "updates_per_s_config_batch"
         rate = lambda out: json.loads(out)[key]
     else:
@@ -97,14 +99,14 @@ def main():
 
     peers = ("sb3", "sbx", "rltools")
     print("| shape | threads | excavator-rl | Stable-Baselines3 | SBX | RLtools | ours / SB3 | ours / SBX | ours / RLtools "
-          "| excavator-rl, Table I nets |")
+          "| excavator-rl, own preset |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for s in args.shapes:
         for t in (1, 2):
             ours = rates[("ours", s, t)]
             ratio = {lib: statistics.median(o / x for o, x in zip(ours, rates[(lib, s, t)])) for lib in peers}
             print(f"| {s} | {t} | {fmt(ours)} | " + " | ".join(fmt(rates[(lib, s, t)]) for lib in peers) + " | "
-                  + " | ".join(f"{ratio[lib]:.2f}x" for lib in peers) + f" | {fmt(rates.get(('table1', s, t), []))} |")
+                  + " | ".join(f"{ratio[lib]:.2f}x" for lib in peers) + f" | {fmt(rates[('own', s, t)])} |")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
 """TD3 gradient updates per second of Stable-Baselines3 (PyTorch) and SBX (JAX), with the
 shapes of excavator-rl: `--shape table1` as `bench --config configs/bench_peers.toml`
 (17 observations, actor and both critics 3 x 180 hidden, batch 256), `--shape recommended`
-as `bench --config configs/td3_independent.toml` (58 observations, 2 x 64, batch 128); 4
-actions, policy delay 2.
+as `bench --config configs/bench_peers_recommended.toml` (58 observations, 2 x 64, batch
+128, plain TD3); 4 actions, policy delay 2.
 
 Each figure: the median of REPS timings of UPDATES updates (`model.train`, which samples the
 replay buffer, updates the critics, and the actor and the targets every 2nd update), after a
