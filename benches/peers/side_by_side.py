@@ -32,6 +32,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # "own": excavator-rl's own preset at the shape, Table I's nets (critic 2 64-180-180) for
 # table1, the recipe of configs/td3_independent.toml for recommended
 LIBS = {s: ["ours", "sb3", "sbx", "rltools", "own"] for s in ("table1", "recommended")}
+# excavator-rl's config per (entry, shape); none: `bench`'s default config, Table I's nets
+OUR_CONFIGS = {("ours", "table1"): "bench_peers.toml", ("ours", "recommended"): "bench_peers_recommended.toml",
+               ("own", "recommended"): "td3_independent.toml"}
 CONFIGS = os.path.join(HERE, "..", "..", "configs")
 # RLtools' build per shape: observation width, hidden width, layers (its count includes the
 # output layer), batch
@@ -62,8 +65,7 @@ def run(lib, shape, threads, binary, rltools_exe):
         rate = lambda out: json.loads([l for l in out.splitlines() if l.startswith("{")][-1])["updates_per_s"]
     elif lib in ("ours", "own"):
         cmd = [binary, "bench", "--format", "json", "--threads", str(threads)]
-        config = {("ours", "table1"): "bench_peers.toml", ("ours", "recommended"): "bench_peers_recommended.toml",
-                  ("own", "recommended"): "td3_independent.toml"}.get((lib, shape))
+        config = OUR_CONFIGS.get((lib, shape))
         if config:
             cmd += ["--config", os.path.join(CONFIGS, config), "--loop-steps", "0"]
         key = "td3_updates_per_s_b256" if shape == "table1" else "updates_per_s_config_batch"
