@@ -364,10 +364,7 @@ fn run_directories_are_guarded() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let started = std::time::Instant::now();
-    while !d.join("busy/progress.csv").exists() && started.elapsed().as_secs() < 30 {
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    wait_until("the first run did not start", || d.join("busy/progress.csv").exists());
     let o = run_in(&d, &["train", "--config", "long.toml", "--out", "busy", "--force"], "/dev/null");
     first.kill().unwrap();
     first.wait().unwrap();

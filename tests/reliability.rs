@@ -29,15 +29,6 @@ fn progress_steps(dir: &Path) -> Vec<u64> {
     text.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect()
 }
 
-/// Polls `done` every 5 ms until it holds; fails naming `what` after 30 s.
-fn wait_until(what: &str, done: impl Fn() -> bool) {
-    let started = std::time::Instant::now();
-    while !done() {
-        assert!(started.elapsed() < Duration::from_secs(30), "{what}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
 /// Waits until the run in `dir` has logged an evaluation at or after `step`.
 fn wait_logged(dir: &Path, step: u64) {
     wait_until(&format!("{}: no evaluation at step {step}", dir.display()), || {

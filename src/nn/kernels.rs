@@ -127,13 +127,16 @@ multiversion! {
     }
 }
 
+/// Rows `rows_to_columns` takes at a time: one AVX-512 register's lanes.
+pub const BLOCK_ROWS: usize = 16;
+
 /// Rows into a column-major block: `dst[j·ld + r0 + t] = rows[t][j]` for every row given
-/// (at most 16, all of one width); the rows given as None are left as they were. A replay's
+/// (at most `BLOCK_ROWS`, all of one width); the rows given as None are left as they were. A replay's
 /// transitions are rows, a batch's matrices columns: AVX-512 turns 16 × 16 of them at a time
 /// in registers (AVX2 8 × 8) instead of 256 scattered stores.
 pub fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f32]>]) {
     let Some(w) = rows.iter().flatten().map(|r| r.len()).next() else { return };
-    assert!(rows.len() <= 16 && r0 + rows.len() <= ld && w * ld <= dst.len());
+    assert!(rows.len() <= BLOCK_ROWS && r0 + rows.len() <= ld && w * ld <= dst.len());
     assert!(rows.iter().flatten().all(|r| r.len() == w), "rows of different widths");
     // SAFETY (both): the CPU has the features; the asserts keep every store inside `dst`,
     // every load inside its row.

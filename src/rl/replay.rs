@@ -6,7 +6,7 @@
 //! true end.
 
 use crate::error::Error;
-use crate::nn::kernels::rows_to_columns;
+use crate::nn::kernels::{BLOCK_ROWS, rows_to_columns};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -128,10 +128,11 @@ impl Replay {
         }
         let (obs, act, rew, next) =
             (b.obs.as_mut_slice(), b.act.as_mut_slice(), b.rew.as_mut_slice(), b.next_obs.as_mut_slice());
-        // column-major batches: element (r, j) is at j·rows + r; rows 16 at a time
-        for start in part.clone().step_by(16) {
-            let block = start..(start + 16).min(part.end);
-            let (mut obs_rows, mut act_rows, mut next_rows) = ([None; 16], [None; 16], [None; 16]);
+        // column-major batches: element (r, j) is at j·rows + r; a block of rows at a time
+        for start in part.clone().step_by(BLOCK_ROWS) {
+            let block = start..(start + BLOCK_ROWS).min(part.end);
+            let (mut obs_rows, mut act_rows, mut next_rows) =
+                ([None; BLOCK_ROWS], [None; BLOCK_ROWS], [None; BLOCK_ROWS]);
             for (t, (r, &i)) in block.clone().zip(&b.idx[block.clone()]).enumerate().filter(|(_, (_, i))| take(**i)) {
                 obs_rows[t] = Some(&self.obs[i * o..(i + 1) * o]);
                 act_rows[t] = Some(&self.act[i * a..(i + 1) * a]);

@@ -35,8 +35,9 @@ struct Gather {
     gamma: f32,
 }
 
-/// Rows per chunk of the background gather: a job posted meanwhile waits at most one chunk.
-const CHUNK_ROWS: usize = 16;
+/// Rows per chunk of the background gather, one block of its transposes: a job posted
+/// meanwhile waits at most one chunk.
+const CHUNK_ROWS: usize = crate::nn::kernels::BLOCK_ROWS;
 
 struct Shared {
     state: AtomicU8,

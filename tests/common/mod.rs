@@ -25,6 +25,15 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// Polls `done` every 5 ms until it holds; fails naming `what` after 30 s.
+pub fn wait_until(what: &str, done: impl Fn() -> bool) {
+    let started = std::time::Instant::now();
+    while !done() {
+        assert!(started.elapsed() < std::time::Duration::from_secs(30), "{what}");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// A fresh empty directory for one test: no configs/, models/ or trajectories/ in it.
 pub fn tmp(name: &str) -> PathBuf {
     let crate_name = std::env::current_exe()
