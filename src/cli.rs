@@ -317,6 +317,26 @@ pub enum Cmd {
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
     },
+    /// Free-run a log's commands on a machine's model from each segment's first reading and
+    /// score it per joint of the log: the NRMSE fit, 100·(1 - |q - q̂| / |q - mean q|) %, and
+    /// the rmse, rad (the validation of an identified machine).
+    #[command(after_help = "Examples:
+  excavator-rl replay --machine m.toml --log held_out.csv
+  excavator-rl replay --machine machines/heavy_hydraulic --log log.csv --format json --out free_run.csv")]
+    Replay {
+        /// The machine (a machine file, an identify output or a preset name)
+        #[arg(long)]
+        machine: PathBuf,
+        /// The log (CSV, the format identify reads; joints without columns are left out)
+        #[arg(long)]
+        log: PathBuf,
+        /// Also write the free run beside the log: t_s, q_J_rad, q_J_model_rad (CSV)
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// table: aligned text; json: {"joints": [{"joint", "fit_percent", "rmse_rad"}, ...]}
+        #[arg(long, value_enum, default_value = "table")]
+        format: FormatArg,
+    },
     /// Shell completions on stdout.
     #[command(after_help = "Example:
   excavator-rl completions bash > ~/.local/share/bash-completion/completions/excavator-rl")]
@@ -361,6 +381,9 @@ impl Cli {
             Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
             Cmd::Identify { log, out, sensor_delay_s, format } => {
                 cmd::identify::identify(&log, &out, sensor_delay_s, format.into())
+            }
+            Cmd::Replay { machine, log, out, format } => {
+                cmd::replay::replay(&machine, &log, out.as_deref(), format.into())
             }
             Cmd::Completions { shell } => {
                 let mut buf = Vec::new();

@@ -10,7 +10,7 @@ use crate::error::Error;
 use crate::eval::EvalParams;
 use crate::limits::{self, Bad, check};
 use crate::rl::{agent::AgentParams, trainer::TrainParams};
-use crate::sim::{ActuatorParams, ExcavatorParams, RandomizeParams, SensorParams};
+use crate::sim::{ActuatorParams, ExcavatorParams, Machine, RandomizeParams, SensorParams};
 use crate::task::env::EnvParams;
 use crate::task::reward::RewardParams;
 use nalgebra::Vector3;
@@ -47,25 +47,20 @@ pub struct Config {
     pub controller: Option<Machine>,
 }
 
-/// A machine's sections: what a controller can assume of a plant (`Config::controller`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Machine {
-    pub excavator: ExcavatorParams,
-    pub actuator: ActuatorParams,
-    pub sensor: SensorParams,
-}
-
-impl Machine {
-    /// A config's machine sections.
-    pub fn of(cfg: &Config) -> Self {
-        Self { excavator: cfg.excavator.clone(), actuator: cfg.actuator.clone(), sensor: cfg.sensor.clone() }
+impl Config {
+    /// The plant: the machine sections `[excavator]`, `[actuator]`, `[sensor]`.
+    pub fn machine(&self) -> Machine {
+        Machine { excavator: self.excavator.clone(), actuator: self.actuator.clone(), sensor: self.sensor.clone() }
     }
 
-    fn check(&self) -> Result<(), Bad> {
-        self.excavator.check()?;
-        self.actuator.check()?;
-        self.sensor.check()
+    /// Make `m` the plant.
+    pub fn set_machine(&mut self, m: Machine) {
+        (self.excavator, self.actuator, self.sensor) = (m.excavator, m.actuator, m.sensor);
+    }
+
+    /// The machine the controller side assumes: `controller`, else the plant.
+    pub fn assumed_machine(&self) -> Machine {
+        self.controller.clone().unwrap_or_else(|| self.machine())
     }
 }
 
@@ -105,11 +100,12 @@ pub const PRESETS: [(&str, &str); 20] = [
 ];
 
 /// The machine presets of configs/machines/, found as `NAME` or `machines/NAME`.
-pub const MACHINES: [(&str, &str); 4] = [
+pub const MACHINES: [(&str, &str); 5] = [
     ("worn", include_str!("../configs/machines/worn.toml")),
     ("lively", include_str!("../configs/machines/lively.toml")),
     ("long_arm", include_str!("../configs/machines/long_arm.toml")),
     ("heavy_hydraulic", include_str!("../configs/machines/heavy_hydraulic.toml")),
+    ("logged_like", include_str!("../configs/machines/logged_like.toml")),
 ];
 
 /// The embedded preset a config argument names: a bare name (`quick`, `quick.toml`) with
@@ -163,10 +159,18 @@ impl Config {
         let parse = |e: toml::de::Error| parse_err(&file, e);
         let layer: Config = toml::from_str(&text).map_err(parse)?;
         let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
+        let act = table.get("actuator").and_then(toml::Value::as_table);
+        let four_lags = act.and_then(|a| a.get("lag_s")).is_some_and(toml::Value::is_array);
+        check(
+            !(four_lags && act.is_some_and(|a| a.contains_key("swing_lag_s"))),
+            "actuator.swing_lag_s",
+            "lag_s gives four lags, the swing's first: give the swing's lag there or here, not in both",
+        )
+        .map_err(|b| invalid(&file, b))?;
         if let Some(m) = &layer.controller_machine {
             check(layer.controller.is_none(), "controller", "is given by `controller_machine` in this file already")
                 .map_err(|b| invalid(&file, b))?;
-            let machine = Machine::of(&Self::load(&Self::beside(path, m))?);
+            let machine = Self::load(&Self::beside(path, m))?.machine();
             table.remove("controller_machine");
             table.insert("controller".into(), toml::Value::try_from(machine).expect("a machine is a table"));
         }
@@ -251,9 +255,7 @@ impl Config {
 
     /// Each section's own checks (beside its fields), then what spans sections.
     fn validate(&self) -> Result<(), Bad> {
-        self.excavator.check()?;
-        self.actuator.check()?;
-        self.sensor.check()?;
+        self.machine().check()?;
         self.env.check()?;
         self.reward.check()?;
         self.eval.check()?;
@@ -280,17 +282,17 @@ impl Config {
         )?;
         // the dead-time line holds one slot per sub-step of the dead time
         let h = e.control_dt_s / a.substeps as f64;
-        let slots = a.dead_time_s / h;
+        let slots = a.max_dead_time_s() / h;
         check(
             slots <= limits::MAX_DELAY_SLOTS,
             "actuator.dead_time_s",
             format!(
                 "{} s is {slots:.3e} sub-steps of {h:.3e} s to hold in the dead-time line, at most {:.0e}",
-                a.dead_time_s,
+                a.max_dead_time_s(),
                 limits::MAX_DELAY_SLOTS
             ),
         )?;
-        let widest = a.deadband * self.randomize.deadband_factor[1];
+        let widest = a.deadband.values().fold(0.0, f64::max) * self.randomize.deadband_factor[1];
         check(
             widest < 1.0,
             "randomize.deadband_factor",

@@ -2,7 +2,7 @@
 //! runs on (which config sections belong to the machine and which to the policy), the
 //! paths, and the per-step logs when asked for.
 
-use crate::config::{Config, Machine};
+use crate::config::Config;
 use crate::error::Error;
 use crate::eval;
 use crate::eval::{Controller, IkController, Metrics, PolicyController};
@@ -49,101 +49,23 @@ pub fn evaluate(
     between: &mut dyn FnMut() -> Result<(), Error>,
 ) -> Result<(String, Vec<Metrics>), Error> {
     let over = a.config.as_deref().map(Config::load).transpose()?;
-    // no --model: the recommended shipped policy, embedded in the binary
-    let recommended = PathBuf::from(policy::SHIPPED_MODELS[0].0);
-    let model = a.model.as_ref().or((a.controller == ControllerKind::Policy).then_some(&recommended));
-    let (mut cfg, mut ctl, who): (Config, Box<dyn Controller>, String) = match (a.controller, model) {
-        (ControllerKind::Policy, Some(path)) => {
-            let p = policy::load_policy(path)?;
-            (p.config, Box::new(PolicyController::new(p.actor)), path.display().to_string())
-        }
-        (ControllerKind::Policy, None) => unreachable!("the recommended policy stands in"),
-        (ControllerKind::Ik, Some(_)) => {
-            return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
-        }
-        (ControllerKind::Ik, None) => {
-            let mut c = over.clone().unwrap_or_default();
-            // the reference drives alone: a residual preset's actions are not added to its own
-            c.env.residual = false;
-            c.env.obs.features.retain(|&f| f != crate::task::obs::FeatureId::REFERENCE_ACTION);
-            let g = c.eval.ik_gain_per_s;
-            (c, Box::new(IkController::new(g)), "ik".to_string())
-        }
+    let (trained, mut ctl, who) = controller(a, over.as_ref())?;
+    let cfg = on_plant(&trained, over.as_ref(), &a.sets)?;
+    let assumed = match (a.controller_machine.as_deref(), a.controller) {
+        // an identified machine, say
+        (Some(file), _) => Config::load(file)?.machine(),
+        // a policy keeps the machine it was trained to assume (its plant or its `controller`)
+        (None, ControllerKind::Policy) => trained.assumed_machine(),
+        // the reference is designed on the config's `controller`, else on the plant itself
+        (None, ControllerKind::Ik) => cfg.assumed_machine(),
     };
-    // the machine the policy was trained to assume (its plant, or its config's `controller`):
-    // on another, its IK view keeps that geometry and its action map that deadband (a
-    // controller keeps its nominal model), unless --controller-machine gives it another
-    // model (an identified machine)
-    let model = a.controller_machine.as_deref().map(Config::load).transpose()?;
-    let trained = match &model {
-        Some(m) => Machine::of(m),
-        None => cfg.controller.clone().unwrap_or_else(|| Machine::of(&cfg)),
-    };
-    if let Some(o) = over {
-        // another machine: geometry, hydraulics and evaluation protocol; the policy's own
-        // observation and reward settings stay those it was trained with
-        cfg.excavator = o.excavator;
-        cfg.actuator = o.actuator;
-        cfg.sensor = o.sensor;
-        cfg.eval = o.eval;
-        cfg.env.control_dt_s = o.env.control_dt_s;
-    }
-    if !a.sets.is_empty() {
-        let new = cfg.with_overrides(&a.sets)?;
-        let mut rest = new.clone();
-        (rest.excavator, rest.actuator, rest.sensor) =
-            (cfg.excavator.clone(), cfg.actuator.clone(), cfg.sensor.clone());
-        rest.eval = cfg.eval.clone();
-        rest.env.control_dt_s = cfg.env.control_dt_s;
-        if rest != cfg {
-            return Err(Error::Input(
-                "eval --set changes the machine and the protocol only: [excavator], [actuator], [sensor], [eval] \
-                 and env.control_dt_s (a policy keeps the settings it was trained with)"
-                    .into(),
-            ));
-        }
-        cfg = new;
-    }
-    // the paths must be reachable by the machine evaluated, overrides included
-    let mut trajs = Vec::new();
-    for spec in &a.traj {
-        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
-    }
-    eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
-    // eval.home_tip_m is reachable: [excavator] and [eval] come from one validated config
-    if a.out.is_some() {
-        // one file per path: two of one name would overwrite each other, and a run's own
-        // files are never a path's
-        let mut seen = std::collections::HashSet::new();
-        for tr in &trajs {
-            if !seen.insert(tr.name.as_str()) {
-                return Err(Error::Input(format!(
-                    "--out: two paths are named `{}`: their per-step files would overwrite each other",
-                    crate::limits::quote(&tr.name)
-                )));
-            }
-            // its plots end in _top/_side/_error.svg, which no run file does
-            let csv = format!("{}.csv", tr.name);
-            if crate::run::RUN_FILES.contains(&csv.as_str()) {
-                let name = crate::limits::quote(&tr.name);
-                return Err(Error::Input(format!("--out: a path named `{name}` would overwrite a run's {csv}")));
-            }
-        }
-    }
-    if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
-    }
-    let mut env = setup::env(&cfg);
-    env.set_assumed(trained.excavator.clone(), trained.actuator.clone(), &trained.sensor);
-    if a.controller == ControllerKind::Ik && (model.is_some() || cfg.controller.is_some()) {
-        // designed on another machine, run on this plant at the plant's control period
-        let m = crate::sim::Excavator::new(trained.excavator, trained.actuator, cfg.env.control_dt_s);
-        ctl = Box::new(IkController::with_model(cfg.eval.ik_gain_per_s, m, trained.sensor));
-    }
     let who = match &a.controller_machine {
         Some(file) => format!("{who} assuming {}", file.display()),
         None => who,
     };
+    let trajs = paths(a, &cfg)?;
+    let mut env = setup::env(&cfg);
+    env.assume(assumed);
     // one rollout at a time: only its records are held
     let mut metrics: Vec<Metrics> = Vec::with_capacity(trajs.len());
     for tr in &trajs {
@@ -163,6 +85,81 @@ pub fn evaluate(
         }
     }
     Ok((who, metrics))
+}
+
+/// Who drives, the config it was trained with (IK: `over`'s, or the defaults) and its name.
+fn controller(a: &EvalOptions, over: Option<&Config>) -> Result<(Config, Box<dyn Controller>, String), Error> {
+    if a.controller == ControllerKind::Ik {
+        if a.model.is_some() {
+            return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
+        }
+        let mut c = over.cloned().unwrap_or_default();
+        // the reference drives alone: a residual preset's actions are not added to its own
+        c.env.residual = false;
+        c.env.obs.features.retain(|&f| f != crate::task::obs::FeatureId::REFERENCE_ACTION);
+        let g = c.eval.ik_gain_per_s;
+        return Ok((c, Box::new(IkController::new(g)), "ik".to_string()));
+    }
+    // no --model: the recommended shipped policy, embedded in the binary
+    let path = a.model.clone().unwrap_or_else(|| PathBuf::from(policy::SHIPPED_MODELS[0].0));
+    let p = policy::load_policy(&path)?;
+    Ok((p.config, Box::new(PolicyController::new(p.actor)), path.display().to_string()))
+}
+
+/// `trained` on the plant evaluated: `over`'s machine and protocol, then `--set`'s. The
+/// policy's own observation and reward settings stay those it was trained with.
+fn on_plant(trained: &Config, over: Option<&Config>, sets: &[String]) -> Result<Config, Error> {
+    let mut cfg = trained.clone();
+    if let Some(o) = over {
+        cfg.set_machine(o.machine());
+        cfg.eval = o.eval.clone();
+        cfg.env.control_dt_s = o.env.control_dt_s;
+    }
+    if sets.is_empty() {
+        return Ok(cfg);
+    }
+    let new = cfg.with_overrides(sets)?;
+    let mut rest = new.clone();
+    rest.set_machine(cfg.machine());
+    rest.eval = cfg.eval.clone();
+    rest.env.control_dt_s = cfg.env.control_dt_s;
+    if rest != cfg {
+        return Err(Error::Input(
+            "eval --set changes the machine and the protocol only: [excavator], [actuator], [sensor], [eval] \
+             and env.control_dt_s (a policy keeps the settings it was trained with)"
+                .into(),
+        ));
+    }
+    Ok(new)
+}
+
+/// The paths of `--traj`, reachable by the plant and within the step budget; with `--out`,
+/// their per-step files checked to overwrite neither each other nor a run's, and the folder made.
+fn paths(a: &EvalOptions, cfg: &Config) -> Result<Vec<Trajectory>, Error> {
+    let mut trajs = Vec::new();
+    for spec in &a.traj {
+        trajs.extend(Trajectory::resolve(spec, &cfg.excavator)?);
+    }
+    eval::check_budget(&trajs, cfg.env.control_dt_s, &cfg.eval)?;
+    // eval.home_tip_m is reachable: [excavator] and [eval] come from one validated config
+    let Some(dir) = &a.out else { return Ok(trajs) };
+    let mut seen = std::collections::HashSet::new();
+    for tr in &trajs {
+        if !seen.insert(tr.name.as_str()) {
+            return Err(Error::Input(format!(
+                "--out: two paths are named `{}`: their per-step files would overwrite each other",
+                crate::limits::quote(&tr.name)
+            )));
+        }
+        // its plots end in _top/_side/_error.svg, which no run file does
+        let csv = format!("{}.csv", tr.name);
+        if crate::run::RUN_FILES.contains(&csv.as_str()) {
+            let name = crate::limits::quote(&tr.name);
+            return Err(Error::Input(format!("--out: a path named `{name}` would overwrite a run's {csv}")));
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
+    Ok(trajs)
 }
 
 /// The per-step CSV: the records' columns, then `obs_0..` when observations were kept

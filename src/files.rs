@@ -90,6 +90,33 @@ pub fn is_temp_of(file: &str, name: &str) -> bool {
     pid.is_some_and(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit()))
 }
 
+/// Why `out` may not be written as a command's output file, if it may not: something that is
+/// not a regular file (a device, a FIFO, a directory, a link), a file the user may not write,
+/// one of the command's `inputs`, or a file of a run directory (`run_files`, beside a `.lock`).
+pub fn unwritable_output(out: &Path, inputs: &[&Path], run_files: &[&str]) -> Option<String> {
+    let shown = out.display();
+    if let Ok(meta) = std::fs::symlink_metadata(out) {
+        if !meta.file_type().is_file() {
+            return Some(format!(
+                "{shown}: not a regular file (a device, FIFO, directory or link): refused as an output"
+            ));
+        }
+        if meta.permissions().readonly() {
+            return Some(format!("{shown}: read-only: refused as an output"));
+        }
+        let same = |p: &&&Path| std::fs::canonicalize(p).ok() == std::fs::canonicalize(out).ok();
+        if let Some(input) = inputs.iter().find(same) {
+            return Some(format!("{shown}: is the input {}: an output never replaces its input", input.display()));
+        }
+    }
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if run_files.contains(&name.as_str()) && dir.join(".lock").exists() {
+        return Some(format!("{shown}: a run directory's {name}: refused as an output"));
+    }
+    None
+}
+
 /// Write `bytes` to `path` through a temporary file and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));

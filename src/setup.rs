@@ -10,13 +10,10 @@ use crate::task::env::ExcavatorEnv;
 /// The env of a config; training episodes draw machines per `[randomize]`, evaluation
 /// (`reset_to`) always uses the nominal one; the controller side assumes `controller`.
 pub fn env(cfg: &Config) -> ExcavatorEnv {
-    let mut env = ExcavatorEnv::new(cfg.excavator.clone(), cfg.actuator.clone(), cfg.env.clone(), cfg.reward.clone())
+    let mut env = ExcavatorEnv::new(cfg.machine(), cfg.env.clone(), cfg.reward.clone())
         .with_randomize(cfg.randomize.clone())
-        .with_sensors(cfg.sensor.clone())
         .with_reference_gain(cfg.eval.ik_gain_per_s);
-    if let Some(m) = &cfg.controller {
-        env.set_assumed(m.excavator.clone(), m.actuator.clone(), &m.sensor);
-    }
+    env.assume(cfg.assumed_machine());
     env
 }
 

@@ -102,3 +102,84 @@ fn warm_start_from_a_run_or_a_model() {
     assert!(stderr(&o).contains("--init a: its actor is"), "{}", stderr(&o));
     assert!(dir.join("b/final.safetensors").exists(), "the run in b is kept");
 }
+
+fn fits(json: &[u8]) -> Vec<(String, f64)> {
+    let v: serde_json::Value = serde_json::from_slice(json).unwrap();
+    let joints = v["joints"].as_array().unwrap().iter();
+    joints.map(|j| (j["joint"].as_str().unwrap().to_string(), j["fit_percent"].as_f64().unwrap())).collect()
+}
+
+/// `replay` scores a model on a log: the machine that wrote it explains it (fit 100 %), the
+/// first-order file identified from it explains less on a machine beyond that class; a log
+/// without the swing columns is scored on its three joints.
+#[test]
+fn replay_scores_the_model_on_a_log() {
+    let dir = tmp("replay");
+    let (log, m, free) = (dir.join("log.csv"), dir.join("m.toml"), dir.join("free.csv"));
+    let (l, mp) = (log.to_str().unwrap(), m.to_str().unwrap());
+    let o = run(&["excite", "--config", "machines/logged_like", "--out", l]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let replay = |machine: &str, log: &str| {
+        let o =
+            run(&["replay", "--machine", machine, "--log", log, "--format", "json", "--out", free.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        fits(&o.stdout)
+    };
+    let truth = replay("machines/logged_like", l);
+    assert_eq!(truth.len(), 4);
+    assert!(truth.iter().all(|(_, f)| *f > 99.99), "{truth:?}");
+    let header = std::fs::read_to_string(&free).unwrap().lines().next().unwrap().to_string();
+    assert!(header.starts_with("t_s,q_swing_rad,q_swing_model_rad,q_boom_rad"), "{header}");
+    let o = run(&["identify", "--log", l, "--out", mp]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let first_order = replay(mp, l);
+    assert!(first_order.iter().skip(1).any(|(_, f)| *f < 95.0), "{first_order:?}");
+    // the same log without the swing columns
+    let text = std::fs::read_to_string(&log).unwrap();
+    let keep: Vec<usize> = {
+        let h: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        (0..h.len()).filter(|&i| !h[i].contains("swing")).collect()
+    };
+    let cut: String = text
+        .lines()
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            keep.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",") + "\n"
+        })
+        .collect();
+    let no_swing = dir.join("no_swing.csv");
+    std::fs::write(&no_swing, cut).unwrap();
+    let three = replay("machines/logged_like", no_swing.to_str().unwrap());
+    assert_eq!(three.iter().map(|(j, _)| j.as_str()).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
+}
+
+/// An output that is an input, a device, a FIFO or a read-only file is refused with exit 2
+/// before any work, and left as it was.
+#[test]
+fn outputs_never_replace_inputs_or_foreign_files() {
+    let dir = tmp("outputs");
+    let log = dir.join("log.csv");
+    let l = log.to_str().unwrap();
+    assert!(run(&["excite", "--config", "quick", "--out", l]).status.success());
+    let before = std::fs::read(&log).unwrap();
+    let refused = |args: &[&str], why: &str| {
+        let o = run(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(why), "{args:?}: {}", stderr(&o));
+    };
+    refused(&["identify", "--log", l, "--out", l], "is the input");
+    refused(&["replay", "--machine", "quick", "--log", l, "--out", l], "is the input");
+    let cfg = dir.join("m.toml");
+    std::fs::write(&cfg, "[actuator]\nlag_s = 0.2\n").unwrap();
+    let c = cfg.to_str().unwrap();
+    refused(&["excite", "--config", c, "--out", c], "is the input");
+    refused(&["identify", "--log", l, "--out", "/dev/null"], "not a regular file");
+    let ro = dir.join("ro.toml");
+    std::fs::write(&ro, "x").unwrap();
+    let mut perm = std::fs::metadata(&ro).unwrap().permissions();
+    perm.set_readonly(true);
+    std::fs::set_permissions(&ro, perm).unwrap();
+    refused(&["identify", "--log", l, "--out", ro.to_str().unwrap()], "read-only");
+    assert_eq!(std::fs::read(&log).unwrap(), before);
+    assert_eq!(std::fs::read_to_string(&cfg).unwrap(), "[actuator]\nlag_s = 0.2\n");
+}

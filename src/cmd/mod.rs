@@ -9,6 +9,7 @@ pub mod excite;
 pub mod identify;
 pub mod interrupt;
 pub mod paths;
+pub mod replay;
 pub mod rollout;
 pub mod train;
 

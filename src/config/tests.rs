@@ -156,7 +156,7 @@ fn controller_machine_is_read_into_the_config() {
     let c =
         Config::load(&write("p.toml", "controller_machine = \"m.toml\"\n[actuator]\nvalve_exponent = 1.6\n")).unwrap();
     let m = c.controller.as_ref().expect("a controller machine");
-    assert_eq!((m.excavator.boom_m, m.actuator.deadband, m.sensor.delay_s), (5.9, 0.19, 0.05));
+    assert_eq!((m.excavator.boom_m, m.actuator.deadband.of(1), m.sensor.delay_s), (5.9, 0.19, 0.05));
     assert_eq!(
         (c.actuator.valve_exponent, c.excavator.boom_m, c.env.episode_steps),
         (1.6, 5.7, 2048),
@@ -168,7 +168,7 @@ fn controller_machine_is_read_into_the_config() {
     write("m2.toml", "[actuator]\nlag_s = 0.4\n");
     let d = Config::load(&write("q.toml", "base = \"p.toml\"\ncontroller_machine = \"m2.toml\"\n")).unwrap();
     let m = d.controller.unwrap();
-    assert_eq!((m.excavator.boom_m, m.actuator.deadband, m.actuator.lag_s), (5.7, 0.05, 0.4));
+    assert_eq!((m.excavator.boom_m, m.actuator.deadband.of(1), m.actuator.lag(1)), (5.7, 0.05, 0.4));
     let msg = |p: &Path| Config::load(p).unwrap_err().to_string();
     assert!(msg(&write("gone.toml", "controller_machine = \"none.toml\"\n")).contains("none.toml: cannot read"));
     let both = "controller_machine = \"m.toml\"\n[controller.actuator]\nlag_s = 0.3\n";
@@ -207,4 +207,27 @@ fn errors_name_file_and_key() {
     assert!(err("[randomize]\nlink_factor = [0.5, 1.0]\n").contains("[randomize.link_factor] region corner"));
     assert!(err("[randomize]\nlag_factor = [2.0, 1.0]\n").contains("[randomize.lag_factor] must be [lo, hi]"));
     assert!(err("[reward]\nkind = \"manhattan\"\n").contains("unknown variant `manhattan`"));
+}
+
+/// Per-joint keys take one value or four; the swing's lag is given once.
+#[test]
+fn per_joint_actuator_keys() {
+    let c = Config::parse("c.toml", "[actuator]\ndead_time_s = [0.1, 0.2, 0.25, 0.16]\ndeadband = 0.38\n").unwrap();
+    assert_eq!((c.actuator.dead_time(2), c.actuator.deadband.of(3)), (0.25, 0.38));
+    assert!(
+        err("[actuator]\ndeadband = [0.1, 0.2, 0.3, 1.2]\n").contains("[actuator.deadband] must be in [0, 1), got 1.2")
+    );
+    assert!(err("[actuator]\nlag_s = [0.1, 0.2]\n").contains("four"));
+    let dir = std::env::temp_dir().join(format!("lags-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("m.toml");
+    std::fs::write(&f, "[actuator]\nlag_s = [0.3, 0.31, 0.15, 0.04]\nswing_lag_s = 0.3\n").unwrap();
+    let e = Config::load(&f).unwrap_err().to_string();
+    assert!(e.contains("m.toml") && e.contains("[actuator.swing_lag_s]") && e.contains("not in both"), "{e}");
+    std::fs::write(&f, "[actuator]\nlag_s = [0.3, 0.31, 0.15, 0.04]\n").unwrap();
+    let c = Config::load(&f).unwrap();
+    assert_eq!((c.actuator.lag(0), c.actuator.lag(3)), (0.3, 0.04));
+    // the resolved config of a model file holds both and reads back the same
+    assert_eq!(Config::parse("r.toml", &c.to_toml()).unwrap(), c);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

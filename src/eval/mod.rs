@@ -256,17 +256,12 @@ pub fn rollout_observed(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{ActuatorParams, ExcavatorParams};
+    use crate::sim::{ActuatorParams, ExcavatorParams, Machine};
     use crate::task::env::EnvParams;
     use crate::task::reward::RewardParams;
 
     fn env() -> ExcavatorEnv {
-        ExcavatorEnv::new(
-            ExcavatorParams::default(),
-            ActuatorParams::default(),
-            EnvParams::default(),
-            RewardParams::default(),
-        )
+        ExcavatorEnv::new(Machine::default(), EnvParams::default(), RewardParams::default())
     }
 
     fn rec(t: f64, err: f64, scored: bool) -> StepRecord {
@@ -332,16 +327,18 @@ mod tests {
         }
         let p = EvalParams::default();
         let (exc, nominal) = (ExcavatorParams::default(), ActuatorParams::default());
-        let slow = ActuatorParams { dead_time_s: 0.3, lag_s: 0.25, ..nominal.clone() };
+        let slow = ActuatorParams { dead_time_s: 0.3.into(), lag_s: 0.25.into(), ..nominal.clone() };
         let trajs: Vec<Trajectory> =
             ["linear_lv3", "slope_lv0"].iter().flat_map(|n| Trajectory::resolve(n, &exc).unwrap()).collect();
+        let model = Machine { excavator: exc.clone(), actuator: nominal.clone(), ..Default::default() };
         for plant in [nominal.clone(), slow] {
             let envp = EnvParams { residual: true, ..Default::default() };
-            let mut res = ExcavatorEnv::new(exc.clone(), plant.clone(), envp, RewardParams::default());
-            res.set_assumed(exc.clone(), nominal.clone(), &Default::default());
-            let mut ik_env = ExcavatorEnv::new(exc.clone(), plant, EnvParams::default(), RewardParams::default());
-            let model = crate::sim::Excavator::new(exc.clone(), nominal.clone(), 0.05);
-            let mut ik = IkController::with_model(p.ik_gain_per_s, model, Default::default());
+            let plant = Machine { excavator: exc.clone(), actuator: plant, ..Default::default() };
+            let mut res = ExcavatorEnv::new(plant.clone(), envp, RewardParams::default());
+            res.assume(model.clone());
+            let mut ik_env = ExcavatorEnv::new(plant, EnvParams::default(), RewardParams::default());
+            ik_env.assume(model.clone());
+            let mut ik = IkController::new(p.ik_gain_per_s);
             for (a, b) in scores(&mut Zero, &trajs, &mut res, &p).iter().zip(scores(&mut ik, &trajs, &mut ik_env, &p)) {
                 assert!(
                     (a.rmse_cm - b.rmse_cm).abs() < 1e-6 && (a.max_err_cm - b.max_err_cm).abs() < 1e-6,

@@ -78,9 +78,9 @@ fn opening(a: f64, deadband: f64) -> f64 {
 
 /// The excitation commands for `exc`/`act` at `dt_s`, one row per control step.
 pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Vec<[f64; N_JOINTS]> {
-    let db = act.deadband;
     let programs: Vec<Vec<f64>> = (0..N_JOINTS)
         .map(|j| {
+            let db = act.deadband.of(j);
             let (vp, vn) = exc.speed_limits(j);
             let mut p = Program { u: Vec::new(), dt_s, v: (vp, vn), deadband: db };
             p.rest(1.0 + 0.35 * j as f64); // offset the joints' switching instants
@@ -134,7 +134,7 @@ pub fn answer(
         sensors.record(&m);
         push((i + 1) as f64 * dt_s, *ui, &sensors);
     }
-    Log { segments: vec![seg], dt_s }
+    Log { segments: vec![seg], dt_s, joints: [true; N_JOINTS] }
 }
 
 #[cfg(test)]

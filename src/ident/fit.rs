@@ -320,10 +320,10 @@ mod tests {
     fn channel_model_is_the_simulators_actuator() {
         let exc = ExcavatorParams { arm_speed_ratio_negative: 0.7, ..Default::default() };
         let act = ActuatorParams {
-            dead_time_s: 0.12,
-            lag_s: 0.2,
+            dead_time_s: 0.12.into(),
+            lag_s: 0.2.into(),
             swing_lag_s: 0.35,
-            deadband: 0.08,
+            deadband: 0.08.into(),
             valve_exponent: 1.6,
             ..Default::default()
         };
@@ -339,13 +339,13 @@ mod tests {
             m.step(&u);
             seg.push(t, u, *m.q(), None);
         }
-        let log = Log { segments: vec![seg], dt_s: dt };
+        let log = Log { segments: vec![seg], dt_s: dt, joints: [true; N_JOINTS] };
         for j in 0..N_JOINTS {
             let data = JointData::new(&log, j, usize::MAX, 0, act.substeps);
             let (v_pos, v_neg) = exc.speed_limits(j);
-            let lag_s = if j == 0 { act.swing_lag_s } else { act.lag_s };
-            let delay = (act.dead_time_s / data.h).round() as usize;
-            let shape = Shape { delay, lag_s, deadband: act.deadband, valve_exponent: act.valve_exponent };
+            let lag_s = if j == 0 { act.swing_lag_s } else { act.lag(1) };
+            let delay = (act.dead_time(1) / data.h).round() as usize;
+            let shape = Shape { delay, lag_s, deadband: act.deadband.of(1), valve_exponent: act.valve_exponent };
             let pred = data.predict(&Fit { shape, v_pos, v_neg, ssr: 0.0, n: 0 });
             let y = &data.segments[0].1;
             for r in 1..y.len() {

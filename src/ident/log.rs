@@ -3,7 +3,8 @@
 //! t_r, and the readings at t_r (the convention of `eval --out`; a logger that writes the
 //! command it sends at t_r beside the angles it reads then gives a fit one period later).
 //! Several logs concatenated, with their header lines repeated, are one log; a `t_s` that
-//! does not increase starts a new segment.
+//! does not increase starts a new segment. A joint the logger does not record has neither
+//! column (`u_J`, `q_J_rad`): `joints` says which are there, the others read 0.
 
 use crate::error::Error;
 use crate::limits::{self, quote};
@@ -50,6 +51,8 @@ pub struct Log {
     pub segments: Vec<Segment>,
     /// Control period, s.
     pub dt_s: f64,
+    /// The joints the log records (swing, boom, arm, bucket).
+    pub joints: [bool; N_JOINTS],
 }
 
 impl Log {
@@ -59,6 +62,50 @@ impl Log {
 
     pub fn rows(&self) -> usize {
         self.segments.iter().map(Segment::len).sum()
+    }
+
+    /// The log at `dt_s`, a whole multiple k of its period: every k-th row's readings, the
+    /// commands averaged over the k periods that make up the new one (a valve command held
+    /// for part of a period counts for that part); the rows before a segment's first whole
+    /// period are dropped. The log as it is when its period is `dt_s` or longer.
+    pub fn resampled(&self, file: &str, dt_s: f64) -> Result<Self, Error> {
+        let ratio = dt_s / self.dt_s;
+        if ratio <= 1.0 + 1e-9 {
+            return Ok(self.clone());
+        }
+        let k = ratio.round();
+        if (ratio - k).abs() > 1e-6 * k || k > 1e6 {
+            return Err(Error::Input(format!(
+                "{file}: a sample period of {} s, not a whole fraction of the control period {dt_s} s: resample the \
+                 log to a divisor of it (0.01, 0.025, 0.05 s, ...)",
+                self.dt_s
+            )));
+        }
+        let k = k as usize;
+        let segments = self
+            .segments
+            .iter()
+            .map(|s| {
+                let mut out = Segment::default();
+                for r in (0..s.len()).step_by(k) {
+                    let u = if r == 0 {
+                        s.u[0]
+                    } else {
+                        let sum = s.u[r + 1 - k..=r]
+                            .iter()
+                            .fold([0.0; N_JOINTS], |a, u| std::array::from_fn(|j| a[j] + u[j]));
+                        sum.map(|x| x / k as f64)
+                    };
+                    out.push(s.t_s[r], u, s.q[r], s.tip.get(r).copied());
+                }
+                out
+            })
+            .filter(|s| s.len() > 1)
+            .collect::<Vec<_>>();
+        if segments.is_empty() {
+            return Err(Error::Input(format!("{file}: no segment spans two control periods of {dt_s} s")));
+        }
+        Ok(Self { segments, dt_s, joints: self.joints })
     }
 
     /// Read `path` (bounded like a trajectory file).
@@ -107,14 +154,15 @@ impl Log {
             let mut u = [0.0; N_JOINTS];
             let mut q = [0.0; N_JOINTS];
             for j in 0..N_JOINTS {
-                u[j] = num(COMMANDS[j], cols.u[j])?;
+                let (Some(cu), Some(cq)) = (cols.u[j], cols.q[j]) else { continue };
+                u[j] = num(COMMANDS[j], cu)?;
                 if u[j].abs() > 1.0 {
                     return Err(bad(
                         line,
                         format!("column {}: {} is outside the command range [-1, 1]", COMMANDS[j], u[j]),
                     ));
                 }
-                q[j] = num(ANGLES[j], cols.q[j])?;
+                q[j] = num(ANGLES[j], cq)?;
             }
             let tip = match cols.tip {
                 Some(c) => Some([num(TIP[0], c[0])?, num(TIP[1], c[1])?, num(TIP[2], c[2])?]),
@@ -131,16 +179,18 @@ impl Log {
             return Err(Error::Input(format!("{file}: no rows")));
         }
         let dt_s = control_period(file, &segments)?;
-        Ok(Self { segments, dt_s })
+        let joints = header.as_ref().expect("rows follow a header").1.u.map(|c| c.is_some());
+        Ok(Self { segments, dt_s, joints })
     }
 
     /// The log as CSV (the columns `excite` writes).
     pub fn to_csv(&self) -> String {
         let mut s = String::new();
+        let js: Vec<usize> = (0..N_JOINTS).filter(|&j| self.joints[j]).collect();
         for seg in &self.segments {
             let mut cols = vec![TIME];
-            cols.extend(COMMANDS);
-            cols.extend(ANGLES);
+            cols.extend(js.iter().map(|&j| COMMANDS[j]));
+            cols.extend(js.iter().map(|&j| ANGLES[j]));
             if seg.tip.len() == seg.len() {
                 cols.extend(TIP);
             }
@@ -148,8 +198,8 @@ impl Log {
             s += "\n";
             for r in 0..seg.len() {
                 let mut row = vec![seg.t_s[r]];
-                row.extend(seg.u[r]);
-                row.extend(seg.q[r]);
+                row.extend(js.iter().map(|&j| seg.u[r][j]));
+                row.extend(js.iter().map(|&j| seg.q[r][j]));
                 row.extend(seg.tip.get(r).into_iter().flatten());
                 s += &row.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
                 s += "\n";
@@ -162,8 +212,9 @@ impl Log {
 /// Where the needed columns are in a header.
 struct Columns {
     t: usize,
-    u: [usize; N_JOINTS],
-    q: [usize; N_JOINTS],
+    /// Per joint, its command and angle columns, both or neither.
+    u: [Option<usize>; N_JOINTS],
+    q: [Option<usize>; N_JOINTS],
     tip: Option<[usize; 3]>,
 }
 
@@ -177,11 +228,16 @@ impl Columns {
             })
         };
         let t = need(TIME)?;
-        let mut u = [0; N_JOINTS];
-        let mut q = [0; N_JOINTS];
+        let (u, q) = (COMMANDS.map(at), ANGLES.map(at));
         for j in 0..N_JOINTS {
-            u[j] = need(COMMANDS[j])?;
-            q[j] = need(ANGLES[j])?;
+            match (u[j], q[j]) {
+                (Some(_), None) => need(ANGLES[j]).map(|_| ())?,
+                (None, Some(_)) => need(COMMANDS[j]).map(|_| ())?,
+                _ => {}
+            }
+        }
+        if u.iter().all(Option::is_none) {
+            need(COMMANDS[1])?; // no joint at all: name the first a logger usually has
         }
         let tip = match TIP.map(at) {
             [Some(x), Some(y), Some(z)] => Some([x, y, z]),
@@ -238,6 +294,26 @@ mod tests {
         assert!(!log.has_tip());
         let round = Log::parse("again.csv", &log.to_csv()).unwrap();
         assert_eq!(round, log);
+    }
+
+    /// A logger without the swing: its columns are absent, the other joints read as usual.
+    #[test]
+    fn a_log_without_swing_and_a_100_hz_log_resampled() {
+        let text = "t_s,u_boom,q_boom_rad,u_arm,q_arm_rad,u_bucket,q_bucket_rad\n\
+                    0,0,0.1,0,-1.5,0,0\n0.01,1,0.1,0,-1.5,0,0\n0.02,1,0.11,0,-1.5,0,0\n0.03,0,0.12,0,-1.5,0,0\n\
+                    0.04,0,0.13,0,-1.5,0,0\n0.05,0,0.14,0,-1.5,0,0\n";
+        let log = Log::parse("l.csv", text).unwrap();
+        assert_eq!(log.joints, [false, true, true, true]);
+        assert_eq!(log.segments[0].q[2], [0.0, 0.11, -1.5, 0.0]);
+        assert_eq!(Log::parse("again.csv", &log.to_csv()).unwrap(), log);
+        let r = log.resampled("l.csv", 0.05).unwrap();
+        assert_eq!(r.segments[0].t_s, [0.0, 0.05]);
+        // the command held for 2 of the 5 periods ending at 0.05 s
+        assert!((r.segments[0].u[1][1] - 0.4).abs() < 1e-12);
+        assert_eq!(r.segments[0].q[1], [0.0, 0.14, -1.5, 0.0]);
+        assert!(log.resampled("l.csv", 0.035).unwrap_err().to_string().contains("whole fraction"));
+        let one_sided = "t_s,u_boom,q_arm_rad\n0,0,0\n";
+        assert!(Log::parse("l.csv", one_sided).unwrap_err().to_string().contains("no column `q_boom_rad`"));
     }
 
     #[test]

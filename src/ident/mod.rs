@@ -5,6 +5,7 @@
 pub mod excite;
 pub mod fit;
 pub mod log;
+pub mod replay;
 
 use crate::error::Error;
 use crate::sim::{ActuatorParams, ExcavatorParams, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
@@ -233,7 +234,14 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         )));
     }
     let dead_time_s = (loop_delay_s - sensor_delay_s).max(0.0);
-    let act = ActuatorParams { dead_time_s, lag_s, swing_lag_s, deadband, valve_exponent, ..act0 };
+    let act = ActuatorParams {
+        dead_time_s: dead_time_s.into(),
+        lag_s: lag_s.into(),
+        swing_lag_s,
+        deadband: deadband.into(),
+        valve_exponent,
+        ..act0
+    };
     let sensor = SensorParams { delay_s: sensor_delay_s, ..SensorParams::default() };
 
     let joints = (0..N_JOINTS)

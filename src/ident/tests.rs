@@ -21,10 +21,16 @@ fn assert_recovers(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorP
     let rel = |got: f64, want: f64, tol: f64, what: &str| {
         assert!((got / want - 1.0).abs() <= tol, "{what}: got {got}, want {want}\n{}", rep.table());
     };
-    assert!((a.dead_time_s - act.dead_time_s).abs() <= DT, "dead time {} vs {}", a.dead_time_s, act.dead_time_s);
-    rel(a.lag_s, act.lag_s, 0.15, "lag_s");
+    assert!((a.dead_time(1) - act.dead_time(1)).abs() <= DT, "dead time {} vs {}", a.dead_time(1), act.dead_time(1));
+    rel(a.lag(1), act.lag(1), 0.15, "lag_s");
     rel(a.swing_lag_s, act.swing_lag_s, 0.15, "swing_lag_s");
-    assert!((a.deadband - act.deadband).abs() <= 0.01, "deadband {} vs {}\n{}", a.deadband, act.deadband, rep.table());
+    assert!(
+        (a.deadband.of(1) - act.deadband.of(1)).abs() <= 0.01,
+        "deadband {} vs {}\n{}",
+        a.deadband.of(1),
+        act.deadband.of(1),
+        rep.table()
+    );
     let k = (a.valve_exponent, act.valve_exponent);
     assert!((k.0 - k.1).abs() <= 0.05 && (k.0 == 1.0) == (k.1 == 1.0), "valve exponent {k:?}\n{}", rep.table());
     for (j, name) in JOINT_NAMES.iter().enumerate() {
@@ -67,7 +73,13 @@ fn worn_long_reach_machine_is_recovered() {
         bucket_speed_rad_s: d.bucket_speed_rad_s * 0.85,
         ..d
     };
-    let act = ActuatorParams { dead_time_s: 0.35, lag_s: 0.28, swing_lag_s: 0.6, deadband: 0.09, ..Default::default() };
+    let act = ActuatorParams {
+        dead_time_s: 0.35.into(),
+        lag_s: 0.28.into(),
+        swing_lag_s: 0.6,
+        deadband: 0.09.into(),
+        ..Default::default()
+    };
     assert_recovers(&exc, &act, &SensorParams { joint_noise_rad: 0.001, tip_noise_m: 0.005, delay_s: 0.0 });
     // readings one period late: the latency given, the rest is the dead time
     assert_recovers(&exc, &act, &SensorParams { joint_noise_rad: 0.001, tip_noise_m: 0.005, delay_s: 0.05 });
@@ -85,8 +97,13 @@ fn lively_machine_is_recovered() {
         bucket_speed_ratio_negative: 1.2,
         ..d
     };
-    let act =
-        ActuatorParams { dead_time_s: 0.08, lag_s: 0.08, swing_lag_s: 0.18, deadband: 0.02, ..Default::default() };
+    let act = ActuatorParams {
+        dead_time_s: 0.08.into(),
+        lag_s: 0.08.into(),
+        swing_lag_s: 0.18,
+        deadband: 0.02.into(),
+        ..Default::default()
+    };
     assert_recovers(&exc, &act, &SensorParams { joint_noise_rad: 0.0005, tip_noise_m: 0.0, delay_s: 0.0 });
 }
 
@@ -95,10 +112,10 @@ fn lively_machine_is_recovered() {
 #[test]
 fn progressive_valve_is_recovered() {
     let act = ActuatorParams {
-        dead_time_s: 0.2,
-        lag_s: 0.25,
+        dead_time_s: 0.2.into(),
+        lag_s: 0.25.into(),
         swing_lag_s: 0.45,
-        deadband: 0.07,
+        deadband: 0.07.into(),
         valve_exponent: 1.6,
         ..Default::default()
     };

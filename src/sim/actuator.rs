@@ -14,6 +14,7 @@
 //! α = 1 - exp(-h/τ). The dead time is a ring buffer of `round(T_d/h)` sub-steps.
 
 use super::kinematics::{ExcavatorParams, N_JOINTS, wrap_angle};
+pub use super::valve::{PerJoint, Valve, ValveTables, valve_curve, valve_opening};
 use crate::limits::{Bad, check, count, non_negative};
 use serde::{Deserialize, Serialize};
 
@@ -21,12 +22,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ActuatorParams {
-    /// Commands with |u| at or below this give no motion (valve overlap), normalised units.
-    pub deadband: f64,
-    /// Pure transport delay between command and flow, s (literature: 0.1-0.3 s, up to 0.5 s).
-    pub dead_time_s: f64,
-    /// First-order time constant of boom, arm and bucket, s (literature: 0.1-0.2 s).
-    pub lag_s: f64,
+    /// Commands with |u| at or below this give no motion (valve overlap), normalised units;
+    /// one value or four (swing, boom, arm, bucket).
+    pub deadband: PerJoint,
+    /// Pure transport delay between command and flow, s (literature: 0.1-0.3 s, up to 0.5 s);
+    /// one value or four.
+    pub dead_time_s: PerJoint,
+    /// First-order time constant of boom, arm and bucket, s (literature: 0.1-0.2 s); four
+    /// values give every joint's, the swing's first (`swing_lag_s` is then not read).
+    pub lag_s: PerJoint,
     /// First-order time constant of the swing (larger inertia), s.
     pub swing_lag_s: f64,
     /// Physics sub-steps per control step (h = control_dt_s / substeps).
@@ -49,18 +53,23 @@ pub struct ActuatorParams {
     /// L_arm (the gravity moment grows with it): v_raise·(1 - βρ), v_lower·(1 + βρ). About 0.2
     /// with a full bucket on a pressure-limited pump: an engineering estimate.
     pub boom_load_factor: f64,
+    /// Opt-in measured valve curves per joint and direction (`[actuator.valve_table.boom]`
+    /// `pos = [[u, fraction], ...]`, `neg = ...`); such a joint's deadband and valve exponent
+    /// are its table's.
+    #[serde(skip_serializing_if = "ValveTables::is_empty")]
+    pub valve_table: ValveTables,
 }
 
 impl ActuatorParams {
     /// The `[actuator]` section's own checks.
     pub fn check(&self) -> Result<(), Bad> {
-        check(
-            (0.0..1.0).contains(&self.deadband),
-            "actuator.deadband",
-            format!("must be in [0, 1), got {}", crate::limits::num(self.deadband)),
-        )?;
-        non_negative(self.dead_time_s, "actuator.dead_time_s")?;
-        non_negative(self.lag_s, "actuator.lag_s")?;
+        self.deadband.check("actuator.deadband", |d| {
+            let why = format!("must be in [0, 1), got {}", crate::limits::num(d));
+            check((0.0..1.0).contains(&d), "actuator.deadband", why)
+        })?;
+        self.dead_time_s.check("actuator.dead_time_s", |x| non_negative(x, "actuator.dead_time_s"))?;
+        self.lag_s.check("actuator.lag_s", |x| non_negative(x, "actuator.lag_s"))?;
+        self.valve_table.check()?;
         non_negative(self.swing_lag_s, "actuator.swing_lag_s")?;
         count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")?;
         non_negative(self.pump_flow_l_min, "actuator.pump_flow_l_min")?;
@@ -83,25 +92,75 @@ impl ActuatorParams {
 }
 
 impl ActuatorParams {
+    /// First-order time constant τ_j of joint `j`, s.
+    pub fn lag(&self, j: usize) -> f64 {
+        match self.lag_s {
+            PerJoint::One(x) => {
+                if j == 0 {
+                    self.swing_lag_s
+                } else {
+                    x
+                }
+            }
+            PerJoint::Four(a) => a[j],
+        }
+    }
+
+    /// Dead time T_d,j of joint `j`, s.
+    pub fn dead_time(&self, j: usize) -> f64 {
+        self.dead_time_s.of(j)
+    }
+
+    /// The longest dead time of the joints, s.
+    pub fn max_dead_time_s(&self) -> f64 {
+        self.dead_time_s.values().fold(0.0, f64::max)
+    }
+
+    /// Joint `j`'s valve toward larger (`positive`) or smaller angles.
+    pub fn valve(&self, j: usize, positive: bool) -> Valve<'_> {
+        match self.valve_table.joint(j) {
+            Some(t) => Valve::Table(if positive { &t.pos } else { &t.neg }),
+            None => Valve::Power { deadband: self.deadband.of(j), k: self.valve_exponent },
+        }
+    }
+
+    /// Speed target v* of command `u` (clipped to [-1, 1]) on joint `j` with speed limits
+    /// `(pos, neg)` (toward larger, smaller angles), rad/s: ±fraction(|u|)·v_max.
+    pub fn speed_target(&self, j: usize, u: f64, (pos, neg): (f64, f64)) -> f64 {
+        let u = u.clamp(-1.0, 1.0);
+        let scaled = self.valve(j, u > 0.0).fraction(u.abs());
+        if scaled == 0.0 {
+            return 0.0;
+        }
+        if u > 0.0 { scaled * pos } else { -scaled * neg }
+    }
+
     /// The same actuator with the effects beyond the first-order model neutral (linear valve,
     /// unlimited pump, no load dependence): the model class `identify` fits.
     pub fn first_order(&self) -> Self {
-        Self { valve_exponent: 1.0, pump_flow_l_min: 0.0, boom_load_factor: 0.0, ..self.clone() }
+        Self {
+            valve_exponent: 1.0,
+            pump_flow_l_min: 0.0,
+            boom_load_factor: 0.0,
+            valve_table: ValveTables::default(),
+            ..self.clone()
+        }
     }
 }
 
 impl Default for ActuatorParams {
     fn default() -> Self {
         Self {
-            deadband: 0.05,
-            dead_time_s: 0.15,
-            lag_s: 0.15,
+            deadband: PerJoint::One(0.05),
+            dead_time_s: PerJoint::One(0.15),
+            lag_s: PerJoint::One(0.15),
             swing_lag_s: 0.3,
             substeps: 10,
             valve_exponent: 1.0,
             pump_flow_l_min: 0.0,
             joint_flow_l_min: [200.0, 400.0, 420.0, 310.0],
             boom_load_factor: 0.0,
+            valve_table: ValveTables::default(),
         }
     }
 }
@@ -120,45 +179,38 @@ pub struct Hydraulics {
     range: [Option<(f64, f64)>; N_JOINTS],
     /// Lag factor α per joint.
     alpha: [f64; N_JOINTS],
-    deadband: f64,
-    /// Valve curve exponent k (`ActuatorParams::valve_exponent`).
-    valve_exponent: f64,
-    /// Pump supply and the joints' full-speed draws, L/min (0 supply: unlimited).
-    #[serde(default)]
-    pump_flow_l_min: f64,
-    #[serde(default)]
-    joint_flow_l_min: [f64; N_JOINTS],
-    /// β of `ActuatorParams::boom_load_factor`, and L_boom, L_arm for ρ, m.
-    #[serde(default)]
-    boom_load: (f64, f64, f64),
+    /// The valves, the pump and the load dependence (`[actuator]`).
+    act: ActuatorParams,
+    /// L_boom, L_arm for the load dependence's ρ, m.
+    links: (f64, f64),
     /// Sub-step h, s.
     h: f64,
-    /// Delay line of speed targets, one slot per sub-step; `head` is the oldest.
+    /// Delay line of speed targets, one slot per sub-step of the longest dead time; `head`
+    /// is the oldest. Joint j reads the target of `lag_slots[j]` sub-steps ago.
     delay: Vec<[f64; N_JOINTS]>,
     head: usize,
+    lag_slots: [usize; N_JOINTS],
 }
 
 impl Hydraulics {
     /// `control_dt_s` is split into `act.substeps` sub-steps.
     pub fn new(exc: &ExcavatorParams, act: &ActuatorParams, control_dt_s: f64) -> Self {
         let h = control_dt_s / act.substeps as f64;
-        let lag = |j: usize| if j == 0 { act.swing_lag_s } else { act.lag_s };
-        let alpha = std::array::from_fn(|j| if lag(j) > 0.0 { 1.0 - (-h / lag(j)).exp() } else { 1.0 });
-        let n_delay = (act.dead_time_s / h).round() as usize;
+        let alpha = std::array::from_fn(|j| if act.lag(j) > 0.0 { 1.0 - (-h / act.lag(j)).exp() } else { 1.0 });
+        let lag_slots = std::array::from_fn(|j| (act.dead_time(j) / h).round() as usize);
+        let n_delay = lag_slots.iter().copied().max().unwrap_or(0);
         Self {
             q: [0.0; N_JOINTS],
             v: [0.0; N_JOINTS],
             v_max: std::array::from_fn(|j| exc.speed_limits(j)),
             range: std::array::from_fn(|j| exc.joint_range(j)),
             alpha,
-            deadband: act.deadband,
-            valve_exponent: act.valve_exponent,
-            pump_flow_l_min: act.pump_flow_l_min,
-            joint_flow_l_min: act.joint_flow_l_min,
-            boom_load: (act.boom_load_factor, exc.boom_m, exc.arm_m),
+            act: act.clone(),
+            links: (exc.boom_m, exc.arm_m),
             h,
             delay: vec![[0.0; N_JOINTS]; n_delay],
             head: 0,
+            lag_slots,
         }
     }
 
@@ -170,7 +222,7 @@ impl Hydraulics {
         if self.delay.len() as f64 > crate::limits::MAX_DELAY_SLOTS {
             return Some(format!("a dead-time line of {} slots", self.delay.len()));
         }
-        if self.head >= self.delay.len().max(1) {
+        if self.head >= self.delay.len().max(1) || self.lag_slots.iter().any(|&d| d > self.delay.len()) {
             return Some(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
         }
         let limits_ok = self.v_max.iter().all(|&(p, n)| p.is_finite() && n.is_finite() && p >= 0.0 && n >= 0.0);
@@ -178,12 +230,8 @@ impl Hydraulics {
         let params_ok = self.alpha.iter().all(|a| *a > 0.0 && *a <= 1.0)
             && self.h > 0.0
             && self.h.is_finite()
-            && (0.0..1.0).contains(&self.deadband)
-            && (0.25..=4.0).contains(&self.valve_exponent)
-            && self.pump_flow_l_min >= 0.0
-            && (self.pump_flow_l_min == 0.0 || self.joint_flow_l_min.iter().all(|q| *q > 0.0))
-            && (0.0..=0.9).contains(&self.boom_load.0)
-            && (self.boom_load.0 == 0.0 || (self.boom_load.1 > 0.0 && self.boom_load.2 > 0.0));
+            && self.act.check().is_ok()
+            && (self.act.boom_load_factor == 0.0 || (self.links.0 > 0.0 && self.links.1 > 0.0));
         if !(limits_ok && ranges_ok && params_ok) {
             return Some("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
         }
@@ -204,14 +252,7 @@ impl Hydraulics {
 
     /// Speed target v* of a command after deadband, valve curve and speed limit, rad/s.
     pub fn speed_target(&self, j: usize, u: f64) -> f64 {
-        let u = u.clamp(-1.0, 1.0);
-        let mag = u.abs();
-        if mag <= self.deadband {
-            return 0.0;
-        }
-        let scaled = valve_curve((mag - self.deadband) / (1.0 - self.deadband), self.valve_exponent);
-        let (pos, neg) = self.v_max[j];
-        if u > 0.0 { scaled * pos } else { -scaled * neg }
+        self.act.speed_target(j, u, self.v_max[j])
     }
 
     /// Advance one control period holding the commands `u` (normalised, clipped to [-1, 1]).
@@ -224,10 +265,22 @@ impl Hydraulics {
         let lo: [f64; N_JOINTS] = std::array::from_fn(|j| self.range[j].map_or(f64::NEG_INFINITY, |r| r.0));
         let hi: [f64; N_JOINTS] = std::array::from_fn(|j| self.range[j].map_or(f64::INFINITY, |r| r.1));
         for _ in 0..substeps {
-            let delayed = if self.delay.is_empty() {
+            let n = self.delay.len();
+            let delayed = if n == 0 {
                 target
             } else {
-                let out = std::mem::replace(&mut self.delay[self.head], target);
+                let out = if self.lag_slots == [n; N_JOINTS] {
+                    std::mem::replace(&mut self.delay[self.head], target)
+                } else {
+                    // slot (head - d) mod n holds the target of d sub-steps ago
+                    let at = |j: usize| match self.lag_slots[j] {
+                        0 => target[j],
+                        d => self.delay[(self.head + n - d) % n][j],
+                    };
+                    let out = std::array::from_fn(at);
+                    self.delay[self.head] = target;
+                    out
+                };
                 self.head += 1; // a wrap, not `%`: an integer division per sub-step showed in profiles
                 if self.head == self.delay.len() {
                     self.head = 0;
@@ -251,24 +304,24 @@ impl Hydraulics {
     /// The speed targets after the opt-in effects beyond the first-order model: the boom's
     /// load dependence, then the pump's flow shared among the joints. Neutral: unchanged.
     fn shared(&self, mut target: [f64; N_JOINTS]) -> [f64; N_JOINTS] {
-        let (beta, l_boom, l_arm) = self.boom_load;
+        let (beta, (l_boom, l_arm)) = (self.act.boom_load_factor, self.links);
         if beta != 0.0 {
             // ρ = (L_b cos θ_b + L_a cos(θ_b + θ_a)) / (L_b + L_a), the reach the moment grows with
             let reach = l_boom * self.q[1].cos() + l_arm * (self.q[1] + self.q[2]).cos();
             let rho = (reach / (l_boom + l_arm)).clamp(0.0, 1.0);
             target[1] *= if target[1] > 0.0 { 1.0 - beta * rho } else { 1.0 + beta * rho };
         }
-        if self.pump_flow_l_min > 0.0 {
+        if self.act.pump_flow_l_min > 0.0 {
             // Σ_j Q_j |v*_j| / v_max_j against the supply
             let draw: f64 = (0..N_JOINTS)
                 .map(|j| {
                     let (pos, neg) = self.v_max[j];
                     let full = if target[j] > 0.0 { pos } else { neg };
-                    if full > 0.0 { self.joint_flow_l_min[j] * target[j].abs() / full } else { 0.0 }
+                    if full > 0.0 { self.act.joint_flow_l_min[j] * target[j].abs() / full } else { 0.0 }
                 })
                 .sum();
-            if draw > self.pump_flow_l_min {
-                let share = self.pump_flow_l_min / draw;
+            if draw > self.act.pump_flow_l_min {
+                let share = self.act.pump_flow_l_min / draw;
                 target.iter_mut().for_each(|t| *t *= share);
             }
         }
@@ -279,17 +332,6 @@ impl Hydraulics {
     pub fn substep_s(&self) -> f64 {
         self.h
     }
-}
-
-/// The valve curve: a command's opening beyond the deadband, (|u| - δ)/(1 - δ) ∈ [0, 1], to
-/// its fraction of full speed, opening^k (k = 1 takes no power: the linear valve is exact).
-pub fn valve_curve(opening: f64, k: f64) -> f64 {
-    if k == 1.0 { opening } else { opening.powf(k) }
-}
-
-/// The opening that gives `speed_fraction` of full speed: the inverse of `valve_curve`.
-pub fn valve_opening(speed_fraction: f64, k: f64) -> f64 {
-    if k == 1.0 { speed_fraction } else { speed_fraction.powf(1.0 / k) }
 }
 
 #[cfg(test)]
@@ -329,8 +371,8 @@ mod tests {
     fn step_response_dead_time_then_first_order_lag() {
         let (mut h, act, exc) = setup();
         let sub = h.substep_s();
-        let n_dead = (act.dead_time_s / sub).round() as usize;
-        let n_tau = (act.lag_s / sub).round() as usize;
+        let n_dead = (act.dead_time(1) / sub).round() as usize;
+        let n_tau = (act.lag(1) / sub).round() as usize;
         let u = [0.0, 0.0, 1.0, 0.0];
         for _ in 0..n_dead {
             h.step(&u, 1);
@@ -363,9 +405,9 @@ mod tests {
     #[test]
     fn deadband_blocks_small_commands_and_full_command_gives_full_speed() {
         let (h, act, exc) = setup();
-        assert_eq!(h.speed_target(1, act.deadband * 0.99), 0.0);
-        assert_eq!(h.speed_target(1, -act.deadband), 0.0);
-        assert!(h.speed_target(1, act.deadband + 0.01) > 0.0);
+        assert_eq!(h.speed_target(1, act.deadband.of(1) * 0.99), 0.0);
+        assert_eq!(h.speed_target(1, -act.deadband.of(1)), 0.0);
+        assert!(h.speed_target(1, act.deadband.of(1) + 0.01) > 0.0);
         assert_eq!(h.speed_target(1, 1.0), exc.boom_raise_speed_rad_s);
         // boom lowers faster than it raises
         assert_eq!(h.speed_target(1, -1.0), -exc.boom_lower_speed_rad_s);
@@ -455,7 +497,7 @@ mod tests {
             }
             h.v
         };
-        let ramp = |u: f64| ((u - act.deadband) / (1.0 - act.deadband)).powi(2);
+        let ramp = |u: f64| ((u - act.deadband.of(1)) / (1.0 - act.deadband.of(1))).powi(2);
         let v = steady([0.5, 0.0, 0.5, 0.5]);
         assert!((v[0] - ramp(0.5) * exc.swing_speed_rad_s).abs() < 1e-5, "{v:?}");
         assert!((v[2] - ramp(0.5) * exc.arm_speed_rad_s).abs() < 1e-5, "{v:?}");
@@ -506,6 +548,78 @@ mod tests {
         }
     }
 
+    /// Per-joint dead times and lags: each joint starts to move after its own dead time and
+    /// reaches 63 % of its speed one own lag later; four equal values step bit for bit as one.
+    #[test]
+    fn per_joint_dead_times_and_lags_act_on_their_own_joint() {
+        let exc = ExcavatorParams::default();
+        let act = ActuatorParams {
+            dead_time_s: PerJoint::Four([0.1, 0.2, 0.05, 0.3]),
+            lag_s: PerJoint::Four([0.3, 0.25, 0.15, 0.05]),
+            ..Default::default()
+        };
+        let mut h = Hydraulics::new(&exc, &act, DT);
+        h.reset([0.0, 0.0, -1.5, 0.0]);
+        let sub = h.substep_s();
+        let mut moved = [None; N_JOINTS];
+        for k in 1..=400 {
+            h.step(&[1.0; N_JOINTS], 1);
+            for j in 0..N_JOINTS {
+                if moved[j].is_none() && h.v[j] != 0.0 {
+                    moved[j] = Some(k);
+                }
+                let n_dead = (act.dead_time(j) / sub).round() as usize;
+                if k == n_dead + (act.lag(j) / sub).round() as usize {
+                    let frac = h.v[j] / exc.speed_limits(j).0;
+                    assert!((frac - (1.0 - (-1.0f64).exp())).abs() < 1e-9, "joint {j}: {frac}");
+                }
+            }
+        }
+        for j in 0..N_JOINTS {
+            assert_eq!(moved[j], Some((act.dead_time(j) / sub).round() as usize + 1), "joint {j}");
+        }
+        let one = ActuatorParams::default();
+        let four = ActuatorParams {
+            dead_time_s: PerJoint::Four([one.dead_time(0); 4]),
+            deadband: PerJoint::Four([0.05; 4]),
+            lag_s: PerJoint::Four(std::array::from_fn(|j| one.lag(j))),
+            ..one.clone()
+        };
+        let (mut a, mut b) = (Hydraulics::new(&exc, &one, DT), Hydraulics::new(&exc, &four, DT));
+        for k in 0..300 {
+            let u = std::array::from_fn(|j| ((k * (j + 1)) as f64 * 0.07).sin());
+            a.step(&u, 10);
+            b.step(&u, 10);
+            assert_eq!((a.q, a.v), (b.q, b.v));
+        }
+    }
+
+    /// A measured valve curve per joint and direction sets the steady speeds, linear between
+    /// its points; the other joints keep the power law.
+    #[test]
+    fn a_valve_table_sets_the_steady_speeds() {
+        let exc = ExcavatorParams::default();
+        let pos = vec![[0.38, 0.0], [0.5, 0.4], [0.75, 1.0], [1.0, 1.0]];
+        let neg = vec![[0.3, 0.0], [1.0, 1.0]];
+        // no dead time, no lag: the speed is the target at once
+        let mut act =
+            ActuatorParams { dead_time_s: 0.0.into(), lag_s: 0.0.into(), swing_lag_s: 0.0, ..Default::default() };
+        act.valve_table.arm = Some(super::super::valve::DirTables { pos, neg });
+        let steady = |u: f64| {
+            let mut h = Hydraulics::new(&exc, &act, DT);
+            h.reset([0.0, 0.0, -1.5, 0.0]);
+            h.step(&[u, 0.0, u, 0.0], 10);
+            (h.v[0], h.v[2])
+        };
+        let v = exc.arm_speed_rad_s;
+        assert_eq!(steady(0.35).1, 0.0, "within the table's deadband");
+        assert!((steady(0.44).1 - 0.2 * v).abs() < 1e-6);
+        assert!((steady(0.9).1 - v).abs() < 1e-6, "saturated beyond 0.75");
+        assert!((steady(-0.65).1 + 0.5 * v).abs() < 1e-6);
+        let (swing, _) = steady(0.5);
+        assert!((swing - (0.45 / 0.95) * exc.swing_speed_rad_s).abs() < 1e-6, "the power law: {swing}");
+    }
+
     /// Flow sharing: one joint at full speed draws less than the pump gives and moves as with
     /// no limit; boom and arm together draw 820 of 500 L/min and both move at 500/820 of
     /// their unlimited speeds all along the response (the lag is linear).
@@ -539,7 +653,8 @@ mod tests {
     #[test]
     fn boom_speed_depends_on_the_reach() {
         let exc = ExcavatorParams::default();
-        let act = ActuatorParams { boom_load_factor: 0.2, dead_time_s: 0.0, lag_s: 0.0, ..Default::default() };
+        let act =
+            ActuatorParams { boom_load_factor: 0.2, dead_time_s: 0.0.into(), lag_s: 0.0.into(), ..Default::default() };
         let first_speed = |q: [f64; N_JOINTS], u: f64| {
             let mut h = Hydraulics::new(&exc, &act, DT);
             h.reset(q);

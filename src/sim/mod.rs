@@ -4,11 +4,15 @@
 pub mod actuator;
 pub mod excavator;
 pub mod kinematics;
+pub mod machine;
 pub mod randomize;
 pub mod sensor;
+pub mod valve;
 
 pub use actuator::ActuatorParams;
 pub use excavator::Excavator;
 pub use kinematics::{ExcavatorParams, N_JOINTS, Pose};
+pub use machine::Machine;
 pub use randomize::RandomizeParams;
 pub use sensor::{Reading, SensorParams, Sensors};
+pub use valve::PerJoint;

@@ -82,10 +82,10 @@ impl RandomizeParams {
         // of a config without it
         let fb = draw(self.deadband_factor);
         let a = ActuatorParams {
-            dead_time_s: act.dead_time_s * fd,
-            lag_s: act.lag_s * fg,
+            dead_time_s: act.dead_time_s.scaled(fd),
+            lag_s: act.lag_s.scaled(fg),
             swing_lag_s: act.swing_lag_s * fg,
-            deadband: act.deadband * fb,
+            deadband: act.deadband.scaled(fb),
             ..act.clone()
         };
         (e, a)
@@ -108,14 +108,18 @@ mod tests {
             let (e, a) = r.sample(&exc, &act, &mut rng);
             let f = e.boom_m / exc.boom_m;
             assert!((0.95..=1.05).contains(&f) && ((e.arm_m / exc.arm_m) - f).abs() < 1e-12);
-            let d = a.dead_time_s / act.dead_time_s;
+            let d = a.dead_time(1) / act.dead_time(1);
             (lo, hi) = (lo.min(d), hi.max(d));
-            assert_eq!(a.lag_s, act.lag_s);
+            assert_eq!(a.lag(1), act.lag(1));
         }
         assert!(lo < 1.05 && hi > 1.95, "{lo} {hi}");
         let r = RandomizeParams { deadband_factor: [1.0, 2.0], ..Default::default() };
         let (_, a) = r.sample(&exc, &act, &mut rng);
-        assert!(a.deadband > act.deadband && a.deadband <= 2.0 * act.deadband && a.lag_s == act.lag_s);
+        assert!(
+            a.deadband.of(1) > act.deadband.of(1)
+                && a.deadband.of(1) <= 2.0 * act.deadband.of(1)
+                && a.lag(1) == act.lag(1)
+        );
         assert!(RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.invalid().is_some());
     }
 }

@@ -10,12 +10,15 @@ pub const POLICY: &str = "excavator-rl/policy-v2";
 /// config translated by `policy::migrate_v1`.
 pub const POLICY_V1: &str = "excavator-rl/policy-v1";
 /// The `format` metadata of a training checkpoint.
-pub const CHECKPOINT: &str = "excavator-rl/checkpoint-v3";
+pub const CHECKPOINT: &str = "excavator-rl/checkpoint-v4";
 /// Checkpoints of the first format: their config is translated as a v1 policy's.
 pub const CHECKPOINT_V1: &str = "excavator-rl/checkpoint-v1";
 /// Checkpoints whose learner state (the batch drawn ahead, the sampling RNG inside the
 /// agent's state) was saved another way.
 pub const CHECKPOINT_V2: &str = "excavator-rl/checkpoint-v2";
+/// Checkpoints whose environment held the assumed machine in parts (geometry, deadband and
+/// valve exponent apart).
+pub const CHECKPOINT_V3: &str = "excavator-rl/checkpoint-v3";
 /// Earlier checkpoint formats: their state does not map onto today's components, so they
 /// cannot be resumed; their actor still loads for eval.
-pub const EARLIER_CHECKPOINTS: [&str; 2] = [CHECKPOINT_V1, CHECKPOINT_V2];
+pub const EARLIER_CHECKPOINTS: [&str; 3] = [CHECKPOINT_V1, CHECKPOINT_V2, CHECKPOINT_V3];

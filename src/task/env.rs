@@ -9,10 +9,8 @@ use super::targets::Target;
 use super::terms::TermErrors;
 use crate::error::Error;
 use crate::rl::env::{Env, Step};
-use crate::sim::actuator::{valve_curve, valve_opening};
-use crate::sim::{
-    ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors,
-};
+use crate::sim::actuator::Valve;
+use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -34,11 +32,9 @@ type Ahead = (Target, VecDeque<(Vector3<f64>, Vector3<f64>)>);
 #[derive(Clone, Serialize, Deserialize)]
 struct Residual {
     reference: Reference,
-    /// The machine it is designed on now (the assumed one, or a training episode's draw with
-    /// `ResidualModel::Episode`), the assumed one, and the sensor delay it assumes, steps.
-    model: Excavator,
-    assumed: Excavator,
-    delay_steps: usize,
+    /// The machine it is designed on now: the assumed one, or a training episode's draw with
+    /// `ResidualModel::Episode` (with the assumed one's sensors).
+    model: Machine,
     /// The path points it reads for the next step.
     plan: Plan,
     /// a_ref, actor units, for the next step.
@@ -51,20 +47,15 @@ pub struct ExcavatorEnv {
     pub params: EnvParams,
     pub reward: RewardParams,
     machine: Excavator,
-    /// What the observation reads of the machine (`[sensor]`).
-    #[serde(default)]
+    /// What the observation reads of the machine (`nominal.sensor`).
     sensors: Sensors,
     /// The configured machine; training episodes may draw variants of it (`randomize`).
-    nominal: (ExcavatorParams, ActuatorParams),
+    nominal: Machine,
     randomize: RandomizeParams,
-    /// What the controller side assumes of the machine when it is not the configured one
-    /// (`set_assumed`: a policy evaluated on another machine than it was trained for): the
-    /// geometry of the `joint_target` feature's IK and the deadband the action map inverts.
-    /// None: the configured machine's, never a randomised episode's variant.
-    assumed: Option<(ExcavatorParams, f64)>,
-    /// The assumed machine's valve exponent k (`set_assumed`; None: the configured one's).
-    #[serde(default)]
-    assumed_valve_exponent: Option<f64>,
+    /// The machine the controller side assumes (`assume`; the configured one unless told,
+    /// never a randomised episode's variant): the geometry of the IK view, the valve curve the
+    /// action map inverts, and all of it for the residual's reference.
+    assumed: Machine,
     target: Target,
     /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
     /// target, and the states between (the target's next ones, oldest first); the target
@@ -96,25 +87,23 @@ pub struct ExcavatorEnv {
 }
 
 impl ExcavatorEnv {
-    pub fn new(exc: ExcavatorParams, act: ActuatorParams, params: EnvParams, reward: RewardParams) -> Self {
-        let machine = Excavator::new(exc.clone(), act.clone(), params.control_dt_s);
+    /// The env on `plant`, read through its sensors, its controller side assuming it.
+    pub fn new(plant: Machine, params: EnvParams, reward: RewardParams) -> Self {
+        let machine = plant.plant(params.control_dt_s);
         let target = Target::at(machine.pose().tip);
         let n_past = if params.obs.has(FeatureId::PAST_COMMANDS) { params.obs.past_commands } else { 0 };
         let residual = params.residual.then(|| Residual {
             reference: Reference::new(reference::GAIN_PER_S),
-            model: machine.clone(),
-            assumed: machine.clone(),
-            delay_steps: 0,
-            plan: [target.pos; 4],
+            model: plant.clone(),
+            plan: [[target.pos; 2]; N_JOINTS],
             action: [0.0; N_JOINTS],
         });
         Self {
             params,
             machine,
-            sensors: Sensors::default(),
-            assumed: None,
-            assumed_valve_exponent: None,
-            nominal: (exc, act),
+            sensors: Sensors::new(plant.sensor.clone()),
+            assumed: plant.clone(),
+            nominal: plant,
             randomize: RandomizeParams::default(),
             ahead: None,
             preview: target.pos,
@@ -140,16 +129,6 @@ impl ExcavatorEnv {
         self
     }
 
-    /// Read the machine through these sensors (noise, delay) instead of exactly; the
-    /// residual's reference assumes their delay.
-    pub fn with_sensors(mut self, s: SensorParams) -> Self {
-        if let Some(r) = &mut self.residual {
-            r.delay_steps = s.delay_steps(self.params.control_dt_s);
-        }
-        self.sensors = Sensors::new(s);
-        self
-    }
-
     /// The residual's reference with position gain K (1/s) instead of the default.
     pub fn with_reference_gain(mut self, gain_per_s: f64) -> Self {
         if let Some(r) = &mut self.residual {
@@ -158,19 +137,18 @@ impl ExcavatorEnv {
         self
     }
 
-    /// The machine the controller side assumes (default: the configured one): the geometry
-    /// of the IK view, the deadband of the action map, and all of it (with the sensor delay)
-    /// for the residual's reference.
-    pub fn set_assumed(&mut self, exc: ExcavatorParams, act: ActuatorParams, sensors: &SensorParams) {
-        let dt = self.params.control_dt_s;
+    /// The machine the controller side assumes from now on (default: the configured one).
+    pub fn assume(&mut self, m: Machine) {
         if let Some(r) = &mut self.residual {
-            r.model = Excavator::new(exc.clone(), act.clone(), dt);
-            r.assumed = r.model.clone();
-            r.delay_steps = sensors.delay_steps(dt);
+            r.model = m.clone();
         }
-        self.assumed = Some((exc, act.deadband));
-        self.assumed_valve_exponent = Some(act.valve_exponent);
+        self.assumed = m;
         self.ik.clear();
+    }
+
+    /// The machine the controller side assumes (`assume`).
+    pub fn assumed(&self) -> &Machine {
+        &self.assumed
     }
 
     pub fn machine(&self) -> &Excavator {
@@ -199,7 +177,7 @@ impl ExcavatorEnv {
     pub fn reset_to(&mut self, q: [f64; N_JOINTS], target: Vector3<f64>, obs: &mut [f32]) {
         if !self.randomize.is_off() {
             // evaluation always runs on the configured machine
-            self.machine = Excavator::new(self.nominal.0.clone(), self.nominal.1.clone(), self.params.control_dt_s);
+            self.machine = self.nominal.plant(self.params.control_dt_s);
         }
         self.machine.reset(q);
         self.sensors.reset(&self.machine, 0);
@@ -210,8 +188,8 @@ impl ExcavatorEnv {
         self.update_terms();
         if let Some(r) = &mut self.residual {
             r.reference.reset();
-            r.model = r.assumed.clone();
-            r.plan = [target; 4];
+            r.model = self.assumed.clone();
+            r.plan = [[target; 2]; N_JOINTS];
         }
         self.update_reference();
         self.observe(obs);
@@ -232,7 +210,9 @@ impl ExcavatorEnv {
     /// as the residual's reference reads the path.
     fn ahead_steps(&self) -> usize {
         let dt = self.params.control_dt_s;
-        let reads = |r: &Residual| (reference::plan_times(&r.model).into_iter().fold(0.0, f64::max) / dt).ceil();
+        let reads = |r: &Residual| {
+            (reference::plan_times(&r.model, dt).as_flattened().iter().copied().fold(0.0, f64::max) / dt).ceil()
+        };
         self.residual.as_ref().map_or(0, |r| reads(r) as usize + 1).max(self.preview_steps())
     }
 
@@ -241,7 +221,7 @@ impl ExcavatorEnv {
     pub fn set_ahead(&mut self, path: &dyn Fn(f64) -> Vector3<f64>) {
         self.preview = path(self.preview_steps() as f64 * self.params.control_dt_s);
         if let Some(r) = &mut self.residual {
-            r.plan = reference::plan_times(&r.model).map(path);
+            r.plan = reference::plan_times(&r.model, self.params.control_dt_s).map(|t| t.map(path));
         }
     }
 
@@ -275,10 +255,12 @@ impl ExcavatorEnv {
             let dt = self.params.control_dt_s;
             // P̂ at i steps ahead: the target (i = 0), then the queue; linear between steps
             let at = |i: usize| if i == 0 { self.target.pos } else { queue[(i - 1).min(queue.len() - 1)].0 };
-            r.plan = reference::plan_times(&r.model).map(|s| {
-                let k = s / dt;
-                let (i, f) = (k.floor() as usize, k - k.floor());
-                at(i) * (1.0 - f) + at(i + 1) * f
+            r.plan = reference::plan_times(&r.model, dt).map(|t| {
+                t.map(|s| {
+                    let k = s / dt;
+                    let (i, f) = (k.floor() as usize, k - k.floor());
+                    at(i) * (1.0 - f) + at(i + 1) * f
+                })
             });
         }
     }
@@ -309,7 +291,7 @@ impl ExcavatorEnv {
         }
         let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
         if let Some(r) = &mut self.residual {
-            r.reference.push(&r.model, r.delay_steps, &u);
+            r.reference.push(&r.model, self.params.control_dt_s, &u);
         }
         self.machine.step(&u);
         self.steps += 1;
@@ -318,7 +300,7 @@ impl ExcavatorEnv {
     /// a_ref of the next step, from the reading and the plan (`env.residual`).
     fn update_reference(&mut self) {
         let Some(r) = &self.residual else { return };
-        let u = r.reference.commands(&r.model, self.sensors.read(), &r.plan);
+        let u = r.reference.commands(&r.model, self.params.control_dt_s, self.sensors.read(), &r.plan);
         // as f32, as the observation shows it: `act` adds the same a_ref
         let a = std::array::from_fn(|j| self.action_for_command(j, u[j]) as f32 as f64);
         self.residual.as_mut().expect("checked above").action = a;
@@ -372,28 +354,26 @@ impl ExcavatorEnv {
         self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
 
-    /// Deadband δ and valve exponent k the action map inverts (0 and 1 without
-    /// `deadband_compensation`): the assumed machine's, else the configured one's, never a
+    /// The valve curve the action map inverts for joint `j` in the direction of `positive`
+    /// (the linear one without `deadband_compensation`): the assumed machine's, never a
     /// randomised episode's variant.
-    fn compensated_valve(&self) -> (f64, f64) {
+    fn compensated_valve(&self, j: usize, positive: bool) -> Valve<'_> {
         if !self.params.deadband_compensation {
-            return (0.0, 1.0);
+            return Valve::Power { deadband: 0.0, k: 1.0 };
         }
-        let k = self.assumed_valve_exponent.unwrap_or(self.nominal.1.valve_exponent);
-        (self.assumed.as_ref().map_or(self.nominal.1.deadband, |a| a.1), k)
+        self.assumed.actuator.valve(j, positive)
     }
 
-    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: u = sign(a)(δ + (1 - δ)(|a|·scale_j)^(1/k)),
-    /// so the speed is |a|·scale_j of full speed through the valve curve ((|u| - δ)/(1 - δ))^k.
+    /// Valve command of joint `j` for action `a` ∈ [-1, 1]: the |u| whose valve fraction is
+    /// |a|·scale_j (power law: δ + (1 - δ)(|a|·scale_j)^(1/k)), so speed is proportional to a.
     pub fn command_for_action(&self, j: usize, a: f64) -> f64 {
-        let ((db, k), a) = (self.compensated_valve(), a * self.params.action_scale[j]);
-        if a == 0.0 { 0.0 } else { a.signum() * (db + (1.0 - db) * valve_opening(a.abs(), k)) }
+        let a = a * self.params.action_scale[j];
+        if a == 0.0 { 0.0 } else { a.signum() * self.compensated_valve(j, a > 0.0).command(a.abs()) }
     }
 
     /// The action that gives valve command `u` (the inverse map, saturating at ±1).
     pub fn action_for_command(&self, j: usize, u: f64) -> f64 {
-        let (db, k) = self.compensated_valve();
-        let mag = valve_curve(((u.abs() - db) / (1.0 - db)).max(0.0), k) / self.params.action_scale[j];
+        let mag = self.compensated_valve(j, u > 0.0).fraction(u.abs()) / self.params.action_scale[j];
         (u.signum() * mag).clamp(-1.0, 1.0)
     }
 
@@ -409,7 +389,7 @@ impl ExcavatorEnv {
             action: &self.action,
             reference: &self.reference_action(),
             past: &self.past,
-            model: self.assumed.as_ref().map_or(&self.nominal.0, |a| &a.0),
+            model: &self.assumed.excavator,
             ik: &self.ik,
         };
         self.params.obs.write(&view, obs);
@@ -428,11 +408,11 @@ impl Env for ExcavatorEnv {
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         if !self.randomize.is_off() {
-            let (e, a) = self.randomize.sample(&self.nominal.0, &self.nominal.1, &mut self.rng);
+            let (e, a) = self.randomize.sample(&self.nominal.excavator, &self.nominal.actuator, &mut self.rng);
             self.machine = Excavator::new(e, a, self.params.control_dt_s);
             if let (Some(r), ResidualModel::Episode) = (&mut self.residual, self.params.residual_model) {
-                let m = &self.machine;
-                r.model = Excavator::new(m.params.clone(), m.actuator.first_order(), self.params.control_dt_s);
+                let (m, sensor) = (&self.machine, self.assumed.sensor.clone());
+                r.model = Machine { excavator: m.params.clone(), actuator: m.actuator.first_order(), sensor };
             }
         }
         // the region is validated reachable for the nominal and the extreme machines; a
@@ -514,10 +494,6 @@ impl State for ExcavatorEnv {
             return Err(f.content_err(format!("the saved machine state is inconsistent: {why}")));
         }
         *self = saved;
-        if self.sensors.is_empty() {
-            // a checkpoint of before the sensors: they read the exact state
-            self.sensors.reset(&self.machine, 0);
-        }
         Ok(())
     }
 }

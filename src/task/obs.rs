@@ -410,7 +410,7 @@ pub struct LayoutEntry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::ActuatorParams;
+    use crate::sim::Machine;
     use crate::task::env::{ExcavatorEnv, with_features};
     use crate::task::reward::RewardParams;
 
@@ -418,7 +418,7 @@ mod tests {
 
     fn env(names: &[&str]) -> ExcavatorEnv {
         let p = with_features(&[&TABLE_I[..], names].concat());
-        ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default())
+        ExcavatorEnv::new(Machine::default(), p, RewardParams::default())
     }
 
     /// Every feature written alone equals its slice of the observation with all of them, at
@@ -428,8 +428,7 @@ mod tests {
         let all: Vec<&str> = FEATURES.iter().map(|f| f.name).collect();
         let mut p = with_features(&all);
         p.residual = true;
-        let mut e =
-            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default());
+        let mut e = ExcavatorEnv::new(Machine::default(), p, RewardParams::default());
         let p = e.params.obs.clone();
         let layout = p.layout();
         assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
@@ -515,11 +514,11 @@ mod tests {
         assert!(obs[17..25].iter().all(|v| v.abs() < 1e-6), "on the target, at rest: {:?}", &obs[17..25]);
         // an IK that assumes another geometry sees an error where there is none
         let mut e2 = e.clone();
-        e2.set_assumed(
-            ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() },
-            e.machine().actuator.clone(),
-            &Default::default(),
-        );
+        e2.assume(Machine {
+            excavator: ExcavatorParams { boom_m: exc.boom_m * 1.1, ..exc.clone() },
+            actuator: e.machine().actuator.clone(),
+            ..Default::default()
+        });
         e2.reset_to(q, target, &mut obs);
         assert!(obs[18].abs() > 0.1, "boom error {}", obs[18]);
         // the boom 5 mrad low and the target moving at 0.3 m/s along -y

@@ -1,12 +1,13 @@
 //! Tests of `task::env`.
 
 use super::*;
+use crate::sim::{ActuatorParams, ExcavatorParams};
 use crate::task::region::WorkRegion;
 
 const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
 
 fn env(params: EnvParams) -> ExcavatorEnv {
-    ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), params, RewardParams::default())
+    ExcavatorEnv::new(Machine::default(), params, RewardParams::default())
 }
 
 /// `reset_to` a fixed pose and target, both returned (to drive and reset again with).
@@ -74,10 +75,13 @@ fn deadband_compensation_makes_speed_proportional_to_the_action() {
     // through a progressive valve the map inverts its curve too: the configured machine's,
     // or the assumed one's
     let curved = ActuatorParams { valve_exponent: 1.6, ..Default::default() };
-    let on_curved =
-        ExcavatorEnv::new(ExcavatorParams::default(), curved.clone(), params.clone(), RewardParams::default());
+    let on_curved = ExcavatorEnv::new(
+        Machine { actuator: curved.clone(), ..Default::default() },
+        params.clone(),
+        RewardParams::default(),
+    );
     let mut assuming = env(params.clone());
-    assuming.set_assumed(ExcavatorParams::default(), curved.clone(), &Default::default());
+    assuming.assume(Machine { excavator: ExcavatorParams::default(), actuator: curved.clone(), ..Default::default() });
     let valve = Excavator::new(ExcavatorParams::default(), curved, 0.05);
     for e in [&on_curved, &assuming] {
         for a in [-0.7, -0.01, 0.01, 0.3] {
@@ -92,8 +96,7 @@ fn deadband_compensation_makes_speed_proportional_to_the_action() {
 fn reward_terms_sum_to_the_reward() {
     for (kind, n) in [(reward::RewardKind::Independent, 4), (reward::RewardKind::Euclidean, 2)] {
         let reward = RewardParams { kind, c1: 0.7, c2: 1.3, action_cost: 0.5, ..Default::default() };
-        let mut e =
-            ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), EnvParams::default(), reward);
+        let mut e = ExcavatorEnv::new(Machine::default(), EnvParams::default(), reward);
         let mut obs = vec![0.0f32; 17];
         e.reset(4, &mut obs);
         assert_eq!(e.reward_terms().len(), n, "{kind:?}: fixed from the start");
@@ -190,7 +193,7 @@ fn region_corners_are_reachable() {
 fn the_preview_is_where_the_target_goes() {
     let mut p = with_features(&["tip", "target", "target_preview"]);
     p.targets.static_prob = 0.0; // moving segments: the preview differs from the target
-    let mut e = ExcavatorEnv::new(ExcavatorParams::default(), ActuatorParams::default(), p, RewardParams::default());
+    let mut e = ExcavatorEnv::new(Machine::default(), p, RewardParams::default());
     let n = e.preview_steps();
     assert_eq!(n, 9, "0.45 s at 0.05 s");
     let mut obs = vec![0.0f32; e.obs_dim()];
@@ -241,9 +244,11 @@ fn the_residual_reference_reads_the_targets_ahead_and_adds_to_the_action() {
             assert_eq!(e.target.pos, previews[k - 8], "the preview is still 9 steps ahead");
         }
     }
-    // targets[i] is the target i + 1 steps after plans[0] was made; plan times 0.45, 0.5, 0.3, 0.35 s
+    // targets[i] is the target i + 1 steps after plans[0] was made; plan times 0.45, 0.5 s for
+    // the swing, 0.3, 0.35 s for the others
     for (k, plan) in plans.iter().enumerate().take(150) {
-        for (point, steps) in plan.iter().zip([9, 10, 6, 7]) {
+        let points = [plan[0][0], plan[0][1], plan[1][0], plan[1][1], plan[3][0], plan[3][1]];
+        for (point, steps) in points.iter().zip([9, 10, 6, 7, 6, 7]) {
             assert!((point - targets[k + steps - 1]).norm() < 1e-9, "step {k}");
         }
     }
@@ -255,8 +260,14 @@ fn the_residual_reference_reads_the_targets_ahead_and_adds_to_the_action() {
 fn delayed_sensors_show_the_past_state_and_leave_the_reward_true() {
     let p = with_features(&[&TABLE_I[..], &["tip_error", "term_errors", "joint_speeds"]].concat());
     let n = p.obs.obs_dim();
-    let (mut ideal, mut late) =
-        (env(p.clone()), env(p).with_sensors(SensorParams { delay_s: 0.1, ..Default::default() }));
+    let (mut ideal, mut late) = (
+        env(p.clone()),
+        ExcavatorEnv::new(
+            Machine { sensor: SensorParams { delay_s: 0.1, ..Default::default() }, ..Default::default() },
+            p,
+            RewardParams::default(),
+        ),
+    );
     let (mut o1, mut o2) = (vec![0.0f32; n], vec![0.0f32; n]);
     let (_, tgt) = at_rest(&mut ideal, &mut o1);
     at_rest(&mut late, &mut o2);
@@ -290,7 +301,7 @@ fn sensors_and_the_residual_resume_mid_episode_exactly() {
     let sensors = SensorParams { joint_noise_rad: 0.002, tip_noise_m: 0.01, delay_s: 0.1 };
     let mut p = with_features(&[&TABLE_I[..], &["tip_error", "reference_action"]].concat());
     p.residual = true;
-    let mut e = env(p).with_sensors(sensors);
+    let mut e = ExcavatorEnv::new(Machine { sensor: sensors, ..Default::default() }, p, RewardParams::default());
     let mut obs = vec![0.0f32; 24];
     e.reset(3, &mut obs);
     let a = |k: usize| [(k as f32 * 0.2).sin(), 0.4, -0.3, 0.2];
@@ -318,22 +329,23 @@ fn an_episode_reference_is_designed_on_the_drawn_machine() {
     for seed in 0..3 {
         e.reset(seed, &mut obs);
         let m = &e.residual.as_ref().unwrap().model;
-        assert_eq!((&m.params, &m.actuator), (&e.machine().params, &e.machine().actuator));
-        assert!(m.actuator.dead_time_s >= 0.15 * 1.5, "a drawn machine");
-        assert_eq!(e.ahead_steps(), ((m.actuator.dead_time_s + 0.3 + 0.05) / 0.05).ceil() as usize + 1);
+        assert_eq!((&m.excavator, &m.actuator), (&e.machine().params, &e.machine().actuator));
+        assert!(m.actuator.dead_time(1) >= 0.15 * 1.5, "a drawn machine");
+        assert_eq!(e.ahead_steps(), ((m.actuator.dead_time(1) + 0.3 + 0.05) / 0.05).ceil() as usize + 1);
     }
     at_rest(&mut e, &mut obs);
     let m = &e.residual.as_ref().unwrap().model;
-    assert_eq!((&m.params, &m.actuator), (&ExcavatorParams::default(), &ActuatorParams::default()));
+    assert_eq!((&m.excavator, &m.actuator), (&ExcavatorParams::default(), &ActuatorParams::default()));
     // on a machine beyond the first-order model the reference gets its first-order part
     let heavy =
         ActuatorParams { valve_exponent: 1.6, pump_flow_l_min: 430.0, boom_load_factor: 0.2, ..Default::default() };
     let mut p = e.params.clone();
     p.residual_model = ResidualModel::Episode;
     let mut e =
-        ExcavatorEnv::new(ExcavatorParams::default(), heavy.clone(), p, RewardParams::default()).with_randomize(r);
+        ExcavatorEnv::new(Machine { actuator: heavy.clone(), ..Default::default() }, p, RewardParams::default())
+            .with_randomize(r);
     e.reset(5, &mut obs);
     let (m, drawn) = (&e.residual.as_ref().unwrap().model.actuator, &e.machine().actuator);
     assert_eq!((m.valve_exponent, m.pump_flow_l_min, m.boom_load_factor), (1.0, 0.0, 0.0));
-    assert_eq!((m.dead_time_s, drawn.valve_exponent), (drawn.dead_time_s, 1.6));
+    assert_eq!((m.dead_time(1), drawn.valve_exponent), (drawn.dead_time(1), 1.6));
 }
