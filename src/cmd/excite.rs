@@ -7,8 +7,7 @@ use excavator_rl::ident::excite;
 use std::path::Path;
 
 pub fn excite(config: &Path, sets: &[String], seed: u64, out: &Path) -> Result<(), Error> {
-    let why = excavator_rl::files::unwritable_output(out, &[config], &excavator_rl::run::RUN_FILES);
-    why.map_or(Ok(()), |w| Err(Error::Input(format!("--out {w}"))))?;
+    super::check_output(out, &[config])?;
     let cfg = Config::load(config)?.with_overrides(sets)?;
     let dt = cfg.env.control_dt_s;
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);

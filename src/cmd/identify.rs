@@ -8,8 +8,7 @@ use std::path::Path;
 
 pub fn identify(log_path: &Path, out: &Path, sensor_delay_s: f64, format: Format) -> Result<(), Error> {
     let file = log_path.display().to_string();
-    let why = excavator_rl::files::unwritable_output(out, &[log_path], &excavator_rl::run::RUN_FILES);
-    why.map_or(Ok(()), |w| Err(Error::Input(format!("--out {w}"))))?;
+    super::check_output(out, &[log_path])?;
     let log = Log::load(log_path)?;
     let report = ident::identify(&file, &log, sensor_delay_s)?;
     let name = log_path.file_name().map_or(file.clone(), |n| n.to_string_lossy().into_owned());

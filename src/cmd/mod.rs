@@ -87,3 +87,10 @@ pub fn json_rows(width: usize, what: &str, mut f: impl FnMut(usize, &[f32]) -> R
     }
     Ok(())
 }
+
+/// Refuse an `--out` file that is not a regular file, read-only, one of the command's
+/// `inputs` or a run directory's file (`files::unwritable_output`), before any work.
+pub fn check_output(out: &std::path::Path, inputs: &[&std::path::Path]) -> Result<(), Error> {
+    let why = excavator_rl::files::unwritable_output(out, inputs, &excavator_rl::run::RUN_FILES);
+    why.map_or(Ok(()), |w| Err(Error::Input(format!("--out {w}"))))
+}

@@ -9,8 +9,7 @@ use std::path::Path;
 
 pub fn replay(machine: &Path, log_path: &Path, out: Option<&Path>, format: Format) -> Result<(), Error> {
     if let Some(o) = out {
-        let why = excavator_rl::files::unwritable_output(o, &[log_path, machine], &excavator_rl::run::RUN_FILES);
-        why.map_or(Ok(()), |w| Err(Error::Input(format!("--out {w}"))))?;
+        super::check_output(o, &[log_path, machine])?;
     }
     let m = Config::load(machine)?.machine();
     let log = Log::load(log_path)?;

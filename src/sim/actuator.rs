@@ -63,12 +63,12 @@ pub struct ActuatorParams {
 impl ActuatorParams {
     /// The `[actuator]` section's own checks.
     pub fn check(&self) -> Result<(), Bad> {
-        self.deadband.check("actuator.deadband", |d| {
+        self.deadband.check(|d| {
             let why = format!("must be in [0, 1), got {}", crate::limits::num(d));
             check((0.0..1.0).contains(&d), "actuator.deadband", why)
         })?;
-        self.dead_time_s.check("actuator.dead_time_s", |x| non_negative(x, "actuator.dead_time_s"))?;
-        self.lag_s.check("actuator.lag_s", |x| non_negative(x, "actuator.lag_s"))?;
+        self.dead_time_s.check(|x| non_negative(x, "actuator.dead_time_s"))?;
+        self.lag_s.check(|x| non_negative(x, "actuator.lag_s"))?;
         self.valve_table.check()?;
         non_negative(self.swing_lag_s, "actuator.swing_lag_s")?;
         count(self.substeps, crate::limits::MAX_SUBSTEPS, "actuator.substeps")?;
@@ -129,6 +129,7 @@ impl ActuatorParams {
     pub fn speed_target(&self, j: usize, u: f64, (pos, neg): (f64, f64)) -> f64 {
         let u = u.clamp(-1.0, 1.0);
         let scaled = self.valve(j, u > 0.0).fraction(u.abs());
+        // no motion is +0 in both directions (-0·v_max would be -0)
         if scaled == 0.0 {
             return 0.0;
         }
@@ -186,10 +187,10 @@ pub struct Hydraulics {
     /// Sub-step h, s.
     h: f64,
     /// Delay line of speed targets, one slot per sub-step of the longest dead time; `head`
-    /// is the oldest. Joint j reads the target of `lag_slots[j]` sub-steps ago.
+    /// is the oldest. Joint j reads the target of `dead_slots[j]` sub-steps ago.
     delay: Vec<[f64; N_JOINTS]>,
     head: usize,
-    lag_slots: [usize; N_JOINTS],
+    dead_slots: [usize; N_JOINTS],
 }
 
 impl Hydraulics {
@@ -197,8 +198,8 @@ impl Hydraulics {
     pub fn new(exc: &ExcavatorParams, act: &ActuatorParams, control_dt_s: f64) -> Self {
         let h = control_dt_s / act.substeps as f64;
         let alpha = std::array::from_fn(|j| if act.lag(j) > 0.0 { 1.0 - (-h / act.lag(j)).exp() } else { 1.0 });
-        let lag_slots = std::array::from_fn(|j| (act.dead_time(j) / h).round() as usize);
-        let n_delay = lag_slots.iter().copied().max().unwrap_or(0);
+        let dead_slots = std::array::from_fn(|j| (act.dead_time(j) / h).round() as usize);
+        let n_delay = dead_slots.iter().copied().max().unwrap_or(0);
         Self {
             q: [0.0; N_JOINTS],
             v: [0.0; N_JOINTS],
@@ -210,7 +211,7 @@ impl Hydraulics {
             h,
             delay: vec![[0.0; N_JOINTS]; n_delay],
             head: 0,
-            lag_slots,
+            dead_slots,
         }
     }
 
@@ -222,7 +223,7 @@ impl Hydraulics {
         if self.delay.len() as f64 > crate::limits::MAX_DELAY_SLOTS {
             return Some(format!("a dead-time line of {} slots", self.delay.len()));
         }
-        if self.head >= self.delay.len().max(1) || self.lag_slots.iter().any(|&d| d > self.delay.len()) {
+        if self.head >= self.delay.len().max(1) || self.dead_slots.iter().any(|&d| d > self.delay.len()) {
             return Some(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
         }
         let limits_ok = self.v_max.iter().all(|&(p, n)| p.is_finite() && n.is_finite() && p >= 0.0 && n >= 0.0);
@@ -269,11 +270,11 @@ impl Hydraulics {
             let delayed = if n == 0 {
                 target
             } else {
-                let out = if self.lag_slots == [n; N_JOINTS] {
+                let out = if self.dead_slots == [n; N_JOINTS] {
                     std::mem::replace(&mut self.delay[self.head], target)
                 } else {
                     // slot (head - d) mod n holds the target of d sub-steps ago
-                    let at = |j: usize| match self.lag_slots[j] {
+                    let at = |j: usize| match self.dead_slots[j] {
                         0 => target[j],
                         d => self.delay[(self.head + n - d) % n][j],
                     };

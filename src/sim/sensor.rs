@@ -117,6 +117,9 @@ impl Sensors {
 
     /// Why a restored line of readings cannot be read at control period `dt_s`, if it cannot.
     pub fn invalid(&self, dt_s: f64) -> Option<String> {
+        if self.is_empty() {
+            return Some("no sensor reading (the line was never reset)".into());
+        }
         let n = self.line.len();
         if n > self.params.delay_steps(dt_s) + 1 {
             return Some(format!("{n} sensor readings in flight, more than the delay holds"));
@@ -153,6 +156,15 @@ impl Sensors {
 mod tests {
     use super::*;
     use crate::sim::{ActuatorParams, ExcavatorParams};
+
+    /// A restored line without a reading is refused (reading it would panic), a reset one is not.
+    #[test]
+    fn a_restored_line_must_hold_a_reading() {
+        let mut s = Sensors::new(SensorParams::default());
+        assert!(s.invalid(0.05).unwrap().contains("no sensor reading"));
+        s.reset(&Excavator::new(ExcavatorParams::default(), ActuatorParams::default(), 0.05), 0);
+        assert_eq!(s.invalid(0.05), None);
+    }
 
     fn machine() -> Excavator {
         let mut m = Excavator::new(ExcavatorParams::default(), ActuatorParams::default(), 0.05);

@@ -29,11 +29,6 @@ impl PerJoint {
         (0..n).map(|j| self.of(j))
     }
 
-    /// One value when all four agree (the simplest form a file can say).
-    pub fn simplest(four: [f64; N_JOINTS]) -> Self {
-        if four.iter().all(|x| *x == four[0]) { Self::One(four[0]) } else { Self::Four(four) }
-    }
-
     /// Each value times `f`.
     pub fn scaled(&self, f: f64) -> Self {
         match self {
@@ -42,12 +37,9 @@ impl PerJoint {
         }
     }
 
-    /// The check `ok` on every value, `key` named with the joint when there are four.
-    pub fn check(&self, key: &str, ok: impl Fn(f64) -> Result<(), Bad>) -> Result<(), Bad> {
-        match self {
-            Self::One(x) => ok(*x),
-            Self::Four(a) => a.iter().try_for_each(|x| ok(*x)).map_err(|Bad(_, why)| Bad(key.into(), why)),
-        }
+    /// The check `ok` (which names the key) on every value.
+    pub fn check(&self, ok: impl Fn(f64) -> Result<(), Bad>) -> Result<(), Bad> {
+        self.values().try_for_each(ok)
     }
 }
 
@@ -123,10 +115,6 @@ impl ValveTables {
 
     pub fn joint(&self, j: usize) -> Option<&DirTables> {
         [&self.swing, &self.boom, &self.arm, &self.bucket][j].as_ref()
-    }
-
-    pub fn set(&mut self, j: usize, t: Option<DirTables>) {
-        *[&mut self.swing, &mut self.boom, &mut self.arm, &mut self.bucket][j] = t;
     }
 
     /// Each curve: 2 to `MAX_VALVE_POINTS` points, |u| increasing in [0, 1], the fraction

@@ -10,7 +10,7 @@ use super::terms::TermErrors;
 use crate::error::Error;
 use crate::rl::env::{Env, Step};
 use crate::sim::actuator::Valve;
-use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, SensorParams, Sensors};
+use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, Sensors};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -158,11 +158,6 @@ impl ExcavatorEnv {
     /// The machine as the sensors read it now (what a controller may use).
     pub fn reading(&self) -> &Reading {
         self.sensors.read()
-    }
-
-    /// What the sensors add to the readings (noise, delay).
-    pub fn sensor_params(&self) -> &SensorParams {
-        &self.sensors.params
     }
 
     pub fn target(&self) -> &Vector3<f64> {

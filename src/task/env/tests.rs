@@ -1,7 +1,7 @@
 //! Tests of `task::env`.
 
 use super::*;
-use crate::sim::{ActuatorParams, ExcavatorParams};
+use crate::sim::{ActuatorParams, ExcavatorParams, SensorParams};
 use crate::task::region::WorkRegion;
 
 const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
