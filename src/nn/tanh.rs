@@ -19,12 +19,15 @@ const Q: [f32; 5] = [
     f32::from_bits(0xb457_edbb),
 ];
 
-/// expm1(u) for u in (-2, 0) ∪ [2, 44), the arguments `tanh` passes.
+/// expm1(u) for u in (-2, 0] ∪ [2, 44], the arguments `tanh` passes (finite: see `tanh`).
 #[inline(always)]
 fn expm1_tanh_range(u: f32) -> f32 {
     let hu = u.to_bits() & 0x7fff_ffff;
     let half = if u < 0.0 { -0.5 } else { 0.5 };
     // k: 0 for |u| ≤ ln2/2, ±1 below 1.5·ln2, else round(u/ln2)
+    // SAFETY: u is finite in [-2, 44] (tanh clamps it), so INV_LN2·u + half is in (-3, 64),
+    // inside i32 and not NaN: to_int_unchecked's precondition holds
+    debug_assert!((-2.0..=44.0).contains(&u));
     let k_far = unsafe { (INV_LN2 * u + half).to_int_unchecked::<i32>() };
     let k_one = if u < 0.0 { -1 } else { 1 };
     let k = if hu <= 0x3eb1_7218 {
@@ -66,6 +69,13 @@ fn expm1_tanh_range(u: f32) -> f32 {
     if hu < 0x3300_0000 { u } else { r }
 }
 
+/// The argument `tanh` passes to expm1 for |x| = `a` (`big`: |x| ≥ 1 or NaN), finite in
+/// [-2, 44] for every input.
+#[inline(always)]
+fn expm1_arg(a: f32, big: bool) -> f32 {
+    if big { (a + a).min(44.0) } else { -2.0 * a }
+}
+
 /// tanh(x), bit for bit glibc 2.36's `tanhf`.
 #[inline(always)]
 pub fn tanh(x: f32) -> f32 {
@@ -73,7 +83,9 @@ pub fn tanh(x: f32) -> f32 {
     let ix = bits & 0x7fff_ffff;
     let a = f32::from_bits(ix);
     let big = ix >= 0x3f80_0000; // |x| ≥ 1
-    let e = expm1_tanh_range(if big { a + a } else { -2.0 * a });
+    // |x| ≥ 22, ±∞ and NaN take other branches below: their lanes compute expm1 at 44, so
+    // that every lane's argument is finite and bounded (min answers 44 for NaN)
+    let e = expm1_tanh_range(expm1_arg(a, big));
     let z = if big { 1.0 - 2.0 / (e + 2.0) } else { -e / (e + 2.0) };
     let z = if ix >= 0x41b0_0000 { 1.0 } else { z }; // |x| ≥ 22 (and ±∞)
     let signed = f32::from_bits(z.to_bits() | (bits & 0x8000_0000));
@@ -124,6 +136,23 @@ mod tests {
         assert!(worst <= 2, "{worst} ulp");
         assert_eq!((tanh(f32::INFINITY), tanh(f32::NEG_INFINITY)), (1.0, -1.0));
         assert!(tanh(f32::NAN).is_nan());
+    }
+
+    /// NaN, ±∞ and huge inputs are defined (the debug assertion on expm1's argument holds, and
+    /// the results are the limits): run in debug builds too, where that assertion is live.
+    #[test]
+    fn tanh_of_nan_infinities_and_huge_inputs() {
+        for (x, want) in [(1e30, 1.0), (-1e30, -1.0), (f32::MAX, 1.0), (-f32::MAX, -1.0), (1.6e9, 1.0), (22.0, 1.0)] {
+            assert_eq!(tanh(x), want, "tanh({x:e})");
+        }
+        assert_eq!((tanh(f32::INFINITY), tanh(f32::NEG_INFINITY)), (1.0, -1.0));
+        assert!(tanh(f32::NAN).is_nan() && tanh(-f32::NAN).is_nan());
+        assert!(tanh(f32::from_bits(0x7fc0_0001)).is_nan());
+        for x in [f32::NAN, f32::INFINITY, f32::MAX, 1e30, 1.6e9, 44.0, 22.0, 1.0, 0.5, 0.0] {
+            let a = x.abs();
+            let u = expm1_arg(a, a.to_bits() >= 0x3f80_0000);
+            assert!((-2.0..=44.0).contains(&u), "expm1's argument for {x:e}: {u:e}");
+        }
     }
 
     /// Every f32 against the platform's `tanhf` (about a minute): run where the shipped models

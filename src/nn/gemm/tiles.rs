@@ -36,6 +36,9 @@ trait Isa {
 
 struct Avx512;
 
+// SAFETY (every block below): each intrinsic needs AVX-512F only, which the trait's contract
+// has the caller guarantee; `load` and `store` touch the 16 lanes at `p`, or only the lanes
+// of `m`, which the caller keeps inside its slices (`tile`).
 impl Isa for Avx512 {
     type V = __m512;
     type Mask = __mmask16;
@@ -77,6 +80,9 @@ impl Isa for Avx512 {
 
 struct Avx2;
 
+// SAFETY (every block below): each intrinsic needs AVX2 or FMA only, which the trait's
+// contract has the caller guarantee; `load` and `store` touch the 8 lanes at `p`, or only the
+// lanes of `m`, which the caller keeps inside its slices (`tile`).
 impl Isa for Avx2 {
     type V = __m256;
     type Mask = __m256i;
@@ -145,6 +151,9 @@ struct Ops {
 /// `I`'s CPU features; every element addressed lies inside the caller's slices.
 #[inline(always)]
 unsafe fn tile<I: Isa, const MVV: usize, const NC: usize>(o: Ops, mask: Option<I::Mask>, (ep, j0): (Epilogue, usize)) {
+    // SAFETY: `I`'s features are the caller's; a row p < k of A from `o.a` (MVV vectors, the
+    // last masked), B's (p, j < NC) and C's NC columns of MVV vectors are the tile's own
+    // elements, inside the slices by the caller's contract
     unsafe {
         let last = |i: usize| if i + 1 == MVV { mask } else { None };
         let mut acc = [[I::zero(); MVV]; NC];
@@ -176,6 +185,7 @@ unsafe fn tile<I: Isa, const MVV: usize, const NC: usize>(o: Ops, mask: Option<I
 /// As `tile`.
 #[inline(always)]
 unsafe fn row_block<I: Isa, const MVV: usize>(o: Ops, n: usize, mask: Option<I::Mask>, ep: Epilogue) {
+    // SAFETY: column j < n of B and C, each tile's NC columns ending at or before n
     unsafe {
         let at = |j: usize| Ops { b: o.b.add(j * o.bs.1), c: o.c.add(j * o.ldc), ..o };
         let mut j = 0;
@@ -202,6 +212,8 @@ unsafe fn row_block<I: Isa, const MVV: usize>(o: Ops, n: usize, mask: Option<I::
 #[inline(always)]
 unsafe fn blocks<I: Isa>((m, n): (usize, usize), o: Ops, ep: Epilogue) {
     let block = I::LANES * I::MV;
+    // SAFETY: row i < m of A and C, each block's rows ending at or before m (the last vector
+    // masked to the rows left)
     unsafe {
         for i in (0..m).step_by(block) {
             let rows = (m - i).min(block);
@@ -232,6 +244,7 @@ pub unsafe fn matmul_avx512(
     c: *mut f32,
     ep: Epilogue,
 ) {
+    // SAFETY: AVX-512F is enabled here and the caller's contract covers the pointers
     unsafe { blocks::<Avx512>((m, n), Ops { k, a, lda, b, bs, c, ldc: m }, ep) }
 }
 
@@ -247,5 +260,6 @@ pub unsafe fn matmul_avx2(
     c: *mut f32,
     ep: Epilogue,
 ) {
+    // SAFETY: AVX2 and FMA are enabled here and the caller's contract covers the pointers
     unsafe { blocks::<Avx2>((m, n), Ops { k, a, lda, b, bs, c, ldc: m }, ep) }
 }
