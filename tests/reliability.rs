@@ -73,6 +73,13 @@ fn sigint_then_resume_is_bit_identical() {
         assert_eq!(o.status.code(), Some(130), "{sig}: the run must still be going when signalled: {err}");
         assert!(err.contains(&format!("excavator-rl train --resume {}", part.display())), "{err}");
         assert!(!part.join("final.safetensors").exists());
+        // the event file deleted (INT) or overwritten (TERM): resume rebuilds it from progress.csv
+        let events = part.join(tensorboard::FILE);
+        if i == 0 {
+            std::fs::remove_file(&events).unwrap()
+        } else {
+            std::fs::write(&events, [7u8; 100]).unwrap()
+        }
         let o = bin().args(["train", "--resume", part.to_str().unwrap()]).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert!(

@@ -30,6 +30,17 @@ pub const RUN_FILES: [&str; 8] = [
 fn claim(dir: &Path) -> Result<std::fs::File, Error> {
     let d = dir.display();
     std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("{d}: cannot create output directory: {e}")))?;
+    // a FIFO or device where a run file goes would block its open or read (and ignore SIGTERM)
+    for name in RUN_FILES.iter().chain(&[".lock"]) {
+        let p = dir.join(name);
+        if std::fs::symlink_metadata(&p).is_ok() && !std::fs::metadata(&p).is_ok_and(|m| m.is_file()) {
+            return Err(Error::Input(format!(
+                "{}: not a regular file (a FIFO, device, directory or dangling link): a run directory holds its own \
+                 files only",
+                p.display()
+            )));
+        }
+    }
     let lock_path = dir.join(".lock");
     let lock = std::fs::OpenOptions::new()
         .create(true)
@@ -121,7 +132,8 @@ pub fn start(
 }
 
 /// The interrupted run in `dir`, from its checkpoint. Its config.toml must still be the
-/// config the checkpoint was trained with; `total_steps` extends (or shortens) the run.
+/// config the checkpoint was trained with but for `train.total_steps`, the budget;
+/// `total_steps` (else config.toml's budget) extends or shortens the run.
 pub fn resume(dir: &Path, total_steps: Option<u64>) -> Result<Opened, Error> {
     let lock = claim(dir)?;
     let ck = dir.join("checkpoint.safetensors");
@@ -136,9 +148,16 @@ pub fn resume(dir: &Path, total_steps: Option<u64>) -> Result<Opened, Error> {
     }
     let (mut cfg, mut trainer, state) = checkpoint::load(&ck)?;
     let cfg_path = dir.join("config.toml");
+    let mut total_steps = total_steps;
     if cfg_path.exists() {
         let edited = Config::load(&cfg_path)?;
-        let changed = config_changes(&cfg, &edited);
+        // the budget is not what the checkpoint was trained with: config.toml's is the run's (a
+        // resume with --total-steps killed before its next checkpoint left it changed alone)
+        if total_steps.is_none() && edited.train.total_steps != cfg.train.total_steps {
+            total_steps = Some(edited.train.total_steps);
+        }
+        let changed: Vec<String> =
+            config_changes(&cfg, &edited).into_iter().filter(|k| k != "train.total_steps").collect();
         if !changed.is_empty() {
             let d = dir.display();
             return Err(Error::Input(format!(

@@ -130,20 +130,33 @@ fn open(opts: &TrainOptions) -> Result<dir::Opened, Error> {
 /// a policy's actor, with the same observation as `cfg`.
 fn warm_start(init: &Path, cfg: &Config) -> Result<dir::Init, Error> {
     use crate::rl::agent::WarmStart;
-    let (from, obs) = if init.is_dir() {
+    let (from, env) = if init.is_dir() {
         let ck = init.join("checkpoint.safetensors");
         if !ck.exists() {
             return Err(Error::Input(format!("--init {}: a directory without checkpoint.safetensors", init.display())));
         }
         let (cfg, t, _) = checkpoint::load(&ck)?;
-        (WarmStart::Agent(Box::new(t.agent)), cfg.env.obs)
+        (WarmStart::Agent(Box::new(t.agent)), cfg.env)
     } else {
         let p = policy::load_policy(init)?;
-        (WarmStart::Policy(p.actor), p.config.env.obs)
+        (WarmStart::Policy(p.actor), p.config.env)
     };
-    if obs != cfg.env.obs {
+    if env.obs != cfg.env.obs {
         return Err(Error::Input(format!(
             "--init {}: its [env.obs] differs from this config's: a warm start needs the same observation",
+            init.display()
+        )));
+    }
+    // the actor's output means a valve command through these: another meaning is another policy
+    let (a, b) = (&env, &cfg.env);
+    let differ = [
+        ("env.action_scale", a.action_scale != b.action_scale),
+        ("env.residual", a.residual != b.residual),
+        ("env.residual_scale", a.residual && a.residual_scale != b.residual_scale),
+    ];
+    if let Some((key, _)) = differ.iter().find(|(_, d)| *d) {
+        return Err(Error::Input(format!(
+            "--init {}: its {key} differs from this config's: the actor's output would mean other commands",
             init.display()
         )));
     }

@@ -111,20 +111,46 @@ pub fn truncate(path: &Path, step: u64) -> Result<(), Error> {
     crate::files::write_atomic(path, keep.as_bytes()).map_err(|e| Error::io("write", path, e))
 }
 
-/// The (step, value) points of each set's column in a run's progress.csv (its evaluation
-/// rows), the file read once; a file without its header has none.
-pub fn eval_curves(dir: &Path, sets: &[EvalSet]) -> Vec<Vec<(f64, f64)>> {
+/// A run's progress.csv as read back: its header's columns and, per data row, its step and
+/// each column's value (None: empty, not a number or missing).
+pub struct Table {
+    pub columns: Vec<String>,
+    pub rows: Vec<(u64, Vec<Option<f64>>)>,
+}
+
+impl Table {
+    /// The position of column `name`, if the header has it.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+}
+
+/// The progress.csv of the run in `dir`, the file read once; a file without its header has
+/// none of the known columns, a damaged line is no row.
+pub fn read(dir: &Path) -> Table {
     let text = std::fs::read_to_string(dir.join("progress.csv")).unwrap_or_default();
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let cols: Vec<Option<usize>> = sets.iter().map(|s| header.iter().position(|h| *h == s.column())).collect();
+    let columns: Vec<String> = lines.next().unwrap_or("").split(',').map(String::from).collect();
+    let rows = lines
+        .filter_map(|line| {
+            let mut cells = line.split(',').map(|v| v.parse::<f64>().ok());
+            let values = (0..columns.len()).map(|_| cells.next().flatten()).collect();
+            Some((row_step(line)?, values))
+        })
+        .collect();
+    Table { columns, rows }
+}
+
+/// The (step, value) points of each set's column in a run's progress.csv (its evaluation
+/// rows).
+pub fn eval_curves(dir: &Path, sets: &[EvalSet]) -> Vec<Vec<(f64, f64)>> {
+    let table = read(dir);
+    let cols: Vec<Option<usize>> = sets.iter().map(|s| table.column(s.column())).collect();
     let mut curves = vec![Vec::new(); sets.len()];
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        let Some(step) = f[0].parse::<f64>().ok().filter(|s| s.is_finite()) else { continue };
+    for (step, values) in &table.rows {
         for (curve, col) in curves.iter_mut().zip(&cols) {
-            if let Some(v) = col.and_then(|c| f.get(c)?.parse::<f64>().ok()).filter(|v| v.is_finite()) {
-                curve.push((step, v));
+            if let Some(v) = col.and_then(|c| values[c]).filter(|v| v.is_finite()) {
+                curve.push((*step as f64, v));
             }
         }
     }

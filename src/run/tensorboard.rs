@@ -122,18 +122,44 @@ pub fn create(dir: &Path) -> Result<(), Error> {
     crate::files::write_atomic(&path, &record(&file_version())).map_err(|e| Error::io("write", &path, e))
 }
 
-/// Keep the events up to `step` (a resume from a checkpoint taken at `step`, as
-/// `progress::truncate`); a run without the file gets a new one.
+/// Keep the events up to `step` (a resume from a checkpoint taken at `step`, after
+/// `progress::truncate`). progress.csv is the record: an event file that lost some of its rows
+/// (deleted, cut short, overwritten) is rebuilt from it, not continued with a gap.
 pub fn truncate(dir: &Path, step: u64) -> Result<(), Error> {
     let path = dir.join(FILE);
-    let bytes = std::fs::read(&path).unwrap_or_default();
-    let mut events = read_events(&bytes);
+    let mut events = read_events(&std::fs::read(&path).unwrap_or_default());
     events.retain(|e| e.step as u64 <= step || e.what.as_ref().is_some_and(|w| matches!(w, What::FileVersion(_))));
-    if !events.first().is_some_and(|e| matches!(e.what, Some(What::FileVersion(_)))) {
+    let version_read = events.first().is_some_and(|e| matches!(e.what, Some(What::FileVersion(_))));
+    if !version_read {
         events.insert(0, file_version());
+    }
+    let table = progress::read(dir);
+    let rows: Vec<&(u64, Vec<Option<f64>>)> = table.rows.iter().filter(|r| r.0 <= step).collect();
+    let have = events.iter().filter(|e| matches!(e.what, Some(What::Summary(_)))).map(|e| e.step as u64);
+    if !have.eq(rows.iter().map(|r| r.0)) {
+        let wall_s = |values: &[Option<f64>]| table.column("wall_s").and_then(|c| values[c]).unwrap_or(0.0);
+        // the run's start: the version record's time, else now less the last row's wall_s
+        let start =
+            if version_read { events[0].wall_time } else { unix_time_s() - rows.last().map_or(0.0, |r| wall_s(&r.1)) };
+        events.truncate(1);
+        for (step, values) in rows {
+            let value = summary(table.columns.iter().map(String::as_str).zip(values.iter().copied()));
+            let what = Some(What::Summary(value));
+            events.push(Event { wall_time: start + wall_s(values), step: *step as i64, what });
+        }
     }
     let out: Vec<u8> = events.iter().flat_map(record).collect();
     crate::files::write_atomic(&path, &out).map_err(|e| Error::io("write", &path, e))
+}
+
+/// A summary of the tagged columns' finite values.
+fn summary<'a>(values: impl Iterator<Item = (&'a str, Option<f64>)>) -> Summary {
+    let value = values
+        .filter_map(|(c, v)| {
+            Some(Value { tag: tag(c)?, value: Some(Scalar::SimpleValue(v.filter(|v| v.is_finite())? as f32)) })
+        })
+        .collect();
+    Summary { value }
 }
 
 /// The steps of the summary events in the event file of the run in `dir`, in file order.
@@ -157,15 +183,8 @@ impl Writer {
 
     /// One event at `row.step` with a value per tagged column (`progress::columns` order).
     pub fn write(&mut self, row: &progress::Row) -> Result<(), Error> {
-        let value = progress::columns()
-            .into_iter()
-            .zip(row.values())
-            .filter_map(|(c, v)| {
-                Some(Value { tag: tag(c)?, value: Some(Scalar::SimpleValue(v.filter(|v| v.is_finite())? as f32)) })
-            })
-            .collect();
-        let event =
-            Event { wall_time: unix_time_s(), step: row.step as i64, what: Some(What::Summary(Summary { value })) };
+        let value = summary(progress::columns().into_iter().zip(row.values()));
+        let event = Event { wall_time: unix_time_s(), step: row.step as i64, what: Some(What::Summary(value)) };
         self.file.write_all(&record(&event)).map_err(|e| Error::io("write", &self.path, e))
     }
 }
@@ -209,8 +228,17 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("exc-tb-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join(FILE), &bytes[..bytes.len() - 3]).unwrap();
+        std::fs::write(dir.join("progress.csv"), "step,wall_s,return\n10,1,0\n").unwrap();
         truncate(&dir, 15).unwrap();
         assert_eq!(read_events(&std::fs::read(dir.join(FILE)).unwrap()), events[..2]);
+        // garbage in place of the file: the rows of progress.csv come back as events
+        std::fs::write(dir.join(FILE), b"not a record").unwrap();
+        std::fs::write(dir.join("progress.csv"), "step,wall_s,return\n10,1,-2.5\n20,2,\n").unwrap();
+        truncate(&dir, 15).unwrap();
+        let back = read_events(&std::fs::read(dir.join(FILE)).unwrap());
+        assert_eq!(back.len(), 2);
+        assert!(matches!(back[0].what, Some(What::FileVersion(_))));
+        assert_eq!((back[1].step, back[1].what.clone()), (10, ev(10, -2.5).what));
         let _ = std::fs::remove_dir_all(&dir);
     }
 
