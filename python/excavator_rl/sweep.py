@@ -48,17 +48,36 @@ OPTIONAL = {"float": ("log", "step"), "int": ("log", "step"), "categorical": ()}
 VALIDATION = "eval_val_rmse_cm"
 
 
+# a space file is a few keys; a bigger one is not a space file (/dev/zero would never end)
+MAX_SPACE_BYTES = 1 << 20
+
+
 class SpaceError(ValueError):
     pass
+
+
+class StorageError(ValueError):
+    pass
+
+
+def _number(v, integer=False):
+    """A finite TOML number (not a bool, which Python counts as an int)."""
+    kinds = (int,) if integer else (int, float)
+    return isinstance(v, kinds) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def load_space(path):
     """The space file's ranges: {config key: {type, low, high, ...}}, checked so a bad entry
     names its key before any trial starts."""
+    path = pathlib.Path(path)
     try:
+        if not path.is_file():
+            raise SpaceError(f"{path}: not a regular file")
+        if path.stat().st_size > MAX_SPACE_BYTES:
+            raise SpaceError(f"{path}: {path.stat().st_size} bytes, more than a space file's {MAX_SPACE_BYTES}")
         with open(path, "rb") as f:
             space = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as e:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise SpaceError(f"{path}: {e}") from e
     if not space:
         raise SpaceError(f"{path}: no parameters")
@@ -73,11 +92,55 @@ def load_space(path):
         unknown = sorted(set(spec) - {"type", *KINDS[kind], *OPTIONAL[kind]})
         if missing or unknown:
             raise SpaceError(f"{where}: {kind} needs {', '.join(KINDS[kind])}" + (f"; unknown {unknown}" if unknown else ""))
-        if kind == "categorical" and not (isinstance(spec["choices"], list) and spec["choices"]):
-            raise SpaceError(f"{where}: `choices` must be a non-empty list")
-        if kind != "categorical" and not spec["low"] < spec["high"]:
+        if kind == "categorical":
+            choices = spec["choices"]
+            if not (isinstance(choices, list) and choices):
+                raise SpaceError(f"{where}: `choices` must be a non-empty list")
+            if not all(isinstance(c, (str, bool)) or _number(c) for c in choices):
+                raise SpaceError(f"{where}: `choices` must be finite numbers, strings or booleans")
+            continue
+        integer = kind == "int"
+        for k in ("low", "high"):
+            if not _number(spec[k], integer):
+                raise SpaceError(f"{where}: `{k}` must be a finite {'integer' if integer else 'number'}, got {spec[k]!r}")
+        if not spec["low"] < spec["high"]:
             raise SpaceError(f"{where}: needs low < high")
+        if not isinstance(spec.get("log", False), bool):
+            raise SpaceError(f"{where}: `log` must be true or false, got {spec['log']!r}")
+        if "step" in spec and not (_number(spec["step"], integer) and spec["step"] > 0):
+            raise SpaceError(f"{where}: `step` must be a finite {'integer' if integer else 'number'} > 0, got {spec['step']!r}")
+        if spec.get("log") and spec["low"] <= 0:
+            raise SpaceError(f"{where}: a log range needs low > 0")
+        if spec.get("log") and "step" in spec and spec["step"] != 1:
+            raise SpaceError(f"{where}: `log` and `step` cannot be combined")
     return space
+
+
+def corners(space):
+    """The space's extreme points: every key at its low, every key at its high, and each
+    categorical choice (the others at their low), as {key: value}."""
+    first = {k: s["choices"][0] if s["type"] == "categorical" else s["low"] for k, s in space.items()}
+    last = {k: s["choices"][-1] if s["type"] == "categorical" else s["high"] for k, s in space.items()}
+    out = [first, last]
+    for k, s in space.items():
+        out += [{**first, k: c} for c in (s["choices"][1:-1] if s["type"] == "categorical" else [])]
+    return out
+
+
+def check_space(path, space, bin, config):
+    """Each corner of the space resolved by the binary against the base config (`rollout`
+    with no actions loads and validates the whole config), so an unknown key or a value out
+    of its range is refused before the first trial, naming it."""
+    for values in corners(space):
+        sets = [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
+        try:
+            done = subprocess.run([bin, "rollout", "--config", config, *sets], stdin=subprocess.DEVNULL,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
+        except (OSError, subprocess.TimeoutExpired) as e:
+            raise SpaceError(f"{bin}: {e}") from e
+        if done.returncode != 0:
+            why = done.stderr.strip().removeprefix("error: ")
+            raise SpaceError(f"{path}: at {values}: {why}")
 
 
 def suggest(trial, space):
@@ -132,11 +195,15 @@ class Objective:
         sets = [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
         runs = [args.out / args.study / f"trial-{trial.number:04d}-s{s}" for s in range(args.seeds)]
         trial.set_user_attr("run_dirs", [str(r) for r in runs])
+        for r in runs:
+            # trial numbers are unique in the study: a directory there is some other run's
+            if r.exists():
+                raise RuntimeError(f"trial {trial.number}: {r} already exists: not this study's run, left as it is")
         runs[0].parent.mkdir(parents=True, exist_ok=True)
         logs = [open(r.parent / f"{r.name}.log", "w") for r in runs]
         procs = [
             subprocess.Popen([args.bin, "train", "--config", args.config, *sets, "--seed", str(s), "--out", str(r),
-                              "--force", "--threads", "1", "--quiet"], stdout=log, stderr=subprocess.STDOUT)
+                              "--threads", "1", "--quiet"], stdout=log, stderr=subprocess.STDOUT)
             for s, (r, log) in enumerate(zip(runs, logs))
         ]
         reported = -1
@@ -176,14 +243,55 @@ class Objective:
         return value if math.isfinite(value) else float("inf")
 
 
+def journal_path(url):
+    """The file of a `journal:PATH` storage, else None."""
+    return pathlib.Path(url[len("journal:"):]) if url.startswith("journal:") else None
+
+
 def storage(url):
     """`journal:PATH` is a journal file (one file on a shared disk, no server); anything else
     Optuna's RDB URL (`sqlite:///sweep.db`, `postgresql://...`)."""
-    if url.startswith("journal:"):
+    path = journal_path(url)
+    if path is not None:
         from optuna.storages.journal import JournalFileBackend
 
-        return optuna.storages.JournalStorage(JournalFileBackend(url[len("journal:"):]))
+        if path.exists() and not path.is_file():
+            raise StorageError(f"--storage {url}: {path} is not a regular file")
+        if not path.parent.is_dir():
+            raise StorageError(f"--storage {url}: no directory {path.parent}")
+        return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
     return url
+
+
+def storage_identity(url):
+    """What names one storage whatever the working directory: a journal's absolute path, else
+    the URL."""
+    path = journal_path(url)
+    return url if path is None else f"journal:{path.resolve()}"
+
+
+def claim_study_dir(out, study, url):
+    """OUT/STUDY/ belongs to the study of one storage: the first worker records it, and a
+    worker of a study of the same name in another storage is refused (its trials' directories
+    would collide with this study's runs)."""
+    d = out / study
+    d.mkdir(parents=True, exist_ok=True)
+    marker = d / "storage.txt"
+    me = storage_identity(url)
+    try:
+        with open(marker, "x") as f:
+            f.write(me + "\n")
+        return
+    except FileExistsError:
+        pass
+    theirs = marker.read_text().strip()
+    if theirs != me:
+        raise StorageError(f"{d} holds the runs of study {study!r} in {theirs}: give another --out or --study")
+
+
+def _terminate(signum, frame):
+    # SIGTERM (a batch scheduler's, kill's) as Ctrl-C: the runs checkpoint, the trial is failed
+    raise KeyboardInterrupt
 
 
 def main(argv=None):
@@ -206,14 +314,28 @@ def main(argv=None):
         ap.error("excavator-rl is not on PATH: install it (cargo install --locked --path .) or give --bin")
     if args.trials < 1 or args.seeds < 1:
         ap.error("--trials and --seeds must be >= 1")
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         space = load_space(args.space)
-    except SpaceError as e:
+        check_space(args.space, space, args.bin, args.config)
+        pruner = optuna.pruners.MedianPruner(n_startup_trials=2) if args.pruner == "median" else optuna.pruners.NopPruner()
+        try:
+            study = optuna.create_study(study_name=args.study, storage=storage(args.storage), direction="minimize",
+                                        pruner=pruner, load_if_exists=True)
+        except StorageError:
+            raise
+        except Exception as e:  # a bad URL, an unreadable or damaged journal, a database down
+            raise StorageError(f"--storage {args.storage}: {type(e).__name__}: {e}") from e
+        claim_study_dir(args.out, args.study, args.storage)
+    except (SpaceError, StorageError) as e:
         ap.error(str(e))
-    pruner = optuna.pruners.MedianPruner(n_startup_trials=2) if args.pruner == "median" else optuna.pruners.NopPruner()
-    study = optuna.create_study(study_name=args.study, storage=storage(args.storage), direction="minimize",
-                                pruner=pruner, load_if_exists=True)
-    study.optimize(Objective(args, space), n_trials=args.trials)
+    except KeyboardInterrupt:
+        return 130
+    try:
+        study.optimize(Objective(args, space), n_trials=args.trials)
+    except KeyboardInterrupt:
+        print("interrupted: the running trial is marked failed; its runs checkpointed", file=sys.stderr)
+        return 130
     best = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if best:
         b = study.best_trial
