@@ -18,6 +18,27 @@ pub struct Cli {
     pub cmd: Cmd,
 }
 
+/// The command line, the help of the arguments that take an embedded name listing them from
+/// where they are declared (`config::PRESETS`, `config::MACHINES`, `policy::SHIPPED_MODELS`).
+pub fn command() -> clap::Command {
+    use excavator_rl::config::{MACHINES, PRESETS};
+    let join = |names: Vec<String>| names.join(", ");
+    let presets = join(PRESETS.iter().map(|(n, _)| n.to_string()).collect());
+    let machines = join(MACHINES.iter().map(|(n, _)| format!("machines/{n}")).collect());
+    let models = join(excavator_rl::store::policy::SHIPPED_MODELS.iter().map(|(n, _)| n.to_string()).collect());
+    let config = format!(
+        "Experiment config (TOML), or an embedded preset by name: {presets}; or a machine preset: {machines} (a \
+         file wins over a name)"
+    );
+    let model = format!(
+        "Policy file (safetensors) written by train (final/best/checkpoint), or a shipped model by name: {models} \
+         (default td3_independent)"
+    );
+    Cli::command()
+        .mut_subcommand("train", |c| c.mut_arg("config", |a| a.help(config.clone())))
+        .mut_subcommand("eval", |c| c.mut_arg("model", |a| a.help(model)))
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum FormatArg {
     Table,
@@ -36,8 +57,7 @@ pub enum ControllerArg {
 #[derive(Args)]
 pub struct EvalArgs {
     /// Policy file (safetensors) written by train (final/best/checkpoint), or a shipped
-    /// model by name: td3_independent (the default), td3_euclidean, ddpg_independent,
-    /// td3_independent_randomized, td3_independent_17, td3_independent_adaptive
+    /// model by name (listed by `command`)
     #[arg(long)]
     model: Option<PathBuf>,
     /// policy: the trained actor of --model; ik: the model-based reference
@@ -109,9 +129,7 @@ pub enum Cmd {
   excavator-rl train --resume runs/q3                    after Ctrl-C
   excavator-rl train --resume runs/q3 --total-steps 200000")]
     Train {
-        /// Experiment config (TOML), or an embedded preset by name: td3_independent,
-        /// td3_euclidean, ddpg_independent, td3_independent_17, td3_independent_randomize,
-        /// td3_independent_adaptive, paper, quick (a file wins over a name)
+        /// Experiment config (TOML), or an embedded preset by name (listed by `command`)
         #[arg(long)]
         config: Option<PathBuf>,
         /// Master seed (overrides [train] seed; 0 to 2^63 - 1, what TOML can hold).
@@ -302,9 +320,9 @@ pub enum Cmd {
   excavator-rl eval --controller ik --controller-machine machine.toml --config machine.toml
   excavator-rl train --config my_task.toml   (with base = \"machine.toml\")")]
     Identify {
-        /// The log (CSV)
-        #[arg(long)]
-        log: PathBuf,
+        /// The log (CSV), repeatable: files or folders of *.csv files, joined as segments
+        #[arg(long, required = true)]
+        log: Vec<PathBuf>,
         /// The machine file to write (TOML)
         #[arg(long)]
         out: PathBuf,
@@ -313,6 +331,11 @@ pub enum Cmd {
         /// the actuator's dead time (what a controller's preview needs)
         #[arg(long, default_value_t = 0.0, value_parser = seconds_arg)]
         sensor_delay_s: f64,
+        /// What the log does not show: the joints it has no columns for, the links when it
+        /// has no tip, the sensor's noise (a machine file or a preset name; default: the
+        /// nominal machine)
+        #[arg(long)]
+        base: Option<PathBuf>,
         /// table: aligned text; json: one JSON document on stdout
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
@@ -322,17 +345,22 @@ pub enum Cmd {
     /// the rmse, rad (the validation of an identified machine).
     #[command(after_help = "Examples:
   excavator-rl replay --machine m.toml --log held_out.csv
-  excavator-rl replay --machine machines/heavy_hydraulic --log log.csv --format json --out free_run.csv")]
+  excavator-rl replay --machine machines/heavy_hydraulic --log log.csv --format json --out free_run.csv
+  excavator-rl replay --machine m.toml --log second_log.csv --min-fit-percent 90   (exit 1 below)")]
     Replay {
         /// The machine (a machine file, an identify output or a preset name)
         #[arg(long)]
         machine: PathBuf,
-        /// The log (CSV, the format identify reads; joints without columns are left out)
-        #[arg(long)]
-        log: PathBuf,
+        /// The log (CSV, the format identify reads; joints without columns are left out),
+        /// repeatable: files or folders of *.csv files, joined as segments
+        #[arg(long, required = true)]
+        log: Vec<PathBuf>,
         /// Also write the free run beside the log: t_s, q_J_rad, q_J_model_rad (CSV)
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Exit 1 when a joint's fit is below this, % (a regression gate)
+        #[arg(long, value_parser = percent_arg)]
+        min_fit_percent: Option<f64>,
         /// table: aligned text; json: {"joints": [{"joint", "fit_percent", "rmse_rad"}, ...]}
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
@@ -379,22 +407,20 @@ impl Cli {
             Cmd::Act { model } => cmd::act::act(&model),
             Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
             Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
-            Cmd::Identify { log, out, sensor_delay_s, format } => {
-                cmd::identify::identify(&log, &out, sensor_delay_s, format.into())
+            Cmd::Identify { log, out, sensor_delay_s, base, format } => {
+                cmd::identify::identify(&log, &out, sensor_delay_s, base.as_deref(), format.into())
             }
-            Cmd::Replay { machine, log, out, format } => {
-                cmd::replay::replay(&machine, &log, out.as_deref(), format.into())
+            Cmd::Replay { machine, log, out, min_fit_percent, format } => {
+                cmd::replay::replay(&machine, &log, out.as_deref(), min_fit_percent, format.into())
             }
             Cmd::Completions { shell } => {
                 let mut buf = Vec::new();
-                clap_complete::generate(shell, &mut Cli::command(), "excavator-rl", &mut buf);
+                clap_complete::generate(shell, &mut command(), "excavator-rl", &mut buf);
                 cmd::out(&String::from_utf8_lossy(&buf))
             }
             Cmd::Man => {
                 let mut buf = Vec::new();
-                clap_mangen::Man::new(Cli::command())
-                    .render(&mut buf)
-                    .map_err(|e| Error::Io(format!("man page: {e}")))?;
+                clap_mangen::Man::new(command()).render(&mut buf).map_err(|e| Error::Io(format!("man page: {e}")))?;
                 cmd::out(&String::from_utf8_lossy(&buf))
             }
             Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, shape, out } => {
@@ -428,6 +454,12 @@ fn threshold_arg(s: &str) -> Result<f64, String> {
     if x.is_finite() && x >= 0.0 { Ok(x) } else { Err(format!("must be a finite number >= 0 cm, got {x}")) }
 }
 
+/// A fit threshold in %: finite, at most 100 (NaN would turn the gate off).
+fn percent_arg(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if x.is_finite() && x <= 100.0 { Ok(x) } else { Err(format!("must be a finite number <= 100 %, got {x}")) }
+}
+
 impl From<FormatArg> for Format {
     fn from(f: FormatArg) -> Self {
         match f {
@@ -444,7 +476,7 @@ mod tests {
     /// Every flag of every subcommand is described, and every subcommand's help has examples.
     #[test]
     fn help_describes_every_flag_and_shows_examples() {
-        let cli = Cli::command();
+        let cli = command();
         cli.clone().debug_assert();
         for sub in cli.get_subcommands().filter(|s| s.get_name() != "help") {
             for arg in sub.get_arguments().filter(|a| !["help", "version"].contains(&a.get_id().as_str())) {
@@ -453,5 +485,14 @@ mod tests {
             let after = sub.get_after_help().map(|h| h.to_string()).unwrap_or_default();
             assert!(after.contains("excavator-rl"), "{} has no example", sub.get_name());
         }
+        // the lists of names are the embedded ones, every one of them
+        let help = |sub: &str, arg: &str| {
+            let s = cli.find_subcommand(sub).unwrap();
+            s.get_arguments().find(|a| a.get_id() == arg).unwrap().get_help().unwrap().to_string()
+        };
+        let (config, model) = (help("train", "config"), help("eval", "model"));
+        assert!(excavator_rl::config::PRESETS.iter().all(|(n, _)| config.contains(n)), "{config}");
+        assert!(config.contains("machines/logged_like"), "{config}");
+        assert!(excavator_rl::store::policy::SHIPPED_MODELS.iter().all(|(n, _)| model.contains(n)), "{model}");
     }
 }

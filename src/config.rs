@@ -81,7 +81,7 @@ pub const PRESETS: [(&str, &str); 20] = [
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
     ("td3_independent_17", include_str!("../configs/td3_independent_17.toml")),
-    ("td3_independent_randomize", include_str!("../configs/td3_independent_randomize.toml")),
+    ("td3_independent_randomized", include_str!("../configs/td3_independent_randomized.toml")),
     ("td3_independent_finetune", include_str!("../configs/td3_independent_finetune.toml")),
     ("td3_independent_adaptive", include_str!("../configs/td3_independent_adaptive.toml")),
     ("paper", include_str!("../configs/paper.toml")),
@@ -99,8 +99,12 @@ pub const PRESETS: [(&str, &str); 20] = [
     ("bench_peers_recommended", include_str!("../configs/bench_peers_recommended.toml")),
 ];
 
+/// What a machine file may hold: its sections, and a base to extend.
+const MACHINE_SECTIONS: [&str; 4] = ["base", "excavator", "actuator", "sensor"];
+
 /// The machine presets of configs/machines/, found as `NAME` or `machines/NAME`.
-pub const MACHINES: [(&str, &str); 5] = [
+pub const MACHINES: [(&str, &str); 6] = [
+    ("nominal", include_str!("../configs/machines/nominal.toml")),
     ("worn", include_str!("../configs/machines/worn.toml")),
     ("lively", include_str!("../configs/machines/lively.toml")),
     ("long_arm", include_str!("../configs/machines/long_arm.toml")),
@@ -119,18 +123,24 @@ impl Config {
     /// Read, resolve its `base` chain, parse and validate a config file, or an embedded
     /// preset by name (`PRESETS`).
     pub fn load(path: &Path) -> Result<Self, Error> {
+        Self::load_with(path, &mut Vec::new())
+    }
+
+    /// `load` below the files `chain` holds (one depth bound and one loop check for `base`
+    /// and `controller_machine` together).
+    fn load_with(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<Self, Error> {
         let file = path.display().to_string();
-        let table = Self::load_table(path, &mut Vec::new())?;
+        let table = Self::load_table(path, chain)?;
         let cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err(&file, e))?;
         cfg.validate().map_err(|b| invalid(&file, b))?;
         Ok(cfg)
     }
 
-    /// A file's keys merged over its base's. Each file is first parsed on its own as a
-    /// `Config`, so an unknown key or a wrong type is reported with its file and line.
-    fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, Error> {
+    /// A config file's text, or an embedded preset's; a name that is neither is refused
+    /// with the list of the presets.
+    fn read(path: &Path) -> Result<String, Error> {
         let file = path.display().to_string();
-        let text = match preset(path) {
+        Ok(match preset(path) {
             Some(text) => text.to_string(),
             // a name that is neither a file nor a preset (a file path keeps the OS's error)
             None if crate::files::is_missing_name(path, &["machines", "configs"]) => {
@@ -144,7 +154,33 @@ impl Config {
                 return Err(Error::Input(format!("{file}: no such file, and not a preset: {hint}")));
             }
             None => limits::read_text_bounded(path, limits::MAX_CONFIG_BYTES, "config")?,
-        };
+        })
+    }
+
+    /// The machine of a machine file (`controller_machine`, `--controller-machine`,
+    /// `identify --base`, `replay --machine`): the file holds machine sections only, so a
+    /// training config given there is refused, not read for its machine with the rest ignored.
+    pub fn load_machine(path: &Path) -> Result<Machine, Error> {
+        Self::load_machine_with(path, &mut Vec::new())
+    }
+
+    fn load_machine_with(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<Machine, Error> {
+        let file = path.display().to_string();
+        let table: toml::Table = toml::from_str(&Self::read(path)?).map_err(|e| parse_err(&file, e))?;
+        if let Some(k) = table.keys().find(|k| !MACHINE_SECTIONS.contains(&k.as_str())) {
+            return Err(Error::Input(format!(
+                "{file}: [{k}] is not a machine's: a machine file holds [excavator], [actuator] and [sensor] \
+                 (a whole config goes to --config)"
+            )));
+        }
+        Ok(Self::load_with(path, chain)?.machine())
+    }
+
+    /// A file's keys merged over its base's. Each file is first parsed on its own as a
+    /// `Config`, so an unknown key or a wrong type is reported with its file and line.
+    fn load_table(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<toml::Table, Error> {
+        let file = path.display().to_string();
+        let text = Self::read(path)?;
         // the file as it resolves, to find loops; as given where it cannot be resolved (a
         // working directory longer than PATH_MAX): the depth bound ends any chain then
         let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
@@ -170,7 +206,14 @@ impl Config {
         if let Some(m) = &layer.controller_machine {
             check(layer.controller.is_none(), "controller", "is given by `controller_machine` in this file already")
                 .map_err(|b| invalid(&file, b))?;
-            let machine = Self::load(&Self::beside(path, m))?.machine();
+            let target = Self::beside(path, m);
+            let machine = match Self::load_machine_with(&target, &mut chain.clone()) {
+                Ok(m) => m,
+                Err(Error::Input(e)) => {
+                    return Err(Error::Input(format!("{file}: controller_machine = {:?}: {e}", limits::quote(m))));
+                }
+                Err(e) => return Err(e),
+            };
             table.remove("controller_machine");
             table.insert("controller".into(), toml::Value::try_from(machine).expect("a machine is a table"));
         }

@@ -248,7 +248,7 @@ mod tests {
         let (slo, shi) = PATH_SPEED_M_S;
         let want: Vec<(&str, String)> = vec![
             ("config file (each of a `base` chain)", format!("{} MiB", MAX_CONFIG_BYTES >> 20)),
-            ("`base` chain", format!("{MAX_BASE_DEPTH} files")),
+            ("`base` and `controller_machine` chain", format!("{MAX_BASE_DEPTH} files together")),
             (
                 "trajectory file",
                 format!("{} MiB, {} rows", MAX_TRAJECTORY_BYTES >> 20, grouped(MAX_TRAJECTORY_ROWS as u64)),
@@ -283,6 +283,16 @@ mod tests {
             "`eval --max-rmse-cm`, `--max-err-cm`",
             "`bench --reps`",
             "`compare --seeds` / `--jobs`",
+            "Python `VectorEnv(n, ...)`",
+            // checked beside their constants (ident/tests.rs)
+            "`excite`: a joint's two speed limits",
+            "log: boom, arm and bucket angles / the tip / `t_s`",
+            // the sweep's, in python/excavator_rl/sweep.py (MAX_SPACE_BYTES)
+            "sweep `--space` file",
+            "run directory files (`progress.csv`, `.lock`, the event file, ...)",
+            "`excite`: the machine's answer",
+            "`identify`: fitted speeds / link lengths",
+            "`identify`: a value at its search's bound (lag 3 s, dead time 1 s, deadband 0.5, valve exponent 0.25-4)",
         ];
         for (input, bound) in &rows {
             match want.iter().find(|(i, _)| i == input) {

@@ -5,13 +5,15 @@
 mod cli;
 mod cmd;
 
-use clap::Parser;
+use clap::FromArgMatches;
 use std::io::Write;
 
 fn main() {
     default_sigpipe();
     cmd::interrupt::install();
-    if let Err(e) = cli::Cli::parse().run() {
+    // clap prints its own errors and help and exits (2 for a bad argument)
+    let parsed = cli::Cli::from_arg_matches(&cli::command().get_matches()).unwrap_or_else(|e| e.exit());
+    if let Err(e) = parsed.run() {
         // a full or closed stderr cannot take the message; the exit code still tells
         let msg = excavator_rl::limits::clip_message(&e.to_string());
         let _ = writeln!(std::io::stderr(), "error: {msg}");

@@ -45,6 +45,33 @@ pub fn memory_estimate_bytes(cfg: &Config) -> f64 {
     3.0 * replay + net_bytes
 }
 
+/// Bytes one env of `cfg` holds at most: the plant's dead-time line (a slot of four speed
+/// targets per sub-step of the longest dead time a `[randomize]` draw can give), the readings
+/// in flight of the sensor's delay, and the observation buffers.
+pub fn env_memory_bytes(cfg: &Config) -> f64 {
+    let act = &cfg.actuator;
+    let h = cfg.env.control_dt_s / act.substeps as f64;
+    let factor = cfg.randomize.dead_time_factor[1].max(1.0);
+    let slots = (act.max_dead_time_s() * factor / h).ceil();
+    let readings = cfg.sensor.delay_s / cfg.env.control_dt_s + 1.0;
+    32.0 * slots + 256.0 * readings + 32.0 * cfg.env.obs.obs_dim() as f64 + 16_384.0
+}
+
+/// Refuse `n` envs of `cfg` that the machine's memory cannot hold (more than half of it),
+/// before any is built; `file` names the config in the message.
+pub fn check_env_memory(cfg: &Config, n: usize, file: &str) -> Result<(), Error> {
+    let need = env_memory_bytes(cfg) * n as f64;
+    match crate::limits::available_memory_bytes() {
+        Some(have) if need > 0.5 * have => Err(Error::Input(format!(
+            "{file}: {n} env(s) of this config need about {:.1} GiB (the dead-time line of the longest \
+             [actuator] dead_time_s, at every sub-step), more than half of the {:.1} GiB available",
+            need / 2f64.powi(30),
+            have / 2f64.powi(30)
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Refuse, before any work, `runs` training runs of `cfg` at once that the machine's memory
 /// cannot hold; `file` names the config in the message.
 pub fn check_memory(cfg: &Config, runs: usize, file: &str) -> Result<(), Error> {
@@ -65,6 +92,18 @@ pub fn check_memory(cfg: &Config, runs: usize, file: &str) -> Result<(), Error> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The estimate grows with the dead-time line: 499 s at 5 ms sub-steps is about 3.2 MB.
+    #[test]
+    fn env_memory_counts_the_dead_time_line() {
+        let mut cfg = Config::default();
+        cfg.actuator.dead_time_s = 499.0.into();
+        let est = env_memory_bytes(&cfg);
+        assert!((3.1e6..3.4e6).contains(&est), "{est}");
+        let big = check_env_memory(&cfg, 65_536, "VectorEnv").unwrap_err().to_string();
+        assert!(big.contains("VectorEnv: 65536 env(s) of this config need about"), "{big}");
+        assert!(check_env_memory(&Config::default(), 1024, "VectorEnv").is_ok());
+    }
 
     #[test]
     fn memory_estimate_counts_the_replay_and_the_nets() {

@@ -29,12 +29,34 @@ fn module_of(rel: &Path) -> String {
 /// The crate's top-level modules named by `crate::` or `excavator_rl::` paths in `text`.
 fn imports(text: &str, own: &str) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
+    let word = |s: &str| -> String { s.chars().take_while(|c| c.is_ascii_lowercase() || *c == '_').collect() };
     for prefix in ["crate::", "excavator_rl::"] {
         for (i, _) in text.match_indices(prefix) {
-            let name: String =
-                text[i + prefix.len()..].chars().take_while(|c| c.is_ascii_lowercase() || *c == '_').collect();
-            if !name.is_empty() && name != own {
-                out.insert(name);
+            let rest = &text[i + prefix.len()..];
+            let mut names = vec![word(rest)];
+            // a grouped import, `crate::{sim::Machine, nn}`: each item at the braces' top level
+            if let Some(inner) = rest.strip_prefix('{') {
+                let (mut depth, mut start) = (0usize, 0usize);
+                for (k, c) in inner.char_indices() {
+                    match c {
+                        '{' => depth += 1,
+                        '}' if depth == 0 => {
+                            names.push(word(inner[start..k].trim_start()));
+                            break;
+                        }
+                        '}' => depth -= 1,
+                        ',' if depth == 0 => {
+                            names.push(word(inner[start..k].trim_start()));
+                            start = k + 1;
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            for name in names {
+                if !name.is_empty() && name != own {
+                    out.insert(name);
+                }
             }
         }
     }
@@ -44,6 +66,13 @@ fn imports(text: &str, own: &str) -> BTreeSet<String> {
         }
     }
     out
+}
+
+/// The parser reads plain and grouped paths.
+#[test]
+fn imports_are_read_grouped_or_not() {
+    let got = imports("use crate::{sim::{Machine, N_JOINTS}, nn};\nuse crate::rl::Agent;\nx(crate::task::y)", "eval");
+    assert_eq!(got, ["nn", "rl", "sim", "task"].map(String::from).into_iter().collect());
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {

@@ -65,7 +65,7 @@ fn ik_designed_on_another_machine() {
         assert!(o.status.success(), "{}", stderr(&o));
         results(&json(&o))[0].1
     };
-    let nominal = ["--controller-machine", "td3_independent"];
+    let nominal = ["--controller-machine", "machines/nominal"];
     assert_eq!(rmse(&nominal), rmse(&[]), "the nominal model on the nominal plant is the reference");
     let longer = ["--config", "robust_links_plus10"];
     let (truth, wrong) = (rmse(&longer), rmse(&[&nominal[..], &longer[..]].concat()));
@@ -73,7 +73,7 @@ fn ik_designed_on_another_machine() {
     // the same model held in the config (`controller_machine`), as a training run saves it
     let d = tmp("controller_machine");
     let cfg = d.join("plant.toml");
-    std::fs::write(&cfg, "base = \"robust_links_plus10\"\ncontroller_machine = \"td3_independent\"\n").unwrap();
+    std::fs::write(&cfg, "base = \"robust_links_plus10\"\ncontroller_machine = \"machines/nominal\"\n").unwrap();
     assert_eq!(rmse(&["--config", cfg.to_str().unwrap()]), wrong, "the config's controller machine");
     // a policy assuming the machine it was trained on is the policy as it is; assuming the
     // longer machine on it, its IK view and action map follow the truth
@@ -107,7 +107,7 @@ fn eval_through_late_and_noisy_sensors() {
         (ik_late - ik_true).abs() < 0.02 * ik_true,
         "a known delay is predicted over: {ik_late} against {ik_true} cm"
     );
-    let ik_nominal = rmse(&[&ik[..], &late[..], &["--controller-machine", "td3_independent"]].concat());
+    let ik_nominal = rmse(&[&ik[..], &late[..], &["--controller-machine", "machines/nominal"]].concat());
     assert!(ik_nominal > 4.0 * ik_true, "unknown delay: {ik_nominal} against {ik_true} cm");
     assert_eq!(rmse(&[&ik[..], &noisy[..]].concat()), ik_true, "the IK never reads the tip");
     let policy = rmse(&[]);
@@ -257,7 +257,7 @@ fn a_run_assumes_its_controller_machine() {
         serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
     assert_eq!(own, results(&written), "the run's evaluation assumed it too");
     assert_eq!(own, eval(&["--controller-machine", "robust_links_plus10"]));
-    assert_ne!(own, eval(&["--controller-machine", "td3_independent"]), "a reference on other links");
+    assert_ne!(own, eval(&["--controller-machine", "machines/nominal"]), "a reference on other links");
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -27,17 +27,17 @@ fn mission_commands_work_from_an_empty_directory() {
         let o = run_in(&d, &["eval", "--model", model, "--traj", "linear_lv0"]);
         assert!(o.status.success(), "{model}: {}", stderr(&o));
     }
-    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2"]);
+    // the rmse of linear_lv0 as a number, to the two decimals the table prints
+    let rmse = |o: &Output| format!("{:.2}", results(o)[0]["rmse_cm"].as_f64().expect("rmse_cm"));
+    let ik = ["eval", "--controller", "ik", "--traj", "linear_lv0", "--format", "json", "--config"];
+    let o = run_in(&d, &[&ik[..], &["robust_lag_x2"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains("0.93"),
-        "the doubled lags: {}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert_eq!(rmse(&o), "0.93", "the doubled lags");
     // a file wins over a name
     std::fs::write(d.join("robust_lag_x2.toml"), "[eval]\nsettle_s = 4.0\n").unwrap();
-    let o = run_in(&d, &["eval", "--controller", "ik", "--traj", "linear_lv0", "--config", "robust_lag_x2.toml"]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("0.36"), "{}", String::from_utf8_lossy(&o.stdout));
+    let o = run_in(&d, &[&ik[..], &["robust_lag_x2.toml"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(rmse(&o), "0.36", "the file's machine: the nominal one");
     // a preset by name trains (quick's keys with a tiny budget)
     let o = run_in(
         &d,

@@ -198,6 +198,35 @@ fn rows() -> Vec<Row> {
             2,
             "`base` chain loops back",
         ),
+        // controller_machine loops overflowed the stack: one bound and one loop check with base
+        (
+            "controller_machine names itself",
+            vec![("s.toml", cfg("controller_machine = \"s.toml\"\n"))],
+            vec!["eval", "--controller", "ik", "--config", "s.toml"],
+            2,
+            "s.toml: controller_machine = \"s.toml\": ",
+        ),
+        (
+            "controller_machine A -> base B -> A",
+            vec![("a.toml", cfg("controller_machine = \"b.toml\"\n")), ("b.toml", cfg("base = \"a.toml\"\n"))],
+            vec!["eval", "--controller", "ik", "--config", "a.toml"],
+            2,
+            "chain loops back to a.toml",
+        ),
+        (
+            "base -> controller_machine loop",
+            vec![("c.toml", cfg("base = \"d.toml\"\n")), ("d.toml", cfg("controller_machine = \"c.toml\"\n"))],
+            vec!["eval", "--controller", "ik", "--config", "c.toml"],
+            2,
+            "chain loops back to c.toml",
+        ),
+        (
+            "--controller-machine: a file with more than a machine",
+            vec![("s.toml", cfg("controller_machine = \"s.toml\"\n"))],
+            vec!["eval", "--controller", "ik", "--controller-machine", "s.toml"],
+            2,
+            "s.toml: [controller_machine] is not a machine's",
+        ),
         (
             "config 2 MiB",
             vec![("c.toml", format!("# {}\n", "x".repeat(2 << 20)))],
@@ -293,6 +322,28 @@ fn rows() -> Vec<Row> {
             vec!["paths", "--out", "p", "--n", "100000000000"],
             2,
             "--n 100000000000 must be in 1..=10000",
+        ),
+        // excite: a return piece that would not end (640 GB), an answer that overflows
+        (
+            "excite speed ratio 1e-9",
+            vec![],
+            vec!["excite", "--config", "quick", "--set", "excavator.arm_speed_ratio_negative=1e-9", "--out", "l.csv"],
+            2,
+            "quick: arm: speed limits",
+        ),
+        (
+            "excite noise 1e308",
+            vec![],
+            vec!["excite", "--config", "quick", "--set", "sensor.tip_noise_m=1e308", "--out", "l.csv"],
+            2,
+            "quick: the machine's answer is not finite at t = ",
+        ),
+        (
+            "identify sensor delay 1e300",
+            vec![],
+            vec!["identify", "--log", "l.csv", "--out", "m.toml", "--sensor-delay-s", "1e300"],
+            2,
+            "--sensor-delay-s 1e300: must be at most 10 s",
         ),
         (
             "resume nothing",
@@ -392,6 +443,25 @@ fn run_directories_are_guarded() {
     assert!(std::fs::read_to_string(&cfg_path).unwrap().contains("total_steps = 3200"));
     let o = run_in(&d, &["train", "--resume", "r", "--total-steps", "100"], "/dev/null");
     check("shorter than done", &o, 2, "--total-steps 100: the run is already at step 3200");
+    // a resume with --total-steps killed before its next checkpoint leaves config.toml's
+    // budget changed alone: the run resumes to it, with or without --total-steps
+    let text = std::fs::read_to_string(&cfg_path).unwrap();
+    std::fs::write(&cfg_path, text.replace("total_steps = 3200", "total_steps = 3400")).unwrap();
+    let o = run_in(&d, &["train", "--resume", "r"], "/dev/null");
+    assert!(o.status.success(), "budget in config.toml: {}", String::from_utf8_lossy(&o.stderr));
+    let o = run_in(&d, &["train", "--resume", "r", "--total-steps", "100"], "/dev/null");
+    check("resumed to the budget", &o, 2, "the run is already at step 3400");
+    // a FIFO in place of a run file blocked the resume's open: refused at once, by name
+    for name in ["progress.csv", ".lock", "events.out.tfevents.excavator-rl"] {
+        let p = d.join("r").join(name);
+        let kept = std::fs::read(&p).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        assert!(Command::new("mkfifo").arg(&p).status().unwrap().success());
+        let o = run_bounded(&d, &["train", "--resume", "r", "--total-steps", "3300"]);
+        check(name, &o, 2, &format!("r/{name}: not a regular file"));
+        std::fs::remove_file(&p).unwrap();
+        std::fs::write(&p, kept).unwrap();
+    }
 }
 
 /// A relative `--config` from a working directory whose path is longer than PATH_MAX.

@@ -74,7 +74,10 @@ fn warm_start_from_a_run_or_a_model() {
     let train = |extra: &[&str]| run_in(&dir, &[&["train", "--config", "quick"][..], &short[..], extra].concat());
     let o = train(&["--out", "a"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    for (init, out) in [("a", "b"), ("td3_independent", "c")] {
+    // the second takes td3_independent's action_scale: its actor's outputs then mean the same
+    let quick_scale = "env.action_scale=[0.15, 0.3, 0.5, 0.3]";
+    let shipped_scale = "env.action_scale=[0.25, 0.3, 0.5, 0.3]";
+    for (init, out, scale) in [("a", "b", quick_scale), ("td3_independent", "c", shipped_scale)] {
         let o = train(&[
             "--out",
             out,
@@ -84,6 +87,8 @@ fn warm_start_from_a_run_or_a_model() {
             "train.warmup=\"policy\"",
             "--set",
             "train.actor_hold_steps=50",
+            "--set",
+            scale,
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
         let cfg = std::fs::read_to_string(dir.join(out).join("config.toml")).unwrap();
@@ -93,6 +98,9 @@ fn warm_start_from_a_run_or_a_model() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--init td3_independent: its [env.obs] differs"), "{}", stderr(&o));
     assert!(!dir.join("d").exists(), "a refused warm start claims no run directory");
+    let o = train(&["--out", "d", "--init", "td3_independent", "--set", "env.action_scale=[0.5, 1, 1, 1]"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--init td3_independent: its env.action_scale differs"), "{}", stderr(&o));
     let o = train(&["--out", "e", "--init", "no_such_dir_or_model"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!dir.join("e").exists());
@@ -109,9 +117,10 @@ fn fits(json: &[u8]) -> Vec<(String, f64)> {
     joints.map(|j| (j["joint"].as_str().unwrap().to_string(), j["fit_percent"].as_f64().unwrap())).collect()
 }
 
-/// `replay` scores a model on a log: the machine that wrote it explains it (fit 100 %), the
-/// first-order file identified from it explains less on a machine beyond that class; a log
-/// without the swing columns is scored on its three joints.
+/// `replay` scores a model on a log: the machine that wrote it explains it (fit 100 %); on a
+/// machine beyond the first-order class identify writes the hydraulic class, which explains a
+/// second log of it where the first-order one does not; a log at 100 Hz is resampled and
+/// gives the same class; a log without the swing columns is scored on its three joints.
 #[test]
 fn replay_scores_the_model_on_a_log() {
     let dir = tmp("replay");
@@ -130,16 +139,87 @@ fn replay_scores_the_model_on_a_log() {
     assert!(truth.iter().all(|(_, f)| *f > 99.99), "{truth:?}");
     let header = std::fs::read_to_string(&free).unwrap().lines().next().unwrap().to_string();
     assert!(header.starts_with("t_s,q_swing_rad,q_swing_model_rad,q_boom_rad"), "{header}");
-    let o = run(&["identify", "--log", l, "--out", mp]);
+    let second = dir.join("log1.csv");
+    let o = run(&["excite", "--config", "machines/logged_like", "--seed", "1", "--out", second.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let first_order = replay(mp, l);
-    assert!(first_order.iter().skip(1).any(|(_, f)| *f < 95.0), "{first_order:?}");
-    // the same log without the swing columns
-    let text = std::fs::read_to_string(&log).unwrap();
-    let keep: Vec<usize> = {
-        let h: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-        (0..h.len()).filter(|&i| !h[i].contains("swing")).collect()
+    let identify = |log: &str| {
+        let o = run(&["identify", "--log", log, "--out", mp, "--format", "json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["class"], "hydraulic", "{v}");
+        let held_out = v["classes"][0]["held_out"].as_array().unwrap().iter();
+        let first_order: Vec<f64> = held_out.filter_map(|j| j["fit_percent"].as_f64()).collect();
+        assert!(first_order.iter().any(|f| *f < 50.0), "{first_order:?}");
+        (v, replay(mp, second.to_str().unwrap()))
     };
+    let (_, hydraulic) = identify(l);
+    assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
+    let fast = dir.join("log100.csv");
+    let o = run(&[
+        "excite",
+        "--config",
+        "machines/logged_like",
+        "--set",
+        "env.control_dt_s=0.01",
+        "--out",
+        fast.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (v, hydraulic) = identify(fast.to_str().unwrap());
+    assert_eq!(v["control_dt_s"], 0.05, "{v}");
+    assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
+    // the same logs without the swing columns, identified with the swing of a base machine
+    let (no_swing, second_no_swing) = (without_swing(&log, &dir), without_swing(&second, &dir));
+    let three = replay("machines/logged_like", no_swing.to_str().unwrap());
+    assert_eq!(three.iter().map(|(j, _)| j.as_str()).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
+    let base = dir.join("base.toml");
+    std::fs::write(&base, "[excavator]\nswing_speed_rad_s = 0.9\n").unwrap();
+    let o = run(&["identify", "--log", no_swing.to_str().unwrap(), "--out", mp, "--base", base.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(report.contains("swing: not in the log") && report.contains("base.toml"), "{report}");
+    let file: toml::Table = toml::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+    assert_eq!(file["excavator"]["swing_speed_rad_s"].as_float(), Some(0.9), "{file}");
+    let hydraulic = replay(mp, second_no_swing.to_str().unwrap());
+    assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
+}
+
+/// A log in several files (a folder of them, or `--log` repeated) is one log of their
+/// segments; files with other joints are refused naming both.
+#[test]
+fn many_small_files_are_one_log() {
+    let dir = tmp("many-logs");
+    let log = dir.join("log.csv");
+    let o = run(&["excite", "--config", "robust_combined", "--out", log.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().to_string();
+    let rows: Vec<&str> = lines.collect();
+    let parts = dir.join("parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    for (k, chunk) in rows.chunks(rows.len() / 8 + 1).enumerate() {
+        std::fs::write(parts.join(format!("part{k}.csv")), format!("{header}\n{}\n", chunk.join("\n"))).unwrap();
+    }
+    let m = dir.join("m.toml");
+    let o = run(&["identify", "--log", parts.to_str().unwrap(), "--out", m.to_str().unwrap(), "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["segments"], 8, "{v}");
+    assert!((v["dead_time_s"].as_f64().unwrap() - 0.3).abs() <= 0.05, "{v}");
+    let cut = without_swing(&parts.join("part1.csv"), &dir);
+    let p0 = parts.join("part0.csv");
+    let o =
+        run(&["identify", "--log", p0.to_str().unwrap(), "--log", cut.to_str().unwrap(), "--out", m.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("are not those of") && stderr(&o).contains("part0.csv"), "{}", stderr(&o));
+}
+
+/// `log` without its swing columns, beside it in `dir`.
+fn without_swing(log: &std::path::Path, dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(log).unwrap();
+    let h: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let keep: Vec<usize> = (0..h.len()).filter(|&i| !h[i].contains("swing")).collect();
     let cut: String = text
         .lines()
         .map(|line| {
@@ -147,10 +227,9 @@ fn replay_scores_the_model_on_a_log() {
             keep.iter().map(|&i| f[i]).collect::<Vec<_>>().join(",") + "\n"
         })
         .collect();
-    let no_swing = dir.join("no_swing.csv");
-    std::fs::write(&no_swing, cut).unwrap();
-    let three = replay("machines/logged_like", no_swing.to_str().unwrap());
-    assert_eq!(three.iter().map(|(j, _)| j.as_str()).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
+    let out = dir.join(format!("no_swing_{}", log.file_name().unwrap().to_string_lossy()));
+    std::fs::write(&out, cut).unwrap();
+    out
 }
 
 /// An output that is an input, a device, a FIFO or a read-only file is refused with exit 2

@@ -138,6 +138,7 @@ impl VecEnv {
             return Err(PyValueError::new_err(format!("num_envs {num_envs}: expected 1..=65536")));
         }
         let cfg = load_config(config, &overrides)?;
+        setup::check_env_memory(&cfg, num_envs, "VectorEnv").map_err(py_err)?;
         let envs: Vec<ExcavatorEnv> = (0..num_envs).map(|_| setup::env(&cfg)).collect();
         let obs_dim = envs[0].obs_dim();
         Ok(Self {
@@ -310,6 +311,10 @@ impl Policy {
         let mut row = vec![0f32; dim];
         for (i, o) in obs.outer_iter().enumerate() {
             row.iter_mut().zip(o.iter()).for_each(|(r, v)| *r = *v);
+            // as `act` refuses them (its JSON has no NaN): a NaN can come out finite (ReLU)
+            if let Some(k) = row.iter().position(|v| !v.is_finite()) {
+                return Err(PyValueError::new_err(format!("observation {i}: column {k} is {}, not finite", row[k])));
+            }
             let a = self.policy.act(&mut self.ws, &row).ok_or_else(|| {
                 PyValueError::new_err(format!(
                     "observation {i}: the policy's action is not finite (an input far outside the observation's scale)"

@@ -111,8 +111,8 @@ def test_vector_env_autoresets_and_returns_final_obs():
 def test_evaluate_equals_the_cli():
     for kw, args in [({}, []), ({"controller": "ik"}, ["--controller", "ik"]),
                      ({"model": "td3_euclidean"}, ["--model", "td3_euclidean"]),
-                     ({"controller": "ik", "controller_machine": "td3_independent", "config": "robust_links_plus10"},
-                      ["--controller", "ik", "--controller-machine", "td3_independent", "--config", "robust_links_plus10"])]:
+                     ({"controller": "ik", "controller_machine": "machines/nominal", "config": "robust_links_plus10"},
+                      ["--controller", "ik", "--controller-machine", "machines/nominal", "--config", "robust_links_plus10"])]:
         got = excavator_rl.evaluate(traj="all", **kw)
         want = json.loads(cli("eval", "--traj", "all", "--format", "json", *args))["results"]
         assert [g["trajectory"] for g in got] == [w["trajectory"] for w in want]
@@ -176,3 +176,9 @@ def test_evaluate_stops_on_ctrl_c(tmp_path):
     _, err = p.communicate(timeout=10)
     assert time.monotonic() - sent < 2.0, "evaluate went on after Ctrl-C"
     assert "KeyboardInterrupt" in err, err
+
+
+def test_vector_env_memory_is_bounded_before_building():
+    # 65,536 envs with a 499 s dead time would hold about 200 GiB of dead-time lines
+    with pytest.raises(ValueError, match=r"VectorEnv: 65536 env\(s\) of this config need about"):
+        excavator_rl.VectorEnv(65536, overrides=["actuator.dead_time_s=499"])

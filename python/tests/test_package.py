@@ -46,6 +46,9 @@ def test_load_policy_errors_name_the_problem():
         excavator_rl.load_policy("td3_independant")
     with pytest.raises(ValueError, match=r"expected shape \(58,\)"):
         excavator_rl.load_policy("td3_independent")(np.zeros(57))
+    # a NaN observation came out as a finite action where `act` refuses it
+    with pytest.raises(ValueError, match="observation 0: column 0 is NaN, not finite"):
+        excavator_rl.load_policy("td3_independent")(np.full(58, np.nan))
 
 
 def test_namespace_and_version():

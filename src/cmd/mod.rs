@@ -94,3 +94,12 @@ pub fn check_output(out: &std::path::Path, inputs: &[&std::path::Path]) -> Resul
     let why = excavator_rl::files::unwritable_output(out, inputs, &excavator_rl::run::RUN_FILES);
     why.map_or(Ok(()), |w| Err(Error::Input(format!("--out {w}"))))
 }
+
+/// How messages name the logs given: the one path, or the first and how many more.
+pub fn logs_name(logs: &[std::path::PathBuf]) -> String {
+    match logs {
+        [one] => one.display().to_string(),
+        [first, rest @ ..] => format!("{} (+{} more)", first.display(), rest.len()),
+        [] => String::new(),
+    }
+}

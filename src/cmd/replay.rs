@@ -5,20 +5,34 @@ use super::Format;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
 use excavator_rl::ident::{log::Log, replay};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-pub fn replay(machine: &Path, log_path: &Path, out: Option<&Path>, format: Format) -> Result<(), Error> {
+pub fn replay(
+    machine: &Path,
+    logs: &[PathBuf],
+    out: Option<&Path>,
+    min_fit_percent: Option<f64>,
+    format: Format,
+) -> Result<(), Error> {
     if let Some(o) = out {
-        super::check_output(o, &[log_path, machine])?;
+        let inputs: Vec<&Path> = logs.iter().map(PathBuf::as_path).chain([machine]).collect();
+        super::check_output(o, &inputs)?;
     }
-    let m = Config::load(machine)?.machine();
-    let log = Log::load(log_path)?;
+    let m = Config::load_machine(machine)?;
+    let log = Log::load_all(logs)?;
     let r = replay::replay(&m, &log);
     if let Some(o) = out {
         excavator_rl::files::write_atomic(o, r.to_csv(&log).as_bytes()).map_err(|e| Error::io("write", o, e))?;
     }
     match format {
-        Format::Table => super::out(&r.table()),
-        Format::Json => super::out(&(serde_json::to_string_pretty(&r).expect("json") + "\n")),
+        Format::Table => super::out(&r.table())?,
+        Format::Json => super::out(&(serde_json::to_string_pretty(&r).expect("json") + "\n"))?,
     }
+    let Some(min) = min_fit_percent else { return Ok(()) };
+    let below: Vec<String> = r
+        .joints
+        .iter()
+        .filter_map(|j| j.fit_percent.filter(|f| !(*f >= min)).map(|f| format!("{} {f:.1} %", j.joint)))
+        .collect();
+    if below.is_empty() { Ok(()) } else { Err(Error::Threshold(format!("fit below {min} %: {}", below.join(", ")))) }
 }

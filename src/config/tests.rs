@@ -149,10 +149,7 @@ fn controller_machine_is_read_into_the_config() {
         std::fs::write(dir.join(name), text).unwrap();
         dir.join(name)
     };
-    write(
-        "m.toml",
-        "[excavator]\nboom_m = 5.9\n[actuator]\ndeadband = 0.19\n[sensor]\ndelay_s = 0.05\n[env]\nepisode_steps = 7\n",
-    );
+    write("m.toml", "[excavator]\nboom_m = 5.9\n[actuator]\ndeadband = 0.19\n[sensor]\ndelay_s = 0.05\n");
     let c =
         Config::load(&write("p.toml", "controller_machine = \"m.toml\"\n[actuator]\nvalve_exponent = 1.6\n")).unwrap();
     let m = c.controller.as_ref().expect("a controller machine");
@@ -171,6 +168,17 @@ fn controller_machine_is_read_into_the_config() {
     assert_eq!((m.excavator.boom_m, m.actuator.deadband.of(1), m.actuator.lag(1)), (5.7, 0.05, 0.4));
     let msg = |p: &Path| Config::load(p).unwrap_err().to_string();
     assert!(msg(&write("gone.toml", "controller_machine = \"none.toml\"\n")).contains("none.toml: cannot read"));
+    // a file with more than a machine (a training config) is refused, not half read
+    write("full.toml", "[actuator]\nlag_s = 0.4\n[env]\nepisode_steps = 7\n");
+    let e = msg(&write("f.toml", "controller_machine = \"full.toml\"\n"));
+    assert!(
+        e.contains("f.toml: controller_machine = \"full.toml\": ") && e.contains("full.toml: [env] is not a machine's"),
+        "{e}"
+    );
+    assert!(
+        Config::load_machine(Path::new("quick")).unwrap_err().to_string().contains("quick: [env] is not a machine's")
+    );
+    assert_eq!(Config::load_machine(Path::new("machines/nominal")).unwrap(), Machine::default());
     let both = "controller_machine = \"m.toml\"\n[controller.actuator]\nlag_s = 0.3\n";
     assert!(msg(&write("both.toml", both)).contains("both.toml: [controller] is given by `controller_machine`"));
     let episode = "base = \"p.toml\"\n[env]\nresidual = true\nresidual_model = \"episode\"\n\

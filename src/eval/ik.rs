@@ -35,11 +35,12 @@ impl Controller for IkController {
             let at = t_s + act.dead_time(j) + act.lag(j);
             [traj.at(at), traj.at(at + dt)]
         });
-        let u = self.reference.commands(m, dt, env.reading(), &plan);
+        let reading = env.reading();
+        let u = self.reference.commands(m, dt, reading, &plan);
         // in actor units, like a policy's output (saturating at the env's action scale)
         let a: [f64; N_JOINTS] = std::array::from_fn(|j| env.action_for_command(j, u[j]));
         let sent = std::array::from_fn(|j| env.command_for_action(j, a[j]));
-        self.reference.push(m, dt, &sent);
+        self.reference.push(m, dt, &sent, &reading.q);
         a.map(|x| x as f32)
     }
 }

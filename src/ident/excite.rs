@@ -20,9 +20,13 @@ const LEVELS: [f64; 5] = [0.12, 0.25, 0.45, 0.7, 1.0];
 const RAMP_PEAK: f64 = 0.3;
 const CHIRP_PEAK: f64 = 0.45;
 const REST_S: f64 = 0.5;
+/// Largest ratio of a joint's two speed limits: a piece's return lasts v+/v- as long as it.
+pub const MAX_SPEED_RATIO: f64 = 10.0;
 
 /// One joint's commands, a piece at a time, at control period `dt_s`, sized on the design
-/// machine's speed limits `v` (toward larger, smaller angles) and deadband.
+/// machine's speed limits `v` (toward larger, smaller angles) and deadband (a linear valve:
+/// sized on the machine's own curve, pieces on an S-shaped one get too short to identify it;
+/// docs/identify.md).
 struct Program {
     u: Vec<f64>,
     dt_s: f64,
@@ -76,8 +80,16 @@ fn opening(a: f64, deadband: f64) -> f64 {
     ((a - deadband) / (1.0 - deadband)).max(0.0)
 }
 
-/// The excitation commands for `exc`/`act` at `dt_s`, one row per control step.
-pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Vec<[f64; N_JOINTS]> {
+/// The excitation commands for `exc`/`act` at `dt_s`, one row per control step; the name of
+/// the joint whose speed limits differ more than `MAX_SPEED_RATIO` (its return pieces would
+/// not end) or are not positive, with the ratio, if one does.
+pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Result<Vec<[f64; N_JOINTS]>, (usize, f64)> {
+    for j in 0..N_JOINTS {
+        let (vp, vn) = exc.speed_limits(j);
+        if !(vp > 0.0 && vn > 0.0 && vp / vn <= MAX_SPEED_RATIO && vn / vp <= MAX_SPEED_RATIO) {
+            return Err((j, vp / vn));
+        }
+    }
     let programs: Vec<Vec<f64>> = (0..N_JOINTS)
         .map(|j| {
             let db = act.deadband.of(j);
@@ -105,7 +117,7 @@ pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Vec<[
         })
         .collect();
     let n = programs.iter().map(Vec::len).max().unwrap_or(0);
-    (0..n).map(|i| std::array::from_fn(|j| programs[j].get(i).copied().unwrap_or(0.0))).collect()
+    Ok((0..n).map(|i| std::array::from_fn(|j| programs[j].get(i).copied().unwrap_or(0.0))).collect())
 }
 
 /// The machine's answer to `u`, from rest at `q0`, as its sensors read it: a log whose row 0 is
@@ -148,7 +160,7 @@ mod tests {
         let exc = ExcavatorParams::default();
         let act = ActuatorParams::default();
         let q0 = exc.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
-        let u = commands(&exc, &act, 0.05);
+        let u = commands(&exc, &act, 0.05).unwrap();
         let secs = u.len() as f64 * 0.05;
         assert!((60.0..=120.0).contains(&secs), "{secs} s");
         let log = answer(&exc, &act, &SensorParams::default(), 0.05, q0, &u, 0);

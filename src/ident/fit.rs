@@ -13,14 +13,20 @@ use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
 use nalgebra::{DMatrix, SMatrix, SVector};
 
+/// A joint is at an end stop within `STOP_TOL_RAD` of the log's extreme angle, moving less
+/// than `STOP_MOVE_RAD` in a period, pushed there by a command beyond `STOP_PUSH`.
+const STOP_TOL_RAD: f64 = 0.01;
+const STOP_MOVE_RAD: f64 = 0.002;
+const STOP_PUSH: f64 = 0.05;
+const STOP_MIN_S: f64 = 0.3;
 /// Longest dead time searched, s.
 pub const MAX_DEAD_TIME_S: f64 = 1.0;
 /// Range of the lag searched, s.
-const LAG_RANGE_S: (f64, f64) = (0.005, 3.0);
+pub const LAG_RANGE_S: (f64, f64) = (0.005, 3.0);
 /// Largest deadband searched.
-const MAX_DEADBAND: f64 = 0.5;
+pub const MAX_DEADBAND: f64 = 0.5;
 /// Range of the valve exponent searched (the simulator's `actuator.valve_exponent` range).
-const VALVE_RANGE: (f64, f64) = (0.25, 4.0);
+pub const VALVE_RANGE: (f64, f64) = (0.25, 4.0);
 
 /// One joint's data: per segment, its commands and measured increments, and which rows fit.
 pub struct JointData {
@@ -88,6 +94,51 @@ impl JointData {
             })
             .collect();
         Self { segments, h: log.dt_s / substeps as f64, substeps }
+    }
+
+    /// Leave out of the fit the rows where joint `j` of `log` sits at an end stop: arrived at
+    /// the log's largest (smallest) angle moving, and held there still while commanded further
+    /// out for `STOP_MIN_S` at least; and the `after` rows that follow each such stretch (the stop zeroes the speed, which
+    /// the channel does not model). Returns the fit rows pinned and the stop's angle.
+    pub fn skip_end_stops(&mut self, log: &Log, j: usize, after: usize) -> (usize, f64) {
+        let all = || log.segments.iter().flat_map(|s| s.q.iter().map(move |q| q[j]));
+        let (lo, hi) = (all().fold(f64::INFINITY, f64::min), all().fold(f64::NEG_INFINITY, f64::max));
+        let (mut n, mut at) = (0, 0.0);
+        // a stretch held this long: a command in the deadband or a turn at the extreme is shorter
+        let min_rows = ((STOP_MIN_S / (self.h * self.substeps as f64)).round() as usize).max(2);
+        for ((u, y, roles), seg) in self.segments.iter_mut().zip(&log.segments) {
+            let (mut pinned, mut run, mut held) = (false, 0usize, 0usize);
+            for r in 1..u.len() {
+                let q = seg.q[r][j];
+                let out = (hi - q < STOP_TOL_RAD && u[r] > STOP_PUSH) || (q - lo < STOP_TOL_RAD && u[r] < -STOP_PUSH);
+                let still = y[r].abs() < STOP_MOVE_RAD;
+                // a stop is arrived at moving outwards and held; a command in the deadband at
+                // the extreme finds the joint already still
+                let arrives = r > 1 && (y[r - 1] * u[r]) > 0.0 && y[r - 1].abs() >= STOP_MOVE_RAD;
+                let was = pinned;
+                pinned = out && still && (pinned || arrives);
+                run = if pinned { run + 1 } else { 0 };
+                if was && !pinned && held >= min_rows {
+                    // a stop held long enough: its rows and the `after` ones left out
+                    for k in r - held..(r + after).min(u.len()) {
+                        if roles[k] == Role::Fit {
+                            n += usize::from(k < r);
+                        }
+                        roles[k] = Role::Skip;
+                    }
+                    at = seg.q[r - 1][j];
+                }
+                held = run;
+            }
+            if pinned && held >= min_rows {
+                for k in u.len() - held..u.len() {
+                    n += usize::from(roles[k] == Role::Fit);
+                    roles[k] = Role::Skip;
+                }
+                at = seg.q[u.len() - 1][j];
+            }
+        }
+        (n, at)
     }
 
     /// Travel toward larger and smaller angles over the fit rows, rad.

@@ -16,6 +16,15 @@ pub const COMMANDS: [&str; N_JOINTS] = ["u_swing", "u_boom", "u_arm", "u_bucket"
 pub const ANGLES: [&str; N_JOINTS] = ["q_swing_rad", "q_boom_rad", "q_arm_rad", "q_bucket_rad"];
 pub const TIP: [&str; 3] = ["tip_x_m", "tip_y_m", "tip_z_m"];
 
+/// Largest |angle| of boom, arm and bucket a log may read, rad (one revolution).
+pub const MAX_ANGLE_RAD: f64 = std::f64::consts::TAU;
+/// Largest |coordinate| of the tip a log may read, m (the longest reach of any excavator is
+/// under 40 m).
+pub const MAX_TIP_M: f64 = 100.0;
+/// Largest |t_s|, s: a Unix time in seconds fits (317 years), and steps of 1 ms stay exact to
+/// 1e-6 s; a clock in ms or ns beyond it is refused, not read as steps of 0.
+pub const MAX_TIME_S: f64 = 1e10;
+
 /// A stretch of rows at one constant control period.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Segment {
@@ -108,6 +117,91 @@ impl Log {
         Ok(Self { segments, dt_s, joints: self.joints })
     }
 
+    /// The first `rows` rows (whole segments, the last one cut).
+    pub fn head(&self, rows: usize) -> Self {
+        let mut left = rows;
+        let mut segments = Vec::new();
+        for s in &self.segments {
+            if left < 2 {
+                break;
+            }
+            let n = s.len().min(left);
+            left -= n;
+            let tip = if s.tip.is_empty() { Vec::new() } else { s.tip[..n].to_vec() };
+            segments.push(Segment { t_s: s.t_s[..n].to_vec(), u: s.u[..n].to_vec(), q: s.q[..n].to_vec(), tip });
+        }
+        Self { segments, ..self.clone() }
+    }
+
+    /// Read and join the logs at `paths`, files or folders of `*.csv` files (in name order),
+    /// as one log of all their segments: each with the same joints and sample period, all
+    /// together bounded like one trajectory file (bytes and rows) and a trajectory folder
+    /// (files).
+    pub fn load_all(paths: &[std::path::PathBuf]) -> Result<Self, Error> {
+        let mut files = Vec::new();
+        for p in paths {
+            if !p.is_dir() {
+                files.push(p.clone());
+                continue;
+            }
+            let d = p.display();
+            let entries = std::fs::read_dir(p).map_err(|e| Error::Input(format!("{d}: cannot read: {e}")))?;
+            let mut csv: Vec<_> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "csv"))
+                .collect();
+            if csv.is_empty() {
+                return Err(Error::Input(format!("{d}: no .csv log files in this folder")));
+            }
+            csv.sort();
+            files.extend(csv);
+        }
+        if files.len() > limits::MAX_TRAJECTORY_FILES {
+            return Err(Error::Input(format!("{} log files, at most {}", files.len(), limits::MAX_TRAJECTORY_FILES)));
+        }
+        let bytes: u64 = files.iter().map(|f| std::fs::metadata(f).map_or(0, |m| m.len())).sum();
+        if bytes > limits::MAX_TRAJECTORY_BYTES {
+            return Err(Error::Input(format!(
+                "{} log files of {} MiB together, at most {} MiB: identify a part of them",
+                files.len(),
+                bytes >> 20,
+                limits::MAX_TRAJECTORY_BYTES >> 20
+            )));
+        }
+        let mut joined: Option<Self> = None;
+        for f in &files {
+            let log = Self::load(f)?;
+            let Some(first) = &mut joined else {
+                joined = Some(log);
+                continue;
+            };
+            let (name, first_name) = (f.display(), files[0].display());
+            if log.joints != first.joints {
+                let cols =
+                    |j: [bool; N_JOINTS]| (0..N_JOINTS).filter(|&i| j[i]).map(|i| COMMANDS[i]).collect::<Vec<_>>();
+                return Err(Error::Input(format!(
+                    "{name}: its joints ({}) are not those of {first_name} ({})",
+                    cols(log.joints).join(", "),
+                    cols(first.joints).join(", ")
+                )));
+            }
+            if (log.dt_s - first.dt_s).abs() > 1e-9 {
+                return Err(Error::Input(format!(
+                    "{name}: a sample period of {} s, {first_name}'s is {} s",
+                    log.dt_s, first.dt_s
+                )));
+            }
+            first.segments.extend(log.segments);
+            if first.rows() > limits::MAX_TRAJECTORY_ROWS {
+                return Err(Error::Input(format!(
+                    "{name}: the logs hold more than {} rows",
+                    limits::MAX_TRAJECTORY_ROWS
+                )));
+            }
+        }
+        joined.ok_or_else(|| Error::Input("no log file given".into()))
+    }
+
     /// Read `path` (bounded like a trajectory file).
     pub fn load(path: &std::path::Path) -> Result<Self, Error> {
         let text = limits::read_text_bounded(path, limits::MAX_TRAJECTORY_BYTES, "log file")?;
@@ -117,6 +211,8 @@ impl Log {
     /// Parse CSV text; `file` names the source in errors.
     pub fn parse(file: &str, text: &str) -> Result<Self, Error> {
         let bad = |line: u64, reason: String| Error::Input(format!("{file}: line {line}: {reason}"));
+        // the csv reader counts a CRLF file's lines one short: read it as LF
+        let text = if text.contains('\r') { std::borrow::Cow::Owned(text.replace("\r\n", "\n")) } else { text.into() };
         let mut rdr = csv::ReaderBuilder::new()
             .comment(Some(b'#'))
             .has_headers(false)
@@ -125,6 +221,8 @@ impl Log {
             .from_reader(text.as_bytes());
         let mut header: Option<(csv::StringRecord, Columns)> = None;
         let mut segments: Vec<Segment> = Vec::new();
+        // the line of each non-empty segment's first row, for the messages
+        let mut first_lines: Vec<u64> = Vec::new();
         let mut rows = 0usize;
         for rec in rdr.records() {
             let rec = rec.map_err(|e| bad(e.position().map_or(0, |p| p.line()), e.to_string()))?;
@@ -151,6 +249,13 @@ impl Log {
                 limits::finite_field(field, name).map_err(|r| bad(line, r))
             };
             let t = num(TIME, cols.t)?;
+            if t.abs() > MAX_TIME_S {
+                let why = format!(
+                    "column {TIME}: {} is beyond ±{MAX_TIME_S:e} s (a clock in ms or ns? t_s is seconds)",
+                    limits::num(t)
+                );
+                return Err(bad(line, why));
+            }
             let mut u = [0.0; N_JOINTS];
             let mut q = [0.0; N_JOINTS];
             for j in 0..N_JOINTS {
@@ -163,22 +268,45 @@ impl Log {
                     ));
                 }
                 q[j] = num(ANGLES[j], cq)?;
+                // boom, arm and bucket turn less than a revolution (a logger may unwrap the swing)
+                if j > 0 && q[j].abs() > MAX_ANGLE_RAD {
+                    return Err(bad(
+                        line,
+                        format!(
+                            "column {}: {} is beyond ±{MAX_ANGLE_RAD:.3} rad (angles in degrees? radians = degrees·π/180)",
+                            ANGLES[j],
+                            limits::num(q[j])
+                        ),
+                    ));
+                }
             }
             let tip = match cols.tip {
                 Some(c) => Some([num(TIP[0], c[0])?, num(TIP[1], c[1])?, num(TIP[2], c[2])?]),
                 None => None,
             };
+            if let Some(i) = tip.and_then(|p| p.iter().position(|x| x.abs() > MAX_TIP_M)) {
+                let v = tip.expect("found in it")[i];
+                let v = limits::num(v);
+                return Err(bad(
+                    line,
+                    format!("column {}: {v} is beyond ±{MAX_TIP_M} m of the boom foot's frame", TIP[i]),
+                ));
+            }
             let seg = segments.last_mut().expect("a header opened one");
             if seg.t_s.last().is_some_and(|&last| t <= last) {
                 segments.push(Segment::default()); // time went back: a new segment
             }
-            segments.last_mut().expect("just pushed").push(t, u, q, tip);
+            let seg = segments.last_mut().expect("one is open");
+            if seg.is_empty() {
+                first_lines.push(line);
+            }
+            seg.push(t, u, q, tip);
         }
         segments.retain(|s| !s.is_empty());
         if segments.is_empty() {
             return Err(Error::Input(format!("{file}: no rows")));
         }
-        let dt_s = control_period(file, &segments)?;
+        let dt_s = control_period(file, &segments, &first_lines)?;
         let joints = header.as_ref().expect("rows follow a header").1.u.map(|c| c.is_some());
         Ok(Self { segments, dt_s, joints })
     }
@@ -221,6 +349,10 @@ struct Columns {
 impl Columns {
     fn find(header: &csv::StringRecord) -> Result<Self, String> {
         let at = |name: &str| header.iter().position(|h| h == name);
+        let read = std::iter::once(&TIME).chain(&COMMANDS).chain(&ANGLES).chain(&TIP);
+        if let Some(name) = read.into_iter().find(|&&n| header.iter().filter(|h| *h == n).count() > 1) {
+            return Err(format!("the header names column `{name}` more than once"));
+        }
         let need = |name: &str| {
             at(name).ok_or_else(|| {
                 let cols: Vec<&str> = header.iter().collect();
@@ -249,7 +381,8 @@ impl Columns {
 }
 
 /// The one control period of every segment: each step within 1 % of the median step.
-fn control_period(file: &str, segments: &[Segment]) -> Result<f64, Error> {
+/// `first_lines[k]` is the line of segment k's first row (rows of a segment are one a line).
+fn control_period(file: &str, segments: &[Segment], first_lines: &[u64]) -> Result<f64, Error> {
     let mut steps: Vec<f64> = segments.iter().flat_map(|s| s.t_s.windows(2).map(|w| w[1] - w[0])).collect();
     if steps.is_empty() {
         return Err(Error::Input(format!("{file}: needs at least 2 rows in a segment to tell its control period")));
@@ -262,13 +395,13 @@ fn control_period(file: &str, segments: &[Segment]) -> Result<f64, Error> {
         return Err(Error::Input(format!("{file}: a control period of {dt} s, outside {lo}..{hi} s")));
     }
     for (k, s) in segments.iter().enumerate() {
-        if let Some(w) = s.t_s.windows(2).find(|w| ((w[1] - w[0]) / dt - 1.0).abs() > 0.01) {
+        if let Some(i) = s.t_s.windows(2).position(|w| ((w[1] - w[0]) / dt - 1.0).abs() > 0.01) {
             return Err(Error::Input(format!(
-                "{file}: segment {}: t_s goes from {} to {} s, the log's control period is {dt} s; identify needs \
+                "{file}: line {}: t_s goes from {} to {} s, the log's control period is {dt} s; identify needs \
                  one constant rate (rows missing? split the log there)",
-                k + 1,
-                w[0],
-                w[1]
+                first_lines[k] + i as u64 + 1,
+                s.t_s[i],
+                s.t_s[i + 1]
             )));
         }
     }
@@ -294,6 +427,21 @@ mod tests {
         assert!(!log.has_tip());
         let round = Log::parse("again.csv", &log.to_csv()).unwrap();
         assert_eq!(round, log);
+    }
+
+    /// A CRLF file's lines are counted as an LF one's; angles in degrees and a tip 1e300 m
+    /// away are refused naming the line.
+    #[test]
+    fn crlf_lines_degrees_and_a_far_tip_are_named() {
+        let err = |text: &str| Log::parse("l.csv", text).unwrap_err().to_string();
+        let crlf = format!("{HEAD}\r\n0,0,0,0,0,0,0,0,0\r\n0.05,0,0,0,0,0,x,0,0\r\n");
+        assert!(err(&crlf).contains("line 3: column q_boom_rad: `x`"), "{}", err(&crlf));
+        let deg = format!("{HEAD}\n0,0,0,0,0,0,0,0,0\n0.05,0,0,0,0,0,35.1,-90,0\n");
+        assert!(err(&deg).contains("line 3: column q_boom_rad: 35.1 is beyond ±6.283 rad (angles in degrees?"));
+        let twice = format!("{HEAD},u_arm\n0,0,0,0,0,0,0,0,0,0\n");
+        assert!(err(&twice).contains("line 1: the header names column `u_arm` more than once"), "{}", err(&twice));
+        let far = format!("{HEAD},tip_x_m,tip_y_m,tip_z_m\n0,0,0,0,0,0,0,0,0,1e300,0,0\n");
+        assert!(err(&far).contains("line 2: column tip_x_m: 1e300 is beyond ±100 m"), "{}", err(&far));
     }
 
     /// A logger without the swing: its columns are absent, the other joints read as usual.
@@ -325,7 +473,14 @@ mod tests {
         assert!(err(&format!("{HEAD}\n0,0,0,0,0,0,0,0,inf\n")).contains("not finite"));
         let gap =
             format!("{HEAD}\n0,0,0,0,0,0,0,0,0\n0.05,0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0,0,0\n0.3,0,0,0,0,0,0,0,0\n");
-        assert!(err(&gap).contains("goes from 0.1 to 0.3 s"));
+        assert!(err(&gap).contains("line 5: t_s goes from 0.1 to 0.3 s"), "{}", err(&gap));
+        // in a second segment (a repeated header), the line counts from the file's start
+        let second = format!(
+            "{HEAD}\n0,0,0,0,0,0,0,0,0\n0.05,0,0,0,0,0,0,0,0\n{HEAD}\n0,0,0,0,0,0,0,0,0\n0.05,0,0,0,0,0,0,0,0\n0.2,0,0,0,0,0,0,0,0\n"
+        );
+        assert!(err(&second).contains("line 7: t_s goes from 0.05 to 0.2 s"), "{}", err(&second));
+        let ns = format!("{HEAD}\n1766620800000000000,0,0,0,0,0,0,0,0\n");
+        assert!(err(&ns).contains("line 2: column t_s: 1.7666208e18 is beyond ±1e10 s"), "{}", err(&ns));
         assert!(err(&format!("{HEAD},tip_x_m\n")).contains("all three"));
         assert!(err(&format!("{HEAD}\n")).contains("no rows"));
     }

@@ -4,15 +4,28 @@
 
 pub mod excite;
 pub mod fit;
+pub mod hydraulic;
 pub mod log;
 pub mod replay;
+mod report;
+
+pub use report::{ChannelReport, ClassReport, Estimate, JointReport, LinksReport, Report};
 
 use crate::error::Error;
-use crate::sim::{ActuatorParams, ExcavatorParams, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
+use crate::sim::valve::{self, PerJoint, ValveTables};
+use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
 use fit::{Fit, JointData, Role};
 use log::Log;
-use serde::Serialize;
 
+/// Σ_i Q_i of the nominal machine, L/min: the scale an identified pump is written at.
+fn nominal_flow_l_min() -> f64 {
+    ActuatorParams::default().joint_flow_l_min.iter().sum()
+}
+/// Points of mean held-out NRMSE fit the hydraulic class must gain over the first-order one
+/// to be written: a machine the simpler class explains keeps its simpler file.
+const MIN_CLASS_GAIN: f64 = 1.0;
+/// Rows the first-order class's dead-time profile uses at most (the first ones).
+const FIRST_ORDER_SEARCH_ROWS: usize = 4_000;
 /// Share of a log's rows, the last ones, held out of the fit to score it.
 pub const HOLDOUT: f64 = 0.25;
 /// Shortest log, s.
@@ -25,82 +38,20 @@ const MIN_TRAVEL_RAD: f64 = 0.05;
 /// speeds) is unknown, and forgotten after the dead time and a few lags.
 const BURN_S: f64 = 1.0;
 
-/// A value and its standard error (`se`: an approximation, see `fit::standard_errors`).
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Estimate {
-    pub value: f64,
-    pub se: f64,
-}
-
-/// One joint's fit.
-#[derive(Clone, Debug, Serialize)]
-pub struct JointReport {
-    pub joint: &'static str,
-    /// This joint's own best delay from command to reading and the grid's 95 % interval (a
-    /// profile-likelihood bound), s.
-    pub dead_time_s: f64,
-    pub dead_time_interval_s: [f64; 2],
-    /// At the machine's one dead time:
-    pub lag_s: Estimate,
-    pub deadband: Estimate,
-    /// This joint's valve exponent k fitted beside its lag and deadband (the file holds one
-    /// only when the machine's fit needs it, and then the lags and deadbands above are those
-    /// fitted with it).
-    pub valve_exponent: Estimate,
-    /// Toward larger and smaller angles, at the machine file's shared lag and deadband.
-    pub speed_pos_rad_s: Estimate,
-    pub speed_neg_rad_s: Estimate,
-    /// Angle predicted one control period ahead from the reading before, and in free run from
-    /// the first held-out reading, over the held-out rows, rad.
-    pub one_step_rmse_rad: f64,
-    pub free_run_rmse_rad: f64,
-}
-
-/// The link fit, when the log has the tip.
-#[derive(Clone, Debug, Serialize)]
-pub struct LinksReport {
-    pub boom_foot_x_m: Estimate,
-    pub boom_foot_z_m: Estimate,
-    pub boom_m: Estimate,
-    pub arm_m: Estimate,
-    pub bucket_m: Estimate,
-    /// Tip residual per coordinate over the fit rows and the held-out rows, m.
-    pub fit_rmse_m: f64,
-    pub holdout_rmse_m: f64,
-}
-
-/// What `identify` found: the machine and how well it predicts the held-out rows.
-#[derive(Clone, Debug, Serialize)]
-pub struct Report {
-    pub rows: usize,
-    pub segments: usize,
-    pub duration_s: f64,
-    pub control_dt_s: f64,
-    pub holdout_rows: usize,
-    /// The delay from command to reading that fits all joints best and its 95 % interval, s:
-    /// the actuator's dead time plus the readings' latency, which a log cannot tell apart.
-    pub loop_delay_s: f64,
-    pub loop_delay_interval_s: [f64; 2],
-    /// The latency given (`sensor.delay_s` of the file) and the dead time left, s.
-    pub sensor_delay_s: f64,
-    pub dead_time_s: f64,
-    pub joints: Vec<JointReport>,
-    pub links: Option<LinksReport>,
-    /// Where the machine file cannot say what the fit found (a joint that differs from the
-    /// others where the file has one key for them).
-    pub notes: Vec<String>,
-    #[serde(skip)]
-    pub excavator: ExcavatorParams,
-    #[serde(skip)]
-    pub actuator: ActuatorParams,
-    #[serde(skip)]
-    pub sensor: SensorParams,
+/// Joint `j` as `base` has it at dead time `delay` (sub-steps): a joint the log does not record.
+fn base_fit(base: &Machine, j: usize, delay: usize) -> Fit {
+    let a = &base.actuator;
+    let shape =
+        fit::Shape { delay, lag_s: a.lag(j), deadband: a.valve(j, true).deadband(), valve_exponent: a.valve_exponent };
+    let (v_pos, v_neg) = base.excavator.speed_limits(j);
+    Fit { shape, v_pos, v_neg, ssr: 0.0, n: 0 }
 }
 
 /// Fit the machine of `log`; `file` names it in errors. `sensor_delay_s` is the latency of
-/// the readings if known (the rest of the fitted delay is the actuator's dead time).
-pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Error> {
-    let act0 = ActuatorParams::default();
+/// the readings if known (the rest of the fitted delay is the actuator's dead time). What the
+/// log does not show is `base`'s: the joints it does not record (each named in a note, `base`
+/// called `base_name` there), the links when it has no tip, the sensor's noise.
+pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base_name: &str) -> Result<Report, Error> {
     let dt = log.dt_s;
     let rows = log.rows();
     let duration_s = (rows - log.segments.len()) as f64 * dt;
@@ -110,12 +61,43 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
              moving both ways (excite writes such a sequence)"
         )));
     }
-    let holdout_from = ((1.0 - HOLDOUT) * rows as f64).round() as usize;
     let burn = (BURN_S / dt).round() as usize;
-    let data: Vec<JointData> =
-        (0..N_JOINTS).map(|j| JointData::new(log, j, holdout_from, burn, act0.substeps)).collect();
-    for (j, d) in data.iter().enumerate() {
-        let (up, down) = d.travel();
+    let fitted_s = log.segments.iter().map(|s| s.len().saturating_sub(burn + 1)).sum::<usize>() as f64 * dt;
+    if fitted_s < MIN_LOG_S {
+        return Err(Error::Input(format!(
+            "{file}: its {} segment(s) hold {fitted_s:.1} s beyond the first {BURN_S} s of each (not fitted: the \
+             state before it is unknown); identify needs at least {MIN_LOG_S} s (a t_s that does not increase \
+             starts a segment: are rows repeated?)",
+            log.segments.len()
+        )));
+    }
+    let on = |j: usize| log.joints[j];
+    let present = |list: &[usize]| -> Vec<usize> { list.iter().copied().filter(|&j| on(j)).collect() };
+    let js = present(&[0, 1, 2, 3]);
+    let holdout_from = ((1.0 - HOLDOUT) * rows as f64).round() as usize;
+    let substeps = base.actuator.substeps;
+    let mut notes: Vec<String> = (0..N_JOINTS)
+        .filter(|&j| !on(j))
+        .map(|j| {
+            format!("{}: not in the log; its speeds, dead time, lag and valve are those of {base_name}", JOINT_NAMES[j])
+        })
+        .collect();
+    let data: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(log, j, holdout_from, burn, substeps);
+            let (n, at) = if on(j) { d.skip_end_stops(log, j, burn) } else { (0, 0.0) };
+            if n > 0 {
+                notes.push(format!(
+                    "{}: {n} rows pinned at an end stop ({at:.3} rad) while commanded further out, and the {BURN_S} s \
+                     after each, are left out of the fit",
+                    JOINT_NAMES[j]
+                ));
+            }
+            d
+        })
+        .collect();
+    for &j in &js {
+        let (up, down) = data[j].travel();
         if up < MIN_TRAVEL_RAD || down < MIN_TRAVEL_RAD {
             return Err(Error::Input(format!(
                 "{file}: {name}: the joint moves {up:.3} rad toward larger and {down:.3} rad toward smaller angles in the \
@@ -127,9 +109,21 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         }
     }
     let h = data[0].h;
+    // the dead-time profile on the first FIRST_ORDER_SEARCH_ROWS rows (its cost grows with rows x
+    // the grid), the speeds and the scores on all
+    let head = log.head(FIRST_ORDER_SEARCH_ROWS.min(holdout_from));
+    let search: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(&head, j, usize::MAX, burn, substeps);
+            if on(j) {
+                d.skip_end_stops(&head, j, burn);
+            }
+            d
+        })
+        .collect();
     let profiles: Vec<Vec<Option<Fit>>> = std::thread::scope(|s| {
-        let hs: Vec<_> = data.iter().map(|d| s.spawn(|| d.profile())).collect();
-        hs.into_iter().map(|h| h.join().expect("a profile does not panic")).collect()
+        let hs: Vec<_> = search.iter().enumerate().map(|(j, d)| on(j).then(|| s.spawn(|| d.profile()))).collect();
+        hs.into_iter().map(|h| h.map(|h| h.join().expect("a profile does not panic")).unwrap_or_default()).collect()
     });
     let no_fit = |j: usize| {
         Error::Input(format!(
@@ -141,91 +135,124 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
     // relative to its own best
     let mut best = Vec::new();
     for (j, p) in profiles.iter().enumerate() {
-        let b = p.iter().flatten().min_by(|a, b| a.ssr.total_cmp(&b.ssr)).ok_or_else(|| no_fit(j))?;
-        best.push(*b);
+        best.push(if on(j) {
+            *p.iter().flatten().min_by(|a, b| a.ssr.total_cmp(&b.ssr)).ok_or_else(|| no_fit(j))?
+        } else {
+            base_fit(base, j, 0)
+        });
     }
     let joint_cost = |d: usize| -> f64 {
-        profiles.iter().zip(&best).map(|(p, b)| p[d].map_or(f64::INFINITY, |f| f.ssr / b.ssr.max(1e-300))).sum()
+        js.iter().map(|&j| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
     };
-    let shared = (0..profiles[0].len()).min_by(|&a, &b| joint_cost(a).total_cmp(&joint_cost(b))).unwrap_or(0);
-    let interval = |p: &[Option<Fit>], cost: &dyn Fn(usize) -> f64, min: f64, n: usize| -> [f64; 2] {
+    let grid = profiles[js[0]].len();
+    let shared = (0..grid).min_by(|&a, &b| joint_cost(a).total_cmp(&joint_cost(b))).unwrap_or(0);
+    let interval = |cost: &dyn Fn(usize) -> f64, min: f64, n: usize| -> [f64; 2] {
         // the dead times whose residual is within the 95 % likelihood-ratio bound, χ²₁ = 3.84
         let bound = min * (1.0 + 3.84 / n.max(1) as f64);
-        let inside: Vec<usize> = (0..p.len()).filter(|&d| cost(d) <= bound).collect();
+        let inside: Vec<usize> = (0..grid).filter(|&d| cost(d) <= bound).collect();
         [inside.first().copied().unwrap_or(0) as f64 * h, inside.last().copied().unwrap_or(0) as f64 * h]
     };
-    let linear: Vec<Fit> =
-        profiles.iter().enumerate().map(|(j, p)| p[shared].ok_or_else(|| no_fit(j))).collect::<Result<_, _>>()?;
+    let linear: Vec<Fit> = (0..N_JOINTS)
+        .map(|j| if on(j) { profiles[j][shared].ok_or_else(|| no_fit(j)) } else { Ok(base_fit(base, j, shared)) })
+        .collect::<Result<_, _>>()?;
+    // a joint not in the log weighs nothing in the means below
+    let errors = |f: &Fit, j: usize, free_valve: bool| {
+        if on(j) { data[j].standard_errors(f, free_valve) } else { [f64::INFINITY; 5] }
+    };
     // the valve curve's exponent k, freed at that dead time: kept when it fits better than one
-    // extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ²₄ = 9.49)
-    // and differs from the linear valve by more than VALVE_TOL
-    let curved: Vec<Fit> = data.iter().zip(&linear).map(|(d, f)| d.fit_valve(f).unwrap_or(*f)).collect();
-    let k_se: Vec<[f64; 5]> = data.iter().zip(&curved).map(|(d, f)| d.standard_errors(f, true)).collect();
-    let lr: f64 = linear.iter().zip(&curved).map(|(a, b)| a.n as f64 * (a.ssr / b.ssr.max(1e-300)).ln()).sum();
+    // extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ² at 0.95 for
+    // one degree of freedom per joint) and differs from the linear valve by more than VALVE_TOL
+    let curved: Vec<Fit> = (0..N_JOINTS)
+        .map(|j| if on(j) { data[j].fit_valve(&linear[j]).unwrap_or(linear[j]) } else { linear[j] })
+        .collect();
+    let k_se: Vec<[f64; 5]> = curved.iter().enumerate().map(|(j, f)| errors(f, j, true)).collect();
+    let lr: f64 = js.iter().map(|&j| linear[j].n as f64 * (linear[j].ssr / curved[j].ssr.max(1e-300)).ln()).sum();
     let valve = |f: &Fit| f.shape.valve_exponent;
-    let k_mean = weighted_mean(&curved, &k_se, &[0, 1, 2, 3], &valve, 4);
-    let valve_curved = lr > 9.49 && (k_mean - 1.0).abs() > VALVE_TOL;
-    let (at_shared, se) = if valve_curved {
+    let k_mean = weighted_mean(&curved, &k_se, &js, &valve, 4);
+    let valve_curved = lr > CHI2_95[js.len() - 1] && (k_mean - 1.0).abs() > VALVE_TOL;
+    let (at_shared, mut se) = if valve_curved {
         (curved.clone(), k_se.clone())
     } else {
-        let se: Vec<[f64; 5]> = data.iter().zip(&linear).map(|(d, f)| d.standard_errors(f, false)).collect();
+        let se: Vec<[f64; 5]> = linear.iter().enumerate().map(|(j, f)| errors(f, j, false)).collect();
         (linear, se)
     };
 
-    // the machine file's keys: one lag for boom, arm and bucket, one deadband for all
-    let mut notes = Vec::new();
-    let combine =
-        |what: &str, js: &[usize], value: &dyn Fn(&Fit) -> f64, k: usize, tol: f64, notes: &mut Vec<String>| {
-            let mean = weighted_mean(&at_shared, &se, js, value, k);
-            let off: Vec<String> = js
-                .iter()
-                .filter(|&&j| {
-                    let x = value(&at_shared[j]);
-                    (x - mean).abs() > 3.0 * se[j][k] && (x - mean).abs() > tol
-                })
-                .map(|&j| format!("{} {:.4}", JOINT_NAMES[j], value(&at_shared[j])))
-                .collect();
-            if !off.is_empty() {
-                notes.push(format!(
-                    "{what} differs per joint ({}; the file's one key holds the weighted mean {mean:.4})",
-                    off.join(", ")
-                ));
-            }
-            mean
-        };
+    // the machine file's keys: one lag for boom, arm and bucket, one deadband for all (the
+    // joints of the log; None when it has none of them)
+    let combine = |what: &str,
+                   list: &[usize],
+                   value: &dyn Fn(&Fit) -> f64,
+                   k: usize,
+                   tol: f64,
+                   notes: &mut Vec<String>|
+     -> Option<f64> {
+        let js = present(list);
+        if js.is_empty() {
+            return None;
+        }
+        let mean = weighted_mean(&at_shared, &se, &js, value, k);
+        let off: Vec<String> = js
+            .iter()
+            .filter(|&&j| {
+                let x = value(&at_shared[j]);
+                (x - mean).abs() > 3.0 * se[j][k] && (x - mean).abs() > tol
+            })
+            .map(|&j| format!("{} {:.4}", JOINT_NAMES[j], value(&at_shared[j])))
+            .collect();
+        if !off.is_empty() {
+            notes.push(format!(
+                "{what} differs per joint ({}; the file's one key holds the weighted mean {mean:.4})",
+                off.join(", ")
+            ));
+        }
+        Some(mean)
+    };
     let lag = |f: &Fit| f.shape.lag_s;
-    let deadband = |f: &Fit| f.shape.deadband;
-    let lag_s =
-        combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, 0, 0.15 * at_shared[2].shape.lag_s, &mut notes);
-    let deadband = combine("the deadband", &[0, 1, 2, 3], &deadband, 1, 0.01, &mut notes);
+    let deadband_of = |f: &Fit| f.shape.deadband;
+    let tol = 0.15 * at_shared[2].shape.lag_s;
+    let lag_s = combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, 0, tol, &mut notes);
+    let deadband = combine("the deadband", &js, &deadband_of, 1, 0.01, &mut notes).expect("the log has a joint");
     let swing_lag_s = at_shared[0].shape.lag_s;
-    let valve_exponent =
-        if valve_curved { combine("the valve exponent", &[0, 1, 2, 3], &valve, 4, 0.1, &mut notes) } else { 1.0 };
+    let valve_exponent = if valve_curved {
+        combine("the valve exponent", &js, &valve, 4, 0.1, &mut notes).expect("the log has a joint")
+    } else {
+        1.0
+    };
 
     // the speeds at the file's shared shape
+    let lags: [f64; N_JOINTS] =
+        std::array::from_fn(|j| if j == 0 { swing_lag_s } else { lag_s.unwrap_or(base.actuator.lag(j)) });
     let mut finals = Vec::new();
     for (j, d) in data.iter().enumerate() {
-        let lag_s = if j == 0 { swing_lag_s } else { lag_s };
-        let shape = fit::Shape { delay: shared, lag_s, deadband, valve_exponent };
-        finals.push(d.solve(&shape).ok_or_else(|| no_fit(j))?);
+        finals.push(if on(j) {
+            let shape = fit::Shape { delay: shared, lag_s: lags[j], deadband, valve_exponent };
+            d.solve(&shape).ok_or_else(|| no_fit(j))?
+        } else {
+            base_fit(base, j, shared)
+        });
     }
-    let f_se: Vec<[f64; 5]> = data.iter().zip(&finals).map(|(d, f)| d.standard_errors(f, valve_curved)).collect();
+    let mut f_se: Vec<[f64; 5]> = finals.iter().enumerate().map(|(j, f)| errors(f, j, valve_curved)).collect();
+    let mut k_se = k_se;
+    for &j in &js {
+        let stuck = at_bounds(&at_shared[j], &curved[j], shared + 1 == grid, h);
+        for (what, k) in &stuck {
+            notes.push(format!("{}: {what}: the log does not tell it (its interval is unbounded)", JOINT_NAMES[j]));
+            if let Some(k) = *k {
+                (se[j][k], k_se[j][k], f_se[j][k]) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            }
+        }
+        physical(file, j, &finals[j])?;
+    }
     let (sp, sn) = (finals[0].v_pos, finals[0].v_neg);
-    if ((sp - sn) / (sp + sn)).abs() > 0.015 + 3.0 * (f_se[0][2] + f_se[0][3]) / (sp + sn) {
+    if on(0) && ((sp - sn) / (sp + sn)).abs() > 0.015 + 3.0 * (f_se[0][2] + f_se[0][3]) / (sp + sn) {
         notes.push(format!(
             "the swing's speeds differ by direction ({sp:.4} / {sn:.4} rad/s; the file's one key holds their mean)"
         ));
     }
-    let mut exc = ExcavatorParams {
-        swing_speed_rad_s: 0.5 * (sp + sn),
-        boom_raise_speed_rad_s: finals[1].v_pos,
-        boom_lower_speed_rad_s: finals[1].v_neg,
-        arm_speed_rad_s: finals[2].v_pos,
-        arm_speed_ratio_negative: finals[2].v_neg / finals[2].v_pos,
-        bucket_speed_rad_s: finals[3].v_pos,
-        bucket_speed_ratio_negative: finals[3].v_neg / finals[3].v_pos,
-        ..ExcavatorParams::default()
-    };
+    let mut exc = base.excavator.clone();
+    for &j in &js {
+        exc.set_speed_limits(j, (finals[j].v_pos, finals[j].v_neg));
+    }
     let loop_delay_s = shared as f64 * h;
     if sensor_delay_s > loop_delay_s + 0.5 * h {
         return Err(Error::Input(format!(
@@ -234,26 +261,35 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         )));
     }
     let dead_time_s = (loop_delay_s - sensor_delay_s).max(0.0);
-    let act = ActuatorParams {
-        dead_time_s: dead_time_s.into(),
-        lag_s: lag_s.into(),
-        swing_lag_s,
-        deadband: deadband.into(),
+    let b = &base.actuator;
+    let of_log = |j: usize, x: f64, of_base: f64| if on(j) { x } else { of_base };
+    let mut act = ActuatorParams {
+        dead_time_s: PerJoint::from_four(std::array::from_fn(|j| of_log(j, dead_time_s, b.dead_time(j)))),
+        lag_s: if lags[1] == lags[2] && lags[2] == lags[3] { lags[1].into() } else { PerJoint::Four(lags) },
+        // read only beside one lag for the others (else the file would carry an unread key)
+        swing_lag_s: if lags[1] == lags[2] && lags[2] == lags[3] { swing_lag_s } else { b.swing_lag_s },
+        deadband: PerJoint::from_four(std::array::from_fn(|j| of_log(j, deadband, b.valve(j, true).deadband()))),
         valve_exponent,
-        ..act0
+        ..b.first_order()
     };
-    let sensor = SensorParams { delay_s: sensor_delay_s, ..SensorParams::default() };
+    for j in (0..N_JOINTS).filter(|&j| !on(j)) {
+        // the base's curve where the written exponent would change it
+        if b.valve_table.joint(j).is_some() || b.valve_exponent != valve_exponent {
+            *act.valve_table.joint_mut(j) = Some(base_valve(b, j));
+        }
+    }
+    let sensor = SensorParams { delay_s: sensor_delay_s, ..base.sensor.clone() };
 
-    let joints = (0..N_JOINTS)
-        .map(|j| {
+    let joints = js
+        .iter()
+        .map(|&j| {
             let own = best[j].shape.delay;
-            let p = &profiles[j];
-            let cost = |d: usize| p[d].map_or(f64::INFINITY, |f| f.ssr);
+            let cost = |d: usize| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr);
             let (one, free) = holdout_rmse(&data[j], &finals[j]);
             JointReport {
                 joint: JOINT_NAMES[j],
                 dead_time_s: own as f64 * h,
-                dead_time_interval_s: interval(p, &cost, best[j].ssr, best[j].n),
+                dead_time_interval_s: interval(&cost, best[j].ssr, best[j].n),
                 lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][0] },
                 deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][1] },
                 valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][4] },
@@ -264,10 +300,28 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
             }
         })
         .collect();
-    let n_min = best.iter().map(|b| b.n).min().unwrap_or(1);
-    let shared_interval = interval(&profiles[0], &joint_cost, joint_cost(shared), n_min);
+    let n_min = js.iter().map(|&j| best[j].n).min().unwrap_or(1);
+    let shared_interval = interval(&joint_cost, joint_cost(shared), n_min);
 
     let links = if log.has_tip() { Some(fit_links(file, log, holdout_from, &mut exc)?) } else { None };
+    let first_order = Machine { excavator: exc, actuator: act, sensor };
+    let fo_ssr: Vec<(f64, usize, usize)> = js.iter().map(|&j| (finals[j].ssr, finals[j].n, 5)).collect();
+    let channels: Vec<Option<hydraulic::ChannelFit>> = std::thread::scope(|s| {
+        let hs: Vec<_> = data
+            .iter()
+            .enumerate()
+            .map(|(j, d)| s.spawn(move || if on(j) { d.fit_channel(None, None, usize::MAX) } else { Some(absent()) }))
+            .collect();
+        hs.into_iter().map(|h| h.join().expect("a channel fit does not panic")).collect()
+    });
+    let coupled = channels
+        .iter()
+        .cloned()
+        .collect::<Option<Vec<_>>>()
+        .map(|ch| hydraulic::fit_coupling(&data, &js, log, &ch, &first_order.excavator, &base_draws(base)));
+    let fitted = FirstOrder { machine: first_order, ssr: fo_ssr };
+    let (class, classes, channels, machine) =
+        choose_class(fitted, coupled, (h, sensor_delay_s), (log, holdout_from), base, &mut notes);
     Ok(Report {
         rows,
         segments: log.segments.len(),
@@ -280,11 +334,192 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64) -> Result<Report, Er
         dead_time_s,
         joints,
         links,
+        class,
+        classes,
+        channels,
         notes,
-        excavator: exc,
-        actuator: act,
-        sensor,
+        excavator: machine.excavator,
+        actuator: machine.actuator,
+        sensor: machine.sensor,
     })
+}
+
+/// The values of `fit` (at the shared dead time) and `curved` (its valve exponent) that stopped
+/// at a bound of the search (`last_delay`: the dead time at the grid's end), each described
+/// with the index of its standard error (lag 0, deadband 1, k 4; none for the dead time).
+fn at_bounds(fit: &Fit, curved: &Fit, last_delay: bool, h: f64) -> Vec<(String, Option<usize>)> {
+    let mut out = Vec::new();
+    let (lag, db, k) = (fit.shape.lag_s, fit.shape.deadband, curved.shape.valve_exponent);
+    if lag >= 0.98 * fit::LAG_RANGE_S.1 {
+        out.push((format!("the lag {lag:.3} s is at the search's bound {} s", fit::LAG_RANGE_S.1), Some(0)));
+    }
+    if db >= fit::MAX_DEADBAND - 0.02 {
+        out.push((format!("the deadband {db:.3} is at the search's bound {}", fit::MAX_DEADBAND), Some(1)));
+    }
+    if k <= 1.02 * fit::VALVE_RANGE.0 || k >= 0.98 * fit::VALVE_RANGE.1 {
+        out.push((format!("the valve exponent {k:.3} is at a bound of the search {:?}", fit::VALVE_RANGE), Some(4)));
+    }
+    if last_delay {
+        let d = fit.shape.delay as f64 * h;
+        out.push((format!("the delay {d:.3} s is at the search's bound {} s", fit::MAX_DEAD_TIME_S), None));
+    }
+    out
+}
+
+/// A joint's fitted speeds must be positive and finite: anything else is a log the model does
+/// not explain (a command column of the wrong sign, readings that do not follow the commands).
+fn physical(file: &str, j: usize, f: &Fit) -> Result<(), Error> {
+    for (v, way) in [(f.v_pos, "larger"), (f.v_neg, "smaller")] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(Error::Input(format!(
+                "{file}: {}: the log does not identify the joint: its fitted speed toward {way} angles is {v:.4} rad/s \
+                 (is the command column's sign that of the angle? do the readings follow the commands?)",
+                JOINT_NAMES[j]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// θ_j = Q_j/P of `base`'s joints (0: its pump never runs short).
+fn base_draws(base: &Machine) -> [f64; N_JOINTS] {
+    let a = &base.actuator;
+    if a.pump_flow_l_min > 0.0 { a.joint_flow_l_min.map(|q| q / a.pump_flow_l_min) } else { [0.0; N_JOINTS] }
+}
+
+/// χ² at 0.95 for 1 to 4 degrees of freedom.
+const CHI2_95: [f64; N_JOINTS] = [3.84, 5.99, 7.81, 9.49];
+
+/// The channel of a joint the log does not record: never read but where `hydraulic_machine`
+/// takes the base's values.
+fn absent() -> hydraulic::ChannelFit {
+    let none = hydraulic::Curve { u: Vec::new(), speed: Vec::new() };
+    hydraulic::ChannelFit { delay: 0, lag_s: 0.0, pos: none.clone(), neg: none, ssr: 0.0, n: 0, params: 0 }
+}
+
+/// Joint `j`'s valve curves in `a` as tables (the linear valve exact in two points).
+fn base_valve(a: &ActuatorParams, j: usize) -> valve::DirTables {
+    let n = if a.valve_exponent == 1.0 { 1 } else { 20 };
+    valve::DirTables { pos: a.valve(j, true).points(n), neg: a.valve(j, false).points(n) }
+}
+
+/// The first-order class's machine and its residuals per joint of the log (SSR, rows,
+/// parameters).
+struct FirstOrder {
+    machine: Machine,
+    ssr: Vec<(f64, usize, usize)>,
+}
+
+/// The hydraulic class's machine: the first-order file's geometry and swing, each joint's own
+/// dead time, lag and valve table and the tables' speed limits; the joints not in the log as
+/// `base` has them.
+fn hydraulic_machine(
+    first_order: &Machine,
+    ch: &[hydraulic::ChannelFit],
+    coupling: &hydraulic::Coupling,
+    (h, sensor_delay_s): (f64, f64),
+    on: [bool; N_JOINTS],
+    base: &Machine,
+) -> Machine {
+    let mut excavator = first_order.excavator.clone();
+    let mut valve_table = ValveTables::default();
+    for j in 0..N_JOINTS {
+        *valve_table.joint_mut(j) = Some(if on[j] {
+            excavator.set_speed_limits(j, (ch[j].pos.limit(), ch[j].neg.limit()));
+            valve::DirTables {
+                pos: ch[j].pos.table().expect("a channel moves both ways"),
+                neg: ch[j].neg.table().expect("a channel moves both ways"),
+            }
+        } else {
+            base_valve(&base.actuator, j)
+        });
+    }
+    let b = &base.actuator;
+    let per_joint = |fitted: &dyn Fn(usize) -> f64, of_base: &dyn Fn(usize) -> f64| {
+        PerJoint::Four(std::array::from_fn(|j| if on[j] { fitted(j) } else { of_base(j) }))
+    };
+    // only the ratios θ_i = Q_i/P are identified: the draws sum to the nominal machine's
+    let total: f64 = coupling.flow.iter().sum();
+    let actuator = ActuatorParams {
+        dead_time_s: per_joint(&|j| (ch[j].delay as f64 * h - sensor_delay_s).max(0.0), &|j| b.dead_time(j)),
+        lag_s: per_joint(&|j| ch[j].lag_s, &|j| b.lag(j)),
+        valve_exponent: 1.0,
+        pump_flow_l_min: if coupling.shares() { nominal_flow_l_min() / total } else { 0.0 },
+        joint_flow_l_min: if coupling.shares() {
+            coupling.flow.map(|f| (f * nominal_flow_l_min() / total).max(1e-3))
+        } else {
+            first_order.actuator.joint_flow_l_min
+        },
+        boom_load_factor: if on[1] { coupling.boom_load } else { b.boom_load_factor },
+        valve_table,
+        // not read beside four lags and a table for every joint: the base's, not written
+        deadband: b.deadband,
+        swing_lag_s: b.swing_lag_s,
+        ..first_order.actuator.clone()
+    };
+    Machine { excavator, actuator, ..first_order.clone() }
+}
+
+/// The class the file holds: the hydraulic one when every joint of the log has a channel fit
+/// and the Bayesian information criterion Σ_j n ln(SSR/n) + p ln n over the fit rows prefers
+/// it and its held-out free run is `MIN_CLASS_GAIN` better; each class's held-out replay
+/// beside it.
+#[allow(clippy::type_complexity)]
+fn choose_class(
+    first_order: FirstOrder,
+    coupled: Option<(hydraulic::Coupling, Vec<hydraulic::ChannelFit>)>,
+    periods: (f64, f64),
+    (log, holdout_from): (&Log, usize),
+    base: &Machine,
+    notes: &mut Vec<String>,
+) -> (&'static str, Vec<ClassReport>, Option<Vec<ChannelReport>>, Machine) {
+    let bic = |fits: &mut dyn Iterator<Item = (f64, usize, usize)>| -> f64 {
+        fits.map(|(ssr, n, p)| n as f64 * (ssr.max(1e-300) / n as f64).ln() + p as f64 * (n as f64).ln()).sum()
+    };
+    let score = |class: &'static str, m: &Machine, bic: f64| {
+        let r = replay::replay_from(m, log, holdout_from);
+        ClassReport { class, bic, held_out: r.joints }
+    };
+    let FirstOrder { machine: first_order, ssr } = first_order;
+    let mut classes = vec![score("first-order", &first_order, bic(&mut ssr.iter().copied()))];
+    let Some((coupling, ch)) = coupled else {
+        notes.push("the hydraulic class was not fitted: a joint's commands do not move it both ways".into());
+        return ("first-order", classes, None, first_order);
+    };
+    let on = |j: usize| log.joints[j];
+    let hyd = hydraulic_machine(&first_order, &ch, &coupling, periods, log.joints, base);
+    let in_log = || ch.iter().enumerate().filter(|&(j, _)| on(j));
+    classes.push(score("hydraulic", &hyd, bic(&mut in_log().map(|(_, c)| (c.ssr, c.n, c.params)))));
+    let mean_fit = |c: &ClassReport| {
+        c.held_out.iter().map(|j| j.fit_percent.unwrap_or(100.0)).sum::<f64>() / c.held_out.len().max(1) as f64
+    };
+    let reports = in_log()
+        .map(|(j, c)| ChannelReport {
+            joint: JOINT_NAMES[j],
+            dead_time_s: hyd.actuator.dead_time(j),
+            lag_s: c.lag_s,
+            speed_pos_rad_s: c.pos.limit(),
+            speed_neg_rad_s: c.neg.limit(),
+            valve_pos: c.pos.table().unwrap_or_default(),
+            valve_neg: c.neg.table().unwrap_or_default(),
+        })
+        .collect();
+    if classes[1].bic < classes[0].bic && mean_fit(&classes[1]) >= mean_fit(&classes[0]) + MIN_CLASS_GAIN {
+        // the first-order notes say what its one-valued keys lose: not this file's
+        notes.retain(|n| !n.contains("the file's one key"));
+        let (sp, sn) = (ch[0].pos.limit(), ch[0].neg.limit());
+        if on(0) && ((sp - sn) / (sp + sn)).abs() > 0.02 {
+            notes.push(format!(
+                "the swing's speeds differ by direction ({sp:.4} / {sn:.4} rad/s; the file's one key holds their mean)"
+            ));
+        }
+        if coupling.shares() && log.joints.contains(&false) {
+            notes.push("the pump's draw of a joint not in the log is not in it: the file keeps the base's".into());
+        }
+        ("hydraulic", classes, Some(reports), hyd)
+    } else {
+        ("first-order", classes, Some(reports), first_order)
+    }
 }
 
 /// The inverse-variance weighted mean of `value` over the fits of joints `js`, parameter `k`'s
@@ -320,6 +555,14 @@ fn fit_links(file: &str, log: &Log, holdout_from: usize, exc: &mut ExcavatorPara
     let cut = holdout_from.min(q.len());
     let (x, se, fit_rmse_m) = fit::links(&q[..cut], &tip[..cut])
         .ok_or_else(|| Error::Input(format!("{file}: the joint angles do not vary enough to tell the link lengths")))?;
+    let names = ["boom_foot_x_m", "boom_foot_z_m", "boom_m", "arm_m", "bucket_m"];
+    if let Some(i) = (0..5).find(|&i| !(x[i].is_finite() && (i < 2 || x[i] > 0.0))) {
+        return Err(Error::Input(format!(
+            "{file}: the log does not identify the links: {} fitted at {:.4e} m (do the tip columns hold the tip, in \
+             m, in the frame of docs/architecture.md?)",
+            names[i], x[i]
+        )));
+    }
     *exc = ExcavatorParams {
         boom_foot_x_m: x[0],
         boom_foot_z_m: x[1],
@@ -343,120 +586,6 @@ fn fit_links(file: &str, log: &Log, holdout_from: usize, exc: &mut ExcavatorPara
         fit_rmse_m,
         holdout_rmse_m: (sq / (3 * (q.len() - cut)).max(1) as f64).sqrt(),
     })
-}
-
-/// `x` to four significant digits, in a form TOML reads as a float.
-fn sig4(x: f64) -> String {
-    let r: f64 = format!("{x:.3e}").parse().unwrap_or(x);
-    format!("{r:?}")
-}
-
-impl Report {
-    /// The machine file: a config with only machine sections, its provenance in comments.
-    pub fn machine_toml(&self, log_name: &str) -> String {
-        let mut s = format!(
-            "# Identified by `excavator-rl identify` from {log_name}: {} rows, {:.1} s, control period {} s.\n\
-             # Held-out rows {} (the last {:.0} %), free-run angle rmse per joint, rad: {}.\n",
-            self.rows,
-            self.duration_s,
-            self.control_dt_s,
-            self.holdout_rows,
-            HOLDOUT * 100.0,
-            self.joints
-                .iter()
-                .map(|j| format!("{} {:.4}", j.joint, j.free_run_rmse_rad))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        for n in &self.notes {
-            s += &format!("# Note: {n}.\n");
-        }
-        // the fitted keys, their values read through the sections' own serde names
-        let speeds = ["swing_speed_rad_s", "boom_raise_speed_rad_s", "boom_lower_speed_rad_s", "arm_speed_rad_s"];
-        let ratios = ["arm_speed_ratio_negative", "bucket_speed_rad_s", "bucket_speed_ratio_negative"];
-        let links = ["boom_foot_x_m", "boom_foot_z_m", "boom_m", "arm_m", "bucket_m"];
-        let mut exc_keys: Vec<&str> = if self.links.is_some() { links.to_vec() } else { Vec::new() };
-        exc_keys.extend(speeds.iter().chain(&ratios));
-        let mut act_keys = vec!["dead_time_s", "lag_s", "swing_lag_s", "deadband"];
-        if self.actuator.valve_exponent != 1.0 {
-            act_keys.push("valve_exponent");
-        }
-        let section = |name: &str, table: toml::Table, keys: &[&str], s: &mut String| {
-            *s += &format!("[{name}]\n");
-            for k in keys {
-                let v = table.get(*k).and_then(toml::Value::as_float).expect("a float key of the section");
-                *s += &format!("{k} = {}\n", sig4(v));
-            }
-        };
-        let exc = toml::Table::try_from(&self.excavator).expect("serialisable");
-        let act = toml::Table::try_from(&self.actuator).expect("serialisable");
-        section("excavator", exc, &exc_keys, &mut s);
-        s += "\n";
-        section("actuator", act, &act_keys, &mut s);
-        if self.sensor.delay_s > 0.0 {
-            s += &format!("\n[sensor]\ndelay_s = {}\n", sig4(self.sensor.delay_s));
-        }
-        s
-    }
-
-    /// The fit report as aligned text.
-    pub fn table(&self) -> String {
-        let mut s = format!(
-            "log: {} rows in {} segment(s), {:.1} s at {} s; {} rows held out\n\
-             delay from command to reading {:.3} s (95 %: {:.3}..{:.3} s): dead time {:.3} s + sensor {:.3} s\n",
-            self.rows,
-            self.segments,
-            self.duration_s,
-            self.control_dt_s,
-            self.holdout_rows,
-            self.loop_delay_s,
-            self.loop_delay_interval_s[0],
-            self.loop_delay_interval_s[1],
-            self.dead_time_s,
-            self.sensor_delay_s
-        );
-        s += &format!(
-            "{:<7} {:>13} {:>15} {:>15} {:>15} {:>17} {:>17} {:>10} {:>10}\n",
-            "joint",
-            "delay_s",
-            "lag_s",
-            "deadband",
-            "valve_k",
-            "speed_pos_rad_s",
-            "speed_neg_rad_s",
-            "1step_rad",
-            "free_rad"
-        );
-        let pm = |e: &Estimate| format!("{:.4}±{:.4}", e.value, e.se);
-        for j in &self.joints {
-            s += &format!(
-                "{:<7} {:>13} {:>15} {:>15} {:>15} {:>17} {:>17} {:>10.5} {:>10.4}\n",
-                j.joint,
-                format!("{:.3}", j.dead_time_s),
-                pm(&j.lag_s),
-                pm(&j.deadband),
-                pm(&j.valve_exponent),
-                pm(&j.speed_pos_rad_s),
-                pm(&j.speed_neg_rad_s),
-                j.one_step_rmse_rad,
-                j.free_run_rmse_rad
-            );
-        }
-        if let Some(l) = &self.links {
-            s += &format!(
-                "links, m: boom {} arm {} bucket {} foot x {} z {}; tip rmse fit {:.4}, held out {:.4}\n",
-                pm(&l.boom_m),
-                pm(&l.arm_m),
-                pm(&l.bucket_m),
-                pm(&l.boom_foot_x_m),
-                pm(&l.boom_foot_z_m),
-                l.fit_rmse_m,
-                l.holdout_rmse_m
-            );
-        }
-        self.notes.iter().for_each(|n| s += &format!("note: {n}\n"));
-        s
-    }
 }
 
 #[cfg(test)]

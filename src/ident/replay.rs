@@ -37,17 +37,34 @@ fn rest_angle(m: &Machine, j: usize) -> f64 {
 /// Free-run `log` on `m` at the log's sample period. Row r's command is held over the period
 /// that ends at t_r; the readings lag the machine by `m.sensor.delay_s`.
 pub fn replay(m: &Machine, log: &Log) -> Replay {
+    replay_from(m, log, 0)
+}
+
+/// `replay` scored on the rows from `from` on (a row count over the whole log): the rows
+/// before drive the channels' state (speeds, commands in flight), and the free run restarts
+/// from the reading at row `from`, as from each later segment's first.
+pub fn replay_from(m: &Machine, log: &Log, from: usize) -> Replay {
     let delay = m.sensor.delay_steps(log.dt_s);
+    let on = |j: usize| log.joints[j];
+    let mut first = 0; // the segment's first row in the whole log
+    let mut scored = Vec::new(); // per segment, its first scored row
     let predicted: Vec<Vec<[f64; N_JOINTS]>> = log
         .segments
         .iter()
         .map(|s| {
+            let start = from.saturating_sub(first).min(s.len());
+            first += s.len();
+            scored.push(start);
             let mut plant = m.plant(log.dt_s);
-            let on = |j: usize| log.joints[j];
             plant.reset(std::array::from_fn(|j| if on(j) { s.q[0][j] } else { rest_angle(m, j) }));
             let mut states = vec![*plant.q()];
-            for u in &s.u[1..] {
+            // the reading at `start` shows the machine `delay` rows before
+            let at = (start > 0).then(|| start.saturating_sub(delay).max(1));
+            for (r, u) in s.u.iter().enumerate().skip(1) {
                 plant.step(&std::array::from_fn(|j| if on(j) { u[j] } else { 0.0 }));
+                if Some(r) == at {
+                    plant.place(std::array::from_fn(|j| if on(j) { s.q[start][j] } else { plant.q()[j] }));
+                }
                 states.push(*plant.q());
             }
             (0..s.len()).map(|r| states[r.saturating_sub(delay)]).collect()
@@ -56,8 +73,10 @@ pub fn replay(m: &Machine, log: &Log) -> Replay {
     let joints = (0..N_JOINTS)
         .filter(|&j| log.joints[j])
         .map(|j| {
-            let q: Vec<f64> = log.segments.iter().flat_map(|s| s.q.iter().map(move |q| q[j])).collect();
-            let p: Vec<f64> = predicted.iter().flatten().map(|q| q[j]).collect();
+            let q: Vec<f64> =
+                log.segments.iter().zip(&scored).flat_map(|(s, &a)| s.q[a..].iter().map(move |q| q[j])).collect();
+            let p: Vec<f64> =
+                predicted.iter().zip(&scored).flat_map(|(p, &a)| p[a..].iter().map(move |q| q[j])).collect();
             let mean = q.iter().sum::<f64>() / q.len() as f64;
             let err: f64 = q.iter().zip(&p).map(|(a, b)| wrap_angle(a - b).powi(2)).sum();
             let spread: f64 = q.iter().map(|a| (a - mean).powi(2)).sum();
@@ -65,7 +84,8 @@ pub fn replay(m: &Machine, log: &Log) -> Replay {
             JointFit { joint: JOINT_NAMES[j], fit_percent, rmse_rad: (err / q.len() as f64).sqrt() }
         })
         .collect();
-    Replay { rows: log.rows(), segments: log.segments.len(), joints, predicted }
+    let n = scored.iter().zip(&log.segments).map(|(&a, s)| s.len() - a).sum();
+    Replay { rows: n, segments: log.segments.len(), joints, predicted }
 }
 
 impl Replay {
@@ -118,7 +138,7 @@ mod tests {
             sensor: SensorParams { delay_s: 0.05, ..Default::default() },
             ..Default::default()
         };
-        let u = excite::commands(&m.excavator, &m.actuator, 0.05);
+        let u = excite::commands(&m.excavator, &m.actuator, 0.05).unwrap();
         let log = excite::answer(&m.excavator, &m.actuator, &m.sensor, 0.05, [0.0, 0.3, -1.6, -0.5], &u, 0);
         let r = replay(&m, &log);
         assert_eq!(r.joints.len(), 4);

@@ -3,20 +3,20 @@
 //! speeds within 3 % and the links within 1 cm.
 
 use super::*;
-use crate::sim::SensorParams;
+use crate::sim::{Excavator, Machine, SensorParams};
 use log::Segment;
 
 const DT: f64 = 0.05;
 
 fn log_of(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorParams) -> Log {
     // designed on the nominal machine, as a user would before knowing theirs
-    let u = excite::commands(&ExcavatorParams::default(), &ActuatorParams::default(), DT);
+    let u = excite::commands(&ExcavatorParams::default(), &ActuatorParams::default(), DT).unwrap();
     let q0 = exc.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
     excite::answer(exc, act, sensor, DT, q0, &u, 7)
 }
 
 fn assert_recovers(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorParams) -> Report {
-    let rep = identify("test.csv", &log_of(exc, act, sensor), sensor.delay_s).unwrap();
+    let rep = identify("test.csv", &log_of(exc, act, sensor), sensor.delay_s, &Machine::default(), "nominal").unwrap();
     let (e, a) = (&rep.excavator, &rep.actuator);
     let rel = |got: f64, want: f64, tol: f64, what: &str| {
         assert!((got / want - 1.0).abs() <= tol, "{what}: got {got}, want {want}\n{}", rep.table());
@@ -130,7 +130,7 @@ fn progressive_valve_is_recovered() {
 #[test]
 fn short_or_motionless_logs_are_refused_naming_the_joint() {
     let mut log = log_of(&ExcavatorParams::default(), &ActuatorParams::default(), &SensorParams::default());
-    let err = |log: &Log| identify("l.csv", log, 0.0).unwrap_err().to_string();
+    let err = |log: &Log| identify("l.csv", log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
     let mut short = log.clone();
     let s = &log.segments[0];
     short.segments[0] =
@@ -142,4 +142,213 @@ fn short_or_motionless_logs_are_refused_naming_the_joint() {
     seg.u.iter_mut().for_each(|u| u[2] = 0.0);
     let e = err(&log);
     assert!(e.contains("l.csv: arm: the joint moves 0.000 rad"), "{e}");
+}
+
+/// Held commands at every twentieth of the stroke from 0.3 out, then back until the joint is
+/// where it started, all joints at once in different orders (so that the pump is shared in
+/// many combinations), from rest at the home pose.
+/// A staircase of commands on the joints `on` (the others at rest and not logged).
+fn staircase_log(m: &Machine, seed: u64, on: [bool; N_JOINTS]) -> Log {
+    let levels: Vec<f64> = (6..=20).map(|k| k as f64 * 0.05).collect();
+    let q0 = m.excavator.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
+    let mut plant = m.plant(DT);
+    plant.reset(q0);
+    let mut u: Vec<[f64; N_JOINTS]> = Vec::new();
+    let run = |cmd: &dyn Fn(&Excavator) -> [f64; N_JOINTS], steps: usize, p: &mut Excavator, u: &mut Vec<_>| {
+        for _ in 0..steps {
+            let c = cmd(p);
+            p.step(&c);
+            u.push(c);
+        }
+    };
+    for rep in 0..4 {
+        for i in 0..levels.len() {
+            // joint j takes level (i·c_j + 3·rep) mod n, c_j prime to n: every level once per pass
+            let c = [1, 2, 4, 7];
+            let a: [f64; N_JOINTS] =
+                std::array::from_fn(|j| if on[j] { levels[(i * c[j] + rep * 3) % levels.len()] } else { 0.0 });
+            let start = *plant.q();
+            run(&|_| a, (0.8 / DT) as usize, &mut plant, &mut u);
+            run(&|_| [0.0; N_JOINTS], 10, &mut plant, &mut u);
+            // back, each joint until what is in flight takes it to its start (at most 3 s)
+            let back = |p: &Excavator| {
+                std::array::from_fn(|j| {
+                    let coast = p.qdot()[j].abs() * m.preview_s(j);
+                    if p.q()[j] - start[j] > coast { -a[j] } else { 0.0 }
+                })
+            };
+            run(&back, (3.0 / DT) as usize, &mut plant, &mut u);
+            run(&|_| [0.0; N_JOINTS], 10, &mut plant, &mut u);
+        }
+    }
+    let mut log = excite::answer(&m.excavator, &m.actuator, &m.sensor, DT, q0, &u, seed);
+    log.joints = on;
+    Log::parse("staircase.csv", &log.to_csv()).unwrap()
+}
+
+/// The hydraulic class recovers a machine of it (logged_like: S-shaped tables, per-joint dead
+/// times and lags, a shared pump, the boom's load) from a noisy log: each joint's dead time
+/// within a sub-step of a period, its lag within 15 %, its valve curve within 3 % of its
+/// speed limit wherever the log commands it; and the file free-runs a second log of almost
+/// five minutes to ≥ 85 % (measured: 89 / 96 / 91 / 95).
+#[test]
+fn hydraulic_machine_is_recovered() {
+    let text = include_str!("../../configs/machines/logged_like.toml");
+    let mut m: Machine = toml::from_str(text).unwrap();
+    m.sensor = SensorParams { joint_noise_rad: 0.0005, tip_noise_m: 0.005, delay_s: 0.0 };
+    let lg = staircase_log(&m, 3, [true; N_JOINTS]);
+    let rep = identify("test.csv", &lg, 0.0, &Machine::default(), "nominal").unwrap();
+    assert_eq!(rep.class, "hydraulic", "{}", rep.table());
+    let a = &rep.actuator;
+    for j in 0..N_JOINTS {
+        let name = JOINT_NAMES[j];
+        let (dt, want) = (a.dead_time(j), m.actuator.dead_time(j));
+        assert!((dt - want).abs() <= DT, "{name} dead time {dt} vs {want}\n{}", rep.table());
+        let (lag, want) = (a.lag(j), m.actuator.lag(j));
+        assert!((lag / want - 1.0).abs() <= 0.15, "{name} lag {lag} vs {want}\n{}", rep.table());
+        for positive in [true, false] {
+            let got = |x: f64| a.speed_target(j, if positive { x } else { -x }, rep.excavator.speed_limits(j)).abs();
+            let truth = |x: f64| m.speed_target(j, if positive { x } else { -x }).abs();
+            let top = truth(1.0);
+            let sign = if positive { 1.0 } else { -1.0 };
+            for k in 6..=20 {
+                let x = k as f64 * 0.05;
+                // where the fitted part of the log holds this command for half a second at least
+                let held = lg.segments[0].u[..3 * lg.rows() / 4].iter().filter(|u| (sign * u[j] - x).abs() < 1e-9);
+                if held.count() < 10 {
+                    continue;
+                }
+                let (g, w) = (got(x), truth(x));
+                assert!((g - w).abs() <= 0.03 * top, "{name} {positive} at {x}: {g} vs {w}\n{}", rep.table());
+            }
+        }
+    }
+    let file: Machine = toml::from_str(&rep.machine_toml("test.csv")).unwrap();
+    let r = replay::replay(&file, &staircase_log(&m, 4, [true; N_JOINTS]));
+    assert!(r.joints.iter().all(|j| j.fit_percent.unwrap() >= 85.0), "{}", r.table());
+}
+
+/// A joint driven into its end stop and held there: the pinned rows are named and left out,
+/// and the fit is as without them (a pinned joint read as a slow one would bias the speeds).
+#[test]
+fn end_stops_are_detected_and_left_out() {
+    let (exc, act, sensor) = (ExcavatorParams::default(), ActuatorParams::default(), SensorParams::default());
+    let mut log = log_of(&exc, &act, &sensor);
+    let q0 = exc.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
+    // the arm in for 6 s (it reaches its stop after about 3), then out
+    let u: Vec<[f64; N_JOINTS]> = (0..200).map(|i| [0.0, 0.0, if i < 120 { -1.0 } else { 0.6 }, 0.0]).collect();
+    log.segments.insert(0, excite::answer(&exc, &act, &sensor, DT, q0, &u, 1).segments.remove(0));
+    let rep = identify("stops.csv", &log, 0.0, &Machine::default(), "nominal").unwrap();
+    let note = rep.notes.iter().find(|n| n.contains("end stop")).expect("a note on the stop");
+    assert!(note.starts_with("arm: ") && note.contains("-2.705 rad"), "{note}");
+    let (got, want) = (rep.excavator.speed_limits(2), exc.speed_limits(2));
+    assert!((got.1 / want.1 - 1.0).abs() < 0.03, "arm speed - {got:?} vs {want:?}\n{}", rep.table());
+}
+
+/// A log without the swing (as loggers of boom, arm and bucket write): the swing is the base
+/// machine's, exactly, and named; the other joints are fitted as with it.
+#[test]
+fn a_log_without_swing_takes_it_from_the_base() {
+    let d = ExcavatorParams::default();
+    let exc = ExcavatorParams {
+        boom_raise_speed_rad_s: 0.9 * d.boom_raise_speed_rad_s,
+        arm_speed_rad_s: 1.1 * d.arm_speed_rad_s,
+        ..d.clone()
+    };
+    let act = ActuatorParams { dead_time_s: 0.25.into(), lag_s: 0.2.into(), ..ActuatorParams::default() };
+    let mut log = log_of(&exc, &act, &SensorParams::default());
+    log.joints[0] = false;
+    let log = Log::parse("no_swing.csv", &log.to_csv()).unwrap();
+    let base = Machine {
+        excavator: ExcavatorParams { swing_speed_rad_s: 0.61, ..d },
+        actuator: ActuatorParams { swing_lag_s: 0.45, ..ActuatorParams::default() },
+        ..Machine::default()
+    };
+    let rep = identify("no_swing.csv", &log, 0.0, &base, "base.toml").unwrap();
+    assert!(
+        rep.notes[0].starts_with("swing: not in the log") && rep.notes[0].ends_with("base.toml"),
+        "{:?}",
+        rep.notes
+    );
+    assert_eq!(rep.joints.iter().map(|j| j.joint).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
+    let file: Machine = toml::from_str(&rep.machine_toml("no_swing.csv")).unwrap();
+    let a = &file.actuator;
+    assert_eq!((file.excavator.swing_speed_rad_s, a.lag(0), a.dead_time(0)), (0.61, 0.45, 0.15));
+    for j in 1..N_JOINTS {
+        assert!((a.dead_time(j) - 0.25).abs() <= DT && (a.lag(j) / 0.2 - 1.0).abs() < 0.15, "{}", rep.table());
+        let (got, want) = (file.excavator.speed_limits(j), exc.speed_limits(j));
+        assert!((got.0 / want.0 - 1.0).abs() < 0.03 && (got.1 / want.1 - 1.0).abs() < 0.03, "{j}: {got:?} {want:?}");
+    }
+}
+
+/// The hydraulic class without the swing: the three joints fitted (their second log replays
+/// to >= 85 %), the swing the base's (a first-order machine: its linear valve as a table).
+#[test]
+fn hydraulic_class_without_swing() {
+    let text = include_str!("../../configs/machines/logged_like.toml");
+    let m: Machine = toml::from_str(text).unwrap();
+    let on = [false, true, true, true];
+    let base = Machine { actuator: ActuatorParams { swing_lag_s: 0.45, ..ActuatorParams::default() }, ..m.clone() };
+    let rep = identify("test.csv", &staircase_log(&m, 3, on), 0.0, &base, "base").unwrap();
+    assert_eq!(rep.class, "hydraulic", "{}", rep.table());
+    let text = rep.machine_toml("test.csv");
+    // four lags, the swing's first: no swing_lag_s beside them (a config refuses both)
+    assert!(!text.contains("swing_lag_s"), "{text}");
+    let file: Machine = toml::from_str(&text).unwrap();
+    assert_eq!(file.actuator.valve_table.swing.as_ref().unwrap().pos, [[0.05, 0.0], [1.0, 1.0]]);
+    assert_eq!((file.actuator.dead_time(0), file.actuator.lag(0)), (0.15, 0.45));
+    let r = replay::replay(&file, &staircase_log(&m, 4, on));
+    assert_eq!(r.joints.len(), 3);
+    assert!(r.joints.iter().all(|j| j.fit_percent.unwrap() >= 85.0), "{}\n{}", r.table(), rep.table());
+}
+
+/// A value the search stopped at a bound of (a lag of 5 s against the bound of 3) is a note
+/// and an unbounded interval, not a confident figure.
+#[test]
+fn values_at_a_search_bound_get_a_note_and_no_confident_error() {
+    let act = ActuatorParams { lag_s: 5.0.into(), ..ActuatorParams::default() };
+    let log = log_of(&ExcavatorParams::default(), &act, &SensorParams::default());
+    let rep = identify("slow.csv", &log, 0.0, &Machine::default(), "nominal").unwrap();
+    assert!(
+        rep.notes.iter().any(|n| n.starts_with("boom: the lag 3.000 s is at the search's bound")),
+        "{:?}",
+        rep.notes
+    );
+    assert!(rep.joints[1].lag_s.se.is_infinite(), "{}", rep.table());
+}
+
+/// A command column of the wrong sign gives a negative speed: refused, naming the joint.
+#[test]
+fn a_negated_command_is_refused() {
+    let mut log = log_of(&ExcavatorParams::default(), &ActuatorParams::default(), &SensorParams::default());
+    log.segments[0].u.iter_mut().for_each(|u| u[1] = -u[1]);
+    let err = identify("neg.csv", &log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
+    assert!(err.contains("neg.csv: boom: the log does not identify the joint"), "{err}");
+}
+
+/// Rows repeated (each t_s twice) start a segment each: named as such, not as a joint that
+/// does not move.
+#[test]
+fn repeated_rows_are_named() {
+    let log = log_of(&ExcavatorParams::default(), &ActuatorParams::default(), &SensorParams::default());
+    let text = log.to_csv();
+    let mut lines = text.lines();
+    let mut twice = format!("{}\n", lines.next().unwrap());
+    lines.for_each(|l| twice += &format!("{l}\n{l}\n"));
+    let log = Log::parse("twice.csv", &twice).unwrap();
+    let err = identify("twice.csv", &log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
+    assert!(err.contains("beyond the first 1 s of each") && err.contains("are rows repeated?"), "{err}");
+}
+
+/// docs/limits.md's rows for excite's speed ratio and the log's angles and tip state these
+/// constants.
+#[test]
+fn the_limits_table_states_the_log_and_excite_bounds() {
+    let doc = include_str!("../../docs/limits.md");
+    let row = |start: &str| doc.lines().find(|l| l.starts_with(start)).unwrap_or_else(|| panic!("no row {start}"));
+    let ratio = row("| `excite`: a joint's two speed limits |");
+    assert!(ratio.contains(&format!("within {}x", excite::MAX_SPEED_RATIO)), "{ratio}");
+    let log = row("| log: boom, arm and bucket angles / the tip / `t_s` |");
+    assert!(log.contains(&format!("±2π rad / ±{} m / ±{:e} s", log::MAX_TIP_M, log::MAX_TIME_S)), "{log}");
+    assert_eq!(log::MAX_ANGLE_RAD, std::f64::consts::TAU, "the row states 2π");
 }

@@ -136,6 +136,48 @@ impl ActuatorParams {
         if u > 0.0 { scaled * pos } else { -scaled * neg }
     }
 
+    /// The boom's load factor at angles `q` with links `(l_boom, l_arm)`: 1 - βρ raising,
+    /// 1 + βρ lowering, ρ = (L_b cos θ_b + L_a cos(θ_b + θ_a)) / (L_b + L_a) the reach the
+    /// gravity moment grows with; 1 for the other joints and without load dependence.
+    pub fn load_factor(&self, j: usize, raising: bool, (l_boom, l_arm): (f64, f64), q: &[f64; N_JOINTS]) -> f64 {
+        let beta = self.boom_load_factor;
+        if j != 1 || beta == 0.0 {
+            return 1.0;
+        }
+        let reach = l_boom * q[1].cos() + l_arm * (q[1] + q[2]).cos();
+        let rho = (reach / (l_boom + l_arm)).clamp(0.0, 1.0);
+        if raising { 1.0 - beta * rho } else { 1.0 + beta * rho }
+    }
+
+    /// Speed targets after the opt-in effects beyond the first-order model, at angles `q`:
+    /// the boom's load factor, then the pump's flow shared, every target times P/Σ_j Q_j
+    /// |v*_j|/v_max_j when the draws exceed the supply P. Neutral: unchanged.
+    pub fn coupled(
+        &self,
+        mut target: [f64; N_JOINTS],
+        v_max: &[(f64, f64); N_JOINTS],
+        links: (f64, f64),
+        q: &[f64; N_JOINTS],
+    ) -> [f64; N_JOINTS] {
+        if self.boom_load_factor != 0.0 {
+            target[1] *= self.load_factor(1, target[1] > 0.0, links, q);
+        }
+        if self.pump_flow_l_min > 0.0 {
+            let draw: f64 = (0..N_JOINTS)
+                .map(|j| {
+                    let (pos, neg) = v_max[j];
+                    let full = if target[j] > 0.0 { pos } else { neg };
+                    if full > 0.0 { self.joint_flow_l_min[j] * target[j].abs() / full } else { 0.0 }
+                })
+                .sum();
+            if draw > self.pump_flow_l_min {
+                let share = self.pump_flow_l_min / draw;
+                target.iter_mut().for_each(|t| *t *= share);
+            }
+        }
+        target
+    }
+
     /// The same actuator with the effects beyond the first-order model neutral (linear valve,
     /// unlimited pump, no load dependence): the model class `identify` fits.
     pub fn first_order(&self) -> Self {
@@ -302,31 +344,9 @@ impl Hydraulics {
         (self.q, self.v) = (q, v);
     }
 
-    /// The speed targets after the opt-in effects beyond the first-order model: the boom's
-    /// load dependence, then the pump's flow shared among the joints. Neutral: unchanged.
-    fn shared(&self, mut target: [f64; N_JOINTS]) -> [f64; N_JOINTS] {
-        let (beta, (l_boom, l_arm)) = (self.act.boom_load_factor, self.links);
-        if beta != 0.0 {
-            // ρ = (L_b cos θ_b + L_a cos(θ_b + θ_a)) / (L_b + L_a), the reach the moment grows with
-            let reach = l_boom * self.q[1].cos() + l_arm * (self.q[1] + self.q[2]).cos();
-            let rho = (reach / (l_boom + l_arm)).clamp(0.0, 1.0);
-            target[1] *= if target[1] > 0.0 { 1.0 - beta * rho } else { 1.0 + beta * rho };
-        }
-        if self.act.pump_flow_l_min > 0.0 {
-            // Σ_j Q_j |v*_j| / v_max_j against the supply
-            let draw: f64 = (0..N_JOINTS)
-                .map(|j| {
-                    let (pos, neg) = self.v_max[j];
-                    let full = if target[j] > 0.0 { pos } else { neg };
-                    if full > 0.0 { self.act.joint_flow_l_min[j] * target[j].abs() / full } else { 0.0 }
-                })
-                .sum();
-            if draw > self.act.pump_flow_l_min {
-                let share = self.act.pump_flow_l_min / draw;
-                target.iter_mut().for_each(|t| *t *= share);
-            }
-        }
-        target
+    /// The speed targets after the boom's load and the pump's share (`ActuatorParams::coupled`).
+    fn shared(&self, target: [f64; N_JOINTS]) -> [f64; N_JOINTS] {
+        self.act.coupled(target, &self.v_max, self.links, &self.q)
     }
 
     /// Sub-step length h, s.

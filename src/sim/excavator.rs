@@ -39,6 +39,14 @@ impl Excavator {
         self.pose = self.params.forward(&self.hyd.q);
     }
 
+    /// Move the joints to `q`, rad, keeping the channels' state (speeds, commands in flight):
+    /// a free run restarted from a reading.
+    pub fn place(&mut self, q: [f64; N_JOINTS]) {
+        self.hyd.q = q;
+        self.hyd.q[0] = super::kinematics::wrap_angle(q[0]);
+        self.pose = self.params.forward(&self.hyd.q);
+    }
+
     /// Apply the commands for one control period.
     pub fn step(&mut self, u: &[f64; N_JOINTS]) {
         self.u = u.map(|x| x.clamp(-1.0, 1.0));

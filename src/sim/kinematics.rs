@@ -151,6 +151,17 @@ impl ExcavatorParams {
         }
     }
 
+    /// Set joint `j`'s speed limits, the inverse of `speed_limits` (the swing's one key takes
+    /// the mean of the two).
+    pub fn set_speed_limits(&mut self, j: usize, (pos, neg): (f64, f64)) {
+        match j {
+            0 => self.swing_speed_rad_s = 0.5 * (pos + neg),
+            1 => (self.boom_raise_speed_rad_s, self.boom_lower_speed_rad_s) = (pos, neg),
+            2 => (self.arm_speed_rad_s, self.arm_speed_ratio_negative) = (pos, neg / pos),
+            _ => (self.bucket_speed_rad_s, self.bucket_speed_ratio_negative) = (pos, neg / pos),
+        }
+    }
+
     /// Forward kinematics.
     pub fn forward(&self, q: &[f64; N_JOINTS]) -> Pose {
         let (s, c) = q[0].sin_cos();

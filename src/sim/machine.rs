@@ -3,6 +3,7 @@
 //! the residual's reference, the action map, the observation's IK view) are both a `Machine`;
 //! a config, a machine file and an identified file all resolve to one.
 
+use super::N_JOINTS;
 use super::actuator::ActuatorParams;
 use super::excavator::Excavator;
 use super::kinematics::ExcavatorParams;
@@ -35,6 +36,14 @@ impl Machine {
     /// the plant's `Excavator::speed_target`, bit for bit.
     pub fn speed_target(&self, j: usize, u: f64) -> f64 {
         self.actuator.speed_target(j, u, self.excavator.speed_limits(j))
+    }
+
+    /// The speed targets of commands `u` at angles `q`, the boom's load and the pump's share
+    /// applied: what the plant's joints head for (`Excavator::step`), rad/s.
+    pub fn speed_targets(&self, u: &[f64; N_JOINTS], q: &[f64; N_JOINTS]) -> [f64; N_JOINTS] {
+        let e = &self.excavator;
+        let v_max = std::array::from_fn(|j| e.speed_limits(j));
+        self.actuator.coupled(std::array::from_fn(|j| self.speed_target(j, u[j])), &v_max, (e.boom_m, e.arm_m), q)
     }
 
     /// Dead time T_d,j plus lag τ_j: how far ahead a command of joint `j` acts, s.

@@ -29,6 +29,11 @@ impl PerJoint {
         (0..n).map(|j| self.of(j))
     }
 
+    /// Four values, or one when they are all equal.
+    pub fn from_four(a: [f64; N_JOINTS]) -> Self {
+        if a.iter().all(|&x| x == a[0]) { Self::One(a[0]) } else { Self::Four(a) }
+    }
+
     /// Each value times `f`.
     pub fn scaled(&self, f: f64) -> Self {
         match self {
@@ -117,6 +122,15 @@ impl ValveTables {
         [&self.swing, &self.boom, &self.arm, &self.bucket][j].as_ref()
     }
 
+    pub fn joint_mut(&mut self, j: usize) -> &mut Option<DirTables> {
+        match j {
+            0 => &mut self.swing,
+            1 => &mut self.boom,
+            2 => &mut self.arm,
+            _ => &mut self.bucket,
+        }
+    }
+
     /// Each curve: 2 to `MAX_VALVE_POINTS` points, |u| increasing in [0, 1], the fraction
     /// non-decreasing in [0, 1] from 0 at its first point to 1 at its last (the direction's
     /// speed limit is the fastest it moves).
@@ -194,6 +208,20 @@ impl Valve<'_> {
                 let ([u0, f0], [u1, f1]) = (p[i - 1], p[i]);
                 if f1 > f0 { u0 + (u1 - u0) * ((fraction - f0) / (f1 - f0)).clamp(0.0, 1.0) } else { u1 }
             }
+        }
+    }
+
+    /// The curve as table points: a table's own, the power law sampled at `n` + 1 openings
+    /// (exact for k = 1 at any n).
+    pub fn points(&self, n: usize) -> Vec<[f64; 2]> {
+        match *self {
+            Self::Table(p) => p.to_vec(),
+            Self::Power { deadband, k } => (0..=n)
+                .map(|i| {
+                    let o = i as f64 / n as f64;
+                    [deadband + (1.0 - deadband) * o, valve_curve(o, k)]
+                })
+                .collect(),
         }
     }
 

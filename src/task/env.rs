@@ -286,7 +286,7 @@ impl ExcavatorEnv {
         }
         let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
         if let Some(r) = &mut self.residual {
-            r.reference.push(&r.model, self.params.control_dt_s, &u);
+            r.reference.push(&r.model, self.params.control_dt_s, &u, &self.sensors.read().q);
         }
         self.machine.step(&u);
         self.steps += 1;

@@ -66,23 +66,26 @@ impl Reference {
             let q_pred = q[j] + v[j] * lag + in_pipeline;
             let ff = wrap_angle(q_b[j] - q_a[j]) / dt;
             let qdot = ff + self.gain_per_s * wrap_angle(q_a[j] - q_pred);
-            // invert u → speed through the valve curve of the direction: v* = sign(u)·fraction(|u|)·v_max
-            let v_max = if qdot >= 0.0 { m.speed_target(j, 1.0) } else { -m.speed_target(j, -1.0) };
+            // invert u → speed through the valve curve of the direction and the boom's load at
+            // the reading: v* = sign(u)·fraction(|u|)·v_max·(1 ∓ βρ)
+            let v_full = if qdot >= 0.0 { m.speed_target(j, 1.0) } else { -m.speed_target(j, -1.0) };
+            let v_max = v_full * act.load_factor(j, qdot >= 0.0, (m.excavator.boom_m, m.excavator.arm_m), &q);
             let frac = (qdot.abs() / v_max).min(1.0);
             // below 1 mrad/s stay inside the deadband: no hunting around the target
             if qdot.abs() < 1e-3 { 0.0 } else { qdot.signum() * act.valve(j, qdot >= 0.0).command(frac) }
         })
     }
 
-    /// Remember the valve commands `u` sent (as model `m` turns them into speeds): the
-    /// readings are `m.sensor.delay_s` old, so the commands of that time are in flight too.
-    pub fn push(&mut self, m: &Machine, dt: f64, u: &[f64; N_JOINTS]) {
+    /// Remember the valve commands `u` sent, as model `m` turns them into speeds at the
+    /// reading `q` (the boom's load, the pump's share): the readings are `m.sensor.delay_s`
+    /// old, so the commands of that time are in flight too.
+    pub fn push(&mut self, m: &Machine, dt: f64, u: &[f64; N_JOINTS], q: &[f64; N_JOINTS]) {
         let n_dead = (0..N_JOINTS).map(|j| m.in_flight_steps(j, dt)).max().unwrap_or(0);
         if n_dead > 0 {
             if self.pipeline.len() == n_dead {
                 self.pipeline.remove(0);
             }
-            self.pipeline.push(std::array::from_fn(|j| m.speed_target(j, u[j])));
+            self.pipeline.push(m.speed_targets(u, q));
         }
     }
 }
@@ -93,11 +96,17 @@ mod tests {
     use crate::sim::{ActuatorParams, Excavator};
 
     /// At rest on the path with no dead time, q̇_cmd is the feed-forward alone: the command
-    /// inverts the valve curve exactly, the progressive one (k = 1.6) as the linear one.
+    /// inverts the valve curve exactly, the progressive one (k = 1.6) as the linear one, and
+    /// the boom's load where it has one (β = 0.2).
     #[test]
     fn commands_give_the_speeds_asked_through_the_valve_curve() {
-        for k in [1.0, 1.6] {
-            let act = ActuatorParams { dead_time_s: 0.0.into(), valve_exponent: k, ..Default::default() };
+        for (k, beta) in [(1.0, 0.0), (1.6, 0.0), (1.0, 0.2)] {
+            let act = ActuatorParams {
+                dead_time_s: 0.0.into(),
+                valve_exponent: k,
+                boom_load_factor: beta,
+                ..Default::default()
+            };
             let model = Machine { actuator: act, ..Default::default() };
             let mut m: Excavator = model.plant(0.05);
             let p = Vector3::new(6.0, 1.0, 0.5);
@@ -108,7 +117,7 @@ mod tests {
             let q_next = m.params.inverse_vertical(&next).unwrap();
             for j in 0..N_JOINTS {
                 let want = wrap_angle(q_next[j] - q[j]) / m.control_dt_s;
-                let got = m.speed_target(j, u[j]);
+                let got = model.speed_targets(&u, &q)[j];
                 assert!((got - want).abs() < 1e-9 * want.abs().max(1.0), "k {k} joint {j}: {got} vs {want}");
             }
         }

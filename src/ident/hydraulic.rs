@@ -1,0 +1,522 @@
+//! Fitting one joint of the hydraulic class: its own dead time d and lag τ, and a valve curve
+//! tabulated per direction (speed against |u|, linear between knots).
+//!
+//! A piecewise-linear curve is a sum of hat functions φ_k(|u|) weighted by the speeds c_k at
+//! the knots, and dead time and lag are linear, so for fixed (d, τ) the increments are linear
+//! in the c_k: one least-squares solve gives the whole curve (variable projection), and only
+//! (d, τ) are searched: d on the sub-step grid (coarse, then around the best), τ by golden
+//! section. The curve is then projected onto the non-decreasing ones (isotonic regression).
+//!
+//! Two effects couple the joints, both factors on the speed target known row by row once
+//! their parameters are: one pump's flow shared, s = min(1, 1/Σ_i θ_i f_i(u_i)) with θ_i = Q_i/P
+//! and f_i the valve fraction, and the boom's load, 1 ∓ βρ (ρ its reach, sim/actuator.rs).
+//! Their five parameters are searched by Nelder-Mead around the joints' linear solves.
+
+use super::fit::{JointData, LAG_RANGE_S, MAX_DEAD_TIME_S, Role};
+use super::log::Log;
+use crate::sim::{ExcavatorParams, N_JOINTS};
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+use nalgebra::{DMatrix, DVector};
+
+/// Spacing of the knot grid in |u|.
+const KNOT_STEP: f64 = 0.05;
+/// A knot is kept when the commands near it add up to this long at it, s (a hat function's
+/// weight summed over the fit rows, times the period); the curve is linear across the others.
+const MIN_SUPPORT_S: f64 = 0.5;
+/// Golden-section iterations over ln τ.
+const GOLDEN_ITERS: usize = 24;
+/// Fit rows the (d, τ) search uses at most (the first ones); the final solve uses all.
+pub const SEARCH_ROWS: usize = 8_000;
+
+/// One direction's curve: knots |u| and the speed there, rad/s (non-decreasing).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Curve {
+    pub u: Vec<f64>,
+    pub speed: Vec<f64>,
+}
+
+impl Curve {
+    /// The fraction of the speed limit at |u| = `a`.
+    pub fn fraction(&self, a: f64) -> f64 {
+        let top = self.limit();
+        if top.is_nan() || top <= 0.0 {
+            return 0.0;
+        }
+        hats(&self.u, a.min(1.0)).into_iter().flatten().map(|(k, w)| w * self.speed[k]).sum::<f64>() / top
+    }
+
+    /// The speed limit: the speed at the last knot (the curve is flat beyond it), rad/s.
+    pub fn limit(&self) -> f64 {
+        self.speed.last().copied().unwrap_or(0.0)
+    }
+
+    /// The valve table: (|u|, fraction of the limit) from where motion starts to where it
+    /// saturates; None when the joint does not move this way.
+    pub fn table(&self) -> Option<Vec<[f64; 2]>> {
+        let top = self.limit();
+        if top.is_nan() || top <= 0.0 {
+            return None;
+        }
+        let pts: Vec<[f64; 2]> =
+            std::iter::once([0.0, 0.0]).chain(self.u.iter().zip(&self.speed).map(|(&u, &v)| [u, v / top])).collect();
+        // from the last point at 0 to the first at 1
+        let start = pts.iter().rposition(|p| p[1] == 0.0).unwrap_or(0);
+        let end = pts.iter().position(|p| p[1] >= 1.0).unwrap_or(pts.len() - 1);
+        let mut t = pts[start..=end].to_vec();
+        if let Some(last) = t.last_mut() {
+            last[1] = 1.0;
+        }
+        Some(t)
+    }
+}
+
+/// A fitted joint: dead time (sub-steps), lag, the curve each way, and the residual sum of
+/// squares over the fit rows with the number of rows and of parameters.
+#[derive(Clone, Debug)]
+pub struct ChannelFit {
+    pub delay: usize,
+    pub lag_s: f64,
+    pub pos: Curve,
+    pub neg: Curve,
+    pub ssr: f64,
+    pub n: usize,
+    pub params: usize,
+}
+
+/// The knots kept in one direction (`sign` ±1): those of the grid the fit rows' commands
+/// support (see `MIN_SUPPORT_S`).
+fn knots(data: &JointData, sign: f64) -> Vec<f64> {
+    let steps = (1.0 / KNOT_STEP).round() as usize;
+    let grid: Vec<f64> = (1..=steps).map(|k| k as f64 * KNOT_STEP).collect();
+    let mut support = vec![0.0; grid.len()];
+    for (u, _, roles) in &data.segments {
+        for (u, _) in u.iter().zip(roles).filter(|(_, r)| **r == Role::Fit) {
+            for (k, w) in hats(&grid, (sign * u).clamp(0.0, 1.0)).into_iter().flatten() {
+                support[k] += w;
+            }
+        }
+    }
+    let dt = data.h * data.substeps as f64;
+    grid.iter().zip(&support).filter(|(_, s)| **s * dt >= MIN_SUPPORT_S).map(|(k, _)| *k).collect()
+}
+
+/// The (at most two) knots whose hat functions are non-zero at `a` and their weights; below
+/// the first knot the curve falls linearly to 0 at a = 0, beyond the last it is flat.
+fn hats(knots: &[f64], a: f64) -> Row {
+    if a <= 0.0 || knots.is_empty() {
+        return [None, None];
+    }
+    let i = knots.partition_point(|&k| k <= a);
+    if i == 0 {
+        [Some((0, a / knots[0])), None]
+    } else if i == knots.len() {
+        [Some((i - 1, 1.0)), None]
+    } else {
+        let w = (a - knots[i - 1]) / (knots[i] - knots[i - 1]);
+        [Some((i - 1, 1.0 - w)), Some((i, w))]
+    }
+}
+
+/// A row's command as at most two (column, weight) pairs: the hat functions it falls between.
+type Row = [Option<(usize, f64)>; 2];
+
+/// Per segment, per row: the factor on the speed target toward larger and smaller angles (the
+/// pump's share and the load; 1 when neutral).
+pub type Gains = Vec<Vec<[f64; 2]>>;
+
+/// The columns' inputs per segment: per row, the (column, weight) pairs of its command, the
+/// positive direction's knots first, then the negative's (input -φ_k(-u)), times the gains.
+fn inputs(data: &JointData, pos: &[f64], neg: &[f64], gains: Option<&Gains>) -> Vec<Vec<Row>> {
+    data.segments
+        .iter()
+        .enumerate()
+        .map(|(i, (u, _, _))| {
+            u.iter()
+                .enumerate()
+                .map(|(r, &u)| {
+                    let g = gains.map_or([1.0; 2], |g| g[i][r]);
+                    if u > 0.0 {
+                        hats(pos, u.min(1.0)).map(|h| h.map(|(k, w)| (k, w * g[0])))
+                    } else {
+                        hats(neg, (-u).min(1.0)).map(|h| h.map(|(k, w)| (pos.len() + k, -w * g[1])))
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The normal equations of the increments at (d, τ) over the fit rows (the first `max_rows`):
+/// (AᵀA, Aᵀy, yᵀy, n), A's column k the response to column k's input.
+fn normal(
+    data: &JointData,
+    input: &[Vec<Row>],
+    cols: usize,
+    delay: usize,
+    lag_s: f64,
+    max_rows: usize,
+) -> (DMatrix<f64>, DVector<f64>, f64, usize) {
+    let s = data.substeps;
+    let (m, first) = (delay / s, delay % s); // d = m·S + s₀: s₀ sub-steps of x_{r-m-1}, then x_{r-m}
+    let beta = if lag_s > 0.0 { (-data.h / lag_s).exp() } else { 0.0 };
+    // Σ_{i=1}^{n} v_i and v_n after n sub-steps of constant x from v: n·x + (v - x)·g(n), x + (v - x)·βⁿ
+    let g = |n: usize| if beta == 0.0 { 0.0 } else { beta * (1.0 - beta.powi(n as i32)) / (1.0 - beta) };
+    let (g1, g2, b1, b2) = (g(first), g(s - first), beta.powi(first as i32), beta.powi((s - first) as i32));
+    let mut ata = DMatrix::zeros(cols, cols);
+    let mut aty = DVector::zeros(cols);
+    let (mut yy, mut n) = (0.0, 0usize);
+    let mut v = vec![0.0; cols];
+    let mut a = vec![0.0; cols];
+    let mut nz: Vec<usize> = Vec::with_capacity(cols);
+    let mut live = vec![false; cols];
+    for ((_, y, roles), inp) in data.segments.iter().zip(input) {
+        v.iter_mut().for_each(|x| *x = 0.0);
+        live.iter_mut().for_each(|x| *x = false);
+        let x_at = |p: isize, c: usize| -> f64 {
+            if p < 1 {
+                return 0.0;
+            }
+            inp[p as usize].iter().flatten().filter(|(k, _)| *k == c).map(|(_, w)| *w).sum()
+        };
+        for r in 1..y.len() {
+            if n >= max_rows {
+                break;
+            }
+            let (p0, p1) = (r as isize - m as isize - 1, r as isize - m as isize);
+            // the columns with input in this period become live; live ones stay so until their state decays
+            for p in [p0, p1] {
+                if p >= 1 {
+                    inp[p as usize].iter().flatten().for_each(|(k, _)| live[*k] = true);
+                }
+            }
+            nz.clear();
+            for c in 0..cols {
+                if !live[c] {
+                    continue;
+                }
+                let (x0, x1) = (x_at(p0, c), x_at(p1, c));
+                let sum0 = first as f64 * x0 + (v[c] - x0) * g1;
+                let v0 = x0 + (v[c] - x0) * b1;
+                let sum1 = (s - first) as f64 * x1 + (v0 - x1) * g2;
+                v[c] = x1 + (v0 - x1) * b2;
+                a[c] = (sum0 + sum1) * data.h;
+                if x0 == 0.0 && x1 == 0.0 && v[c].abs() < 1e-13 {
+                    live[c] = false; // decayed: its response is 0 until its input returns
+                    v[c] = 0.0;
+                }
+                if a[c] != 0.0 {
+                    nz.push(c);
+                }
+            }
+            if roles[r] != Role::Fit {
+                continue;
+            }
+            for (i, &ci) in nz.iter().enumerate() {
+                aty[ci] += a[ci] * y[r];
+                for &cj in &nz[..=i] {
+                    ata[(ci, cj)] += a[ci] * a[cj];
+                }
+            }
+            yy += y[r] * y[r];
+            n += 1;
+        }
+    }
+    ata.fill_upper_triangle_with_lower_triangle();
+    (ata, aty, yy, n)
+}
+
+/// The speeds at the knots that fit best, projected onto non-decreasing curves, and their
+/// residual sum of squares.
+fn solve(ata: &DMatrix<f64>, aty: &DVector<f64>, yy: f64, n_pos: usize) -> Option<(DVector<f64>, f64)> {
+    let cols = aty.len();
+    let scale = (0..cols).map(|i| ata[(i, i)]).sum::<f64>() / cols.max(1) as f64;
+    if scale.is_nan() || scale <= 0.0 {
+        return None;
+    }
+    // a light ridge keeps knots that only transients reach solvable
+    let reg = ata + DMatrix::identity(cols, cols) * (1e-9 * scale);
+    let mut c = reg.cholesky()?.solve(aty);
+    let w: Vec<f64> = (0..cols).map(|i| ata[(i, i)]).collect();
+    isotonic(&mut c.as_mut_slice()[..n_pos], &w[..n_pos]);
+    isotonic(&mut c.as_mut_slice()[n_pos..], &w[n_pos..]);
+    let ssr = yy - 2.0 * c.dot(aty) + (ata * &c).dot(&c);
+    Some((c, ssr.max(0.0)))
+}
+
+/// Weighted isotonic regression in place (pool adjacent violators), anchored at 0 before the
+/// first value: the non-decreasing, non-negative curve nearest in the weighted norm.
+fn isotonic(x: &mut [f64], w: &[f64]) {
+    // blocks of (mean, weight, length), the anchor 0 of infinite weight first
+    let mut blocks: Vec<(f64, f64, usize)> = vec![(0.0, f64::INFINITY, 0)];
+    for (&x, &w) in x.iter().zip(w) {
+        blocks.push((x, w.max(1e-300), 1));
+        while blocks.len() > 1 && blocks[blocks.len() - 2].0 > blocks[blocks.len() - 1].0 {
+            let (b, a) = (blocks.pop().unwrap(), blocks.pop().unwrap());
+            let mean = if a.1.is_infinite() { a.0 } else { (a.0 * a.1 + b.0 * b.1) / (a.1 + b.1) };
+            blocks.push((mean, a.1 + b.1, a.2 + b.2));
+        }
+    }
+    let mut i = 0;
+    for (mean, _, len) in blocks {
+        x[i..i + len].iter_mut().for_each(|v| *v = mean);
+        i += len;
+    }
+}
+
+impl JointData {
+    /// The hydraulic class's best fit of this joint with the target's `gains` (None: neutral),
+    /// its dead time (sub-steps) and lag searched, or held at `at`, its curve solved on the
+    /// first `max_rows` fit rows; None when the fit rows hold no command that moves it in one
+    /// of the directions.
+    pub fn fit_channel(&self, gains: Option<&Gains>, at: Option<(usize, f64)>, max_rows: usize) -> Option<ChannelFit> {
+        let (pos, neg) = (knots(self, 1.0), knots(self, -1.0));
+        if pos.is_empty() || neg.is_empty() {
+            return None;
+        }
+        let cols = pos.len() + neg.len();
+        let input = inputs(self, &pos, &neg, gains);
+        let (delay, lag_s) = match at {
+            Some(at) => at,
+            None => self.search(&input, cols, pos.len())?,
+        };
+        let (ata, aty, yy, n) = normal(self, &input, cols, delay, lag_s, max_rows);
+        let (c, ssr) = solve(&ata, &aty, yy, pos.len())?;
+        let curve = |u: &[f64], c: &[f64]| Curve { u: u.to_vec(), speed: c.to_vec() };
+        let fit = ChannelFit {
+            delay,
+            lag_s,
+            pos: curve(&pos, &c.as_slice()[..pos.len()]),
+            neg: curve(&neg, &c.as_slice()[pos.len()..]),
+            ssr,
+            n,
+            params: cols + 2,
+        };
+        (fit.pos.limit() > 0.0 && fit.neg.limit() > 0.0).then_some(fit)
+    }
+
+    /// The best (dead time in sub-steps, lag): the dead time a control period at a time, then
+    /// every sub-step within a period of the best, the lag by golden section at each.
+    fn search(&self, input: &[Vec<Row>], cols: usize, n_pos: usize) -> Option<(usize, f64)> {
+        let cost = |delay: usize, lag_s: f64| -> f64 {
+            let (ata, aty, yy, _) = normal(self, input, cols, delay, lag_s, SEARCH_ROWS);
+            solve(&ata, &aty, yy, n_pos).map_or(f64::INFINITY, |(_, ssr)| ssr)
+        };
+        // golden section over ln τ in [lo, hi] at one dead time: (cost, τ)
+        let golden = |delay: usize, lo: f64, hi: f64| -> (f64, f64) {
+            let phi = 0.5 * (5f64.sqrt() - 1.0);
+            let (mut a, mut b) = (lo, hi);
+            let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
+            let (mut f1, mut f2) = (cost(delay, x1.exp()), cost(delay, x2.exp()));
+            for _ in 0..GOLDEN_ITERS {
+                if f1 <= f2 {
+                    (b, x2, f2) = (x2, x1, f1);
+                    x1 = b - phi * (b - a);
+                    f1 = cost(delay, x1.exp());
+                } else {
+                    (a, x1, f1) = (x1, x2, f2);
+                    x2 = a + phi * (b - a);
+                    f2 = cost(delay, x2.exp());
+                }
+            }
+            if f1 <= f2 { (f1, x1.exp()) } else { (f2, x2.exp()) }
+        };
+        let (lo, hi) = (LAG_RANGE_S.0.ln(), LAG_RANGE_S.1.ln());
+        let max = (MAX_DEAD_TIME_S / self.h).round() as usize;
+        let s = self.substeps;
+        let coarse = (0..=max).step_by(s).map(|d| (d, golden(d, lo, hi))).min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+        let around = coarse.0.saturating_sub(s)..=(coarse.0 + s).min(max);
+        let l0 = coarse.1.1.ln();
+        let (delay, (_, lag_s)) = around
+            .map(|d| (d, golden(d, (l0 - 1.0).max(lo), (l0 + 1.0).min(hi))))
+            .chain(std::iter::once(coarse))
+            .min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+        Some((delay, lag_s))
+    }
+}
+
+/// The coupling's parameters: θ_i = Q_i/P, the flow joint i draws at full speed over the pump's
+/// supply, and the boom's load factor β.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Coupling {
+    pub flow: [f64; N_JOINTS],
+    pub boom_load: f64,
+}
+
+impl Coupling {
+    /// Neither effect.
+    pub const NONE: Self = Self { flow: [0.0; N_JOINTS], boom_load: 0.0 };
+
+    /// Whether the pump can ever run short: Σ θ_i > 1.
+    pub fn shares(&self) -> bool {
+        self.flow.iter().sum::<f64>() > 1.0
+    }
+
+    /// Every joint's gains over `log`, the fractions read from `fits`' curves and the boom's
+    /// reach from `exc`'s links and the reading before each period (as the plant's state when
+    /// the command is applied).
+    pub fn gains(&self, log: &Log, fits: &[ChannelFit], exc: &ExcavatorParams) -> [Gains; N_JOINTS] {
+        let mut out: [Gains; N_JOINTS] = Default::default();
+        let (lb, la) = (exc.boom_m, exc.arm_m);
+        for seg in &log.segments {
+            let rows: Vec<[[f64; 2]; N_JOINTS]> = (0..seg.len())
+                .map(|r| {
+                    let (u, q) = (seg.u[r], seg.q[r.saturating_sub(1)]);
+                    let rho = ((lb * q[1].cos() + la * (q[1] + q[2]).cos()) / (lb + la)).clamp(0.0, 1.0);
+                    let load = [1.0 - self.boom_load * rho, 1.0 + self.boom_load * rho];
+                    // Σ θ_i |v*_i| / v_max_i, the boom's target after its load
+                    let draw: f64 = (0..N_JOINTS)
+                        .filter(|&i| log.joints[i] && u[i] != 0.0)
+                        .map(|i| {
+                            let (curve, dir) = if u[i] > 0.0 { (&fits[i].pos, 0) } else { (&fits[i].neg, 1) };
+                            let l = if i == 1 { load[dir] } else { 1.0 };
+                            self.flow[i] * curve.fraction(u[i].abs()) * l
+                        })
+                        .sum();
+                    let share = if draw > 1.0 { 1.0 / draw } else { 1.0 };
+                    std::array::from_fn(|j| if j == 1 { load.map(|l| l * share) } else { [share; 2] })
+                })
+                .collect();
+            for (j, g) in out.iter_mut().enumerate() {
+                g.push(rows.iter().map(|r| r[j]).collect());
+            }
+        }
+        out
+    }
+}
+
+/// Σ_j n_j ln SSR_j of the joints `js` at their fits' dead times and lags with `c`'s gains:
+/// the joints' joint likelihood, each with its own noise.
+struct CouplingCost<'a> {
+    data: &'a [JointData],
+    js: &'a [usize],
+    log: &'a Log,
+    fits: &'a [ChannelFit],
+    exc: &'a ExcavatorParams,
+    /// θ of the joints not in the log (their commands are not known: never fitted).
+    absent: &'a [f64; N_JOINTS],
+}
+
+impl CouplingCost<'_> {
+    /// The coupling at `x`, the joints not in the log at their given θ.
+    fn coupling(&self, x: &[f64]) -> Option<Coupling> {
+        let c = Coupling {
+            flow: std::array::from_fn(|j| if self.log.joints[j] { x[j] } else { self.absent[j] }),
+            boom_load: if self.log.joints[1] { x[4] } else { 0.0 },
+        };
+        (c.flow.iter().all(|f| (0.0..=4.0).contains(f)) && (0.0..=0.9).contains(&c.boom_load)).then_some(c)
+    }
+
+    /// The joints refitted with `c`'s gains: at their dead times and lags on the search's
+    /// rows, or everything searched again on all rows.
+    fn refit(&self, c: &Coupling, search: bool) -> Option<Vec<ChannelFit>> {
+        let gains = c.gains(self.log, self.fits, self.exc);
+        let fitted: Vec<(usize, Option<ChannelFit>)> = std::thread::scope(|s| {
+            let hs: Vec<_> = (self.js.iter())
+                .map(|&j| {
+                    let g = &gains[j];
+                    let (at, rows) = if search {
+                        (None, usize::MAX)
+                    } else {
+                        (Some((self.fits[j].delay, self.fits[j].lag_s)), SEARCH_ROWS)
+                    };
+                    s.spawn(move || (j, self.data[j].fit_channel(Some(g), at, rows)))
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().expect("a channel fit does not panic")).collect()
+        });
+        let mut out = self.fits.to_vec();
+        for (j, f) in fitted {
+            out[j] = f?;
+        }
+        Some(out)
+    }
+}
+
+impl CostFunction for CouplingCost<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    fn cost(&self, x: &Self::Param) -> Result<f64, argmin::core::Error> {
+        let Some(c) = self.coupling(x) else { return Ok(f64::MAX) };
+        Ok(self
+            .refit(&c, false)
+            .map_or(f64::MAX, |f| self.js.iter().map(|&j| f[j].n as f64 * f[j].ssr.max(1e-300).ln()).sum()))
+    }
+}
+
+/// Rounds of the coupling search: each takes the valve fractions of the draws from the
+/// previous round's curves.
+const COUPLING_ROUNDS: usize = 3;
+
+/// The coupling that fits the joints `js` of `log` best, from the uncoupled `fits`, and the
+/// joints refitted with it (dead times and lags searched again); `fits` as they are when no
+/// coupling fits better. The joints not in the log draw `absent`'s θ.
+pub fn fit_coupling(
+    data: &[JointData],
+    js: &[usize],
+    log: &Log,
+    fits: &[ChannelFit],
+    exc: &ExcavatorParams,
+    absent: &[f64; N_JOINTS],
+) -> (Coupling, Vec<ChannelFit>) {
+    let total = |fits: &[ChannelFit]| js.iter().map(|&j| fits[j].n as f64 * fits[j].ssr.max(1e-300).ln()).sum::<f64>();
+    let mut best = (Coupling::NONE, fits.to_vec(), total(fits));
+    let mut x0 = vec![0.4, 0.4, 0.4, 0.4, 0.05];
+    for _ in 0..COUPLING_ROUNDS {
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent };
+        let simplex: Vec<Vec<f64>> = std::iter::once(x0.clone())
+            .chain((0..5).map(|i| {
+                let mut x = x0.clone();
+                x[i] += if i == 4 { 0.1 } else { 0.25 };
+                x
+            }))
+            .collect();
+        let Some(x) = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-10)
+            .ok()
+            .and_then(|s| Executor::new(cost, s).configure(|st| st.max_iters(300)).run().ok())
+            .and_then(|r| r.state().best_param.clone())
+        else {
+            break;
+        };
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent };
+        let Some(c) = cost.coupling(&x) else { break };
+        let Some(f) = cost.refit(&c, true) else { break };
+        let t = total(&f);
+        if t >= best.2 {
+            break;
+        }
+        best = (c, f, t);
+        x0 = x;
+    }
+    (best.0, best.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isotonic_pools_violators_and_keeps_order() {
+        let mut x = [0.1, 0.3, 0.2, 0.5, -0.1];
+        isotonic(&mut x, &[1.0; 5]);
+        assert!(x.windows(2).all(|w| w[0] <= w[1]), "{x:?}");
+        assert_eq!(x[0], 0.1);
+        assert!(x[1..].iter().all(|v| (v - 0.225).abs() < 1e-12), "{x:?}");
+        let mut neg = [-0.2, -0.1, 0.4];
+        isotonic(&mut neg, &[1.0; 3]);
+        assert_eq!(neg, [0.0, 0.0, 0.4]);
+    }
+
+    #[test]
+    fn hats_interpolate_between_knots() {
+        let k = [0.4, 0.5, 1.0];
+        assert_eq!(hats(&k, 0.0), [None, None]);
+        assert_eq!(hats(&k, 0.2), [Some((0, 0.5)), None]);
+        let h = hats(&k, 0.75);
+        assert_eq!(h[0].unwrap().0, 1);
+        assert!((h[0].unwrap().1 - 0.5).abs() < 1e-12 && (h[1].unwrap().1 - 0.5).abs() < 1e-12);
+        assert_eq!(hats(&k, 1.0), [Some((2, 1.0)), None]);
+    }
+}
