@@ -127,9 +127,8 @@ impl PolicyController {
 
 impl Controller for PolicyController {
     fn act(&mut self, _env: &ExcavatorEnv, obs: &[f32], _traj: &Trajectory, _t_s: f64) -> [f32; N_JOINTS] {
-        self.ws.input_mut().copy_from_slice(obs);
-        self.actor.forward(&mut self.ws);
-        std::array::from_fn(|j| self.ws.output()[j])
+        let a = self.actor.forward_row(&mut self.ws, obs);
+        std::array::from_fn(|j| a[j])
     }
 }
 

@@ -88,8 +88,8 @@ multiversion! {
         for i in 0..n {
             let g = grads[i];
             // moments of parameters whose gradient vanishes decay geometrically into subnormal
-            // floats, whose arithmetic is ~100x slower on x86: measured, Adam grew from 4 % to
-            // 37 % of a training step after 150k steps. Flush them to zero (far below ε).
+            // floats, whose arithmetic is far slower on x86 (docs/performance.md,
+            // "Subnormals"). Flush them to zero (far below ε).
             let mi = k.b1 * m[i] + k.c1 * g;
             let vi = k.b2 * v[i] + k.c2 * g * g;
             m[i] = if mi.abs() < TINY { 0.0 } else { mi };

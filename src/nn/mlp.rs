@@ -125,6 +125,14 @@ impl<T: Real> Mlp<T> {
         }
     }
 
+    /// The output for one input row `x` (`ws`: `workspace(1)`): the one-row forward every
+    /// policy (the learner's, eval's, a loaded file's) runs.
+    pub fn forward_row<'w>(&self, ws: &'w mut Workspace<T>, x: &[T]) -> &'w [T] {
+        ws.input_mut().copy_from_slice(x);
+        self.forward(ws);
+        ws.output().as_slice()
+    }
+
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
     /// Writes ∂L/∂params into `grads` (overwriting) when given, and the columns `input_grad`
     /// of ∂L/∂input into the first B × len of `ws.deltas[0]` (the actor's ∂Q/∂a: only the

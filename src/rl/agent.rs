@@ -308,10 +308,7 @@ impl Agent {
 
     /// The deterministic (online) policy π(s) for one observation.
     pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        let ws = &mut self.scratch.ws_act;
-        ws.input_mut().copy_from_slice(obs);
-        self.actor.online.forward(ws);
-        action.copy_from_slice(ws.output().as_slice());
+        action.copy_from_slice(self.actor.online.forward_row(&mut self.scratch.ws_act, obs));
     }
 
     /// Scale both learning rates to `factor` × their configured values.

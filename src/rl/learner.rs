@@ -35,7 +35,7 @@ const PROBE_MARGIN: f64 = 0.03;
 /// How the next batch is gathered when the pool has two threads and the update runs its tasks
 /// in order.
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Gather {
+enum GatherMode {
     /// Timing both: update `n` of the probe, and each way's block times, s.
     Probe {
         n: u32,
@@ -58,7 +58,7 @@ pub struct Learner {
     /// Gathers ahead when the update runs its tasks in order and the pool has two threads;
     /// spins between updates.
     spinner: Option<Spinner>,
-    gather: Gather,
+    gather: GatherMode,
     /// When the last update started and whether it gathered ahead (the probe's clock).
     last: Option<(Instant, bool)>,
     exec: Exec,
@@ -78,7 +78,7 @@ impl Learner {
             ahead: Batch::new(b, o, a, k),
             ahead_at: None,
             spinner: None,
-            gather: Gather::Probe { n: 0, blocks: [[0.0; PROBE_ROUNDS as usize]; 2] },
+            gather: GatherMode::Probe { n: 0, blocks: [[0.0; PROBE_ROUNDS as usize]; 2] },
             last: None,
             exec: Exec::for_flop(agent.flops_per_update()),
             n_step: p.n_step,
@@ -122,7 +122,7 @@ impl Learner {
     /// for its block, then the faster (by the median block; in line by a margin).
     fn gather_ahead(&mut self) -> bool {
         let now = Instant::now();
-        if let (Gather::Probe { n, blocks }, Some((t, was_ahead))) = (&mut self.gather, self.last) {
+        if let (GatherMode::Probe { n, blocks }, Some((t, was_ahead))) = (&mut self.gather, self.last) {
             // the interval since the last update's start is that update's way
             let block = (*n - 1) / PROBE_BLOCK;
             blocks[usize::from(!was_ahead)][(block / 2) as usize] += (now - t).as_secs_f64();
@@ -134,16 +134,16 @@ impl Learner {
                 };
                 // in line only when clearly faster: blocks' noise here is a few per cent
                 let in_line = median(&blocks[1]) < (1.0 - PROBE_MARGIN) * median(&blocks[0]);
-                self.gather = if in_line { Gather::InLine } else { Gather::Ahead };
+                self.gather = if in_line { GatherMode::InLine } else { GatherMode::Ahead };
             }
         }
         let ahead = match &mut self.gather {
-            Gather::Probe { n, .. } => {
+            GatherMode::Probe { n, .. } => {
                 *n += 1;
                 ((*n - 1) / PROBE_BLOCK).is_multiple_of(2)
             }
-            Gather::Ahead => true,
-            Gather::InLine => false,
+            GatherMode::Ahead => true,
+            GatherMode::InLine => false,
         };
         if !ahead {
             // in line: no helper spinning beside the loop
@@ -172,7 +172,7 @@ impl Learner {
     /// Whether the gather probe has decided (for tests).
     #[cfg(test)]
     pub fn probed(&self) -> bool {
-        !matches!(self.gather, Gather::Probe { .. })
+        !matches!(self.gather, GatherMode::Probe { .. })
     }
 
     /// The last update's batch (for tests).

@@ -25,7 +25,7 @@ pub fn cores() -> usize {
 
 /// FLOP per update from which an update's tasks go side by side on rayon's two threads:
 /// for 2 x 64 nets at batch 128 (21 MFLOP) its wake-ups cost what the split saves, Table I's
-/// (400 MFLOP) run 1.3-1.5x faster on two (docs/performance.md).
+/// (400 MFLOP) gain from it (docs/performance.md, "Two threads").
 const SIDE_BY_SIDE_MIN_FLOP: f64 = 1e8;
 
 /// How an update's independent tasks run.

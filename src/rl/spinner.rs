@@ -28,7 +28,7 @@ type Job = *mut (dyn FnMut() + Send);
 
 /// The next batch's gather, in chunks of rows the helper runs between jobs.
 #[derive(Clone, Copy)]
-struct Gather {
+struct GatherJob {
     replay: *const Replay,
     batch: *mut Batch,
     n_step: usize,
@@ -49,7 +49,7 @@ struct Shared {
     done: AtomicU32,
     /// A chunk of the current generation panicked: the batch is not whole.
     gather_failed: AtomicBool,
-    gather: std::cell::UnsafeCell<Option<Gather>>,
+    gather: std::cell::UnsafeCell<Option<GatherJob>>,
 }
 
 impl Shared {
@@ -191,7 +191,7 @@ impl Spinner {
         assert!(chunks < 1 << 16, "a batch of {} rows", batch.idx.len());
         let start = (((s.cursor.load(Ordering::Acquire) >> 32) + 1) << 32) | chunks << 16;
         // SAFETY: no chunk of the previous generation runs (all were done before it ended)
-        unsafe { *s.gather.get() = Some(Gather { replay, batch, n_step, gamma }) };
+        unsafe { *s.gather.get() = Some(GatherJob { replay, batch, n_step, gamma }) };
         s.done.store(0, Ordering::Relaxed);
         s.cursor.store(start, Ordering::Release);
         // waits even if `f` unwinds, so the borrowed replay and batch outlive the chunks

@@ -62,9 +62,8 @@ impl Policy {
     /// added to its observation's `reference_action` (`EnvParams::action`); none when the
     /// network's output is not finite. `ws`: `actor.workspace(1)`.
     pub fn act(&self, ws: &mut crate::nn::Workspace, obs: &[f32]) -> Option<[f32; N_JOINTS]> {
-        ws.input_mut().copy_from_slice(obs);
-        self.actor.forward(ws);
-        ws.output().iter().all(|a| a.is_finite()).then(|| self.config.env.action(obs, ws.output().as_slice()))
+        let a = self.actor.forward_row(ws, obs);
+        a.iter().all(|a| a.is_finite()).then(|| self.config.env.action(obs, a))
     }
 }
 

@@ -279,11 +279,12 @@ impl ExcavatorEnv {
             self.past.rotate_right(1);
             self.past[0] = self.action;
         }
-        self.action = std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0));
-        if let Some(r) = &self.residual {
-            let rho = self.params.residual_scale;
-            self.action = std::array::from_fn(|j| (r.action[j] + rho * self.action[j]).clamp(-1.0, 1.0));
-        }
+        self.action = match &self.residual {
+            Some(r) => std::array::from_fn(|j| {
+                params::residual_action(r.action[j], self.params.residual_scale, action[j] as f64)
+            }),
+            None => std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0)),
+        };
         let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
         if let Some(r) = &mut self.residual {
             r.reference.push(&r.model, self.params.control_dt_s, &u, &self.sensors.read().q);

@@ -1,21 +1,19 @@
 //! Matrix products on column-major storage (nalgebra's layout), transposes as stride swaps.
 //!
-//! nalgebra's own `tr_mul`/`gemm_tr` are loops of dot products about 10x slower, and its
+//! nalgebra's own `tr_mul`/`gemm_tr` are loops of dot products, much slower, and its
 //! small-dimension fallback mis-handles strided operands, so products go to this crate's
 //! tiles or to one of two GEMM crates by the same author, on the same storage, with no copy
 //! made for a transposed operand:
 //! - f32 with A's columns contiguous (X·W, δ·Wᵀ) on AVX-512 or AVX2: `tiles.rs`, unpacked
-//!   tiles for these small operands; the same bits as the crates below and 1.1-1.6x
-//!   `private-gemm-x86`'s speed at the recommended widths on AVX-512, 1.07x on AVX2
-//!   (docs/performance.md).
+//!   tiles for these small operands, the same bits as the crates below and faster at these
+//!   widths (docs/performance.md, "Matrix products").
 //! - matrix · matrix otherwise: `private-gemm-x86` (faer's x86-64 kernels). It packs into one buffer per
 //!   thread, allocated on the thread's first product, so a product in steady state allocates
 //!   nothing; the `gemm` crate allocates its packing flags (and often its packing buffer) in
 //!   every such product.
 //! - a row or a column (m = 1 or n = 1: the acting forward pass, a width-1 output layer,
-//!   bias gradients): the `gemm` crate's gemv paths, which allocate nothing and ran at 0.8x
-//!   (a width-1 layer's forward pass) to 9x (bias gradients) the speed of `private-gemm-x86`
-//!   on these shapes (a scratch benchmark of the Table I shapes; docs/performance.md).
+//!   bias gradients): the `gemm` crate's gemv paths, which allocate nothing (timings:
+//!   `cargo bench --bench gemm_shapes`).
 //!
 //! All run on one thread here; the second core is used by splitting the update into
 //! independent tasks (`Agent::update`).
@@ -322,23 +320,35 @@ mod tests {
         x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits())
     }
 
-    /// The own tiles give the bits of the crates' paths they replace (every element one FMA
-    /// chain over k from +0): on AVX-512 those `matmul` takes there (`private-gemm-x86`, the
-    /// `gemm` crate's gemv for one column), on AVX2 `private-gemm-x86`'s AVX2 kernels; so the
-    /// shipped models stay.
+    /// The own AVX-512 tiles give the bits of the paths `matmul` would take without them
+    /// (`private-gemm-x86`, the `gemm` crate's gemv for one column; every element one FMA chain
+    /// over k from +0), so the shipped models stay. Ignored by default: it needs an AVX-512F
+    /// CPU and fails without one; .ci/run runs it where the CPU has avx512f and says so where
+    /// it has not.
     #[test]
     #[cfg(target_arch = "x86_64")]
-    fn own_tiles_give_the_crates_bits() {
-        let isa = own_isa();
-        if isa == Some(OwnIsa::Avx512) {
-            for ((m, k, n), a, b, t) in tile_cases() {
-                let bv = if t { MatRef::from(&b).t() } else { MatRef::from(&b) };
-                let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
-                assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
-                product(&mut theirs, (&a).into(), bv);
-                assert!(same_bits(&own, &theirs), "AVX-512 {m}x{k}x{n}: bits differ");
-            }
+    #[ignore = "needs AVX-512F: cargo test --release avx512_tiles -- --ignored"]
+    fn avx512_tiles_give_the_crates_bits() {
+        assert_eq!(
+            own_isa(),
+            Some(OwnIsa::Avx512),
+            "this CPU has no AVX-512F: the AVX-512 tiles cannot be checked here"
+        );
+        for ((m, k, n), a, b, t) in tile_cases() {
+            let bv = if t { MatRef::from(&b).t() } else { MatRef::from(&b) };
+            let (mut own, mut theirs) = (vec![f32::NAN; m * n], vec![f32::NAN; m * n]);
+            assert!(f32::own_kernel(&mut own, (&a).into(), bv, None, false));
+            product(&mut theirs, (&a).into(), bv);
+            assert!(same_bits(&own, &theirs), "AVX-512 {m}x{k}x{n}: bits differ");
         }
+    }
+
+    /// The own AVX2 tiles give the bits of `private-gemm-x86`'s AVX2 kernels (run on AVX-512
+    /// CPUs too, which have AVX2).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_tiles_give_the_crates_bits() {
+        let isa = own_isa();
         if isa.is_none() {
             return; // neither AVX-512 nor AVX2 with FMA: `matmul` never takes the own tiles
         }

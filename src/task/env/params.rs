@@ -103,9 +103,14 @@ impl EnvParams {
         let Some(at) = self.reference_offset() else {
             return std::array::from_fn(|j| pi[j]);
         };
-        let rho = self.residual_scale;
-        std::array::from_fn(|j| (obs[at + j] as f64 + rho * pi[j] as f64).clamp(-1.0, 1.0) as f32)
+        std::array::from_fn(|j| residual_action(obs[at + j] as f64, self.residual_scale, pi[j] as f64) as f32)
     }
+}
+
+/// U = clamp(a_ref + ρ·clamp(π, ±1), ±1): the action of a residual policy's output π, the one
+/// rule the env's step and a loaded policy's `act` both apply.
+pub fn residual_action(a_ref: f64, rho: f64, pi: f64) -> f64 {
+    (a_ref + rho * pi.clamp(-1.0, 1.0)).clamp(-1.0, 1.0)
 }
 
 impl Default for EnvParams {
