@@ -153,7 +153,8 @@ pub enum Cmd {
         /// Override a config key, repeatable: --set agent.gamma=0.9 (recorded in config.toml)
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE", conflicts_with = "resume")]
         sets: Vec<String>,
-        /// No progress on stderr: no bar, no log lines
+        /// Nothing but errors: no progress, no summary, no final table (the run's eval.json
+        /// holds it)
         #[arg(long)]
         quiet: bool,
         /// When stderr is not a terminal (nohup, a batch job): a progress line every this many
@@ -288,8 +289,9 @@ pub enum Cmd {
     /// An excitation sequence for identify, and the config's machine's answer to it, as a log.
     ///
     /// Every joint at once: slow ramps each way, held commands at several amplitudes, a chirp
-    /// of 0.5-2 Hz; about 90 s from rest at the eval home pose. Each piece is sized on the
-    /// config's machine to move its joint at most 0.3 rad and back. The log has the columns
+    /// of 0.5-2 Hz; about 110 s from rest at the eval home pose. Each piece is sized on the
+    /// config's machine to move its joint about 0.3 rad and back (the summary line gives each
+    /// joint's largest excursion). The log has the columns
     /// identify reads (t_s, u_*, q_*_rad, tip_*_m), the readings through [sensor].
     #[command(after_help = "Examples:
   excavator-rl excite --config robust_combined --out log.csv && excavator-rl identify --log log.csv --out m.toml
@@ -372,10 +374,15 @@ pub enum Cmd {
         /// The shell to complete for
         shell: clap_complete::Shell,
     },
-    /// The manual page (roff) on stdout.
-    #[command(after_help = "Example:
-  excavator-rl man > excavator-rl.1 && man ./excavator-rl.1")]
-    Man,
+    /// The manual pages (roff): the top page on stdout, or every page into a folder.
+    #[command(after_help = "Examples:
+  excavator-rl man > excavator-rl.1 && man ./excavator-rl.1
+  excavator-rl man --dir man1 && man ./man1/excavator-rl-train.1")]
+    Man {
+        /// Write excavator-rl.1 and a page per subcommand (excavator-rl-train.1, ...) here
+        #[arg(long)]
+        dir: Option<PathBuf>,
+    },
 }
 
 impl Cli {
@@ -418,9 +425,13 @@ impl Cli {
                 clap_complete::generate(shell, &mut command(), "excavator-rl", &mut buf);
                 cmd::out(&String::from_utf8_lossy(&buf))
             }
-            Cmd::Man => {
+            Cmd::Man { dir: Some(dir) } => cmd::man_pages(command(), &dir),
+            Cmd::Man { dir: None } => {
                 let mut buf = Vec::new();
-                clap_mangen::Man::new(command()).render(&mut buf).map_err(|e| Error::Io(format!("man page: {e}")))?;
+                // as `man --dir` writes them: no page for clap's `help`, so none listed
+                clap_mangen::Man::new(command().disable_help_subcommand(true))
+                    .render(&mut buf)
+                    .map_err(|e| Error::Io(format!("man page: {e}")))?;
                 cmd::out(&String::from_utf8_lossy(&buf))
             }
             Cmd::Paths { seed, n, min_speed_m_s, max_speed_m_s, shape, out } => {

@@ -39,15 +39,19 @@ pub struct EvalOptions {
     pub controller_machine: Option<PathBuf>,
 }
 
-/// The evaluation `a` asks for: who drove and the metrics of each path (and,
-/// with `out`, the per-step CSVs and plots written).
+/// What an evaluation gives: who drove, each path's metrics, and what the user should know
+/// of how it ran (a line each, for stderr).
+pub struct Evaluation {
+    pub who: String,
+    pub metrics: Vec<Metrics>,
+    pub notes: Vec<String>,
+}
+
+/// The evaluation `a` asks for (and, with `out`, the per-step CSVs and plots written).
 ///
 /// `between` runs before each path's rollout; its error ends the evaluation (the Python
 /// binding checks for Ctrl-C there).
-pub fn evaluate(
-    a: &EvalOptions,
-    between: &mut dyn FnMut() -> Result<(), Error>,
-) -> Result<(String, Vec<Metrics>), Error> {
+pub fn evaluate(a: &EvalOptions, between: &mut dyn FnMut() -> Result<(), Error>) -> Result<Evaluation, Error> {
     let over = a.config.as_deref().map(Config::load).transpose()?;
     let (trained, mut ctl, who) = controller(a, over.as_ref())?;
     let cfg = on_plant(&trained, over.as_ref(), &a.sets)?;
@@ -59,6 +63,18 @@ pub fn evaluate(
         // the reference is designed on the config's `controller`, else on the plant itself
         (None, ControllerKind::Ik) => cfg.assumed_machine(),
     };
+    let mut notes = Vec::new();
+    // a residual's reference is a model of the machine: the trained one is wrong on another
+    if a.controller == ControllerKind::Policy
+        && trained.env.residual
+        && a.controller_machine.is_none()
+        && cfg.machine() != trained.machine()
+    {
+        notes.push(format!(
+            "note: {who} is a residual on a reference that assumes the machine it was trained on, not this one: \
+             give --controller-machine FILE (identify's output for this machine) for its reference to match it"
+        ));
+    }
     let who = match &a.controller_machine {
         Some(file) => format!("{who} assuming {}", file.display()),
         None => who,
@@ -84,7 +100,7 @@ pub fn evaluate(
             eval::plot::tracking(dir, &tr.name, &rec).map_err(Error::Io)?;
         }
     }
-    Ok((who, metrics))
+    Ok(Evaluation { who, metrics, notes })
 }
 
 /// Who drives, the config it was trained with (IK: `over`'s, or the defaults) and its name.

@@ -60,7 +60,30 @@ pub fn no_such_name(spec: &Path, ext: &str, names: &[&str]) -> String {
     let dist = |n: &str| given.iter().map(|g| edit_distance(g, n)).min().unwrap_or(usize::MAX);
     let near = names.iter().map(|n| (dist(n), *n)).min().filter(|(d, _)| *d <= (given[1].len() / 4).max(2));
     let near = near.map_or(String::new(), |(_, n)| format!("did you mean `{n}`? "));
-    format!("{near}the embedded names: {}", names.join(", "))
+    let head = format!("{near}the embedded names: ");
+    format!("{head}{}", wrap_list(head.chars().count(), names))
+}
+
+/// `names` joined by ", ", on lines of about 90 characters (the first starting at column
+/// `start`, the others indented), so that an error's line clipping never hides the last.
+fn wrap_list(start: usize, names: &[&str]) -> String {
+    let mut out = String::new();
+    let mut width = start;
+    for (i, n) in names.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+            if width + n.len() > 90 {
+                out.push_str("\n  ");
+                width = 2;
+            } else {
+                out.push(' ');
+                width += 2;
+            }
+        }
+        out.push_str(n);
+        width += n.len();
+    }
+    out
 }
 
 /// Levenshtein distance between two names (single-character insertions, deletions and
@@ -185,6 +208,12 @@ mod tests {
         assert!(msg("td3_independant").starts_with("did you mean `td3_independent`?"));
         assert!(msg("qiuck.toml").starts_with("did you mean `quick`?"));
         assert!(msg("sac").starts_with("the embedded names: td3_independent, td3_euclidean, quick"));
+        // every name shows, however many: no line reaches the error's clipping
+        let many: Vec<String> = (0..60).map(|i| format!("name_{i:02}")).collect();
+        let many: Vec<&str> = many.iter().map(String::as_str).collect();
+        let m = no_such_name(Path::new("zzzzzzzzzz"), ".toml", &many);
+        // (an error's lines are clipped at `limits::MAX_MESSAGE_LINE`, 300 characters)
+        assert!(m.ends_with("name_59") && m.lines().all(|l| l.len() <= 100), "{m}");
         assert_eq!((edit_distance("", "ab"), edit_distance("kitten", "sitting")), (2, 3));
     }
 

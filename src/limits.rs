@@ -287,6 +287,7 @@ mod tests {
             // checked beside their constants (ident/tests.rs)
             "`excite`: a joint's two speed limits",
             "log: boom, arm and bucket angles / the tip / `t_s`",
+            "log: a step of `t_s`",
             // the sweep's, in python/excavator_rl/sweep.py (MAX_SPACE_BYTES)
             "sweep `--space` file",
             "run directory files (`progress.csv`, `.lock`, the event file, ...)",

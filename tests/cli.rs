@@ -87,6 +87,25 @@ fn ik_designed_on_another_machine() {
     assert!(assumed < policy(&longer), "assuming the true links {assumed} cm");
 }
 
+/// A residual model on another machine without `--controller-machine` keeps the reference
+/// of the machine it was trained on (19.7 cm on `machines/worn` where 0.73 was to be had):
+/// it says so on stderr each time; on its own machine, or given the file, it does not.
+#[test]
+fn a_residual_on_another_machine_says_what_it_assumes() {
+    let eval = |args: &[&str]| {
+        let o = run(&[&["eval", "--model", "td3_independent_adaptive", "--traj", "linear_lv0"][..], args].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let said = "is a residual on a reference that assumes the machine it was trained on";
+    assert!(eval(&["--config", "machines/worn"]).contains(said));
+    assert!(!eval(&[]).contains(said));
+    assert!(!eval(&["--config", "machines/worn", "--controller-machine", "machines/worn"]).contains(said));
+    // a plain policy is not a model of the machine: nothing to say
+    let o = run(&["eval", "--traj", "linear_lv0", "--config", "machines/worn"]);
+    assert!(o.status.success() && !stderr(&o).contains(said));
+}
+
 /// Sensors on the eval plant: the IK reference handed the truth knows their delay and
 /// predicts over it (its speed reading is late too, hence not exactly); designed without it, and the policy, fall behind; tip noise costs the
 /// policy (it reads the tip) and not the IK (it reads only joints).

@@ -208,7 +208,7 @@ fn runs_report_progress_without_a_terminal() {
     let svg = std::fs::read_to_string(d.join("a/learning_curve.svg")).unwrap();
     assert!(svg.contains("validation paths") && svg.contains("10k"), "k ticks and the three curves");
     let o = run_in(&d, &["train", "--config", "t.toml", "--out", "b", "--quiet"]);
-    assert!(o.status.success() && o.stderr.is_empty(), "{}", stderr(&o));
+    assert!(o.status.success() && o.stderr.is_empty() && o.stdout.is_empty(), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -280,6 +280,15 @@ fn completions_and_man_page() {
     let o = run_in(&d, &["man"]);
     let man = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success() && man.contains(".TH excavator-rl 1") && man.contains("compare"), "{man}");
+    // every page the top page's SEE ALSO names exists (it listed pages never written)
+    let o = run_in(&d, &["man", "--dir", "man1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let listed: Vec<&str> = man.split("excavator\\-rl\\-").skip(1).filter_map(|s| s.split('(').next()).collect();
+    assert!(listed.len() >= 10, "{man}");
+    for sub in listed {
+        let page = std::fs::read_to_string(d.join("man1").join(format!("excavator-rl-{sub}.1")));
+        assert!(page.is_ok_and(|p| p.contains(".TH excavator-rl-")), "excavator-rl-{sub}.1");
+    }
     let o = run_in(&d, &["eval", "--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("Examples:"));
 }

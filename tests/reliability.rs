@@ -261,9 +261,14 @@ fn signals_end_every_command_within_two_seconds() {
     let c = cfg.to_str().unwrap();
     // a path of 8 h at 20 Hz: its rollout and its per-step CSV take seconds
     std::fs::write(d.join("long.csv"), "t,x,y,z\n0,6,0,0\n30000,6.5,0,0\n").unwrap();
+    // identify's fit of a 100 s log takes seconds; excite and replay end in well under a second
+    let o = bin().args(["excite", "--config", "quick", "--out", "log.csv"]).current_dir(&d).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // each with the time to reach its slow phase: `paths` writes from the start and takes about
     // 0.6 s in all (a signal during its exit would find it done, with exit 0)
-    let commands: [(&[&str], u64); 6] = [
+    let commands: [(&[&str], u64); 8] = [
+        (&["identify", "--log", "log.csv", "--out", "m.toml"], 700),
+        (&["rollout", "--config", "quick"], 300),
         (&["eval", "--controller", "ik", "--traj", "long.csv", "--out", "ev"], 700),
         (&["bench", "--reps", "50"], 700),
         (&["act", "--model", "td3_independent"], 700),
@@ -276,7 +281,7 @@ fn signals_end_every_command_within_two_seconds() {
         let mut child = bin()
             .args(*args)
             .current_dir(&d)
-            .stdin(Stdio::piped()) // act waits on it, open
+            .stdin(Stdio::piped()) // act and rollout wait on it, open
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -298,6 +303,7 @@ fn signals_end_every_command_within_two_seconds() {
         };
         assert_eq!(status.code(), Some(130), "{} {sig}: {status}", args[0]);
     }
+    assert!(!d.join("m.toml").exists(), "an interrupted identify wrote its machine file");
     let leftovers: Vec<String> = walk(&d).into_iter().filter(|n| n.contains(".tmp")).collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     let _ = std::fs::remove_dir_all(&d);

@@ -127,12 +127,13 @@ def corners(space):
     return out
 
 
-def check_space(path, space, bin, config):
-    """Each corner of the space resolved by the binary against the base config (`rollout`
-    with no actions loads and validates the whole config), so an unknown key or a value out
-    of its range is refused before the first trial, naming it."""
+def check_space(path, space, bin, config, fixed=()):
+    """Each corner of the space resolved by the binary against the base config and the fixed
+    overrides `fixed` (`rollout` with no actions loads and validates the whole config), so an
+    unknown key or a value out of its range is refused before the first trial, naming it."""
     for values in corners(space):
-        sets = [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
+        sets = [x for s in fixed for x in ("--set", s)]
+        sets += [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
         try:
             done = subprocess.run([bin, "rollout", "--config", config, *sets], stdin=subprocess.DEVNULL,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
@@ -192,7 +193,8 @@ class Objective:
     def __call__(self, trial):
         args = self.args
         values = suggest(trial, self.space)
-        sets = [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
+        sets = [x for s in args.set for x in ("--set", s)]
+        sets += [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
         runs = [args.out / args.study / f"trial-{trial.number:04d}-s{s}" for s in range(args.seeds)]
         trial.set_user_attr("run_dirs", [str(r) for r in runs])
         for r in runs:
@@ -238,7 +240,11 @@ class Objective:
             results = [x for r in runs for x in json.loads((r / "eval.json").read_text())["results"]]
             rmse = [x["rmse_cm"] for x in results if x["trajectory"].startswith(task)]
             trial.set_user_attr(f"{task}_rmse_cm", sum(rmse) / len(rmse))
-        finals = [validation_curve(r)[-1][1] for r in runs]
+        curves = [validation_curve(r) for r in runs]
+        if not all(curves):
+            raise RuntimeError(f"trial {trial.number}: no evaluation within the budget (train.total_steps below "
+                               f"train.eval_every_steps?): nothing to score in {runs[0]}")
+        finals = [c[-1][1] for c in curves]
         value = sum(finals) / len(finals)
         return value if math.isfinite(value) else float("inf")
 
@@ -260,7 +266,15 @@ def storage(url):
         if not path.parent.is_dir():
             raise StorageError(f"--storage {url}: no directory {path.parent}")
         return optuna.storages.JournalStorage(JournalFileBackend(str(path)))
-    return url
+    # workers started at once on a new database race to create its tables: the losers'
+    # CREATE fails, and a moment later the tables are there
+    for attempt in range(5):
+        try:
+            return optuna.storages.RDBStorage(url)
+        except Exception:
+            if attempt == 4:
+                raise
+            time.sleep(0.5 + attempt)
 
 
 def storage_identity(url):
@@ -302,6 +316,8 @@ def main(argv=None):
     ap.add_argument("--storage", required=True, help="journal:PATH, or an RDB URL (sqlite:///x.db, postgresql://...)")
     ap.add_argument("--trials", type=int, required=True, help="trials this worker runs")
     ap.add_argument("--config", default="td3_independent", help="the base config: a file or preset name")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="a config override of every trial, repeatable (as train --set): --set train.total_steps=50000")
     ap.add_argument("--seeds", type=int, default=1, help="seeds 0..K-1 per trial, trained side by side, averaged")
     ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/sweeps"), help="run directories go to OUT/STUDY/")
     ap.add_argument("--pruner", choices=["median", "none"], default="median",
@@ -317,7 +333,7 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, _terminate)
     try:
         space = load_space(args.space)
-        check_space(args.space, space, args.bin, args.config)
+        check_space(args.space, space, args.bin, args.config, args.set)
         pruner = optuna.pruners.MedianPruner(n_startup_trials=2) if args.pruner == "median" else optuna.pruners.NopPruner()
         try:
             study = optuna.create_study(study_name=args.study, storage=storage(args.storage), direction="minimize",

@@ -264,8 +264,11 @@ fn evaluate(
     if let Some(e) = interrupt {
         return Err(e);
     }
-    let (_, metrics) = done.map_err(py_err)?;
-    Ok(serde_json::to_string(&metrics).expect("metrics serialise"))
+    let done = done.map_err(py_err)?;
+    for n in &done.notes {
+        eprintln!("{n}"); // as the CLI says it: on stderr, every time
+    }
+    Ok(serde_json::to_string(&done.metrics).expect("metrics serialise"))
 }
 
 /// A policy file or shipped model, acting as `excavator-rl act` does (the same loader, the

@@ -1,6 +1,7 @@
-"""Two sweep workers on one journal-file storage share a study: 4 tiny trials between them,
-each finished or pruned, each with its run directories."""
+"""Two sweep workers on one storage (a journal file; PostgreSQL where CI starts one) share a
+study: 4 tiny trials between them, each once, finished or pruned, with its run directories."""
 
+import os
 import pathlib
 import signal
 import subprocess
@@ -31,22 +32,44 @@ choices = [32, 64]
 """
 
 
-def test_two_workers_share_one_journal_study(tmp_path):
+# An RDB for the shared-study test (CI starts a local PostgreSQL and sets it: .ci/postgres);
+# without it that case is skipped, saying so
+POSTGRES_URL = os.environ.get("EXCAVATOR_RL_TEST_POSTGRES_URL")
+
+
+def journal_storage(tmp_path):
+    journal = tmp_path / "journal.log"
+    return f"journal:{journal}", optuna.storages.JournalStorage(JournalFileBackend(str(journal)))
+
+
+def postgres_storage(tmp_path):
+    if not POSTGRES_URL:
+        pytest.skip("EXCAVATOR_RL_TEST_POSTGRES_URL is not set (CI sets it: .ci/postgres)")
+    return POSTGRES_URL, POSTGRES_URL
+
+
+@pytest.mark.parametrize("storage", [journal_storage, postgres_storage], ids=["journal", "postgresql"])
+def test_two_workers_share_one_study(tmp_path, storage):
+    url, handle = storage(tmp_path)
+    study_name = f"t-{tmp_path.name}"  # a database outlives the test: one study per run
     space = tmp_path / "space.toml"
     space.write_text(SPACE)
-    journal = tmp_path / "journal.log"
     base = tmp_path / "tiny.toml"
     base.write_text('base = "quick"\n[train]\ntotal_steps = 6144\nlearning_starts = 1000\neval_every_steps = 2048\n')
-    cmd = [sys.executable, "-m", "excavator_rl.sweep", "--space", str(space), "--study", "t", "--storage",
-           f"journal:{journal}", "--trials", "2", "--config", str(base), "--seeds", "2", "--out",
+    cmd = [sys.executable, "-m", "excavator_rl.sweep", "--space", str(space), "--study", study_name, "--storage",
+           url, "--trials", "2", "--config", str(base), "--seeds", "2", "--out",
            str(tmp_path / "runs"), "--bin", BIN, "--poll-s", "0.2"]
     workers = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     for w in workers:
         out, err = w.communicate(timeout=300)
         assert w.returncode == 0, err
-    study = optuna.load_study(study_name="t", storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
+    study = optuna.load_study(study_name=study_name, storage=handle)
     states = {optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED}
-    assert len(study.trials) == 4 and all(t.state in states for t in study.trials)
+    # each trial once, finished or pruned, each with its own run directories
+    assert sorted(t.number for t in study.trials) == [0, 1, 2, 3]
+    assert all(t.state in states for t in study.trials)
+    dirs = [r for t in study.trials for r in t.user_attrs["run_dirs"]]
+    assert len(set(dirs)) == len(dirs) == 8
     for t in study.trials:
         runs = [pathlib.Path(r) for r in t.user_attrs["run_dirs"]]
         assert len(runs) == 2 and all((r / "progress.csv").exists() for r in runs)
@@ -158,3 +181,21 @@ def test_sigterm_fails_the_trial_and_stops_its_runs(tmp_path):
     study = optuna.load_study(study_name="t", storage=optuna.storages.JournalStorage(
         JournalFileBackend(str(tmp_path / "journal.log"))))
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.FAIL]
+
+
+def test_fixed_overrides_reach_every_trial_and_a_budget_without_evaluation_is_named(tmp_path):
+    # --set applies to every trial (and is checked with the space's corners before the first)
+    w = sweep_cli(tmp_path, "--set", "train.total_steps=2048", "--pruner", "none")
+    out, err = w.communicate(timeout=120)
+    assert w.returncode == 0, err
+    run = tmp_path / "runs" / "t" / "trial-0000-s0"
+    assert tomllib.loads((run / "config.toml").read_text())["train"]["total_steps"] == 2048
+    (tmp_path / "x").mkdir()
+    bad = sweep_cli(tmp_path / "x", "--set", "train.nosuch=1")
+    _, err = bad.communicate(timeout=60)
+    assert bad.returncode == 2 and "unknown field `nosuch`" in err, err
+    # a budget below the first evaluation: the trial fails saying why (an IndexError before)
+    (tmp_path / "y").mkdir()
+    w = sweep_cli(tmp_path / "y", "--set", "train.total_steps=1500")
+    _, err = w.communicate(timeout=120)
+    assert "no evaluation within the budget" in err, err

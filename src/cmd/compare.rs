@@ -335,8 +335,12 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
             &series,
         )
         .map_err(Error::Io)?;
+        return super::note(&format!("wrote {} and {}", csv_path.display(), svg.display()));
     }
-    super::note(&format!("wrote {} and {}", csv_path.display(), svg.display()))
+    super::note(&format!(
+        "wrote {} (no learning curve: a run has no evaluation within its budget, train.eval_every_steps)",
+        csv_path.display()
+    ))
 }
 
 /// The scores of a run's best.safetensors on the shipped paths, on the machine it trained on.
@@ -351,35 +355,52 @@ fn best_metrics(dir: &Path) -> Result<Vec<Metrics>, Error> {
         sets: Vec::new(),
         controller_machine: None,
     };
-    Ok(evaluate(&opts, &mut || Ok(()))?.1)
+    Ok(evaluate(&opts, &mut || Ok(()))?.metrics)
 }
 
 /// Table I of the runs' metrics (method index, metrics), each method's mean ± std over its
-/// seeds beside the paper's values, and the IK reference.
+/// seeds beside the paper's values, and the IK reference; each column as wide as its widest
+/// cell, so figures of any size stay aligned.
 fn table_i(title: &str, runs: &[(usize, &[Metrics])], ik: &[Metrics]) -> String {
-    let mut table = String::new();
-    line!(table, "{title}");
-    line!(table, "{:<8} {:<16} {:>16} {:>16}   {:>15}", "task", "method", "rmse_cm", "max_cm", "paper mean/max");
+    let header = ["task", "method", "rmse_cm", "max_cm", "paper mean/max"].map(String::from);
+    let mut rows = vec![header];
     for (t, task) in ["linear", "slope"].iter().enumerate() {
         for (k, (name, _, _, paper)) in METHODS.iter().enumerate() {
             let per_seed: Vec<(f64, f64)> = runs.iter().filter(|r| r.0 == k).map(|r| group(r.1, task)).collect();
-            if per_seed.is_empty() {
-                // `--from` runs of some methods only
-                let (no, dash) = ("no runs", "-");
-                line!(table, "{task:<8} {name:<16} {no:>16} {dash:>16}   {:>6.2} / {:<6.2}", paper[t].0, paper[t].1);
-                continue;
-            }
-            let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
-            let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
-            line!(
-                table,
-                "{task:<8} {name:<16} {rm:>8.2} ± {rs:<5.2} {mm:>8.2} ± {ms:<5.2}   {:>6.2} / {:<6.2}",
-                paper[t].0,
-                paper[t].1
-            );
+            let paper = format!("{:.2} / {:.2}", paper[t].0, paper[t].1);
+            let (rmse, max) = if per_seed.is_empty() {
+                ("no runs".to_string(), "-".to_string()) // `--from` runs of some methods only
+            } else {
+                let (rm, rs) = mean_std(&per_seed.iter().map(|p| p.0).collect::<Vec<_>>());
+                let (mm, ms) = mean_std(&per_seed.iter().map(|p| p.1).collect::<Vec<_>>());
+                (format!("{rm:.2} ± {rs:.2}"), format!("{mm:.2} ± {ms:.2}"))
+            };
+            rows.push([task.to_string(), name.to_string(), rmse, max, paper]);
         }
         let (ir, im) = group(ik, task);
-        line!(table, "{:<8} {:<16} {:>16.2} {:>16.2}   {:>15}", task, "IK reference", ir, im, "-");
+        rows.push([task.to_string(), "IK reference".into(), format!("{ir:.2}"), format!("{im:.2}"), "-".into()]);
+    }
+    // at least the widths of the usual figures, so that tables of runs line up with each other
+    let least = [8, 16, 16, 16, 15];
+    let width = |c: usize| rows.iter().map(|r| r[c].chars().count()).fold(least[c], usize::max);
+    let w: [usize; 5] = std::array::from_fn(width);
+    let mut table = String::new();
+    line!(table, "{title}");
+    for r in &rows {
+        line!(
+            table,
+            "{:<w0$} {:<w1$} {:>w2$} {:>w3$}   {:>w4$}",
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            r[4],
+            w0 = w[0],
+            w1 = w[1],
+            w2 = w[2],
+            w3 = w[3],
+            w4 = w[4]
+        );
     }
     table
 }

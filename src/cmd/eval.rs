@@ -15,7 +15,10 @@ pub struct EvalCommand {
 }
 
 pub fn eval(a: EvalCommand) -> Result<(), Error> {
-    let (who, metrics) = evaluate(&a.eval, &mut || Ok(()))?;
+    let excavator_rl::evaluate::Evaluation { who, metrics, notes } = evaluate(&a.eval, &mut || Ok(()))?;
+    for n in &notes {
+        super::note(n)?;
+    }
     if let Some(dir) = &a.eval.out {
         super::note(&format!("per-step CSV and SVG plots written to {}", dir.display()))?;
     }

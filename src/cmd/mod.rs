@@ -103,3 +103,22 @@ pub fn logs_name(logs: &[std::path::PathBuf]) -> String {
         [] => String::new(),
     }
 }
+
+/// Every manual page of `cmd` into `dir` (created): the top page and one per subcommand,
+/// named as the top page's SEE ALSO lists them (`excavator-rl-train.1`), each written whole.
+pub fn man_pages(cmd: clap::Command, dir: &std::path::Path) -> Result<(), Error> {
+    let d = dir.display();
+    std::fs::create_dir_all(dir).map_err(|e| Error::Input(format!("--dir {d}: cannot create: {e}")))?;
+    let mut cmd = cmd.disable_help_subcommand(true);
+    cmd.build();
+    let mut pages = vec![cmd.clone()];
+    pages.extend(cmd.get_subcommands().filter(|s| !s.is_hide_set()).cloned());
+    for page in pages {
+        let man = clap_mangen::Man::new(page);
+        let mut buf = Vec::new();
+        man.render(&mut buf).map_err(|e| Error::Io(format!("man page: {e}")))?;
+        let path = dir.join(man.get_filename());
+        excavator_rl::files::write_atomic(&path, &buf).map_err(|e| Error::io("write", &path, e))?;
+    }
+    note(&format!("manual pages written to {d}"))
+}

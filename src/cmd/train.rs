@@ -31,6 +31,9 @@ pub fn train(opts: TrainOptions, show: Show) -> Result<(), Error> {
             dir.display()
         ))?;
     }
+    if show.quiet {
+        return Ok(());
+    }
     super::out(&eval::table(&format!("final model: {}", dir.join("final.safetensors").display()), &metrics))
 }
 
@@ -61,8 +64,13 @@ impl Monitor {
     /// Steps per second since this process started (or resumed) the run and the time left, as text.
     fn rate_eta(&self, s: &Status) -> String {
         let (t0, step0) = self.started.unwrap_or((Instant::now(), s.step));
-        let rate = (s.step - step0.min(s.step)) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        let left = (s.total_steps - s.step.min(s.total_steps)) as f64 / rate.max(1e-9);
+        let (done, elapsed_s) = (s.step - step0.min(s.step), t0.elapsed().as_secs_f64());
+        // no rate before this process's first step: the first frame has no ETA to show
+        if done == 0 || elapsed_s <= 0.0 {
+            return "- steps/s ETA -".to_string();
+        }
+        let rate = done as f64 / elapsed_s;
+        let left = (s.total_steps - s.step.min(s.total_steps)) as f64 / rate;
         let (m, sec) = ((left / 60.0) as u64, (left % 60.0) as u64);
         format!("{rate:.0} steps/s ETA {m}m{sec:02}s")
     }
@@ -85,5 +93,24 @@ impl Monitor {
             super::note(line.trim_end())?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The first frame, before any step of this process, shows no ETA (it showed
+    /// "ETA 332266666666m40s"); a later one the time left at the rate measured.
+    #[test]
+    fn eta_waits_for_a_rate() {
+        let mut m = Monitor::new(&Show { quiet: true, log_every_s: 0.0 });
+        let at = |step| Status { step, total_steps: 1_000_000, last_return: None, last_eval_cm: None };
+        m.started = Some((Instant::now(), 64));
+        assert_eq!(m.rate_eta(&at(64)), "- steps/s ETA -");
+        m.started = Some((Instant::now() - std::time::Duration::from_secs(10), 64));
+        let later = m.rate_eta(&at(10_064));
+        // 989,936 steps left at 1,000 steps/s: 16 min 29 s
+        assert!(later.ends_with("steps/s ETA 16m29s") || later.ends_with("steps/s ETA 16m28s"), "{later}");
     }
 }

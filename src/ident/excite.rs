@@ -146,7 +146,7 @@ pub fn answer(
         sensors.record(&m);
         push((i + 1) as f64 * dt_s, *ui, &sensors);
     }
-    Log { segments: vec![seg], dt_s, joints: [true; N_JOINTS] }
+    Log { segments: vec![seg], dt_s, joints: [true; N_JOINTS], jitter_percent: 0.0 }
 }
 
 #[cfg(test)]

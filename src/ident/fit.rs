@@ -390,7 +390,7 @@ mod tests {
             m.step(&u);
             seg.push(t, u, *m.q(), None);
         }
-        let log = Log { segments: vec![seg], dt_s: dt, joints: [true; N_JOINTS] };
+        let log = Log { segments: vec![seg], dt_s: dt, joints: [true; N_JOINTS], jitter_percent: 0.0 };
         for j in 0..N_JOINTS {
             let data = JointData::new(&log, j, usize::MAX, 0, act.substeps);
             let (v_pos, v_neg) = exc.speed_limits(j);

@@ -62,6 +62,10 @@ pub struct Log {
     pub dt_s: f64,
     /// The joints the log records (swing, boom, arm, bucket).
     pub joints: [bool; N_JOINTS],
+    /// The largest deviation of a sample step from the period, % of it, where the
+    /// timestamps jittered by more than `EXACT_STEP` and the rows were put on the period's
+    /// grid (`retime`); 0 for a log on its grid.
+    pub jitter_percent: f64,
 }
 
 impl Log {
@@ -114,7 +118,7 @@ impl Log {
         if segments.is_empty() {
             return Err(Error::Input(format!("{file}: no segment spans two control periods of {dt_s} s")));
         }
-        Ok(Self { segments, dt_s, joints: self.joints })
+        Ok(Self { segments, dt_s, ..*self })
     }
 
     /// The first `rows` rows (whole segments, the last one cut).
@@ -192,6 +196,7 @@ impl Log {
                 )));
             }
             first.segments.extend(log.segments);
+            first.jitter_percent = first.jitter_percent.max(log.jitter_percent);
             if first.rows() > limits::MAX_TRAJECTORY_ROWS {
                 return Err(Error::Input(format!(
                     "{name}: the logs hold more than {} rows",
@@ -306,9 +311,12 @@ impl Log {
         if segments.is_empty() {
             return Err(Error::Input(format!("{file}: no rows")));
         }
-        let dt_s = control_period(file, &segments, &first_lines)?;
+        let (dt_s, jitter) = control_period(file, &segments, &first_lines)?;
         let joints = header.as_ref().expect("rows follow a header").1.u.map(|c| c.is_some());
-        Ok(Self { segments, dt_s, joints })
+        if jitter > EXACT_STEP {
+            segments = segments.iter().map(|s| retime(s, dt_s)).filter(|s| s.len() > 1).collect();
+        }
+        Ok(Self { segments, dt_s, joints, jitter_percent: if jitter > EXACT_STEP { 100.0 * jitter } else { 0.0 } })
     }
 
     /// The log as CSV (the columns `excite` writes).
@@ -380,9 +388,16 @@ impl Columns {
     }
 }
 
-/// The one control period of every segment: each step within 1 % of the median step.
-/// `first_lines[k]` is the line of segment k's first row (rows of a segment are one a line).
-fn control_period(file: &str, segments: &[Segment], first_lines: &[u64]) -> Result<f64, Error> {
+/// A log whose every step is within this fraction of its period is on its grid as it is.
+const EXACT_STEP: f64 = 0.01;
+/// The timestamp jitter a log may have, a fraction of its period: a longer or shorter step
+/// is rows missing or doubled, not jitter.
+pub const MAX_JITTER: f64 = 0.25;
+
+/// The one sample period of every segment (the median step) and the largest deviation of a
+/// step from it, a fraction of it: at most `MAX_JITTER`. `first_lines[k]` is the line of
+/// segment k's first row (rows of a segment are one a line).
+fn control_period(file: &str, segments: &[Segment], first_lines: &[u64]) -> Result<(f64, f64), Error> {
     let mut steps: Vec<f64> = segments.iter().flat_map(|s| s.t_s.windows(2).map(|w| w[1] - w[0])).collect();
     if steps.is_empty() {
         return Err(Error::Input(format!("{file}: needs at least 2 rows in a segment to tell its control period")));
@@ -394,18 +409,45 @@ fn control_period(file: &str, segments: &[Segment], first_lines: &[u64]) -> Resu
     if !(lo..=hi).contains(&dt) {
         return Err(Error::Input(format!("{file}: a control period of {dt} s, outside {lo}..{hi} s")));
     }
+    let mut jitter = 0f64;
     for (k, s) in segments.iter().enumerate() {
-        if let Some(i) = s.t_s.windows(2).position(|w| ((w[1] - w[0]) / dt - 1.0).abs() > 0.01) {
+        let off = |w: &[f64]| ((w[1] - w[0]) / dt - 1.0).abs();
+        if let Some(i) = s.t_s.windows(2).position(|w| off(w) > MAX_JITTER) {
             return Err(Error::Input(format!(
-                "{file}: line {}: t_s goes from {} to {} s, the log's control period is {dt} s; identify needs \
-                 one constant rate (rows missing? split the log there)",
+                "{file}: line {}: t_s goes from {} to {} s, the log's sample period is {dt} s; identify takes a \
+                 timestamp jitter of up to {:.0} % of it, not rows missing or doubled (split the log there)",
                 first_lines[k] + i as u64 + 1,
                 s.t_s[i],
-                s.t_s[i + 1]
+                s.t_s[i + 1],
+                100.0 * MAX_JITTER
             )));
         }
+        jitter = s.t_s.windows(2).map(off).fold(jitter, f64::max);
     }
-    Ok(dt)
+    Ok((dt, jitter))
+}
+
+/// Segment `s` on the grid t_0 + i·dt of its own start: angles and tip linear between the
+/// two rows around each grid time, the command the one last set at or before it (a valve
+/// command holds until the next is sent).
+fn retime(s: &Segment, dt: f64) -> Segment {
+    let mut out = Segment::default();
+    let (t0, n) = (s.t_s[0], s.len());
+    let steps = ((s.t_s[n - 1] - t0) / dt + 1e-9).floor() as usize;
+    let mut k = 0;
+    for i in 0..=steps {
+        let t = t0 + i as f64 * dt;
+        while k + 2 < n && s.t_s[k + 1] <= t {
+            k += 1;
+        }
+        let b = (k + 1).min(n - 1);
+        let w = if b > k { ((t - s.t_s[k]) / (s.t_s[b] - s.t_s[k])).clamp(0.0, 1.0) } else { 0.0 };
+        let u = if w >= 1.0 { s.u[b] } else { s.u[k] };
+        let q = std::array::from_fn(|j| s.q[k][j] + w * (s.q[b][j] - s.q[k][j]));
+        let tip = (!s.tip.is_empty()).then(|| std::array::from_fn(|c| s.tip[k][c] + w * (s.tip[b][c] - s.tip[k][c])));
+        out.push(t, u, q, tip);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -461,6 +503,23 @@ mod tests {
         assert_eq!(r.segments[0].q[1], [0.0, 0.14, -1.5, 0.0]);
         assert!(log.resampled("l.csv", 0.035).unwrap_err().to_string().contains("whole fraction"));
         let one_sided = "t_s,u_boom,q_arm_rad\n0,0,0\n";
+        assert_eq!(log.jitter_percent, 0.0);
+        // ±2 ms of jitter at 100 Hz (it was refused as "not one constant rate"): on the grid,
+        // angles interpolated (here linear in t, so exact), the command the last one set
+        let t = [0.0, 0.012, 0.021, 0.029, 0.04, 0.05];
+        let rows: String =
+            t.iter().enumerate().map(|(i, t)| format!("{t},{},{},0,-1.5,0,0\n", i % 2, 0.1 + t)).collect();
+        let jittery =
+            Log::parse("j.csv", &format!("t_s,u_boom,q_boom_rad,u_arm,q_arm_rad,u_bucket,q_bucket_rad\n{rows}"));
+        let jittery = jittery.unwrap();
+        assert!((jittery.dt_s - 0.01).abs() < 1e-12 && (jittery.jitter_percent - 20.0).abs() < 1e-6);
+        let seg = &jittery.segments[0];
+        assert_eq!(seg.len(), 6);
+        for (i, (t, q)) in seg.t_s.iter().zip(&seg.q).enumerate() {
+            assert!((t - 0.01 * i as f64).abs() < 1e-12 && (q[1] - (0.1 + t)).abs() < 1e-12, "{i}: {t} {q:?}");
+        }
+        // the last row sent at or before each grid time: 0, 0, 0.012, 0.029, 0.04, 0.05 s
+        assert_eq!(seg.u.iter().map(|u| u[1]).collect::<Vec<_>>(), [0.0, 0.0, 1.0, 1.0, 0.0, 1.0]);
         assert!(Log::parse("l.csv", one_sided).unwrap_err().to_string().contains("no column `q_boom_rad`"));
     }
 

@@ -82,6 +82,13 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
             format!("{}: not in the log; its speeds, dead time, lag and valve are those of {base_name}", JOINT_NAMES[j])
         })
         .collect();
+    if log.jitter_percent > 0.0 {
+        notes.push(format!(
+            "the timestamps jitter by up to {:.1} % of the sample period: the rows were put on its grid (angles \
+             interpolated, commands held)",
+            log.jitter_percent
+        ));
+    }
     let data: Vec<JointData> = (0..N_JOINTS)
         .map(|j| {
             let mut d = JointData::new(log, j, holdout_from, burn, substeps);

@@ -351,4 +351,6 @@ fn the_limits_table_states_the_log_and_excite_bounds() {
     let log = row("| log: boom, arm and bucket angles / the tip / `t_s` |");
     assert!(log.contains(&format!("±2π rad / ±{} m / ±{:e} s", log::MAX_TIP_M, log::MAX_TIME_S)), "{log}");
     assert_eq!(log::MAX_ANGLE_RAD, std::f64::consts::TAU, "the row states 2π");
+    let step = row("| log: a step of `t_s` |");
+    assert!(step.contains(&format!("within {:.0} % of the sample period", 100.0 * log::MAX_JITTER)), "{step}");
 }
