@@ -304,9 +304,7 @@ impl Config {
         self.eval.check()?;
         self.agent.check()?;
         self.train.check()?;
-        if let Some((k, why)) = self.randomize.invalid() {
-            return Err(Bad(format!("randomize.{k}"), why));
-        }
+        self.randomize.check()?;
         if let Some(m) = &self.controller {
             m.check().map_err(|Bad(k, why)| Bad(format!("controller.{k}"), why))?;
         }

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 
 import optuna
 import pytest
@@ -51,7 +52,7 @@ def postgres_storage(tmp_path):
 @pytest.mark.parametrize("storage", [journal_storage, postgres_storage], ids=["journal", "postgresql"])
 def test_two_workers_share_one_study(tmp_path, storage):
     url, handle = storage(tmp_path)
-    study_name = f"t-{tmp_path.name}"  # a database outlives the test: one study per run
+    study_name = f"t-{uuid.uuid4().hex[:12]}"  # a database outlives the test: a new study each run
     space = tmp_path / "space.toml"
     space.write_text(SPACE)
     base = tmp_path / "tiny.toml"

@@ -32,7 +32,8 @@ pub fn replay(
     let below: Vec<String> = r
         .joints
         .iter()
-        .filter_map(|j| j.fit_percent.filter(|f| !(*f >= min)).map(|f| format!("{} {f:.1} %", j.joint)))
+        // a fit that is not a number (NaN) is below any threshold too
+        .filter_map(|j| j.fit_percent.filter(|f| f.is_nan() || *f < min).map(|f| format!("{} {f:.1} %", j.joint)))
         .collect();
     if below.is_empty() { Ok(()) } else { Err(Error::Threshold(format!("fit below {min} %: {}", below.join(", ")))) }
 }

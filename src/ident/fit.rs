@@ -25,8 +25,8 @@ pub const MAX_DEAD_TIME_S: f64 = 1.0;
 pub const LAG_RANGE_S: (f64, f64) = (0.005, 3.0);
 /// Largest deadband searched.
 pub const MAX_DEADBAND: f64 = 0.5;
-/// Range of the valve exponent searched (the simulator's `actuator.valve_exponent` range).
-pub const VALVE_RANGE: (f64, f64) = (0.25, 4.0);
+/// Range of the valve exponent searched: the simulator's `actuator.valve_exponent` range.
+pub const VALVE_RANGE: (f64, f64) = crate::sim::actuator::VALVE_EXPONENT_RANGE;
 
 /// One joint's data: per segment, its commands and measured increments, and which rows fit.
 pub struct JointData {
@@ -120,20 +120,19 @@ impl JointData {
                 run = if pinned { run + 1 } else { 0 };
                 if was && !pinned && held >= min_rows {
                     // a stop held long enough: its rows and the `after` ones left out
-                    for k in r - held..(r + after).min(u.len()) {
-                        if roles[k] == Role::Fit {
-                            n += usize::from(k < r);
-                        }
-                        roles[k] = Role::Skip;
+                    let end = (r + after).min(u.len());
+                    for (k, role) in roles.iter_mut().enumerate().take(end).skip(r - held) {
+                        n += usize::from(*role == Role::Fit && k < r);
+                        *role = Role::Skip;
                     }
                     at = seg.q[r - 1][j];
                 }
                 held = run;
             }
             if pinned && held >= min_rows {
-                for k in u.len() - held..u.len() {
-                    n += usize::from(roles[k] == Role::Fit);
-                    roles[k] = Role::Skip;
+                for role in &mut roles[u.len() - held..] {
+                    n += usize::from(*role == Role::Fit);
+                    *role = Role::Skip;
                 }
                 at = seg.q[u.len() - 1][j];
             }

@@ -111,10 +111,10 @@ impl Replay {
         }
         s += "\n";
         for (seg, pred) in log.segments.iter().zip(&self.predicted) {
-            for r in 0..seg.len() {
-                s += &seg.t_s[r].to_string();
+            for ((t, q), p) in seg.t_s.iter().zip(&seg.q).zip(pred) {
+                s += &t.to_string();
                 for &j in &js {
-                    s += &format!(",{},{}", seg.q[r][j], pred[r][j]);
+                    s += &format!(",{},{}", q[j], p[j]);
                 }
                 s += "\n";
             }

@@ -60,6 +60,9 @@ pub struct ActuatorParams {
     pub valve_table: ValveTables,
 }
 
+/// The range of `actuator.valve_exponent` k: the config's bound and `identify`'s search.
+pub const VALVE_EXPONENT_RANGE: (f64, f64) = (0.25, 4.0);
+
 impl ActuatorParams {
     /// The `[actuator]` section's own checks.
     pub fn check(&self) -> Result<(), Bad> {
@@ -82,11 +85,11 @@ impl ActuatorParams {
             "actuator.boom_load_factor",
             format!("must be in [0, 0.9], got {}", crate::limits::num(b)),
         )?;
-        let k = self.valve_exponent;
+        let (k, (lo, hi)) = (self.valve_exponent, VALVE_EXPONENT_RANGE);
         check(
-            (0.25..=4.0).contains(&k),
+            (lo..=hi).contains(&k),
             "actuator.valve_exponent",
-            format!("must be in [0.25, 4], got {}", crate::limits::num(k)),
+            format!("must be in [{lo}, {hi}], got {}", crate::limits::num(k)),
         )
     }
 }

@@ -49,12 +49,13 @@ impl RandomizeParams {
         ]
     }
 
-    /// The first range that is not `0 < lo <= hi`, as (key, reason).
-    pub fn invalid(&self) -> Option<(&'static str, String)> {
-        self.ranges().into_iter().find_map(|(k, [lo, hi])| {
-            (!(lo > 0.0 && lo <= hi && hi.is_finite()))
-                .then(|| (k, format!("must be [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]")))
-        })
+    /// The `[randomize]` section's own checks: every range `0 < lo <= hi`.
+    pub fn check(&self) -> Result<(), crate::limits::Bad> {
+        for (k, [lo, hi]) in self.ranges() {
+            let why = format!("must be [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]");
+            crate::limits::check(lo > 0.0 && lo <= hi && hi.is_finite(), &format!("randomize.{k}"), why)?;
+        }
+        Ok(())
     }
 
     /// A machine with the link lengths scaled by `f` (for validating the extremes).
@@ -120,6 +121,7 @@ mod tests {
                 && a.deadband.of(1) <= 2.0 * act.deadband.of(1)
                 && a.lag(1) == act.lag(1)
         );
-        assert!(RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.invalid().is_some());
+        let bad = RandomizeParams { lag_factor: [2.0, 1.0], ..Default::default() }.check().unwrap_err();
+        assert_eq!(bad.0, "randomize.lag_factor");
     }
 }

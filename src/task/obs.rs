@@ -6,6 +6,7 @@
 //! is their values in that order. Table I's 17 inputs are the first five features.
 
 use super::terms::TermErrors;
+use crate::limits::Bad;
 use crate::sim::kinematics::wrap_angle;
 use crate::sim::{ExcavatorParams, N_JOINTS, Reading};
 use nalgebra::Vector3;
@@ -81,32 +82,35 @@ impl ObsParams {
         }
     }
 
-    /// A problem with the list: (key, reason).
-    pub fn invalid(&self) -> Option<(&'static str, String)> {
+    /// The `[env.obs]` section's own checks.
+    pub fn check(&self) -> Result<(), Bad> {
         if self.features.is_empty() {
-            return Some(("env.obs.features", "needs at least one feature".into()));
+            return Err(Bad("env.obs.features".into(), "needs at least one feature".into()));
         }
         for (i, f) in self.features.iter().enumerate() {
             if self.features[..i].contains(f) {
-                return Some(("env.obs.features", format!("lists `{}` twice", f.feature().name)));
+                return Err(Bad("env.obs.features".into(), format!("lists `{}` twice", f.feature().name)));
             }
         }
         let positive = |x: f64| x > 0.0 && x.is_finite();
         if !positive(self.fine_error_scale_m) {
-            return Some(("env.obs.fine_error_scale_m", format!("must be > 0, got {}", self.fine_error_scale_m)));
+            return Err(Bad(
+                "env.obs.fine_error_scale_m".into(),
+                format!("must be > 0, got {}", self.fine_error_scale_m),
+            ));
         }
         if !positive(self.joint_target_scale_rad) {
             let got = self.joint_target_scale_rad;
-            return Some(("env.obs.joint_target_scale_rad", format!("must be > 0, got {got}")));
+            return Err(Bad("env.obs.joint_target_scale_rad".into(), format!("must be > 0, got {got}")));
         }
         if !(1..=16).contains(&self.past_commands) {
-            return Some(("env.obs.past_commands", format!("must be in 1..=16, got {}", self.past_commands)));
+            return Err(Bad("env.obs.past_commands".into(), format!("must be in 1..=16, got {}", self.past_commands)));
         }
         // the generator runs this far ahead of the target: a few seconds at most
         if !(self.preview_s > 0.0 && self.preview_s <= 10.0) {
-            return Some(("env.obs.preview_s", format!("must be in (0, 10] s, got {}", self.preview_s)));
+            return Err(Bad("env.obs.preview_s".into(), format!("must be in (0, 10] s, got {}", self.preview_s)));
         }
-        None
+        Ok(())
     }
 }
 
@@ -469,7 +473,7 @@ mod tests {
         let e = toml::from_str::<ObsParams>("features = [\"tip\", \"tipp\"]").unwrap_err().to_string();
         assert!(e.contains("unknown observation feature `tipp`") && e.contains("\"joint_speeds\""), "{e}");
         let twice = ObsParams { features: vec![FeatureId(0), FeatureId(0)], ..Default::default() };
-        assert!(twice.invalid().is_some_and(|(_, why)| why.contains("twice")));
+        assert!(twice.check().is_err_and(|Bad(_, why)| why.contains("twice")));
     }
 
     #[test]

@@ -227,9 +227,9 @@ fn per_joint_dead_times_and_lags_act_on_their_own_joint() {
     let mut moved = [None; N_JOINTS];
     for k in 1..=400 {
         h.step(&[1.0; N_JOINTS], 1);
-        for j in 0..N_JOINTS {
-            if moved[j].is_none() && h.v[j] != 0.0 {
-                moved[j] = Some(k);
+        for (j, first) in moved.iter_mut().enumerate() {
+            if first.is_none() && h.v[j] != 0.0 {
+                *first = Some(k);
             }
             let n_dead = (act.dead_time(j) / sub).round() as usize;
             if k == n_dead + (act.lag(j) / sub).round() as usize {
@@ -238,8 +238,8 @@ fn per_joint_dead_times_and_lags_act_on_their_own_joint() {
             }
         }
     }
-    for j in 0..N_JOINTS {
-        assert_eq!(moved[j], Some((act.dead_time(j) / sub).round() as usize + 1), "joint {j}");
+    for (j, first) in moved.iter().enumerate() {
+        assert_eq!(*first, Some((act.dead_time(j) / sub).round() as usize + 1), "joint {j}");
     }
     let one = ActuatorParams::default();
     let four = ActuatorParams {

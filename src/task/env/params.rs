@@ -71,10 +71,7 @@ impl EnvParams {
         }
         let rho = self.residual_scale;
         check(rho > 0.0 && rho <= 2.0, "env.residual_scale", format!("must be in (0, 2], got {}", limits::num(rho)))?;
-        match self.obs.invalid() {
-            Some((k, why)) => Err(Bad(k.into(), why)),
-            None => Ok(()),
-        }
+        self.obs.check()
     }
 }
 
