@@ -125,14 +125,34 @@ type Row = [Option<(usize, f64)>; 2];
 /// pump's share and the load; 1 when neutral).
 pub type Gains = Vec<Vec<[f64; 2]>>;
 
-/// The columns' inputs per segment: per row, the (column, weight) pairs of its command, the
-/// positive direction's knots first, then the negative's (input -φ_k(-u)), times the gains.
-fn inputs(data: &JointData, pos: &[f64], neg: &[f64], gains: Option<&Gains>) -> Vec<Vec<Row>> {
+/// The rows of each segment `normal` reads for its first `max_rows` fit rows: it stops at the
+/// row that would be one more, and reads no row after the one it is at.
+pub fn rows_read(data: &JointData, max_rows: usize) -> Vec<usize> {
+    let mut n = 0;
+    data.segments
+        .iter()
+        .map(|(_, y, roles)| {
+            for r in 1..y.len() {
+                if n >= max_rows {
+                    return r;
+                }
+                n += usize::from(roles[r] == Role::Fit);
+            }
+            y.len()
+        })
+        .collect()
+}
+
+/// The columns' inputs per segment, its first `rows[i]` rows: per row, the (column, weight)
+/// pairs of its command, the positive direction's knots first, then the negative's (input
+/// -φ_k(-u)), times the gains.
+fn inputs(data: &JointData, pos: &[f64], neg: &[f64], gains: Option<&Gains>, rows: &[usize]) -> Vec<Vec<Row>> {
     data.segments
         .iter()
         .enumerate()
         .map(|(i, (u, _, _))| {
-            u.iter()
+            u[..rows[i]]
+                .iter()
                 .enumerate()
                 .map(|(r, &u)| {
                     let g = gains.map_or([1.0; 2], |g| g[i][r]);
@@ -275,7 +295,9 @@ impl JointData {
             return None;
         }
         let cols = pos.len() + neg.len();
-        let input = inputs(self, &pos, &neg, gains);
+        // a long log's rows beyond those the search and the solve read are never built
+        let read = rows_read(self, if at.is_none() { max_rows.max(SEARCH_ROWS) } else { max_rows });
+        let input = inputs(self, &pos, &neg, gains, &read);
         let (delay, lag_s) = match at {
             Some(at) => at,
             None => self.search(&input, cols, pos.len())?,
@@ -352,14 +374,21 @@ impl Coupling {
         self.flow.iter().sum::<f64>() > 1.0
     }
 
-    /// Every joint's gains over `log`, the fractions read from `fits`' curves and the boom's
-    /// reach from `exc`'s links and the reading before each period (as the plant's state when
-    /// the command is applied).
-    pub fn gains(&self, log: &Log, fits: &[ChannelFit], exc: &ExcavatorParams) -> [Gains; N_JOINTS] {
+    /// Every joint's gains over `log` (segment k's first `rows[k]` rows; all without), the
+    /// fractions read from `fits`' curves and the boom's reach from `exc`'s links and the
+    /// reading before each period (as the plant's state when the command is applied).
+    pub fn gains(
+        &self,
+        log: &Log,
+        fits: &[ChannelFit],
+        exc: &ExcavatorParams,
+        rows: Option<&[usize]>,
+    ) -> [Gains; N_JOINTS] {
         let mut out: [Gains; N_JOINTS] = Default::default();
         let (lb, la) = (exc.boom_m, exc.arm_m);
-        for seg in &log.segments {
-            let rows: Vec<[[f64; 2]; N_JOINTS]> = (0..seg.len())
+        for (k, seg) in log.segments.iter().enumerate() {
+            let n = rows.map_or(seg.len(), |rows| rows[k].min(seg.len()));
+            let rows: Vec<[[f64; 2]; N_JOINTS]> = (0..n)
                 .map(|r| {
                     let (u, q) = (seg.u[r], seg.q[r.saturating_sub(1)]);
                     let rho = ((lb * q[1].cos() + la * (q[1] + q[2]).cos()) / (lb + la)).clamp(0.0, 1.0);
@@ -395,6 +424,8 @@ struct CouplingCost<'a> {
     exc: &'a ExcavatorParams,
     /// θ of the joints not in the log (their commands are not known: never fitted).
     absent: &'a [f64; N_JOINTS],
+    /// The rows of each segment the joints' search-sized fits read (`rows_read`).
+    search_rows: Vec<usize>,
 }
 
 impl CouplingCost<'_> {
@@ -410,7 +441,7 @@ impl CouplingCost<'_> {
     /// The joints refitted with `c`'s gains: at their dead times and lags on the search's
     /// rows, or everything searched again on all rows.
     fn refit(&self, c: &Coupling, search: bool) -> Option<Vec<ChannelFit>> {
-        let gains = c.gains(self.log, self.fits, self.exc);
+        let gains = c.gains(self.log, self.fits, self.exc, (!search).then_some(&self.search_rows[..]));
         let fitted: Vec<(usize, Option<ChannelFit>)> = std::thread::scope(|s| {
             let hs: Vec<_> = (self.js.iter())
                 .map(|&j| {
@@ -463,8 +494,12 @@ pub fn fit_coupling(
     let total = |fits: &[ChannelFit]| js.iter().map(|&j| fits[j].n as f64 * fits[j].ssr.max(1e-300).ln()).sum::<f64>();
     let mut best = (Coupling::NONE, fits.to_vec(), total(fits));
     let mut x0 = vec![0.4, 0.4, 0.4, 0.4, 0.05];
+    // per segment the most rows any joint's search-sized fit reads
+    let reads: Vec<Vec<usize>> = js.iter().map(|&j| rows_read(&data[j], SEARCH_ROWS)).collect();
+    let search_rows: Vec<usize> =
+        (0..log.segments.len()).map(|k| reads.iter().map(|r| r[k]).max().unwrap_or(0)).collect();
     for _ in 0..COUPLING_ROUNDS {
-        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent };
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: search_rows.clone() };
         let simplex: Vec<Vec<f64>> = std::iter::once(x0.clone())
             .chain((0..5).map(|i| {
                 let mut x = x0.clone();
@@ -480,7 +515,7 @@ pub fn fit_coupling(
         else {
             break;
         };
-        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent };
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: search_rows.clone() };
         let Some(c) = cost.coupling(&x) else { break };
         let Some(f) = cost.refit(&c, true) else { break };
         let t = total(&f);
