@@ -262,3 +262,28 @@ fn outputs_never_replace_inputs_or_foreign_files() {
     assert_eq!(std::fs::read(&log).unwrap(), before);
     assert_eq!(std::fs::read_to_string(&cfg).unwrap(), "[actuator]\nlag_s = 0.2\n");
 }
+
+/// A controller driving the machine gives a log too: `eval --out`'s steps through
+/// scripts/eval_to_log.sh replay on the machine that drove them at 100 % (without the rest
+/// row the script adds the first command is lost: the nominal machine's boom replayed its own
+/// `linear_lv0` at 48.9 %), and on a wrong machine below it.
+#[test]
+fn closed_loop_logs_from_eval_replay() {
+    let dir = tmp("closed_loop");
+    let o = run_in(
+        &dir,
+        &["eval", "--controller", "ik", "--config", "machines/worn", "--traj", "slope_lv1", "--out", "ev"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/eval_to_log.sh");
+    let o = std::process::Command::new("bash").arg(script).arg(dir.join("ev/slope_lv1.csv")).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(dir.join("cl.csv"), &o.stdout).unwrap();
+    let replay = |machine: &str| {
+        let o = run_in(&dir, &["replay", "--machine", machine, "--log", "cl.csv", "--format", "json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        fits(&o.stdout)
+    };
+    assert!(replay("machines/worn").iter().all(|(_, f)| *f > 99.99), "{:?}", replay("machines/worn"));
+    assert!(replay("machines/nominal").iter().any(|(_, f)| *f < 95.0), "the nominal machine is not worn's");
+}
