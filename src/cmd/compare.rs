@@ -335,7 +335,7 @@ fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out:
             &series,
         )
         .map_err(Error::Io)?;
-        return super::note(&format!("wrote {} and {}", csv_path.display(), svg.display()));
+        return super::note(&format!("wrote {}, {} and its PNG", csv_path.display(), svg.display()));
     }
     super::note(&format!(
         "wrote {} (no learning curve: a run has no evaluation within its budget, train.eval_every_steps)",

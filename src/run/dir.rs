@@ -12,7 +12,7 @@ use crate::task::env::ExcavatorEnv;
 use std::path::{Path, PathBuf};
 
 /// The files a run writes into its directory.
-pub const RUN_FILES: [&str; 8] = [
+pub const RUN_FILES: [&str; 9] = [
     "config.toml",
     "progress.csv",
     "checkpoint.safetensors",
@@ -20,6 +20,7 @@ pub const RUN_FILES: [&str; 8] = [
     "final.safetensors",
     "eval.json",
     "learning_curve.svg",
+    "learning_curve.png",
     tensorboard::FILE,
 ];
 

@@ -11,7 +11,7 @@
 //! best.safetensors         actor with the lowest validation rmse (paths drawn like training's, never the shipped)
 //! final.safetensors        actor at the end of training
 //! eval.json                final evaluation of final.safetensors on the shipped paths
-//! learning_curve.svg       evaluation rmse so far
+//! learning_curve.svg, .png evaluation rmse so far
 //! events.out.tfevents.excavator-rl   progress.csv's rows for TensorBoard
 //! ```
 
