@@ -62,8 +62,6 @@ pub struct Learner {
     /// When the last update started and whether it gathered ahead (the probe's clock).
     last: Option<(Instant, bool)>,
     exec: Exec,
-    n_step: usize,
-    gamma: f32,
 }
 
 impl Learner {
@@ -81,15 +79,15 @@ impl Learner {
             gather: GatherMode::Probe { n: 0, blocks: [[0.0; PROBE_ROUNDS as usize]; 2] },
             last: None,
             exec: Exec::for_flop(agent.flops_per_update()),
-            n_step: p.n_step,
-            gamma: p.gamma as f32,
         }
     }
 
     /// One update of `agent` on a batch of `replay`. With `next_len`, the replay's length at
     /// the next update, that update's rows are gathered beside this one.
     pub fn update(&mut self, agent: &mut Agent, replay: &Replay, next_len: Option<usize>) -> UpdateStats {
-        self.draw(replay);
+        // the n-step return's horizon and discount, as the agent learns with them
+        let (n, gamma) = (agent.params.n_step, agent.params.gamma as f32);
+        self.draw(replay, n, gamma);
         let x = self.exec;
         let in_order_on_two = !x.side_by_side && rayon::current_num_threads() > 1;
         let ahead = next_len.is_some() && (!in_order_on_two || self.gather_ahead());
@@ -109,7 +107,6 @@ impl Learner {
         };
         draw(&mut self.rng.clone(), &mut self.ahead.idx, len);
         self.ahead_at = Some((len, replay.head));
-        let (n, gamma) = (self.n_step, self.gamma);
         let (batch, eps, ahead) = (&self.batch, &self.eps, &mut self.ahead);
         let update = || x.run(|| agent.update(batch, eps, x));
         match sp {
@@ -154,8 +151,7 @@ impl Learner {
     }
 
     /// This update's rows (those gathered ahead where they are the ones drawn), then ε.
-    fn draw(&mut self, replay: &Replay) {
-        let (n, gamma) = (self.n_step, self.gamma);
+    fn draw(&mut self, replay: &Replay, n: usize, gamma: f32) {
         draw(&mut self.rng, &mut self.batch.idx, replay.len);
         match self.ahead_at.take() {
             Some((len, head)) if len == replay.len && self.ahead.idx == self.batch.idx => {
