@@ -132,11 +132,11 @@ pub fn rows_read(data: &JointData, max_rows: usize) -> Vec<usize> {
     data.segments
         .iter()
         .map(|(_, y, roles)| {
-            for r in 1..y.len() {
+            for (r, role) in roles.iter().enumerate().take(y.len()).skip(1) {
                 if n >= max_rows {
                     return r;
                 }
-                n += usize::from(roles[r] == Role::Fit);
+                n += usize::from(*role == Role::Fit);
             }
             y.len()
         })
