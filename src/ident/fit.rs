@@ -275,7 +275,7 @@ impl JointData {
     /// σ²(JᵀJ)⁻¹ with σ² = SSR/(n - p) (independent errors assumed: an approximation, the
     /// increments of noisy angles are correlated); k's is 0 with `free_valve` false (held at
     /// the fit's, the others' taken at it).
-    pub fn standard_errors(&self, fit: &Fit, free_valve: bool) -> [f64; 5] {
+    pub fn standard_errors(&self, fit: &Fit, free_valve: bool) -> StdErrors {
         let p = if free_valve { 5 } else { 4 };
         let theta = [fit.shape.lag_s, fit.shape.deadband, fit.v_pos, fit.v_neg, fit.shape.valve_exponent];
         let residuals = |t: &[f64; 5]| -> Vec<f64> {
@@ -300,9 +300,43 @@ impl JointData {
         let jtj = DMatrix::from_fn(p, p, |a, b| cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum::<f64>());
         let sigma2 = fit.ssr / (fit.n.saturating_sub(p).max(1)) as f64;
         match jtj.try_inverse() {
-            Some(inv) => std::array::from_fn(|i| if i < p { (sigma2 * inv[(i, i)]).max(0.0).sqrt() } else { 0.0 }),
-            None => [f64::INFINITY; 5],
+            Some(inv) => {
+                StdErrors(std::array::from_fn(|i| if i < p { (sigma2 * inv[(i, i)]).max(0.0).sqrt() } else { 0.0 }))
+            }
+            None => StdErrors::UNBOUNDED,
         }
+    }
+}
+
+/// A first-order channel's fitted parameters, in `standard_errors`' order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Param {
+    Lag,
+    Deadband,
+    SpeedPos,
+    SpeedNeg,
+    ValveExponent,
+}
+
+/// Standard errors of a channel's parameters, indexed by `Param`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StdErrors([f64; 5]);
+
+impl StdErrors {
+    /// Nothing known: every interval unbounded.
+    pub const UNBOUNDED: Self = Self([f64::INFINITY; 5]);
+}
+
+impl std::ops::Index<Param> for StdErrors {
+    type Output = f64;
+    fn index(&self, p: Param) -> &f64 {
+        &self.0[p as usize]
+    }
+}
+
+impl std::ops::IndexMut<Param> for StdErrors {
+    fn index_mut(&mut self, p: Param) -> &mut f64 {
+        &mut self.0[p as usize]
     }
 }
 

@@ -14,7 +14,7 @@ pub use report::{ChannelReport, ClassReport, Estimate, JointReport, LinksReport,
 use crate::error::Error;
 use crate::sim::valve::{self, PerJoint, ValveTables};
 use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
-use fit::{Fit, JointData, Role};
+use fit::{Fit, JointData, Param, Role, StdErrors};
 use log::Log;
 
 /// Σ_i Q_i of the nominal machine, L/min: the scale an identified pump is written at.
@@ -55,104 +55,16 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
     let dt = log.dt_s;
     let rows = log.rows();
     let duration_s = (rows - log.segments.len()) as f64 * dt;
-    if duration_s < MIN_LOG_S {
-        return Err(Error::Input(format!(
-            "{file}: the log holds {duration_s:.1} s; identify needs at least {MIN_LOG_S} s with every joint \
-             moving both ways (excite writes such a sequence)"
-        )));
-    }
-    let burn = (BURN_S / dt).round() as usize;
-    let fitted_s = log.segments.iter().map(|s| s.len().saturating_sub(burn + 1)).sum::<usize>() as f64 * dt;
-    if fitted_s < MIN_LOG_S {
-        return Err(Error::Input(format!(
-            "{file}: its {} segment(s) hold {fitted_s:.1} s beyond the first {BURN_S} s of each (not fitted: the \
-             state before it is unknown); identify needs at least {MIN_LOG_S} s (a t_s that does not increase \
-             starts a segment: are rows repeated?)",
-            log.segments.len()
-        )));
-    }
+    let Prepared { data, holdout_from, mut notes } = prepare(file, log, base, base_name)?;
     let on = |j: usize| log.joints[j];
     let present = |list: &[usize]| -> Vec<usize> { list.iter().copied().filter(|&j| on(j)).collect() };
     let js = present(&[0, 1, 2, 3]);
-    let holdout_from = ((1.0 - HOLDOUT) * rows as f64).round() as usize;
-    let substeps = base.actuator.substeps;
-    let mut notes: Vec<String> = (0..N_JOINTS)
-        .filter(|&j| !on(j))
-        .map(|j| {
-            format!("{}: not in the log; its speeds, dead time, lag and valve are those of {base_name}", JOINT_NAMES[j])
-        })
-        .collect();
-    if log.jitter_percent > 0.0 {
-        notes.push(format!(
-            "the timestamps jitter by up to {:.1} % of the sample period: the rows were put on its grid (angles \
-             interpolated, commands held)",
-            log.jitter_percent
-        ));
-    }
-    let data: Vec<JointData> = (0..N_JOINTS)
-        .map(|j| {
-            let mut d = JointData::new(log, j, holdout_from, burn, substeps);
-            let (n, at) = if on(j) { d.skip_end_stops(log, j, burn) } else { (0, 0.0) };
-            if n > 0 {
-                notes.push(format!(
-                    "{}: {n} rows pinned at an end stop ({at:.3} rad) while commanded further out, and the {BURN_S} s \
-                     after each, are left out of the fit",
-                    JOINT_NAMES[j]
-                ));
-            }
-            d
-        })
-        .collect();
-    for &j in &js {
-        let (up, down) = data[j].travel();
-        if up < MIN_TRAVEL_RAD || down < MIN_TRAVEL_RAD {
-            return Err(Error::Input(format!(
-                "{file}: {name}: the joint moves {up:.3} rad toward larger and {down:.3} rad toward smaller angles in the \
-                 fitted part of the log (the first {:.0} %); identify needs at least {MIN_TRAVEL_RAD} rad each way \
-                 (excite writes commands that move every joint)",
-                100.0 * (1.0 - HOLDOUT),
-                name = JOINT_NAMES[j]
-            )));
-        }
-    }
     let h = data[0].h;
-    // the dead-time profile on the first FIRST_ORDER_SEARCH_ROWS rows (its cost grows with rows x
-    // the grid), the speeds and the scores on all
-    let head = log.head(FIRST_ORDER_SEARCH_ROWS.min(holdout_from));
-    let search: Vec<JointData> = (0..N_JOINTS)
-        .map(|j| {
-            let mut d = JointData::new(&head, j, usize::MAX, burn, substeps);
-            if on(j) {
-                d.skip_end_stops(&head, j, burn);
-            }
-            d
-        })
-        .collect();
-    let profiles: Vec<Vec<Option<Fit>>> = std::thread::scope(|s| {
-        let hs: Vec<_> = search.iter().enumerate().map(|(j, d)| on(j).then(|| s.spawn(|| d.profile()))).collect();
-        hs.into_iter().map(|h| h.map(|h| h.join().expect("a profile does not panic")).unwrap_or_default()).collect()
-    });
-    let no_fit = |j: usize| {
-        Error::Input(format!(
-            "{file}: {}: no command in the fitted part of the log opens the valve in both directions",
-            JOINT_NAMES[j]
-        ))
-    };
-    // each joint's best, and the one dead time best for all: the sum of each joint's residual
-    // relative to its own best
-    let mut best = Vec::new();
-    for (j, p) in profiles.iter().enumerate() {
-        best.push(if on(j) {
-            *p.iter().flatten().min_by(|a, b| a.ssr.total_cmp(&b.ssr)).ok_or_else(|| no_fit(j))?
-        } else {
-            base_fit(base, j, 0)
-        });
-    }
+    let Profile { fits: profiles, best, shared } = profile(file, log, &data, holdout_from, base)?;
+    let grid = profiles[js[0]].len();
     let joint_cost = |d: usize| -> f64 {
         js.iter().map(|&j| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
     };
-    let grid = profiles[js[0]].len();
-    let shared = (0..grid).min_by(|&a, &b| joint_cost(a).total_cmp(&joint_cost(b))).unwrap_or(0);
     let interval = |cost: &dyn Fn(usize) -> f64, min: f64, n: usize| -> [f64; 2] {
         // the dead times whose residual is within the 95 % likelihood-ratio bound, χ²₁ = 3.84
         let bound = min * (1.0 + 3.84 / n.max(1) as f64);
@@ -160,71 +72,15 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
         [inside.first().copied().unwrap_or(0) as f64 * h, inside.last().copied().unwrap_or(0) as f64 * h]
     };
     let linear: Vec<Fit> = (0..N_JOINTS)
-        .map(|j| if on(j) { profiles[j][shared].ok_or_else(|| no_fit(j)) } else { Ok(base_fit(base, j, shared)) })
+        .map(|j| if on(j) { profiles[j][shared].ok_or_else(|| no_fit(file, j)) } else { Ok(base_fit(base, j, shared)) })
         .collect::<Result<_, _>>()?;
     // a joint not in the log weighs nothing in the means below
     let errors = |f: &Fit, j: usize, free_valve: bool| {
-        if on(j) { data[j].standard_errors(f, free_valve) } else { [f64::INFINITY; 5] }
+        if on(j) { data[j].standard_errors(f, free_valve) } else { StdErrors::UNBOUNDED }
     };
-    // the valve curve's exponent k, freed at that dead time: kept when it fits better than one
-    // extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ² at 0.95 for
-    // one degree of freedom per joint) and differs from the linear valve by more than VALVE_TOL
-    let curved: Vec<Fit> = (0..N_JOINTS)
-        .map(|j| if on(j) { data[j].fit_valve(&linear[j]).unwrap_or(linear[j]) } else { linear[j] })
-        .collect();
-    let k_se: Vec<[f64; 5]> = curved.iter().enumerate().map(|(j, f)| errors(f, j, true)).collect();
-    let lr: f64 = js.iter().map(|&j| linear[j].n as f64 * (linear[j].ssr / curved[j].ssr.max(1e-300)).ln()).sum();
-    let valve = |f: &Fit| f.shape.valve_exponent;
-    let k_mean = weighted_mean(&curved, &k_se, &js, &valve, 4);
-    let valve_curved = lr > CHI2_95[js.len() - 1] && (k_mean - 1.0).abs() > VALVE_TOL;
-    let (at_shared, mut se) = if valve_curved {
-        (curved.clone(), k_se.clone())
-    } else {
-        let se: Vec<[f64; 5]> = linear.iter().enumerate().map(|(j, f)| errors(f, j, false)).collect();
-        (linear, se)
-    };
-
-    // the machine file's keys: one lag for boom, arm and bucket, one deadband for all (the
-    // joints of the log; None when it has none of them)
-    let combine = |what: &str,
-                   list: &[usize],
-                   value: &dyn Fn(&Fit) -> f64,
-                   k: usize,
-                   tol: f64,
-                   notes: &mut Vec<String>|
-     -> Option<f64> {
-        let js = present(list);
-        if js.is_empty() {
-            return None;
-        }
-        let mean = weighted_mean(&at_shared, &se, &js, value, k);
-        let off: Vec<String> = js
-            .iter()
-            .filter(|&&j| {
-                let x = value(&at_shared[j]);
-                (x - mean).abs() > 3.0 * se[j][k] && (x - mean).abs() > tol
-            })
-            .map(|&j| format!("{} {:.4}", JOINT_NAMES[j], value(&at_shared[j])))
-            .collect();
-        if !off.is_empty() {
-            notes.push(format!(
-                "{what} differs per joint ({}; the file's one key holds the weighted mean {mean:.4})",
-                off.join(", ")
-            ));
-        }
-        Some(mean)
-    };
-    let lag = |f: &Fit| f.shape.lag_s;
-    let deadband_of = |f: &Fit| f.shape.deadband;
-    let tol = 0.15 * at_shared[2].shape.lag_s;
-    let lag_s = combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, 0, tol, &mut notes);
-    let deadband = combine("the deadband", &js, &deadband_of, 1, 0.01, &mut notes).expect("the log has a joint");
+    let Keys { at_shared, curved, mut se, k_se, valve_curved, lag_s, deadband, valve_exponent } =
+        keys(log, &data, linear, &errors, &mut notes);
     let swing_lag_s = at_shared[0].shape.lag_s;
-    let valve_exponent = if valve_curved {
-        combine("the valve exponent", &js, &valve, 4, 0.1, &mut notes).expect("the log has a joint")
-    } else {
-        1.0
-    };
 
     // the speeds at the file's shared shape
     let lags: [f64; N_JOINTS] =
@@ -233,12 +89,12 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
     for (j, d) in data.iter().enumerate() {
         finals.push(if on(j) {
             let shape = fit::Shape { delay: shared, lag_s: lags[j], deadband, valve_exponent };
-            d.solve(&shape).ok_or_else(|| no_fit(j))?
+            d.solve(&shape).ok_or_else(|| no_fit(file, j))?
         } else {
             base_fit(base, j, shared)
         });
     }
-    let mut f_se: Vec<[f64; 5]> = finals.iter().enumerate().map(|(j, f)| errors(f, j, valve_curved)).collect();
+    let mut f_se: Vec<StdErrors> = finals.iter().enumerate().map(|(j, f)| errors(f, j, valve_curved)).collect();
     let mut k_se = k_se;
     for &j in &js {
         let stuck = at_bounds(&at_shared[j], &curved[j], shared + 1 == grid, h);
@@ -251,7 +107,10 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
         physical(file, j, &finals[j])?;
     }
     let (sp, sn) = (finals[0].v_pos, finals[0].v_neg);
-    if on(0) && ((sp - sn) / (sp + sn)).abs() > 0.015 + 3.0 * (f_se[0][2] + f_se[0][3]) / (sp + sn) {
+    if on(0)
+        && ((sp - sn) / (sp + sn)).abs()
+            > 0.015 + 3.0 * (f_se[0][Param::SpeedPos] + f_se[0][Param::SpeedNeg]) / (sp + sn)
+    {
         notes.push(format!(
             "the swing's speeds differ by direction ({sp:.4} / {sn:.4} rad/s; the file's one key holds their mean)"
         ));
@@ -297,11 +156,11 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
                 joint: JOINT_NAMES[j],
                 dead_time_s: own as f64 * h,
                 dead_time_interval_s: interval(&cost, best[j].ssr, best[j].n),
-                lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][0] },
-                deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][1] },
-                valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][4] },
-                speed_pos_rad_s: Estimate { value: finals[j].v_pos, se: f_se[j][2] },
-                speed_neg_rad_s: Estimate { value: finals[j].v_neg, se: f_se[j][3] },
+                lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][Param::Lag] },
+                deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][Param::Deadband] },
+                valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][Param::ValveExponent] },
+                speed_pos_rad_s: Estimate { value: finals[j].v_pos, se: f_se[j][Param::SpeedPos] },
+                speed_neg_rad_s: Estimate { value: finals[j].v_neg, se: f_se[j][Param::SpeedNeg] },
                 one_step_rmse_rad: one,
                 free_run_rmse_rad: free,
             }
@@ -351,20 +210,234 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
     })
 }
 
+/// The log as the fits read it: each joint's rows and roles (end stops left out), where the
+/// held-out part starts, and the notes so far.
+struct Prepared {
+    data: Vec<JointData>,
+    holdout_from: usize,
+    notes: Vec<String>,
+}
+
+/// `log` checked (long enough, every joint of it moving both ways) and split into each joint's
+/// rows; the joints it does not record and the rows left out are noted.
+fn prepare(file: &str, log: &Log, base: &Machine, base_name: &str) -> Result<Prepared, Error> {
+    let dt = log.dt_s;
+    let rows = log.rows();
+    let duration_s = (rows - log.segments.len()) as f64 * dt;
+    if duration_s < MIN_LOG_S {
+        return Err(Error::Input(format!(
+            "{file}: the log holds {duration_s:.1} s; identify needs at least {MIN_LOG_S} s with every joint \
+             moving both ways (excite writes such a sequence)"
+        )));
+    }
+    let burn = (BURN_S / dt).round() as usize;
+    let fitted_s = log.segments.iter().map(|s| s.len().saturating_sub(burn + 1)).sum::<usize>() as f64 * dt;
+    if fitted_s < MIN_LOG_S {
+        return Err(Error::Input(format!(
+            "{file}: its {} segment(s) hold {fitted_s:.1} s beyond the first {BURN_S} s of each (not fitted: the \
+             state before it is unknown); identify needs at least {MIN_LOG_S} s (a t_s that does not increase \
+             starts a segment: are rows repeated?)",
+            log.segments.len()
+        )));
+    }
+    let on = |j: usize| log.joints[j];
+    let holdout_from = ((1.0 - HOLDOUT) * rows as f64).round() as usize;
+    let substeps = base.actuator.substeps;
+    let mut notes: Vec<String> = (0..N_JOINTS)
+        .filter(|&j| !on(j))
+        .map(|j| {
+            format!("{}: not in the log; its speeds, dead time, lag and valve are those of {base_name}", JOINT_NAMES[j])
+        })
+        .collect();
+    if log.jitter_percent > 0.0 {
+        notes.push(format!(
+            "the timestamps jitter by up to {:.1} % of the sample period: the rows were put on its grid (angles \
+             interpolated, commands held)",
+            log.jitter_percent
+        ));
+    }
+    let data: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(log, j, holdout_from, burn, substeps);
+            let (n, at) = if on(j) { d.skip_end_stops(log, j, burn) } else { (0, 0.0) };
+            if n > 0 {
+                notes.push(format!(
+                    "{}: {n} rows pinned at an end stop ({at:.3} rad) while commanded further out, and the {BURN_S} s \
+                     after each, are left out of the fit",
+                    JOINT_NAMES[j]
+                ));
+            }
+            d
+        })
+        .collect();
+    for j in (0..N_JOINTS).filter(|&j| on(j)) {
+        let (up, down) = data[j].travel();
+        if up < MIN_TRAVEL_RAD || down < MIN_TRAVEL_RAD {
+            return Err(Error::Input(format!(
+                "{file}: {name}: the joint moves {up:.3} rad toward larger and {down:.3} rad toward smaller angles in the \
+                 fitted part of the log (the first {:.0} %); identify needs at least {MIN_TRAVEL_RAD} rad each way \
+                 (excite writes commands that move every joint)",
+                100.0 * (1.0 - HOLDOUT),
+                name = JOINT_NAMES[j]
+            )));
+        }
+    }
+    Ok(Prepared { data, holdout_from, notes })
+}
+
+/// The refusal of a joint whose fitted rows never open its valve both ways.
+fn no_fit(file: &str, j: usize) -> Error {
+    Error::Input(format!(
+        "{file}: {}: no command in the fitted part of the log opens the valve in both directions",
+        JOINT_NAMES[j]
+    ))
+}
+
+/// The first-order class's dead-time profile: each joint's fit at every dead time of the grid
+/// (none for a joint not in the log), each joint's best, and the one dead time best for all.
+struct Profile {
+    fits: Vec<Vec<Option<Fit>>>,
+    best: Vec<Fit>,
+    shared: usize,
+}
+
+/// The profile on the first `FIRST_ORDER_SEARCH_ROWS` rows (its cost grows with rows x the
+/// grid); the speeds and the scores are fitted on all rows after it.
+fn profile(file: &str, log: &Log, data: &[JointData], holdout_from: usize, base: &Machine) -> Result<Profile, Error> {
+    let on = |j: usize| log.joints[j];
+    let js: Vec<usize> = (0..N_JOINTS).filter(|&j| on(j)).collect();
+    let (burn, substeps) = ((BURN_S / log.dt_s).round() as usize, data[0].substeps);
+    let head = log.head(FIRST_ORDER_SEARCH_ROWS.min(holdout_from));
+    let search: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(&head, j, usize::MAX, burn, substeps);
+            if on(j) {
+                d.skip_end_stops(&head, j, burn);
+            }
+            d
+        })
+        .collect();
+    let fits: Vec<Vec<Option<Fit>>> = std::thread::scope(|s| {
+        let hs: Vec<_> = search.iter().enumerate().map(|(j, d)| on(j).then(|| s.spawn(|| d.profile()))).collect();
+        hs.into_iter().map(|h| h.map(|h| h.join().expect("a profile does not panic")).unwrap_or_default()).collect()
+    });
+    // each joint's best, and the one dead time best for all: the sum of each joint's residual
+    // relative to its own best
+    let mut best = Vec::new();
+    for (j, p) in fits.iter().enumerate() {
+        best.push(if on(j) {
+            *p.iter().flatten().min_by(|a, b| a.ssr.total_cmp(&b.ssr)).ok_or_else(|| no_fit(file, j))?
+        } else {
+            base_fit(base, j, 0)
+        });
+    }
+    let joint_cost = |d: usize| -> f64 {
+        js.iter().map(|&j| fits[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
+    };
+    let grid = fits[js[0]].len();
+    let shared = (0..grid).min_by(|&a, &b| joint_cost(a).total_cmp(&joint_cost(b))).unwrap_or(0);
+    Ok(Profile { fits, best, shared })
+}
+
+/// The first-order file's shape at the shared dead time: each joint's fit (valve curved or
+/// linear) and its standard errors, and the file's keys, one lag for boom, arm and bucket and
+/// one deadband for all (the joints of the log), and the valve exponent.
+struct Keys {
+    at_shared: Vec<Fit>,
+    /// Each joint with its valve exponent freed.
+    curved: Vec<Fit>,
+    se: Vec<StdErrors>,
+    k_se: Vec<StdErrors>,
+    valve_curved: bool,
+    lag_s: Option<f64>,
+    deadband: f64,
+    valve_exponent: f64,
+}
+
+/// The valve curve's exponent k, freed at the shared dead time: kept when it fits better than
+/// one extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ² at 0.95
+/// for one degree of freedom per joint) and differs from the linear valve by more than
+/// VALVE_TOL; then the keys as weighted means, a note where a joint differs.
+fn keys(
+    log: &Log,
+    data: &[JointData],
+    linear: Vec<Fit>,
+    errors: &dyn Fn(&Fit, usize, bool) -> StdErrors,
+    notes: &mut Vec<String>,
+) -> Keys {
+    let on = |j: usize| log.joints[j];
+    let present = |list: &[usize]| -> Vec<usize> { list.iter().copied().filter(|&j| on(j)).collect() };
+    let js = present(&[0, 1, 2, 3]);
+    let curved: Vec<Fit> = (0..N_JOINTS)
+        .map(|j| if on(j) { data[j].fit_valve(&linear[j]).unwrap_or(linear[j]) } else { linear[j] })
+        .collect();
+    let k_se: Vec<StdErrors> = curved.iter().enumerate().map(|(j, f)| errors(f, j, true)).collect();
+    let lr: f64 = js.iter().map(|&j| linear[j].n as f64 * (linear[j].ssr / curved[j].ssr.max(1e-300)).ln()).sum();
+    let valve = |f: &Fit| f.shape.valve_exponent;
+    let k_mean = weighted_mean(&curved, &k_se, &js, &valve, Param::ValveExponent);
+    let valve_curved = lr > CHI2_95[js.len() - 1] && (k_mean - 1.0).abs() > VALVE_TOL;
+    let (at_shared, se) = if valve_curved {
+        (curved.clone(), k_se.clone())
+    } else {
+        let se: Vec<StdErrors> = linear.iter().enumerate().map(|(j, f)| errors(f, j, false)).collect();
+        (linear, se)
+    };
+    // one key from the joints of `list` that the log has (None when it has none of them)
+    let mut combine = |what: &str, list: &[usize], value: &dyn Fn(&Fit) -> f64, k: Param, tol: f64| -> Option<f64> {
+        let js = present(list);
+        if js.is_empty() {
+            return None;
+        }
+        let mean = weighted_mean(&at_shared, &se, &js, value, k);
+        let off: Vec<String> = js
+            .iter()
+            .filter(|&&j| {
+                let x = value(&at_shared[j]);
+                (x - mean).abs() > 3.0 * se[j][k] && (x - mean).abs() > tol
+            })
+            .map(|&j| format!("{} {:.4}", JOINT_NAMES[j], value(&at_shared[j])))
+            .collect();
+        if !off.is_empty() {
+            notes.push(format!(
+                "{what} differs per joint ({}; the file's one key holds the weighted mean {mean:.4})",
+                off.join(", ")
+            ));
+        }
+        Some(mean)
+    };
+    let lag = |f: &Fit| f.shape.lag_s;
+    let deadband_of = |f: &Fit| f.shape.deadband;
+    let tol = 0.15 * at_shared[2].shape.lag_s;
+    let lag_s = combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, Param::Lag, tol);
+    let deadband = combine("the deadband", &js, &deadband_of, Param::Deadband, 0.01).expect("the log has a joint");
+    let valve_exponent = if valve_curved {
+        combine("the valve exponent", &js, &valve, Param::ValveExponent, 0.1).expect("the log has a joint")
+    } else {
+        1.0
+    };
+    Keys { at_shared, curved, se, k_se, valve_curved, lag_s, deadband, valve_exponent }
+}
+
 /// The values of `fit` (at the shared dead time) and `curved` (its valve exponent) that stopped
 /// at a bound of the search (`last_delay`: the dead time at the grid's end), each described
-/// with the index of its standard error (lag 0, deadband 1, k 4; none for the dead time).
-fn at_bounds(fit: &Fit, curved: &Fit, last_delay: bool, h: f64) -> Vec<(String, Option<usize>)> {
+/// with its parameter (none for the dead time, which has no standard error).
+fn at_bounds(fit: &Fit, curved: &Fit, last_delay: bool, h: f64) -> Vec<(String, Option<Param>)> {
     let mut out = Vec::new();
     let (lag, db, k) = (fit.shape.lag_s, fit.shape.deadband, curved.shape.valve_exponent);
     if lag >= 0.98 * fit::LAG_RANGE_S.1 {
-        out.push((format!("the lag {lag:.3} s is at the search's bound {} s", fit::LAG_RANGE_S.1), Some(0)));
+        out.push((format!("the lag {lag:.3} s is at the search's bound {} s", fit::LAG_RANGE_S.1), Some(Param::Lag)));
     }
     if db >= fit::MAX_DEADBAND - 0.02 {
-        out.push((format!("the deadband {db:.3} is at the search's bound {}", fit::MAX_DEADBAND), Some(1)));
+        out.push((
+            format!("the deadband {db:.3} is at the search's bound {}", fit::MAX_DEADBAND),
+            Some(Param::Deadband),
+        ));
     }
     if k <= 1.02 * fit::VALVE_RANGE.0 || k >= 0.98 * fit::VALVE_RANGE.1 {
-        out.push((format!("the valve exponent {k:.3} is at a bound of the search {:?}", fit::VALVE_RANGE), Some(4)));
+        out.push((
+            format!("the valve exponent {k:.3} is at a bound of the search {:?}", fit::VALVE_RANGE),
+            Some(Param::ValveExponent),
+        ));
     }
     if last_delay {
         let d = fit.shape.delay as f64 * h;
@@ -531,7 +604,7 @@ fn choose_class(
 
 /// The inverse-variance weighted mean of `value` over the fits of joints `js`, parameter `k`'s
 /// standard errors `se` the weights.
-fn weighted_mean(fits: &[Fit], se: &[[f64; 5]], js: &[usize], value: &dyn Fn(&Fit) -> f64, k: usize) -> f64 {
+fn weighted_mean(fits: &[Fit], se: &[StdErrors], js: &[usize], value: &dyn Fn(&Fit) -> f64, k: Param) -> f64 {
     let w: Vec<f64> = js.iter().map(|&j| 1.0 / se[j][k].powi(2).max(1e-30)).collect();
     js.iter().zip(&w).map(|(&j, w)| w * value(&fits[j])).sum::<f64>() / w.iter().sum::<f64>()
 }
