@@ -22,6 +22,8 @@ pub type Method = (&'static str, Algo, RewardKind, [(f64, f64); 2]);
 
 /// Outcome of one run: method index, seed, run directory, final metrics.
 type RunResult = (usize, u64, PathBuf, Result<Vec<Metrics>, Error>);
+/// A finished run: (method index, seed, run directory, its metrics on the shipped paths).
+type RunMetrics = (usize, u64, PathBuf, Vec<Metrics>);
 
 pub const METHODS: [Method; 3] = [
     ("DDPG", Algo::Ddpg, RewardKind::Independent, [(9.12, 16.22), (10.76, 22.55)]),
@@ -78,14 +80,39 @@ pub enum Mode {
 }
 
 pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>, mode: Mode) -> Result<(), Error> {
-    let input = Error::Input;
     let base = Config::load(config)?.with_overrides(sets)?;
     if seeds == 0 {
-        return Err(input("--seeds must be >= 1".into()));
+        return Err(Error::Input("--seeds must be >= 1".into()));
     }
     let stem = config.file_stem().map_or("compare".into(), |s| s.to_string_lossy().into_owned());
     let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/compare-{stem}")));
-    std::fs::create_dir_all(&out).map_err(|e| input(format!("{}: cannot create: {e}", out.display())))?;
+    let queue = jobs(&base, config, seeds, &out)?;
+    let jobs = match mode {
+        Mode::Plan => return super::out(&plan(&queue)),
+        Mode::Run { jobs } => jobs,
+    };
+    let n_jobs = jobs.unwrap_or_else(excavator_rl::rl::cores).clamp(1, queue.len());
+    setup::check_memory(&base, n_jobs, &config.display().to_string())?;
+    super::note(&format!(
+        "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
+        queue.len(),
+        METHODS.len(),
+        out.display()
+    ))?;
+    let stop = super::interrupt::stop_flag();
+    let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
+        let r = run_job(&job, stop);
+        (job.method, job.seed, job.out, r)
+    });
+    results.sort_by_key(|r| (r.0, r.1));
+    let done = all_finished(results)?;
+    report(&base, done, &out)
+}
+
+/// The runs of `seeds` seeds of each method, their derived configs written to `out` (only
+/// `agent.algo` and `reward.kind` differ from `base`, read from `config`).
+fn jobs(base: &Config, config: &Path, seeds: u64, out: &Path) -> Result<Vec<Job>, Error> {
+    std::fs::create_dir_all(out).map_err(|e| Error::Input(format!("{}: cannot create: {e}", out.display())))?;
     let mut queue = Vec::new();
     for (k, (name, algo, reward, _)) in METHODS.iter().enumerate() {
         let mut cfg = base.clone();
@@ -100,62 +127,55 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
             queue.push(Job { method: k, seed, config: path.clone(), out: out.join(format!("{name}-s{seed}")) });
         }
     }
-    let jobs = match mode {
-        Mode::Plan => {
-            // each run an independent, deterministic train command
-            let mut plan = String::new();
-            for j in &queue {
-                let (c, o) = (j.config.display(), j.out.display());
-                line!(plan, "excavator-rl train --config {c} --seed {} --out {o} --quiet --threads 1", j.seed);
-            }
-            return super::out(&plan);
-        }
-        Mode::Run { jobs } => jobs,
+    Ok(queue)
+}
+
+/// Each run as an independent, deterministic `train` command, one per line.
+fn plan(queue: &[Job]) -> String {
+    let mut plan = String::new();
+    for j in queue {
+        let (c, o) = (j.config.display(), j.out.display());
+        line!(plan, "excavator-rl train --config {c} --seed {} --out {o} --quiet --threads 1", j.seed);
+    }
+    plan
+}
+
+/// One run's metrics: trained, resumed from its checkpoint, or read back when a re-run of the
+/// same command finds it finished.
+fn run_job(job: &Job, stop: &'static std::sync::atomic::AtomicBool) -> Result<Vec<Metrics>, Error> {
+    same_config(job)?;
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        return Err(Error::Stopped("not started".into()));
+    }
+    if job.out.join("eval.json").exists() && job.out.join("final.safetensors").exists() {
+        return finished_metrics(&job.out);
+    }
+    let resume = job.out.join("checkpoint.safetensors").exists();
+    let opts = TrainOptions {
+        config: (!resume).then(|| job.config.clone()),
+        seed: (!resume).then_some(job.seed),
+        out: Some(job.out.clone()),
+        resume: resume.then(|| job.out.clone()),
+        // a start that wrote no checkpoint left nothing to keep
+        force: !resume,
+        total_steps: None,
+        sets: Vec::new(),
+        threads: 1, // the cores are used by `jobs` runs side by side
+        init: None,
     };
-    let n_jobs = jobs.unwrap_or_else(excavator_rl::rl::cores).clamp(1, queue.len());
-    setup::check_memory(&base, n_jobs, &config.display().to_string())?;
-    super::note(&format!(
-        "compare: {} runs ({} methods x {seeds} seeds), {n_jobs} at a time, in {}",
-        queue.len(),
-        METHODS.len(),
-        out.display()
-    ))?;
-    let stop = super::interrupt::stop_flag();
-    let mut results: Vec<RunResult> = in_parallel(queue, n_jobs, |job| {
-        // a re-run of the same command keeps the finished runs and resumes the interrupted
-        let ck = job.out.join("checkpoint.safetensors");
-        let r = if let Err(e) = same_config(&job) {
-            Err(e)
-        } else if stop.load(std::sync::atomic::Ordering::SeqCst) {
-            Err(Error::Stopped("not started".into()))
-        } else if job.out.join("eval.json").exists() && job.out.join("final.safetensors").exists() {
-            finished_metrics(&job.out)
-        } else {
-            let resume = ck.exists();
-            let opts = TrainOptions {
-                config: (!resume).then(|| job.config.clone()),
-                seed: (!resume).then_some(job.seed),
-                out: Some(job.out.clone()),
-                resume: resume.then(|| job.out.clone()),
-                // a start that wrote no checkpoint left nothing to keep
-                force: !resume,
-                total_steps: None,
-                sets: Vec::new(),
-                threads: 1, // the cores are used by `jobs` runs side by side
-                init: None,
-            };
-            run::train(&opts, stop, &mut |_| Ok(())).map(|Finished { metrics, wall_s, .. }| {
-                let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
-                let _ = super::note(&format!(
-                    "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
-                    METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
-                ));
-                metrics
-            })
-        };
-        (job.method, job.seed, job.out, r)
-    });
-    results.sort_by_key(|r| (r.0, r.1));
+    run::train(&opts, stop, &mut |_| Ok(())).map(|Finished { metrics, wall_s, .. }| {
+        let (l, s) = (group(&metrics, "linear"), group(&metrics, "slope"));
+        let _ = super::note(&format!(
+            "  {} seed {}: linear {:.2}/{:.2} cm, slope {:.2}/{:.2} cm ({wall_s:.0} s)",
+            METHODS[job.method].0, job.seed, l.0, l.1, s.0, s.1
+        ));
+        metrics
+    })
+}
+
+/// The runs' metrics when every run finished; else the first failure, or the interruption
+/// naming the runs checkpointed and not started (the same command continues them).
+fn all_finished(mut results: Vec<RunResult>) -> Result<Vec<RunMetrics>, Error> {
     let stopped: Vec<String> = results
         .iter()
         .filter_map(|(_, _, dir, r)| match r {
@@ -177,8 +197,7 @@ pub fn compare(config: &Path, sets: &[String], seeds: u64, out: Option<PathBuf>,
             stopped.join("\n")
         )));
     }
-    let done = results.into_iter().map(|(k, seed, dir, r)| (k, seed, dir, r.expect("checked"))).collect();
-    report(&base, done, &out)
+    Ok(results.into_iter().map(|(k, seed, dir, r)| (k, seed, dir, r.expect("checked"))).collect())
 }
 
 /// A run directory left by an earlier compare must hold a run of this job's config.
@@ -270,7 +289,7 @@ pub fn merge(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<(), Error> {
 
 /// Table I, compare.csv and the learning curves of finished runs (method, seed, directory,
 /// final metrics), sorted by method and seed; then Table I of each run's best.safetensors.
-fn report(base: &Config, results: Vec<(usize, u64, PathBuf, Vec<Metrics>)>, out: &Path) -> Result<(), Error> {
+fn report(base: &Config, results: Vec<RunMetrics>, out: &Path) -> Result<(), Error> {
     let seeds = (0..METHODS.len()).map(|k| results.iter().filter(|r| r.0 == k).count()).max().unwrap_or(0);
     // the model-based reference on the same paths and machine
     let trajs = Trajectory::resolve("all", &base.excavator)?;
