@@ -260,16 +260,16 @@ impl Hydraulics {
         }
     }
 
-    /// Why a restored state cannot be stepped (its line position past its end, a sub-step or
-    /// lag outside its range, a value not finite, a delay line longer than the bound), if it
-    /// cannot.
-    pub fn invalid(&self) -> Option<String> {
+    /// A restored state's checks: why it cannot be stepped (its line position past its end, a
+    /// sub-step or lag outside its range, a value not finite, a delay line longer than the
+    /// bound), if it cannot.
+    pub fn check_restored(&self) -> Result<(), String> {
         let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
         if self.delay.len() as f64 > crate::limits::MAX_DELAY_SLOTS {
-            return Some(format!("a dead-time line of {} slots", self.delay.len()));
+            return Err(format!("a dead-time line of {} slots", self.delay.len()));
         }
         if self.head >= self.delay.len().max(1) || self.dead_slots.iter().any(|&d| d > self.delay.len()) {
-            return Some(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
+            return Err(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
         }
         let limits_ok = self.v_max.iter().all(|&(p, n)| p.is_finite() && n.is_finite() && p >= 0.0 && n >= 0.0);
         let ranges_ok = self.range.iter().flatten().all(|&(lo, hi)| lo.is_finite() && hi.is_finite() && lo <= hi);
@@ -279,12 +279,12 @@ impl Hydraulics {
             && self.act.check().is_ok()
             && (self.act.boom_load_factor == 0.0 || (self.links.0 > 0.0 && self.links.1 > 0.0));
         if !(limits_ok && ranges_ok && params_ok) {
-            return Some("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
+            return Err("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
         }
         if !(finite(&self.q) && finite(&self.v) && self.delay.iter().all(|d| finite(d))) {
-            return Some("a joint angle, speed or delayed command that is not finite".into());
+            return Err("a joint angle, speed or delayed command that is not finite".into());
         }
-        None
+        Ok(())
     }
 
     /// Put the joints at `q` at rest with an empty (zero) delay line.

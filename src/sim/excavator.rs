@@ -17,13 +17,14 @@ pub struct Excavator {
 }
 
 impl Excavator {
-    /// Why a restored machine cannot be stepped, if it cannot (`Hydraulics::invalid`).
-    pub fn invalid(&self) -> Option<String> {
+    /// A restored machine's checks: why it cannot be stepped, if it cannot
+    /// (`Hydraulics::check_restored`).
+    pub fn check_restored(&self) -> Result<(), String> {
         let ok = self.control_dt_s > 0.0 && self.control_dt_s.is_finite() && self.u.iter().all(|u| u.is_finite());
         if !ok {
-            return Some("its control period or command is not valid".into());
+            return Err("its control period or command is not valid".into());
         }
-        self.hyd.invalid()
+        self.hyd.check_restored()
     }
 
     pub fn new(params: ExcavatorParams, actuator: ActuatorParams, control_dt_s: f64) -> Self {

@@ -115,17 +115,18 @@ impl Sensors {
         self.line.push_back(r);
     }
 
-    /// Why a restored line of readings cannot be read at control period `dt_s`, if it cannot.
-    pub fn invalid(&self, dt_s: f64) -> Option<String> {
+    /// A restored line's checks: why its readings cannot be read at control period `dt_s`, if
+    /// they cannot.
+    pub fn check_restored(&self, dt_s: f64) -> Result<(), String> {
         if self.is_empty() {
-            return Some("no sensor reading (the line was never reset)".into());
+            return Err("no sensor reading (the line was never reset)".into());
         }
         let n = self.line.len();
         if n > self.params.delay_steps(dt_s) + 1 {
-            return Some(format!("{n} sensor readings in flight, more than the delay holds"));
+            return Err(format!("{n} sensor readings in flight, more than the delay holds"));
         }
         let finite = |r: &Reading| r.q.iter().chain(&r.qdot).all(|v| v.is_finite());
-        (!self.line.iter().all(finite)).then(|| "a sensor reading that is not finite".into())
+        if self.line.iter().all(finite) { Ok(()) } else { Err("a sensor reading that is not finite".into()) }
     }
 
     /// No reading yet (never reset).
@@ -161,9 +162,9 @@ mod tests {
     #[test]
     fn a_restored_line_must_hold_a_reading() {
         let mut s = Sensors::new(SensorParams::default());
-        assert!(s.invalid(0.05).unwrap().contains("no sensor reading"));
+        assert!(s.check_restored(0.05).unwrap_err().contains("no sensor reading"));
         s.reset(&Excavator::new(ExcavatorParams::default(), ActuatorParams::default(), 0.05), 0);
-        assert_eq!(s.invalid(0.05), None);
+        assert_eq!(s.check_restored(0.05), Ok(()));
     }
 
     fn machine() -> Excavator {

@@ -477,16 +477,19 @@ impl State for ExcavatorEnv {
             return Err(f.content_err("the saved environment differs from the config's [env], [reward] or [sensor]"));
         }
         let dt = saved.machine.control_dt_s;
-        let why = saved.machine.invalid().or_else(|| saved.sensors.invalid(dt)).or_else(|| {
+        let checked = saved.machine.check_restored().and_then(|()| saved.sensors.check_restored(dt)).and_then(|()| {
             let past_ok = saved.past.len() == self.past.len();
             // an episode's drawn reference may look further ahead than the configured one
             let n_ahead = self.ahead_steps().max(saved.ahead_steps());
             let ahead_ok = saved.ahead.as_ref().is_none_or(|(_, q)| q.len() <= n_ahead + 1);
             let residual_ok = saved.residual.is_some() == self.params.residual;
-            (!(past_ok && ahead_ok && residual_ok))
-                .then(|| "past commands or previewed targets of another length".into())
+            if past_ok && ahead_ok && residual_ok {
+                Ok(())
+            } else {
+                Err("past commands or previewed targets of another length".to_string())
+            }
         });
-        if let Some(why) = why {
+        if let Err(why) = checked {
             return Err(f.content_err(format!("the saved machine state is inconsistent: {why}")));
         }
         *self = saved;

@@ -10,17 +10,17 @@ const DT: f64 = 0.05;
 #[test]
 fn restored_states_are_checked() {
     let (h, ..) = setup();
-    assert_eq!(h.invalid(), None);
+    assert_eq!(h.check_restored(), Ok(()));
     let edit = |key: &str, v: serde_json::Value| {
         let mut j = serde_json::to_value(&h).unwrap();
         j[key] = v;
         serde_json::from_value::<Hydraulics>(j).unwrap()
     };
-    assert!(edit("head", 10_000.into()).invalid().unwrap().contains("position"));
-    assert!(edit("h", (-1.0).into()).invalid().is_some());
+    assert!(edit("head", 10_000.into()).check_restored().unwrap_err().contains("position"));
+    assert!(edit("h", (-1.0).into()).check_restored().is_err());
     let mut nan = h.clone();
     nan.v[2] = f64::NAN;
-    assert!(nan.invalid().unwrap().contains("not finite"));
+    assert!(nan.check_restored().unwrap_err().contains("not finite"));
 }
 
 fn setup() -> (Hydraulics, ActuatorParams, ExcavatorParams) {
