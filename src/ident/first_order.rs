@@ -1,0 +1,221 @@
+//! The first-order class's steps of `identify`: the log checked and split per joint, the
+//! dead-time profile, and the machine file's shared keys.
+
+use super::fit::{Fit, JointData, Param, StdErrors};
+use super::log::Log;
+use super::{BURN_S, CHI2_95, FIRST_ORDER_SEARCH_ROWS, HOLDOUT, MIN_LOG_S, MIN_TRAVEL_RAD, VALVE_TOL};
+use super::{base_fit, weighted_mean};
+use crate::error::Error;
+use crate::sim::{Machine, N_JOINTS, kinematics::JOINT_NAMES};
+
+/// The log as the fits read it: each joint's rows and roles (end stops left out), where the
+/// held-out part starts, and the notes so far.
+pub(super) struct Prepared {
+    pub data: Vec<JointData>,
+    /// The log's length beyond each segment's first row, s.
+    pub duration_s: f64,
+    /// Rows skipped at each segment's start (`BURN_S`).
+    pub burn: usize,
+    pub holdout_from: usize,
+    pub notes: Vec<String>,
+}
+
+/// `log` checked (long enough, every joint of it moving both ways) and split into each joint's
+/// rows; the joints it does not record and the rows left out are noted.
+pub(super) fn prepare(file: &str, log: &Log, base: &Machine, base_name: &str) -> Result<Prepared, Error> {
+    let dt = log.dt_s;
+    let rows = log.rows();
+    let duration_s = (rows - log.segments.len()) as f64 * dt;
+    if duration_s < MIN_LOG_S {
+        return Err(Error::Input(format!(
+            "{file}: the log holds {duration_s:.1} s; identify needs at least {MIN_LOG_S} s with every joint \
+             moving both ways (excite writes such a sequence)"
+        )));
+    }
+    let burn = (BURN_S / dt).round() as usize;
+    let fitted_s = log.segments.iter().map(|s| s.len().saturating_sub(burn + 1)).sum::<usize>() as f64 * dt;
+    if fitted_s < MIN_LOG_S {
+        return Err(Error::Input(format!(
+            "{file}: its {} segment(s) hold {fitted_s:.1} s beyond the first {BURN_S} s of each (not fitted: the \
+             state before it is unknown); identify needs at least {MIN_LOG_S} s (a t_s that does not increase \
+             starts a segment: are rows repeated?)",
+            log.segments.len()
+        )));
+    }
+    let on = |j: usize| log.joints[j];
+    let holdout_from = ((1.0 - HOLDOUT) * rows as f64).round() as usize;
+    let substeps = base.actuator.substeps;
+    let mut notes: Vec<String> = (0..N_JOINTS)
+        .filter(|&j| !on(j))
+        .map(|j| {
+            format!("{}: not in the log; its speeds, dead time, lag and valve are those of {base_name}", JOINT_NAMES[j])
+        })
+        .collect();
+    if log.jitter_percent > 0.0 {
+        notes.push(format!(
+            "the timestamps jitter by up to {:.1} % of the sample period: the rows were put on its grid (angles \
+             interpolated, commands held)",
+            log.jitter_percent
+        ));
+    }
+    let data: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(log, j, holdout_from, burn, substeps);
+            let (n, at) = if on(j) { d.skip_end_stops(log, j, burn) } else { (0, 0.0) };
+            if n > 0 {
+                notes.push(format!(
+                    "{}: {n} rows pinned at an end stop ({at:.3} rad) while commanded further out, and the {BURN_S} s \
+                     after each, are left out of the fit",
+                    JOINT_NAMES[j]
+                ));
+            }
+            d
+        })
+        .collect();
+    for j in (0..N_JOINTS).filter(|&j| on(j)) {
+        let (up, down) = data[j].travel();
+        if up < MIN_TRAVEL_RAD || down < MIN_TRAVEL_RAD {
+            return Err(Error::Input(format!(
+                "{file}: {name}: the joint moves {up:.3} rad toward larger and {down:.3} rad toward smaller angles in the \
+                 fitted part of the log (the first {:.0} %); identify needs at least {MIN_TRAVEL_RAD} rad each way \
+                 (excite writes commands that move every joint)",
+                100.0 * (1.0 - HOLDOUT),
+                name = JOINT_NAMES[j]
+            )));
+        }
+    }
+    Ok(Prepared { data, duration_s, burn, holdout_from, notes })
+}
+
+/// The refusal of a joint whose fitted rows never open its valve both ways.
+pub(super) fn no_fit(file: &str, j: usize) -> Error {
+    Error::Input(format!(
+        "{file}: {}: no command in the fitted part of the log opens the valve in both directions",
+        JOINT_NAMES[j]
+    ))
+}
+
+/// The first-order class's dead-time profile: each joint's fit at every dead time of the grid
+/// (none for a joint not in the log), each joint's best, and the one dead time best for all.
+pub(super) struct Profile {
+    pub fits: Vec<Vec<Option<Fit>>>,
+    pub best: Vec<Fit>,
+    pub shared: usize,
+}
+
+/// The profile on the first `FIRST_ORDER_SEARCH_ROWS` rows (its cost grows with rows x the
+/// grid); the speeds and the scores are fitted on all rows after it.
+pub(super) fn profile(file: &str, log: &Log, p: &Prepared, base: &Machine) -> Result<Profile, Error> {
+    let on = |j: usize| log.joints[j];
+    let js: Vec<usize> = (0..N_JOINTS).filter(|&j| on(j)).collect();
+    let (burn, substeps, holdout_from) = (p.burn, p.data[0].substeps, p.holdout_from);
+    let head = log.head(FIRST_ORDER_SEARCH_ROWS.min(holdout_from));
+    let search: Vec<JointData> = (0..N_JOINTS)
+        .map(|j| {
+            let mut d = JointData::new(&head, j, usize::MAX, burn, substeps);
+            if on(j) {
+                d.skip_end_stops(&head, j, burn);
+            }
+            d
+        })
+        .collect();
+    let fits: Vec<Vec<Option<Fit>>> = std::thread::scope(|s| {
+        let hs: Vec<_> = search.iter().enumerate().map(|(j, d)| on(j).then(|| s.spawn(|| d.profile()))).collect();
+        hs.into_iter().map(|h| h.map(|h| h.join().expect("a profile does not panic")).unwrap_or_default()).collect()
+    });
+    // each joint's best, and the one dead time best for all: the sum of each joint's residual
+    // relative to its own best
+    let mut best = Vec::new();
+    for (j, p) in fits.iter().enumerate() {
+        best.push(if on(j) {
+            *p.iter().flatten().min_by(|a, b| a.ssr.total_cmp(&b.ssr)).ok_or_else(|| no_fit(file, j))?
+        } else {
+            base_fit(base, j, 0)
+        });
+    }
+    let joint_cost = |d: usize| -> f64 {
+        js.iter().map(|&j| fits[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
+    };
+    let grid = fits[js[0]].len();
+    let shared = (0..grid).min_by(|&a, &b| joint_cost(a).total_cmp(&joint_cost(b))).unwrap_or(0);
+    Ok(Profile { fits, best, shared })
+}
+
+/// The first-order file's shape at the shared dead time: each joint's fit (valve curved or
+/// linear) and its standard errors, and the file's keys, one lag for boom, arm and bucket and
+/// one deadband for all (the joints of the log), and the valve exponent.
+pub(super) struct Keys {
+    pub at_shared: Vec<Fit>,
+    /// Each joint with its valve exponent freed.
+    pub curved: Vec<Fit>,
+    pub se: Vec<StdErrors>,
+    pub k_se: Vec<StdErrors>,
+    pub valve_curved: bool,
+    pub lag_s: Option<f64>,
+    pub deadband: f64,
+    pub valve_exponent: f64,
+}
+
+/// The valve curve's exponent k, freed at the shared dead time: kept when it fits better than
+/// one extra parameter per joint explains (likelihood ratio Σ n ln(SSR_1/SSR_k) > χ² at 0.95
+/// for one degree of freedom per joint) and differs from the linear valve by more than
+/// VALVE_TOL; then the keys as weighted means, a note where a joint differs.
+pub(super) fn keys(
+    log: &Log,
+    data: &[JointData],
+    linear: Vec<Fit>,
+    errors: &dyn Fn(&Fit, usize, bool) -> StdErrors,
+    notes: &mut Vec<String>,
+) -> Keys {
+    let on = |j: usize| log.joints[j];
+    let present = |list: &[usize]| -> Vec<usize> { list.iter().copied().filter(|&j| on(j)).collect() };
+    let js = present(&[0, 1, 2, 3]);
+    let curved: Vec<Fit> = (0..N_JOINTS)
+        .map(|j| if on(j) { data[j].fit_valve(&linear[j]).unwrap_or(linear[j]) } else { linear[j] })
+        .collect();
+    let k_se: Vec<StdErrors> = curved.iter().enumerate().map(|(j, f)| errors(f, j, true)).collect();
+    let lr: f64 = js.iter().map(|&j| linear[j].n as f64 * (linear[j].ssr / curved[j].ssr.max(1e-300)).ln()).sum();
+    let valve = |f: &Fit| f.shape.valve_exponent;
+    let k_mean = weighted_mean(&curved, &k_se, &js, &valve, Param::ValveExponent);
+    let valve_curved = lr > CHI2_95[js.len() - 1] && (k_mean - 1.0).abs() > VALVE_TOL;
+    let (at_shared, se) = if valve_curved {
+        (curved.clone(), k_se.clone())
+    } else {
+        let se: Vec<StdErrors> = linear.iter().enumerate().map(|(j, f)| errors(f, j, false)).collect();
+        (linear, se)
+    };
+    // one key from the joints of `list` that the log has (None when it has none of them)
+    let mut combine = |what: &str, list: &[usize], value: &dyn Fn(&Fit) -> f64, k: Param, tol: f64| -> Option<f64> {
+        let js = present(list);
+        if js.is_empty() {
+            return None;
+        }
+        let mean = weighted_mean(&at_shared, &se, &js, value, k);
+        let off: Vec<String> = js
+            .iter()
+            .filter(|&&j| {
+                let x = value(&at_shared[j]);
+                (x - mean).abs() > 3.0 * se[j][k] && (x - mean).abs() > tol
+            })
+            .map(|&j| format!("{} {:.4}", JOINT_NAMES[j], value(&at_shared[j])))
+            .collect();
+        if !off.is_empty() {
+            notes.push(format!(
+                "{what} differs per joint ({}; the file's one key holds the weighted mean {mean:.4})",
+                off.join(", ")
+            ));
+        }
+        Some(mean)
+    };
+    let lag = |f: &Fit| f.shape.lag_s;
+    let deadband_of = |f: &Fit| f.shape.deadband;
+    let tol = 0.15 * at_shared[2].shape.lag_s;
+    let lag_s = combine("the lag of boom, arm and bucket", &[1, 2, 3], &lag, Param::Lag, tol);
+    let deadband = combine("the deadband", &js, &deadband_of, Param::Deadband, 0.01).expect("the log has a joint");
+    let valve_exponent = if valve_curved {
+        combine("the valve exponent", &js, &valve, Param::ValveExponent, 0.1).expect("the log has a joint")
+    } else {
+        1.0
+    };
+    Keys { at_shared, curved, se, k_se, valve_curved, lag_s, deadband, valve_exponent }
+}
