@@ -36,9 +36,6 @@ trait Isa {
 
 struct Avx512;
 
-// SAFETY (every block below): each intrinsic needs AVX-512F only, which the trait's contract
-// has the caller guarantee; `load` and `store` touch the 16 lanes at `p`, or only the lanes
-// of `m`, which the caller keeps inside its slices (`tile`).
 impl Isa for Avx512 {
     type V = __m512;
     type Mask = __mmask16;
@@ -50,39 +47,43 @@ impl Isa for Avx512 {
     }
     #[inline(always)]
     unsafe fn zero() -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; registers only
         unsafe { _mm512_setzero_ps() }
     }
     #[inline(always)]
     unsafe fn splat(x: f32) -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; registers only
         unsafe { _mm512_set1_ps(x) }
     }
     #[inline(always)]
     unsafe fn load(p: *const f32, m: Option<__mmask16>) -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; the lanes at `p` (or `m`'s) are the caller's
         unsafe { m.map_or_else(|| _mm512_loadu_ps(p), |m| _mm512_maskz_loadu_ps(m, p)) }
     }
     #[inline(always)]
     unsafe fn store(p: *mut f32, v: __m512, m: Option<__mmask16>) {
+        // SAFETY: AVX-512F by the trait's contract; the lanes at `p` (or `m`'s) are the caller's
         unsafe { m.map_or_else(|| _mm512_storeu_ps(p, v), |m| _mm512_mask_storeu_ps(p, m, v)) }
     }
     #[inline(always)]
     unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; registers only
         unsafe { _mm512_fmadd_ps(a, b, c) }
     }
     #[inline(always)]
     unsafe fn add(a: __m512, b: __m512) -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; registers only
         unsafe { _mm512_add_ps(a, b) }
     }
     #[inline(always)]
     unsafe fn relu(x: __m512) -> __m512 {
+        // SAFETY: AVX-512F by the trait's contract; registers only
         unsafe { _mm512_max_ps(x, _mm512_setzero_ps()) }
     }
 }
 
 struct Avx2;
 
-// SAFETY (every block below): each intrinsic needs AVX2 or FMA only, which the trait's
-// contract has the caller guarantee; `load` and `store` touch the 8 lanes at `p`, or only the
-// lanes of `m`, which the caller keeps inside its slices (`tile`).
 impl Isa for Avx2 {
     type V = __m256;
     type Mask = __m256i;
@@ -90,34 +91,42 @@ impl Isa for Avx2 {
     const MV: usize = 2;
     #[inline(always)]
     unsafe fn mask(valid: usize) -> __m256i {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_cmpgt_epi32(_mm256_set1_epi32(valid as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)) }
     }
     #[inline(always)]
     unsafe fn zero() -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_setzero_ps() }
     }
     #[inline(always)]
     unsafe fn splat(x: f32) -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_set1_ps(x) }
     }
     #[inline(always)]
     unsafe fn load(p: *const f32, m: Option<__m256i>) -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; the lanes at `p` (or `m`'s) are the caller's
         unsafe { m.map_or_else(|| _mm256_loadu_ps(p), |m| _mm256_maskload_ps(p, m)) }
     }
     #[inline(always)]
     unsafe fn store(p: *mut f32, v: __m256, m: Option<__m256i>) {
+        // SAFETY: AVX2 and FMA by the trait's contract; the lanes at `p` (or `m`'s) are the caller's
         unsafe { m.map_or_else(|| _mm256_storeu_ps(p, v), |m| _mm256_maskstore_ps(p, m, v)) }
     }
     #[inline(always)]
     unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_fmadd_ps(a, b, c) }
     }
     #[inline(always)]
     unsafe fn add(a: __m256, b: __m256) -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_add_ps(a, b) }
     }
     #[inline(always)]
     unsafe fn relu(x: __m256) -> __m256 {
+        // SAFETY: AVX2 and FMA by the trait's contract; registers only
         unsafe { _mm256_max_ps(x, _mm256_setzero_ps()) }
     }
 }
