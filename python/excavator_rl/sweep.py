@@ -127,13 +127,17 @@ def corners(space):
     return out
 
 
+def set_args(fixed, values):
+    """The `--set` arguments of a trial: the fixed overrides, then the drawn {key: value}."""
+    return [x for s in [*fixed, *(f"{k}={toml_value(v)}" for k, v in values.items())] for x in ("--set", s)]
+
+
 def check_space(path, space, bin, config, fixed=()):
     """Each corner of the space resolved by the binary against the base config and the fixed
     overrides `fixed` (`rollout` with no actions loads and validates the whole config), so an
     unknown key or a value out of its range is refused before the first trial, naming it."""
     for values in corners(space):
-        sets = [x for s in fixed for x in ("--set", s)]
-        sets += [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
+        sets = set_args(fixed, values)
         try:
             done = subprocess.run([bin, "rollout", "--config", config, *sets], stdin=subprocess.DEVNULL,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
@@ -193,8 +197,7 @@ class Objective:
     def __call__(self, trial):
         args = self.args
         values = suggest(trial, self.space)
-        sets = [x for s in args.set for x in ("--set", s)]
-        sets += [x for k, v in values.items() for x in ("--set", f"{k}={toml_value(v)}")]
+        sets = set_args(args.set, values)
         runs = [args.out / args.study / f"trial-{trial.number:04d}-s{s}" for s in range(args.seeds)]
         trial.set_user_attr("run_dirs", [str(r) for r in runs])
         for r in runs:

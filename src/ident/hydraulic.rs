@@ -425,7 +425,7 @@ struct CouplingCost<'a> {
     /// θ of the joints not in the log (their commands are not known: never fitted).
     absent: &'a [f64; N_JOINTS],
     /// The rows of each segment the joints' search-sized fits read (`rows_read`).
-    search_rows: Vec<usize>,
+    search_rows: &'a [usize],
 }
 
 impl CouplingCost<'_> {
@@ -441,7 +441,7 @@ impl CouplingCost<'_> {
     /// The joints refitted with `c`'s gains: at their dead times and lags on the search's
     /// rows, or everything searched again on all rows.
     fn refit(&self, c: &Coupling, search: bool) -> Option<Vec<ChannelFit>> {
-        let gains = c.gains(self.log, self.fits, self.exc, (!search).then_some(&self.search_rows[..]));
+        let gains = c.gains(self.log, self.fits, self.exc, (!search).then_some(self.search_rows));
         let fitted: Vec<(usize, Option<ChannelFit>)> = std::thread::scope(|s| {
             let hs: Vec<_> = (self.js.iter())
                 .map(|&j| {
@@ -499,7 +499,7 @@ pub fn fit_coupling(
     let search_rows: Vec<usize> =
         (0..log.segments.len()).map(|k| reads.iter().map(|r| r[k]).max().unwrap_or(0)).collect();
     for _ in 0..COUPLING_ROUNDS {
-        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: search_rows.clone() };
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: &search_rows };
         let simplex: Vec<Vec<f64>> = std::iter::once(x0.clone())
             .chain((0..5).map(|i| {
                 let mut x = x0.clone();
@@ -515,7 +515,7 @@ pub fn fit_coupling(
         else {
             break;
         };
-        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: search_rows.clone() };
+        let cost = CouplingCost { data, js, log, fits: &best.1, exc, absent, search_rows: &search_rows };
         let Some(c) = cost.coupling(&x) else { break };
         let Some(f) = cost.refit(&c, true) else { break };
         let t = total(&f);
