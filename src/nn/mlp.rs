@@ -9,6 +9,7 @@
 
 use super::gemm::{MatRef, affine, matmul};
 use super::kernels::{self, Act};
+use super::par::Par;
 use crate::error::Error;
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::{DMatrix, RealField};
@@ -136,13 +137,14 @@ impl<T: Real> Mlp<T> {
     /// Backward pass from `d_out` = ∂L/∂output (B × n_out) after a `forward` on the same `ws`.
     /// Writes ∂L/∂params into `grads` (overwriting) when given, and the columns `input_grad`
     /// of ∂L/∂input into the first B × len of `ws.deltas[0]` (the actor's ∂Q/∂a: only the
-    /// action's columns of the critic's input).
+    /// action's columns of the critic's input). `par` runs each layer's two products.
     pub fn backward(
         &self,
         ws: &mut Workspace<T>,
         d_out: &DMatrix<T>,
         mut grads: Option<&mut [T]>,
         input_grad: Option<Range<usize>>,
+        par: Par,
     ) {
         let last = self.n_layers();
         assert!(grads.as_ref().is_none_or(|g| g.len() == self.params.len()));
@@ -168,7 +170,7 @@ impl<T: Real> Mlp<T> {
                 _ => w,
             };
             // the two products of a layer are independent: side by side in a pool of two
-            super::par::join(
+            par.join(
                 || {
                     if let Some((gw, gb)) = param_grads {
                         matmul(gw, MatRef::from(x).t(), delta.into()); // Xᵀ·δ (n_in, n_out)
@@ -250,10 +252,10 @@ mod tests {
             loss(&net, &x, &mut ws);
             let d_out = ws.output() - &target;
             let mut grads = vec![0.0; net.params.len()];
-            net.backward(&mut ws, &d_out, Some(&mut grads), Some(0..5));
+            net.backward(&mut ws, &d_out, Some(&mut grads), Some(0..5), Par::InOrder);
             let dx = ws.input_grad().clone();
             // a range of the input's columns: those columns, at the start of the buffer
-            net.backward(&mut ws, &d_out, None, Some(2..4));
+            net.backward(&mut ws, &d_out, None, Some(2..4), Par::Pool);
             assert_eq!(&ws.input_grad().as_slice()[..2 * batch], &dx.as_slice()[2 * batch..4 * batch]);
             let h = 1e-6;
             for (i, &g) in grads.iter().enumerate() {

@@ -345,7 +345,7 @@ impl Agent {
         td_targets(&mut buf.y, b, critics);
         // each critic's step on L_Q = mean (Q_k(s, a) - y)² ‖ π(s) (and π(s')) if the actor is due
         let (loss, ()) = x.join(
-            || x.sum(critics, |c| c.regress_to(&buf.y)),
+            || x.sum(critics, |c| c.regress_to(&buf.y, x.par())),
             || {
                 if actor_steps {
                     actor.ws.input_mut().copy_from(&b.obs);
@@ -449,7 +449,7 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
         write_critic_input(ws, obs, pi, *r0); // (h, o + act_dim)
         q1.forward(ws);
         d.fill(-1.0 / b as f32); // ∂/∂Q_j of -mean Σ_j Q_j
-        q1.backward(ws, d, None, Some(o..o + pi.ncols())); // ∂/∂a only
+        q1.backward(ws, d, None, Some(o..o + pi.ncols()), x.par()); // ∂/∂a only
     });
     // L_π = -mean Σ_j Q_j, summed in the full batch's order
     let mut sum = 0.0f64;
@@ -482,7 +482,7 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
             *d += 2.0 * t.lambda_t * (a - a_next) / b as f32;
         }
     }
-    actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), None);
+    actor.online.backward(&mut actor.ws, &actor.d_out, Some(&mut actor.grads), None, x.par());
     actor.step();
     -sum / b as f64
 }

@@ -61,7 +61,8 @@ pub struct Learner {
     gather: GatherMode,
     /// When the last update started and whether it gathered ahead (the probe's clock).
     last: Option<(Instant, bool)>,
-    exec: Exec,
+    /// How the update's tasks run (without the helper, which is added per update).
+    exec: Exec<'static>,
 }
 
 impl Learner {
@@ -88,8 +89,8 @@ impl Learner {
         // the n-step return's horizon and discount, as the agent learns with them
         let (n, gamma) = (agent.params.n_step, agent.params.gamma as f32);
         self.draw(replay, n, gamma);
-        let x = self.exec;
-        let in_order_on_two = !x.side_by_side && rayon::current_num_threads() > 1;
+        let side_by_side = self.exec.side_by_side;
+        let in_order_on_two = !side_by_side && rayon::current_num_threads() > 1;
         let ahead = next_len.is_some() && (!in_order_on_two || self.gather_ahead());
         // tasks in order on two threads: a spinning helper takes one twin critic's passes
         // (`Exec::each`) and the gather ahead, unless the probe's block or verdict is in line
@@ -98,19 +99,16 @@ impl Learner {
             self.spinner = Some(Spinner::new());
         }
         let sp = self.spinner.as_ref().filter(|_| helper);
+        let x = self.exec.with_helper(sp);
         let Some(len) = next_len.filter(|_| ahead).map(|n| n.clamp(1, replay.capacity)) else {
-            let mut update = || x.run(|| agent.update(&self.batch, &self.eps, x));
-            return match sp {
-                Some(sp) => sp.beside(update),
-                None => update(),
-            };
+            return agent.update(&self.batch, &self.eps, x);
         };
         draw(&mut self.rng.clone(), &mut self.ahead.idx, len);
         self.ahead_at = Some((len, replay.head));
         let (batch, eps, ahead) = (&self.batch, &self.eps, &mut self.ahead);
-        let update = || x.run(|| agent.update(batch, eps, x));
+        let update = || agent.update(batch, eps, x);
         match sp {
-            Some(sp) => sp.beside(|| sp.gather(replay, ahead, n, gamma, update)),
+            Some(sp) => sp.gather(replay, ahead, n, gamma, update),
             None => rayon::join(update, || replay.gather(ahead, n, gamma, |_| true)).0,
         }
     }
@@ -163,6 +161,12 @@ impl Learner {
         for e in self.eps.iter_mut() {
             *e = self.rng.sample(StandardNormal);
         }
+    }
+
+    /// Run the update's tasks side by side or in order, whatever its size (for tests).
+    #[cfg(test)]
+    pub fn set_side_by_side(&mut self, on: bool) {
+        self.exec.side_by_side = on;
     }
 
     /// Whether the gather probe has decided (for tests).

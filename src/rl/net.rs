@@ -2,6 +2,7 @@
 //! the Adam state, and the buffers of a training batch.
 
 use crate::error::Error;
+use crate::nn::par::Par;
 use crate::nn::{Adam, AdamParams, Mlp, OutAct, Workspace};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::DMatrix;
@@ -53,7 +54,7 @@ impl Net {
     }
 
     /// L = mean_B Σ_terms (Q - y)² after `forward_on`, its gradient and Adam step; returns L.
-    pub(super) fn regress_to(&mut self, y: &DMatrix<f32>) -> f64 {
+    pub(super) fn regress_to(&mut self, y: &DMatrix<f32>, par: Par) -> f64 {
         let b = y.nrows() as f32;
         let mut loss = 0.0f64;
         for ((d, &q), &y) in self.d_out.iter_mut().zip(self.ws.output().iter()).zip(y.iter()) {
@@ -61,7 +62,7 @@ impl Net {
             loss += (e * e) as f64;
             *d = 2.0 * e / b; // ∂L/∂q
         }
-        self.online.backward(&mut self.ws, &self.d_out, Some(&mut self.grads), None);
+        self.online.backward(&mut self.ws, &self.d_out, Some(&mut self.grads), None, par);
         self.step();
         loss / b as f64
     }

@@ -9,7 +9,6 @@
 //! the job itself: the result is the same either way.
 
 use super::replay::{Batch, Replay};
-use std::cell::Cell;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -100,11 +99,6 @@ impl Shared {
 unsafe impl Sync for Shared {}
 unsafe impl Send for Shared {}
 
-thread_local! {
-    /// The spinner whose helper takes this thread's `Exec::each` tasks (`beside`).
-    static BESIDE: Cell<Option<*const Spinner>> = const { Cell::new(None) };
-}
-
 pub struct Spinner {
     shared: Arc<Shared>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -115,31 +109,24 @@ impl Spinner {
         let shared = Shared::idle();
         let s = shared.clone();
         let thread = std::thread::spawn(move || {
-            // the jobs' own joins run in order here; the product buffer is allocated now
-            crate::nn::par::in_order(true, || {
-                crate::nn::gemm::warm_up();
-                let mut idle_since = Instant::now();
-                loop {
-                    match s.state.load(Ordering::Acquire) {
-                        READY
-                            if s.state
-                                .compare_exchange(READY, RUNNING, Ordering::AcqRel, Ordering::Acquire)
-                                .is_ok() =>
-                        {
-                            // SAFETY: claimed; the owner waits in `join` until the state leaves RUNNING
-                            let ok =
-                                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { s.run() })).is_ok();
-                            s.state.store(if ok { IDLE } else { FAILED }, Ordering::Release);
-                            idle_since = Instant::now();
-                        }
-                        STOP => return,
-                        IDLE if s.gather_chunk() => idle_since = Instant::now(),
-                        // idle for long (an evaluation, a checkpoint): spin politely
-                        _ if idle_since.elapsed() > Duration::from_millis(2) => std::thread::yield_now(),
-                        _ => std::hint::spin_loop(),
+            // the product buffer is allocated now; the jobs' passes run their products in order
+            crate::nn::gemm::warm_up();
+            let mut idle_since = Instant::now();
+            loop {
+                match s.state.load(Ordering::Acquire) {
+                    READY if s.state.compare_exchange(READY, RUNNING, Ordering::AcqRel, Ordering::Acquire).is_ok() => {
+                        // SAFETY: claimed; the owner waits in `join` until the state leaves RUNNING
+                        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe { s.run() })).is_ok();
+                        s.state.store(if ok { IDLE } else { FAILED }, Ordering::Release);
+                        idle_since = Instant::now();
                     }
+                    STOP => return,
+                    IDLE if s.gather_chunk() => idle_since = Instant::now(),
+                    // idle for long (an evaluation, a checkpoint): spin politely
+                    _ if idle_since.elapsed() > Duration::from_millis(2) => std::thread::yield_now(),
+                    _ => std::hint::spin_loop(),
                 }
-            })
+            }
         });
         Self { shared, thread: Some(thread) }
     }
@@ -218,19 +205,6 @@ impl Spinner {
         assert!(!s.gather_failed.swap(false, Ordering::Relaxed), "the helper thread's gather panicked");
         r
     }
-
-    /// `f`, with the `Exec::each` tasks it makes on this thread offered to this helper.
-    pub fn beside<R>(&self, f: impl FnOnce() -> R) -> R {
-        let before = BESIDE.replace(Some(self));
-        struct Restore(Option<*const Spinner>);
-        impl Drop for Restore {
-            fn drop(&mut self) {
-                BESIDE.set(self.0);
-            }
-        }
-        let _restore = Restore(before);
-        f()
-    }
 }
 
 /// Spins while `busy()`; after 50 µs yields, since the helper may have lost its core
@@ -239,15 +213,6 @@ fn wait_while(busy: impl Fn() -> bool) {
     let t = Instant::now();
     while busy() {
         if t.elapsed() > Duration::from_micros(50) { std::thread::yield_now() } else { std::hint::spin_loop() }
-    }
-}
-
-/// `a` ‖ `b`: on the helper of the enclosing `Spinner::beside`, else as `par::join`.
-pub fn join<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
-    match BESIDE.get() {
-        // SAFETY: set by `beside` for the duration of its call, on this thread, from a live reference
-        Some(sp) => unsafe { &*sp }.join(a, b),
-        None => crate::nn::par::join(a, b),
     }
 }
 
@@ -319,7 +284,7 @@ mod tests {
     }
 
     /// `join` gives both results whether the helper runs the job, is busy with another or
-    /// never runs; inside `beside`, `spinner::join` goes to the helper, outside to `par::join`.
+    /// never runs.
     #[test]
     fn joins_give_both_results_on_any_thread() {
         let (sp, idle) = (Spinner::new(), Spinner::without_helper());
@@ -331,9 +296,6 @@ mod tests {
             // the helper busy with the outer job: the inner one runs in line
             let (inner, outer) = sp.join(|| sp.join(|| work(k), || work(k + 1)), || work(k + 2));
             assert_eq!((inner, outer), (want, work(k + 2)));
-            let on_helper = sp.beside(|| join(|| std::thread::current().id(), || std::thread::current().id()));
-            assert_eq!(on_helper.0, std::thread::current().id());
-            assert_eq!(join(|| work(k), || work(k + 1)), want);
         }
     }
 }

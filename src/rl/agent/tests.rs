@@ -309,7 +309,7 @@ fn smoothing_noise_is_clipped() {
     ag.actor.target.forward(&mut ws);
     let clean = ws.output()[0];
     let eps = DMatrix::from_column_slice(4, 1, &[1.0, -1.0, 0.3, -2.0]); // σ̃ε = 5, -5, 1.5, -10
-    ag.update(&b, &eps, Exec { side_by_side: false });
+    ag.update(&b, &eps, Exec::IN_ORDER);
     for &a in ag.actor.ws_target.output().iter() {
         assert!((a - clean).abs() <= 0.05 + 1e-6 && a != clean);
     }
@@ -472,4 +472,59 @@ fn a_small_output_init_starts_the_policy_near_zero() {
     ws.input_mut().copy_from_slice(&obs);
     b.policy().forward(&mut ws);
     assert!(ws.output().iter().all(|a| a.abs() < 0.05), "{:?}", ws.output());
+}
+
+/// The contract between the maths and its execution: the learner's accelerated updates
+/// (the next rows gathered ahead, the gather probe, the spinning helper, tasks side by side
+/// or in order) give the weights of the plain loop (a sample, ε, `Exec::IN_ORDER`), bit for
+/// bit, on one thread and on two, for TD3 and DDPG.
+#[test]
+fn accelerated_updates_equal_the_plain_loop_on_one_and_two_threads() {
+    let p = |algo| AgentParams { n_step: 3, critic_per_term: true, policy_delay: 2, ..tiny(algo) };
+    let weights = |ag: &Agent| -> Vec<Vec<f32>> {
+        ag.nets().flat_map(|n| [n.online.params.clone(), n.target.params.clone()]).collect()
+    };
+    // a replay that fills (and wraps) while updating, as in training
+    let transitions = |k: usize, rng: &mut ChaCha8Rng| {
+        let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+        (s, [rng.random_range(-1.0f32..1.0)], [s[0], s[1]], [s[1], s[0]], k % 7 == 6, k % 11 == 10)
+    };
+    const UPDATES: usize = 1_100; // past the probe's 1,000
+    for algo in [Algo::Td3, Algo::Ddpg] {
+        let plain = {
+            let (mut ag, _) = agent(p(algo), 2, 1, 2, 4, 5);
+            let (mut rb, mut rng, mut data) = (Replay::new(64, 2, 1, 2), ChaCha8Rng::seed_from_u64(5), rng3());
+            let mut batch = Batch::new(4, 2, 1, 2);
+            let mut eps = if ag.params.smoothing() { DMatrix::zeros(4, 1) } else { DMatrix::zeros(0, 0) };
+            for k in 0..UPDATES {
+                let (s, a, r, s2, term, trunc) = transitions(k, &mut data);
+                rb.push(&s, &a, &r, &s2, term, trunc);
+                rb.sample(&mut rng, &mut batch, 3, ag.params.gamma as f32);
+                eps.iter_mut().for_each(|e| *e = rng.sample(StandardNormal));
+                ag.update(&batch, &eps, Exec::IN_ORDER);
+            }
+            weights(&ag)
+        };
+        for threads in [1, 2] {
+            for side_by_side in [false, true] {
+                let run = || {
+                    let (mut ag, mut l) = agent(p(algo), 2, 1, 2, 4, 5);
+                    l.set_side_by_side(side_by_side);
+                    let (mut rb, mut data) = (Replay::new(64, 2, 1, 2), rng3());
+                    for k in 0..UPDATES {
+                        let (s, a, r, s2, term, trunc) = transitions(k, &mut data);
+                        rb.push(&s, &a, &r, &s2, term, trunc);
+                        l.update(&mut ag, &rb, Some(rb.len_after_push()));
+                    }
+                    weights(&ag)
+                };
+                let got = crate::rl::with_threads(threads, run).expect("pool");
+                assert!(got == plain, "{algo:?} on {threads} thread(s), side by side {side_by_side}");
+            }
+        }
+    }
+}
+
+fn rng3() -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(3)
 }
