@@ -237,7 +237,7 @@ mod tests {
         let cfg = crate::config::Config::load(std::path::Path::new("td3_independent_adaptive")).expect("preset");
         assert!(cfg.train.actor_hold_steps > 0);
         let t = super::warm_trainer(&cfg, Some(32));
-        assert!(!t.agent.hold_actor);
+        assert!(!t.agent.actor_held());
     }
 
     /// Each FMA chain follows x ← x·a + b from 0: after r rounds x = (1 - aʳ)·b/(1 - a), so the

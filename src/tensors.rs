@@ -56,6 +56,11 @@ impl TensorBag {
 
     /// Write atomically: temp file in the same directory, fsync, rename.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
+        crate::files::write_atomic(path, &self.to_bytes()?)
+    }
+
+    /// The file's bytes.
+    pub fn to_bytes(&self) -> std::io::Result<Vec<u8>> {
         let views: Vec<(String, TensorView<'_>)> = self
             .tensors
             .iter()
@@ -63,7 +68,7 @@ impl TensorBag {
             .collect();
         let mut bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(std::io::Error::other)?;
         sort_header(&mut bytes)?;
-        crate::files::write_atomic(path, &bytes)
+        Ok(bytes)
     }
 }
 

@@ -325,7 +325,7 @@ impl Policy {
             })?;
             out[i * 4..i * 4 + 4].copy_from_slice(&a);
         }
-        Ok(PyArray1::from_vec(py, out).reshape([n, 4])?)
+        PyArray1::from_vec(py, out).reshape([n, 4])
     }
 }
 

@@ -185,9 +185,9 @@ pub struct Agent {
     pub critics: Vec<Net>,
     /// Critic updates done.
     updates: u64,
-    /// Skip the actor's steps (and its target's); the critics' targets still follow. Set by
-    /// the trainer each step (`TrainParams::actor_hold_steps`), so not saved.
-    pub hold_actor: bool,
+    /// Critic-only updates left before the actor's steps start (its target held too; the
+    /// critics' targets still follow): a warm start's fresh critics learn first.
+    actor_held_updates: u64,
     scratch: Scratch,
 }
 
@@ -245,7 +245,7 @@ impl Agent {
             actor,
             critics,
             updates: 0,
-            hold_actor: false,
+            actor_held_updates: 0,
             scratch,
             obs_dim,
             act_dim,
@@ -326,7 +326,8 @@ impl Agent {
         let (actor, critics, buf) = (&mut self.actor, &mut self.critics[..], &mut self.scratch);
         self.updates += 1;
         let actor_due = self.updates.is_multiple_of(p.delay());
-        let actor_steps = actor_due && !self.hold_actor;
+        let actor_steps = actor_due && self.actor_held_updates == 0;
+        self.actor_held_updates = self.actor_held_updates.saturating_sub(1);
 
         // a' = clip(π'(s') + clip(σ̃ε, -c, c), -1, 1)
         actor.ws_target.input_mut().copy_from(&b.next_obs);
@@ -399,6 +400,16 @@ impl Agent {
         let to_action = (self.act_dim * c0.sizes[1]) as f64 * b;
         let delayed = macs(actor) + 2.0 * macs(c0) - first(c0) + to_action + 2.0 * macs(actor) - first(actor);
         2.0 * (every + delayed / self.params.delay() as f64)
+    }
+
+    /// Hold the actor over the next `updates` updates (`TrainParams::actor_hold_steps`).
+    pub fn hold_actor_for(&mut self, updates: u64) {
+        self.actor_held_updates = updates;
+    }
+
+    /// Whether the next update leaves the actor as it is.
+    pub fn actor_held(&self) -> bool {
+        self.actor_held_updates > 0
     }
 
     /// The actor, then the critics.
@@ -487,8 +498,9 @@ fn actor_step(actor: &mut Net, q1: &Mlp, obs: &DMatrix<f32>, buf: &mut Scratch, 
     -sum / b as f64
 }
 
-/// The agent saves its networks (`actor`, `critic0`, `critic1`, `actor_avg`) and its update
-/// count; it must have been built from the same config.
+/// The agent saves its networks (`actor`, `critic0`, `critic1`, `actor_avg`), its update
+/// count and the updates its actor is still held (`agent`); it must have been built from
+/// the same config.
 impl State for Agent {
     fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
         self.actor.save_state(&format!("{prefix}actor"), bag);
@@ -498,7 +510,7 @@ impl State for Agent {
         if let Some(avg) = &self.actor_avg {
             avg.save_state(&format!("{prefix}actor_avg"), bag);
         }
-        bag.put_json(&format!("{prefix}agent"), &self.updates);
+        bag.put_json(&format!("{prefix}agent"), &(self.updates, self.actor_held_updates));
     }
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
@@ -509,7 +521,7 @@ impl State for Agent {
         if let Some(avg) = &mut self.actor_avg {
             avg.load_state(&format!("{prefix}actor_avg"), f)?;
         }
-        self.updates = f.json(&format!("{prefix}agent"))?;
+        (self.updates, self.actor_held_updates) = f.json(&format!("{prefix}agent"))?;
         Ok(())
     }
 }

@@ -163,7 +163,9 @@ impl<E: Env> Trainer<E> {
         env.reset(rng.next_u64(), &mut obs);
         let k = if agent_params.critic_per_term { env.reward_terms().len().max(1) } else { 1 };
         let (init, sample) = (rng_stream(seed, 1).next_u64(), rng_stream(seed, 2).next_u64());
-        let agent = Agent::new(agent_params, o, a, k, init);
+        let mut agent = Agent::new(agent_params, o, a, k, init);
+        // the first actor_hold_steps steps of updates after learning_starts are critic-only
+        agent.hold_actor_for(params.actor_hold_steps.saturating_mul(params.updates_per_step as u64));
         let learner = Learner::new(&agent, sample);
         let noise = Noise::new(params.exploration, params.exploration_sigma as f32, params.ou_theta as f32, a);
         Self {
@@ -228,7 +230,6 @@ impl<E: Env> Trainer<E> {
             self.env.reset(self.rng.next_u64(), &mut self.obs);
         }
         if self.step >= self.params.learning_starts {
-            self.agent.hold_actor = self.step < self.params.learning_starts + self.params.actor_hold_steps;
             if self.params.lr_end_factor.is_some() {
                 self.agent.set_lr_factor(self.params.lr_factor_at(self.step));
             }

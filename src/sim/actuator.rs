@@ -211,9 +211,9 @@ impl Default for ActuatorParams {
     }
 }
 
-/// State of the four actuator channels and the joint angles they drive.
-/// All of it is state, saved in checkpoints so a resumed run continues exactly.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+/// The four actuator channels and the joint angles they drive: the state (angles, speeds,
+/// the dead-time line) and what `new` derives from the parameters.
+#[derive(Clone, Debug)]
 pub struct Hydraulics {
     /// Joint angles, rad (swing wrapped to (-π, π]).
     pub q: [f64; N_JOINTS],
@@ -260,30 +260,40 @@ impl Hydraulics {
         }
     }
 
-    /// A restored state's checks: why it cannot be stepped (its line position past its end, a
-    /// sub-step or lag outside its range, a value not finite, a delay line longer than the
-    /// bound), if it cannot.
-    pub fn check_restored(&self) -> Result<(), String> {
+    /// The speed targets in the dead-time line, oldest first.
+    pub fn in_flight(&self) -> Vec<[f64; N_JOINTS]> {
+        let n = self.delay.len();
+        (0..n).map(|k| self.delay[(self.head + k) % n]).collect()
+    }
+
+    /// Angles `q`, speeds `v` and the line's targets `in_flight` (oldest first) as saved of
+    /// a machine with these parameters; why not, if they cannot be (another line length, a
+    /// value not finite, an angle outside its joint's range).
+    pub fn set_state(
+        &mut self,
+        q: [f64; N_JOINTS],
+        v: [f64; N_JOINTS],
+        in_flight: &[[f64; N_JOINTS]],
+    ) -> Result<(), String> {
+        if in_flight.len() != self.delay.len() {
+            return Err(format!(
+                "a dead-time line of {} slots, this machine's has {}",
+                in_flight.len(),
+                self.delay.len()
+            ));
+        }
         let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
-        if self.delay.len() as f64 > crate::limits::MAX_DELAY_SLOTS {
-            return Err(format!("a dead-time line of {} slots", self.delay.len()));
-        }
-        if self.head >= self.delay.len().max(1) || self.dead_slots.iter().any(|&d| d > self.delay.len()) {
-            return Err(format!("dead-time line position {} of {} slots", self.head, self.delay.len()));
-        }
-        let limits_ok = self.v_max.iter().all(|&(p, n)| p.is_finite() && n.is_finite() && p >= 0.0 && n >= 0.0);
-        let ranges_ok = self.range.iter().flatten().all(|&(lo, hi)| lo.is_finite() && hi.is_finite() && lo <= hi);
-        let params_ok = self.alpha.iter().all(|a| *a > 0.0 && *a <= 1.0)
-            && self.h > 0.0
-            && self.h.is_finite()
-            && self.act.check().is_ok()
-            && (self.act.boom_load_factor == 0.0 || (self.links.0 > 0.0 && self.links.1 > 0.0));
-        if !(limits_ok && ranges_ok && params_ok) {
-            return Err("speed limits, joint ranges, lags, deadband or sub-step out of range".into());
-        }
-        if !(finite(&self.q) && finite(&self.v) && self.delay.iter().all(|d| finite(d))) {
+        if !(finite(&q) && finite(&v) && in_flight.iter().all(|d| finite(d))) {
             return Err("a joint angle, speed or delayed command that is not finite".into());
         }
+        // the swing wrapped to (-π, π] as stepping keeps it (wrapping again would move its bits)
+        let range = |j: usize| self.range[j].unwrap_or((-std::f64::consts::PI, std::f64::consts::PI));
+        if let Some(j) = (0..N_JOINTS).find(|&j| !(range(j).0..=range(j).1).contains(&q[j])) {
+            return Err(format!("joint {j} at {} rad, outside its range", q[j]));
+        }
+        (self.q, self.v) = (q, v);
+        self.delay.copy_from_slice(in_flight);
+        self.head = 0;
         Ok(())
     }
 

@@ -2,9 +2,10 @@
 
 use super::actuator::{ActuatorParams, Hydraulics};
 use super::kinematics::{ExcavatorParams, N_JOINTS, Pose};
+use serde::{Deserialize, Serialize};
 
 /// A simulated excavator. Knows nothing of targets, rewards or learning.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug)]
 pub struct Excavator {
     pub params: ExcavatorParams,
     pub actuator: ActuatorParams,
@@ -16,15 +17,32 @@ pub struct Excavator {
     pose: Pose,
 }
 
+/// What a machine in motion holds beyond its parameters (what a checkpoint saves): the last
+/// commands, the joints' angles and speeds, and the speed targets still in the dead time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Motion {
+    pub u: [f64; N_JOINTS],
+    pub q: [f64; N_JOINTS],
+    pub qdot: [f64; N_JOINTS],
+    /// One per sub-step of the longest dead time, oldest first.
+    pub in_flight: Vec<[f64; N_JOINTS]>,
+}
+
 impl Excavator {
-    /// A restored machine's checks: why it cannot be stepped, if it cannot
-    /// (`Hydraulics::check_restored`).
-    pub fn check_restored(&self) -> Result<(), String> {
-        let ok = self.control_dt_s > 0.0 && self.control_dt_s.is_finite() && self.u.iter().all(|u| u.is_finite());
-        if !ok {
-            return Err("its control period or command is not valid".into());
+    pub fn motion(&self) -> Motion {
+        Motion { u: self.u, q: self.hyd.q, qdot: self.hyd.v, in_flight: self.hyd.in_flight() }
+    }
+
+    /// Continue from `m`, saved of a machine with these parameters; why not, if it cannot (a
+    /// dead-time line of another length, a value not finite or out of range).
+    pub fn set_motion(&mut self, m: &Motion) -> Result<(), String> {
+        if !m.u.iter().all(|u| u.is_finite() && u.abs() <= 1.0) {
+            return Err("a command that is not finite or outside [-1, 1]".into());
         }
-        self.hyd.check_restored()
+        self.hyd.set_state(m.q, m.qdot, &m.in_flight)?;
+        self.u = m.u;
+        self.pose = self.params.forward(&self.hyd.q);
+        Ok(())
     }
 
     pub fn new(params: ExcavatorParams, actuator: ActuatorParams, control_dt_s: f64) -> Self {

@@ -10,9 +10,9 @@ pub mod sensor;
 pub mod valve;
 
 pub use actuator::ActuatorParams;
-pub use excavator::Excavator;
+pub use excavator::{Excavator, Motion};
 pub use kinematics::{ExcavatorParams, N_JOINTS, Pose};
 pub use machine::Machine;
 pub use randomize::RandomizeParams;
-pub use sensor::{Reading, SensorParams, Sensors};
+pub use sensor::{Reading, SensorParams, SensorState, Sensors};
 pub use valve::PerJoint;

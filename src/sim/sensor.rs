@@ -74,8 +74,16 @@ impl Reading {
     }
 }
 
+/// What sensors hold beyond their parameters (what a checkpoint saves).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorState {
+    pub rng: ChaCha8Rng,
+    /// Oldest first; the first is what is read.
+    pub in_flight: Vec<Reading>,
+}
+
 /// The sensors of one machine: their noise source and the readings in flight.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug)]
 pub struct Sensors {
     pub params: SensorParams,
     rng: ChaCha8Rng,
@@ -115,18 +123,28 @@ impl Sensors {
         self.line.push_back(r);
     }
 
-    /// A restored line's checks: why its readings cannot be read at control period `dt_s`, if
-    /// they cannot.
-    pub fn check_restored(&self, dt_s: f64) -> Result<(), String> {
-        if self.is_empty() {
+    /// The noise source and the readings in flight, oldest first.
+    pub fn state(&self) -> SensorState {
+        SensorState { rng: self.rng.clone(), in_flight: self.line.iter().copied().collect() }
+    }
+
+    /// Continue from `s`, saved of sensors with these parameters at control period `dt_s`;
+    /// why not, if it cannot (no reading, more than the delay holds, a value not finite).
+    pub fn set_state(&mut self, s: &SensorState, dt_s: f64) -> Result<(), String> {
+        let n = s.in_flight.len();
+        if n == 0 {
             return Err("no sensor reading (the line was never reset)".into());
         }
-        let n = self.line.len();
         if n > self.params.delay_steps(dt_s) + 1 {
             return Err(format!("{n} sensor readings in flight, more than the delay holds"));
         }
-        let finite = |r: &Reading| r.q.iter().chain(&r.qdot).all(|v| v.is_finite());
-        if self.line.iter().all(finite) { Ok(()) } else { Err("a sensor reading that is not finite".into()) }
+        let finite = |r: &Reading| r.q.iter().chain(&r.qdot).chain(r.pose.tip.iter()).all(|v| v.is_finite());
+        if !s.in_flight.iter().all(finite) {
+            return Err("a sensor reading that is not finite".into());
+        }
+        self.rng = s.rng.clone();
+        self.line = s.in_flight.iter().copied().collect();
+        Ok(())
     }
 
     /// No reading yet (never reset).
@@ -158,13 +176,22 @@ mod tests {
     use super::*;
     use crate::sim::{ActuatorParams, ExcavatorParams};
 
-    /// A restored line without a reading is refused (reading it would panic), a reset one is not.
+    /// A saved line without a reading is refused (reading it would panic), one longer than
+    /// the delay holds or not finite too; a reset one restores.
     #[test]
     fn a_restored_line_must_hold_a_reading() {
-        let mut s = Sensors::new(SensorParams::default());
-        assert!(s.check_restored(0.05).unwrap_err().contains("no sensor reading"));
+        let mut s = Sensors::new(SensorParams { delay_s: 0.1, ..Default::default() });
+        let empty = s.state();
+        assert!(s.set_state(&empty, 0.05).unwrap_err().contains("no sensor reading"));
         s.reset(&Excavator::new(ExcavatorParams::default(), ActuatorParams::default(), 0.05), 0);
-        assert_eq!(s.check_restored(0.05), Ok(()));
+        let mut saved = s.state();
+        assert_eq!(s.set_state(&saved, 0.05), Ok(()));
+        assert_eq!(s.state(), saved);
+        saved.in_flight.push(saved.in_flight[0]);
+        assert!(s.set_state(&saved, 0.05).unwrap_err().contains("more than the delay"));
+        saved.in_flight.truncate(1);
+        saved.in_flight[0].pose.tip.x = f64::NAN;
+        assert!(s.set_state(&saved, 0.05).unwrap_err().contains("not finite"));
     }
 
     fn machine() -> Excavator {

@@ -57,3 +57,36 @@ pub fn load(path: &Path) -> Result<(Config, Trainer<ExcavatorEnv>, RunState), Er
     t.load_state("", &f)?;
     Ok((cfg, t, f.json("run")?))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint of today's format resumes to the same state; one of the format before
+    /// (the env a dump of its structs) is refused by name, not misread.
+    #[test]
+    fn todays_checkpoints_load_and_earlier_ones_are_refused() {
+        let mut cfg = Config::load(Path::new("quick")).expect("preset");
+        cfg.train.learning_starts = 200;
+        let mut t = setup::trainer(&cfg);
+        for _ in 0..300 {
+            t.step();
+        }
+        let dir = std::env::temp_dir().join(format!("excavator-rl-ck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.safetensors");
+        save(&path, &t, &cfg, &RunState::default()).unwrap();
+        let (_, mut back, _) = load(&path).unwrap();
+        for _ in 0..50 {
+            let loss = |u: Option<crate::rl::UpdateStats>| u.map(|u| u.critic_loss.to_bits()).expect("an update");
+            assert_eq!(loss(t.step().update), loss(back.step().update));
+        }
+        let mut bag = TensorBag::with_meta(policy_meta(&cfg, t.agent.obs_dim, t.agent.act_dim));
+        bag.meta.insert("format".into(), super::super::CHECKPOINT_V4.into());
+        t.save_state("", &mut bag);
+        bag.write(&path).unwrap();
+        let err = load(&path).err().expect("refused").to_string();
+        assert!(err.contains("earlier version (excavator-rl/checkpoint-v4)"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -5,7 +5,7 @@
 //! config (`config`, TOML), `obs_dim`, `act_dim` and the observation layout (`obs_layout`,
 //! JSON), so the policy can be deployed outside this tool.
 
-use super::{CHECKPOINT, CHECKPOINT_V1, CHECKPOINT_V2, CHECKPOINT_V3, POLICY, POLICY_V1};
+use super::{CHECKPOINT, CHECKPOINT_V1, CHECKPOINT_V2, CHECKPOINT_V3, CHECKPOINT_V4, POLICY, POLICY_V1};
 use crate::config::Config;
 use crate::error::Error;
 use crate::nn::{Mlp, OutAct};
@@ -134,7 +134,8 @@ pub fn load_policy(path: &Path) -> Result<Policy, Error> {
         }
         None => Loaded::read(path)?,
     };
-    let config = file_config(&f, &[POLICY, POLICY_V1, CHECKPOINT, CHECKPOINT_V3, CHECKPOINT_V2, CHECKPOINT_V1])?;
+    let config =
+        file_config(&f, &[POLICY, POLICY_V1, CHECKPOINT, CHECKPOINT_V4, CHECKPOINT_V3, CHECKPOINT_V2, CHECKPOINT_V1])?;
     let sizes = config.agent.actor_sizes(config.env.obs.obs_dim(), N_JOINTS);
     if f.n_layers("actor") != sizes.len() - 1 {
         return Err(f.content_err(format!(

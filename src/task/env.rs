@@ -8,9 +8,13 @@ use super::reward::{self, RewardParams, RewardTerms};
 use super::targets::Target;
 use super::terms::TermErrors;
 use crate::error::Error;
+use crate::limits::Bad;
 use crate::rl::env::{Env, Step};
 use crate::sim::actuator::Valve;
-use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, Sensors};
+use crate::sim::{
+    ActuatorParams, Excavator, ExcavatorParams, Machine, Motion, N_JOINTS, RandomizeParams, Reading, SensorState,
+    Sensors,
+};
 use crate::tensors::{Loaded, State, TensorBag};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -29,7 +33,7 @@ pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_
 type Ahead = (Target, VecDeque<(Vector3<f64>, Vector3<f64>)>);
 
 /// The reference a residual policy corrects (`env.residual`).
-#[derive(Clone, Serialize, Deserialize)]
+#[derive(Clone)]
 struct Residual {
     reference: Reference,
     /// The machine it is designed on now: the assumed one, or a training episode's draw with
@@ -41,8 +45,8 @@ struct Residual {
     action: [f64; N_JOINTS],
 }
 
-/// The whole episode state is serialisable (checkpoints resume mid-episode exactly).
-#[derive(Clone, Serialize, Deserialize)]
+/// The point-chasing environment on one machine.
+#[derive(Clone)]
 pub struct ExcavatorEnv {
     pub params: EnvParams,
     pub reward: RewardParams,
@@ -60,10 +64,8 @@ pub struct ExcavatorEnv {
     /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
     /// target, and the states between (the target's next ones, oldest first); the target
     /// takes them one per step. Empty without the feature.
-    #[serde(default)]
     ahead: Option<Ahead>,
     /// P̂(t + preview_s): the generator's position in training, the path's in evaluation.
-    #[serde(default)]
     preview: Vector3<f64>,
     rng: ChaCha8Rng,
     steps: usize,
@@ -73,16 +75,13 @@ pub struct ExcavatorEnv {
     past: Vec<[f64; N_JOINTS]>,
     /// The term errors of the true pose (the reward's) and of the read one (the observation's).
     errors: TermErrors,
-    #[serde(default)]
     seen_errors: TermErrors,
     terms: RewardTerms,
-    #[serde(default)]
     residual: Option<Residual>,
     comps: [f64; 5],
     /// `terms` split for a per-term critic (`RewardTerms::split`): values and count.
     parts: ([f64; 4], usize),
     /// A cache of the observation's IK, not state: a resumed run rebuilds it.
-    #[serde(skip)]
     ik: IkMemo,
 }
 
@@ -406,9 +405,8 @@ impl Env for ExcavatorEnv {
         if !self.randomize.is_off() {
             let (e, a) = self.randomize.sample(&self.nominal.excavator, &self.nominal.actuator, &mut self.rng);
             self.machine = Excavator::new(e, a, self.params.control_dt_s);
-            if let (Some(r), ResidualModel::Episode) = (&mut self.residual, self.params.residual_model) {
-                let (m, sensor) = (&self.machine, self.assumed.sensor.clone());
-                r.model = Machine { excavator: m.params.clone(), actuator: m.actuator.first_order(), sensor };
+            if let Some(m) = self.episode_model() {
+                self.residual.as_mut().expect("an episode model").model = m;
             }
         }
         // the region is validated reachable for the nominal and the extreme machines; a
@@ -465,35 +463,106 @@ impl Env for ExcavatorEnv {
     }
 }
 
-/// The whole episode state (machine, target, commands, RNG) as JSON metadata `{prefix}`.
+/// What the env holds beyond its config, saved as JSON metadata `{prefix}`: the episode's
+/// machine where it was drawn, the motion of the machine and its sensors, the target (and
+/// the generator ahead of it), the RNG, the commands, and the residual reference's commands
+/// in flight and path points. The term errors, the reward and a_ref are recomputed from them.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnvState {
+    /// The training episode's machine as drawn (`randomize`), none without randomisation.
+    drawn: Option<(ExcavatorParams, ActuatorParams)>,
+    motion: Motion,
+    sensors: SensorState,
+    target: Target,
+    ahead: Option<Ahead>,
+    preview: Vector3<f64>,
+    rng: ChaCha8Rng,
+    steps: usize,
+    action: [f64; N_JOINTS],
+    past: Vec<[f64; N_JOINTS]>,
+    /// The reference's speed commands in flight and the path points it reads next.
+    residual: Option<(Vec<[f64; N_JOINTS]>, Plan)>,
+}
+
+impl ExcavatorEnv {
+    /// The machine the residual's reference is designed on in a drawn training episode with
+    /// `ResidualModel::Episode`: the draw's first-order part, with the assumed sensors.
+    fn episode_model(&self) -> Option<Machine> {
+        let episode = self.residual.is_some() && self.params.residual_model == ResidualModel::Episode;
+        let (m, sensor) = (&self.machine, self.assumed.sensor.clone());
+        (episode && !self.randomize.is_off()).then(|| Machine {
+            excavator: m.params.clone(),
+            actuator: m.actuator.first_order(),
+            sensor,
+        })
+    }
+
+    /// Continue from `s`, saved by an env of the same config; why not, if it cannot.
+    fn restore(&mut self, s: EnvState) -> Result<(), String> {
+        let dt = self.params.control_dt_s;
+        self.machine = match s.drawn {
+            None if self.randomize.is_off() => self.nominal.plant(dt),
+            Some((e, a)) if !self.randomize.is_off() => {
+                e.check()
+                    .and_then(|()| a.check())
+                    .map_err(|Bad(key, why)| format!("the drawn machine's {key} {why}"))?;
+                Excavator::new(e, a, dt)
+            }
+            _ => return Err("a drawn machine where the config's [randomize] draws none, or none where it does".into()),
+        };
+        self.machine.set_motion(&s.motion)?;
+        self.sensors.set_state(&s.sensors, dt)?;
+        if s.past.len() != self.past.len() || s.residual.is_some() != self.residual.is_some() {
+            return Err("past commands or a residual reference the config does not have".into());
+        }
+        if let Some(m) = self.episode_model() {
+            self.residual.as_mut().expect("an episode model").model = m;
+        }
+        // an episode's drawn reference may look further ahead than the configured one
+        let n_ahead = self.ahead_steps();
+        if s.ahead.as_ref().is_some_and(|(_, q)| q.len() > n_ahead + 1) {
+            return Err("more previewed targets than the config looks ahead".into());
+        }
+        let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
+        if !(finite(&s.action) && s.past.iter().all(|p| finite(p)) && finite(s.preview.as_slice())) {
+            return Err("a command or a previewed target that is not finite".into());
+        }
+        if let (Some(r), Some((in_flight, plan))) = (&mut self.residual, s.residual) {
+            r.reference.set_in_flight(&in_flight, &r.model, dt)?;
+            r.plan = plan;
+        }
+        (self.target, self.ahead, self.preview, self.rng) = (s.target, s.ahead, s.preview, s.rng);
+        (self.steps, self.action, self.past) = (s.steps, s.action, s.past);
+        self.ik.clear();
+        self.update_terms();
+        self.update_reference();
+        Ok(())
+    }
+}
+
 impl State for ExcavatorEnv {
     fn save_state(&self, prefix: &str, bag: &mut TensorBag) {
-        bag.put_json(prefix, self);
+        let m = &self.machine;
+        let s = EnvState {
+            drawn: (!self.randomize.is_off()).then(|| (m.params.clone(), m.actuator.clone())),
+            motion: m.motion(),
+            sensors: self.sensors.state(),
+            target: self.target.clone(),
+            ahead: self.ahead.clone(),
+            preview: self.preview,
+            rng: self.rng.clone(),
+            steps: self.steps,
+            action: self.action,
+            past: self.past.clone(),
+            residual: self.residual.as_ref().map(|r| (r.reference.in_flight().to_vec(), r.plan)),
+        };
+        bag.put_json(prefix, &s);
     }
 
     fn load_state(&mut self, prefix: &str, f: &Loaded) -> Result<(), Error> {
-        let saved: Self = f.json(prefix)?;
-        if saved.params != self.params || saved.reward != self.reward || saved.sensors.params != self.sensors.params {
-            return Err(f.content_err("the saved environment differs from the config's [env], [reward] or [sensor]"));
-        }
-        let dt = saved.machine.control_dt_s;
-        let checked = saved.machine.check_restored().and_then(|()| saved.sensors.check_restored(dt)).and_then(|()| {
-            let past_ok = saved.past.len() == self.past.len();
-            // an episode's drawn reference may look further ahead than the configured one
-            let n_ahead = self.ahead_steps().max(saved.ahead_steps());
-            let ahead_ok = saved.ahead.as_ref().is_none_or(|(_, q)| q.len() <= n_ahead + 1);
-            let residual_ok = saved.residual.is_some() == self.params.residual;
-            if past_ok && ahead_ok && residual_ok {
-                Ok(())
-            } else {
-                Err("past commands or previewed targets of another length".to_string())
-            }
-        });
-        if let Err(why) = checked {
-            return Err(f.content_err(format!("the saved machine state is inconsistent: {why}")));
-        }
-        *self = saved;
-        Ok(())
+        let s: EnvState = f.json(prefix)?;
+        self.restore(s).map_err(|why| f.content_err(format!("the saved environment cannot be resumed: {why}")))
     }
 }
 

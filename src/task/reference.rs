@@ -14,7 +14,6 @@
 use crate::sim::kinematics::wrap_angle;
 use crate::sim::{Machine, N_JOINTS, Reading};
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
 /// Position gain K of the reference, 1/s (`eval.ik_gain_per_s`'s default).
 pub const GAIN_PER_S: f64 = 2.5;
@@ -31,7 +30,7 @@ pub fn plan_times(m: &Machine, dt: f64) -> [[f64; 2]; N_JOINTS] {
 }
 
 /// The reference's memory: the speed commands still in the dead-time pipeline.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default)]
 pub struct Reference {
     /// Position gain K, 1/s.
     pub gain_per_s: f64,
@@ -46,6 +45,25 @@ impl Reference {
 
     pub fn reset(&mut self) {
         self.pipeline.clear();
+    }
+
+    /// The speed commands in the pipeline, oldest first (what a checkpoint saves).
+    pub fn in_flight(&self) -> &[[f64; N_JOINTS]] {
+        &self.pipeline
+    }
+
+    /// Continue with `in_flight` in the pipeline of model `m` stepped every `dt` s; why not,
+    /// if it cannot (more than its dead time and delay hold, a value not finite).
+    pub fn set_in_flight(&mut self, in_flight: &[[f64; N_JOINTS]], m: &Machine, dt: f64) -> Result<(), String> {
+        let n_dead = (0..N_JOINTS).map(|j| m.in_flight_steps(j, dt)).max().unwrap_or(0);
+        if in_flight.len() > n_dead {
+            return Err(format!("{} reference commands in flight, more than the model's {n_dead}", in_flight.len()));
+        }
+        if !in_flight.iter().flatten().all(|v| v.is_finite()) {
+            return Err("a reference command that is not finite".into());
+        }
+        self.pipeline = in_flight.to_vec();
+        Ok(())
     }
 
     /// Valve commands u ∈ [-1, 1] for model `m` stepped every `dt` s, read as `r`, towards `plan`.

@@ -437,7 +437,7 @@ fn warm_start_and_held_actor() {
     whole.warm_start(WarmStart::Agent(Box::new(train()))).unwrap();
     assert_eq!(whole.critics[1].online, trained.critics[1].online);
     assert_eq!(whole.critics[1].adam.m, trained.critics[1].adam.m);
-    whole.hold_actor = true;
+    whole.hold_actor_for(4);
     let (actor, target, critic) =
         (whole.actor.online.clone(), whole.critics[0].target.clone(), whole.critics[0].online.clone());
     for _ in 0..4 {

@@ -5,22 +5,37 @@ use super::*;
 
 const DT: f64 = 0.05;
 
-/// A restored state whose line position is past its end, or with a NaN, is refused
-/// before it is stepped (it would index out of bounds or spread the NaN).
+/// A channel state set on a fresh machine of the same parameters (its line taken oldest
+/// first, mid-wrap) steps on bit for bit; a line of another length, a NaN or an angle
+/// outside its range is refused before it is stepped.
 #[test]
-fn restored_states_are_checked() {
-    let (h, ..) = setup();
-    assert_eq!(h.check_restored(), Ok(()));
-    let edit = |key: &str, v: serde_json::Value| {
-        let mut j = serde_json::to_value(&h).unwrap();
-        j[key] = v;
-        serde_json::from_value::<Hydraulics>(j).unwrap()
-    };
-    assert!(edit("head", 10_000.into()).check_restored().unwrap_err().contains("position"));
-    assert!(edit("h", (-1.0).into()).check_restored().is_err());
-    let mut nan = h.clone();
-    nan.v[2] = f64::NAN;
-    assert!(nan.check_restored().unwrap_err().contains("not finite"));
+fn a_saved_state_continues_exactly_and_bad_ones_are_refused() {
+    let (_, act, exc) = setup();
+    let act = ActuatorParams { dead_time_s: PerJoint::Four([0.1, 0.2, 0.15, 0.05]), ..act };
+    let mut h = Hydraulics::new(&exc, &act, DT);
+    h.reset([0.3, 0.1, -1.5, 0.2]);
+    let u = |k: usize| std::array::from_fn(|j| ((k * (j + 2)) as f64 * 0.37).sin());
+    for k in 0..13 {
+        h.step(&u(k), act.substeps);
+    }
+    let mut g = Hydraulics::new(&exc, &act, DT);
+    assert_eq!(g.set_state(h.q, h.v, &h.in_flight()), Ok(()));
+    for k in 13..40 {
+        h.step(&u(k), act.substeps);
+        g.step(&u(k), act.substeps);
+        assert_eq!((h.q.map(f64::to_bits), h.v.map(f64::to_bits)), (g.q.map(f64::to_bits), g.v.map(f64::to_bits)));
+    }
+    let line = h.in_flight();
+    assert!(g.set_state(h.q, h.v, &line[1..]).unwrap_err().contains("slots"));
+    let mut nan = h.v;
+    nan[2] = f64::NAN;
+    assert!(g.set_state(h.q, nan, &line).unwrap_err().contains("not finite"));
+    let mut far = h.q;
+    far[1] = 9.0;
+    assert!(g.set_state(far, h.v, &line).unwrap_err().contains("range"));
+    far = h.q;
+    far[0] = 4.0; // the swing beyond π: never a stepped state
+    assert!(g.set_state(far, h.v, &line).is_err());
 }
 
 fn setup() -> (Hydraulics, ActuatorParams, ExcavatorParams) {

@@ -294,27 +294,49 @@ fn e_tip(e: &ExcavatorEnv) -> Vector3<f64> {
     e.machine().pose().tip
 }
 
-/// Noisy, late sensors are part of the saved episode: a copy restored mid-episode goes on
-/// with the same noise and the same readings in flight.
+/// The saved state (noisy, late sensors, the residual's reference, a drawn machine with its
+/// own dead-time line) restored into a fresh env of the same config mid-episode goes on
+/// bit for bit, across episode ends; a state the config cannot hold is refused by name.
 #[test]
-fn sensors_and_the_residual_resume_mid_episode_exactly() {
+fn the_saved_state_resumes_mid_episode_exactly() {
     let sensors = SensorParams { joint_noise_rad: 0.002, tip_noise_m: 0.01, delay_s: 0.1 };
     let mut p = with_features(&[&TABLE_I[..], &["tip_error", "reference_action"]].concat());
-    p.residual = true;
-    let mut e = ExcavatorEnv::new(Machine { sensor: sensors, ..Default::default() }, p, RewardParams::default());
-    let mut obs = vec![0.0f32; 24];
+    (p.residual, p.residual_model, p.episode_steps) = (true, ResidualModel::Episode, 30);
+    let r = RandomizeParams { dead_time_factor: [1.0, 2.5], speed_factor: [0.8, 1.2], ..Default::default() };
+    let build = |r: RandomizeParams| {
+        let m = Machine { sensor: sensors.clone(), ..Default::default() };
+        ExcavatorEnv::new(m, p.clone(), RewardParams::default()).with_randomize(r)
+    };
+    let mut e = build(r.clone());
+    let mut obs = vec![0.0f32; e.obs_dim()];
     e.reset(3, &mut obs);
     let a = |k: usize| [(k as f32 * 0.2).sin(), 0.4, -0.3, 0.2];
-    for k in 0..40 {
-        e.step(&a(k), &mut obs);
-    }
-    let mut restored: ExcavatorEnv = serde_json::from_str(&serde_json::to_string(&e).unwrap()).unwrap();
-    let mut o2 = obs.clone();
-    for k in 40..80 {
-        let (s1, s2) = (e.step(&a(k), &mut obs), restored.step(&a(k), &mut o2));
-        assert_eq!((obs.clone(), s1.reward), (o2.clone(), s2.reward), "step {k}");
-    }
+    let mut seed = 4;
+    let run = |e: &mut ExcavatorEnv, obs: &mut Vec<f32>, ks: std::ops::Range<usize>, seed: &mut u64| {
+        ks.map(|k| {
+            let s = e.step(&a(k), obs);
+            if s.truncated {
+                *seed += 1;
+                e.reset(*seed, obs);
+            }
+            (obs.clone(), s.reward.to_bits())
+        })
+        .collect::<Vec<_>>()
+    };
+    run(&mut e, &mut obs, 0..40, &mut seed);
+    let saved = {
+        let mut bag = TensorBag::with_meta(Default::default());
+        e.save_state("env", &mut bag);
+        Loaded::from_bytes("ck".into(), bag.to_bytes().unwrap()).unwrap()
+    };
+    let mut restored = build(r.clone());
+    restored.load_state("env", &saved).unwrap();
+    let (mut o2, mut seed2) = (obs.clone(), seed);
+    assert_eq!(run(&mut e, &mut obs, 40..100, &mut seed), run(&mut restored, &mut o2, 40..100, &mut seed2));
     assert_ne!(obs[0] as f64, e.machine().pose().tip.x / 5.0, "the tip read is not the tip");
+    // without [randomize] the drawn machine has no place
+    let err = build(RandomizeParams::default()).load_state("env", &saved).unwrap_err().to_string();
+    assert!(err.contains("ck") && err.contains("drawn machine"), "{err}");
 }
 
 /// `residual_model = "episode"`: each training episode's reference is designed on the drawn
