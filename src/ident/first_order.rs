@@ -1,12 +1,13 @@
 //! The first-order class's steps of `identify`: the log checked and split per joint, the
 //! dead-time profile, and the machine file's shared keys.
 
-use super::fit::{Fit, JointData, Param, StdErrors};
+use super::fit::{Fit, JointData, Param, Shape, StdErrors};
 use super::log::Log;
 use super::{BURN_S, CHI2_95, FIRST_ORDER_SEARCH_ROWS, HOLDOUT, MIN_LOG_S, MIN_TRAVEL_RAD, VALVE_TOL};
-use super::{base_fit, weighted_mean};
+use super::{at_bounds, base_fit, base_valve, physical, weighted_mean};
 use crate::error::Error;
-use crate::sim::{Machine, N_JOINTS, kinematics::JOINT_NAMES};
+use crate::sim::valve::PerJoint;
+use crate::sim::{ActuatorParams, Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
 
 /// The log as the fits read it: each joint's rows and roles (end stops left out), where the
 /// held-out part starts, and the notes so far.
@@ -218,4 +219,107 @@ pub(super) fn keys(
         1.0
     };
     Keys { at_shared, curved, se, k_se, valve_curved, lag_s, deadband, valve_exponent }
+}
+
+/// The file's speeds of each joint at its shared shape, with their standard errors, and the
+/// lag each joint takes (the swing its own, the others the shared one).
+pub(super) struct Speeds {
+    pub fits: Vec<Fit>,
+    pub se: Vec<StdErrors>,
+    pub lags: [f64; N_JOINTS],
+}
+
+/// The speeds at the file's shared shape (`shared` sub-steps of dead time); a value stopped
+/// at a bound of the search (`last_delay`: the grid's last dead time) noted and its standard
+/// errors made unbounded; a joint's speeds that are not physical refused; the swing's
+/// asymmetry noted where its one key hides it.
+pub(super) fn speeds(
+    file: &str,
+    log: &Log,
+    data: &[JointData],
+    keys: &mut Keys,
+    (base, shared, last_delay): (&Machine, usize, bool),
+    errors: &dyn Fn(&Fit, usize, bool) -> StdErrors,
+    notes: &mut Vec<String>,
+) -> Result<Speeds, Error> {
+    let on = |j: usize| log.joints[j];
+    let swing_lag_s = keys.at_shared[0].shape.lag_s;
+    let lags: [f64; N_JOINTS] =
+        std::array::from_fn(|j| if j == 0 { swing_lag_s } else { keys.lag_s.unwrap_or(base.actuator.lag(j)) });
+    let mut fits = Vec::new();
+    for (j, d) in data.iter().enumerate() {
+        fits.push(if on(j) {
+            let shape =
+                Shape { delay: shared, lag_s: lags[j], deadband: keys.deadband, valve_exponent: keys.valve_exponent };
+            d.solve(&shape).ok_or_else(|| no_fit(file, j))?
+        } else {
+            base_fit(base, j, shared)
+        });
+    }
+    let mut se: Vec<StdErrors> = fits.iter().enumerate().map(|(j, f)| errors(f, j, keys.valve_curved)).collect();
+    let h = data[0].h;
+    for j in (0..N_JOINTS).filter(|&j| on(j)) {
+        for (what, k) in &at_bounds(&keys.at_shared[j], &keys.curved[j], last_delay, h) {
+            notes.push(format!("{}: {what}: the log does not tell it (its interval is unbounded)", JOINT_NAMES[j]));
+            if let Some(k) = *k {
+                (keys.se[j][k], keys.k_se[j][k], se[j][k]) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            }
+        }
+        physical(file, j, &fits[j])?;
+    }
+    let (sp, sn) = (fits[0].v_pos, fits[0].v_neg);
+    if on(0)
+        && ((sp - sn) / (sp + sn)).abs() > 0.015 + 3.0 * (se[0][Param::SpeedPos] + se[0][Param::SpeedNeg]) / (sp + sn)
+    {
+        notes.push(format!(
+            "the swing's speeds differ by direction ({sp:.4} / {sn:.4} rad/s; the file's one key holds their mean)"
+        ));
+    }
+    Ok(Speeds { fits, se, lags })
+}
+
+/// The first-order class's machine file: `base` with the log's joints' speeds, one dead time
+/// (the loop delay `loop_delay_s` less the readings' `sensor_delay_s`), the lags, one
+/// deadband and valve exponent; the joints the log does not record keep `base`'s curves.
+/// Returns the machine and its dead time, s.
+pub(super) fn first_order_machine(
+    file: &str,
+    log: &Log,
+    keys: &Keys,
+    speeds: &Speeds,
+    base: &Machine,
+    (loop_delay_s, sensor_delay_s, h): (f64, f64, f64),
+) -> Result<(Machine, f64), Error> {
+    let on = |j: usize| log.joints[j];
+    let mut exc = base.excavator.clone();
+    for j in (0..N_JOINTS).filter(|&j| on(j)) {
+        exc.set_speed_limits(j, (speeds.fits[j].v_pos, speeds.fits[j].v_neg));
+    }
+    if sensor_delay_s > loop_delay_s + 0.5 * h {
+        return Err(Error::Input(format!(
+            "{file}: the fitted delay from command to reading is {loop_delay_s:.3} s, shorter than the sensor delay \
+             given, {sensor_delay_s} s"
+        )));
+    }
+    let dead_time_s = (loop_delay_s - sensor_delay_s).max(0.0);
+    let (b, lags, valve_exponent) = (&base.actuator, speeds.lags, keys.valve_exponent);
+    let of_log = |j: usize, x: f64, of_base: f64| if on(j) { x } else { of_base };
+    let one_lag = lags[1] == lags[2] && lags[2] == lags[3];
+    let mut act = ActuatorParams {
+        dead_time_s: PerJoint::from_four(std::array::from_fn(|j| of_log(j, dead_time_s, b.dead_time(j)))),
+        lag_s: if one_lag { lags[1].into() } else { PerJoint::Four(lags) },
+        // read only beside one lag for the others (else the file would carry an unread key)
+        swing_lag_s: if one_lag { lags[0] } else { b.swing_lag_s },
+        deadband: PerJoint::from_four(std::array::from_fn(|j| of_log(j, keys.deadband, b.valve(j, true).deadband()))),
+        valve_exponent,
+        ..b.first_order()
+    };
+    for j in (0..N_JOINTS).filter(|&j| !on(j)) {
+        // the base's curve where the written exponent would change it
+        if b.valve_table.joint(j).is_some() || b.valve_exponent != valve_exponent {
+            *act.valve_table.joint_mut(j) = Some(base_valve(b, j));
+        }
+    }
+    let sensor = SensorParams { delay_s: sensor_delay_s, ..base.sensor.clone() };
+    Ok((Machine { excavator: exc, actuator: act, sensor }, dead_time_s))
 }

@@ -14,8 +14,8 @@ pub use report::{ChannelReport, ClassReport, Estimate, JointReport, LinksReport,
 
 use crate::error::Error;
 use crate::sim::valve::{self, PerJoint, ValveTables};
-use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
-use first_order::{Keys, Prepared, Profile, keys, no_fit, prepare, profile};
+use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, kinematics::JOINT_NAMES};
+use first_order::{Keys, Prepared, Profile, Speeds, first_order_machine, keys, no_fit, prepare, profile, speeds};
 use fit::{Fit, JointData, Param, Role, StdErrors};
 use log::Log;
 
@@ -54,25 +54,13 @@ fn base_fit(base: &Machine, j: usize, delay: usize) -> Fit {
 /// log does not show is `base`'s: the joints it does not record (each named in a note, `base`
 /// called `base_name` there), the links when it has no tip, the sensor's noise.
 pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base_name: &str) -> Result<Report, Error> {
-    let dt = log.dt_s;
     let rows = log.rows();
     let prepared = prepare(file, log, base, base_name)?;
     let on = |j: usize| log.joints[j];
-    let present = |list: &[usize]| -> Vec<usize> { list.iter().copied().filter(|&j| on(j)).collect() };
-    let js = present(&[0, 1, 2, 3]);
+    let js: Vec<usize> = (0..N_JOINTS).filter(|&j| on(j)).collect();
     let Profile { fits: profiles, best, shared } = profile(file, log, &prepared, base)?;
     let Prepared { data, duration_s, holdout_from, mut notes, .. } = prepared;
     let h = data[0].h;
-    let grid = profiles[js[0]].len();
-    let joint_cost = |d: usize| -> f64 {
-        js.iter().map(|&j| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
-    };
-    let interval = |cost: &dyn Fn(usize) -> f64, min: f64, n: usize| -> [f64; 2] {
-        // the dead times whose residual is within the 95 % likelihood-ratio bound, χ²₁ = 3.84
-        let bound = min * (1.0 + 3.84 / n.max(1) as f64);
-        let inside: Vec<usize> = (0..grid).filter(|&d| cost(d) <= bound).collect();
-        [inside.first().copied().unwrap_or(0) as f64 * h, inside.last().copied().unwrap_or(0) as f64 * h]
-    };
     let linear: Vec<Fit> = (0..N_JOINTS)
         .map(|j| if on(j) { profiles[j][shared].ok_or_else(|| no_fit(file, j)) } else { Ok(base_fit(base, j, shared)) })
         .collect::<Result<_, _>>()?;
@@ -80,113 +68,24 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
     let errors = |f: &Fit, j: usize, free_valve: bool| {
         if on(j) { data[j].standard_errors(f, free_valve) } else { StdErrors::UNBOUNDED }
     };
-    let Keys { at_shared, curved, mut se, k_se, valve_curved, lag_s, deadband, valve_exponent } =
-        keys(log, &data, linear, &errors, &mut notes);
-    let swing_lag_s = at_shared[0].shape.lag_s;
-
-    // the speeds at the file's shared shape
-    let lags: [f64; N_JOINTS] =
-        std::array::from_fn(|j| if j == 0 { swing_lag_s } else { lag_s.unwrap_or(base.actuator.lag(j)) });
-    let mut finals = Vec::new();
-    for (j, d) in data.iter().enumerate() {
-        finals.push(if on(j) {
-            let shape = fit::Shape { delay: shared, lag_s: lags[j], deadband, valve_exponent };
-            d.solve(&shape).ok_or_else(|| no_fit(file, j))?
-        } else {
-            base_fit(base, j, shared)
-        });
-    }
-    let mut f_se: Vec<StdErrors> = finals.iter().enumerate().map(|(j, f)| errors(f, j, valve_curved)).collect();
-    let mut k_se = k_se;
-    for &j in &js {
-        let stuck = at_bounds(&at_shared[j], &curved[j], shared + 1 == grid, h);
-        for (what, k) in &stuck {
-            notes.push(format!("{}: {what}: the log does not tell it (its interval is unbounded)", JOINT_NAMES[j]));
-            if let Some(k) = *k {
-                (se[j][k], k_se[j][k], f_se[j][k]) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
-            }
-        }
-        physical(file, j, &finals[j])?;
-    }
-    let (sp, sn) = (finals[0].v_pos, finals[0].v_neg);
-    if on(0)
-        && ((sp - sn) / (sp + sn)).abs()
-            > 0.015 + 3.0 * (f_se[0][Param::SpeedPos] + f_se[0][Param::SpeedNeg]) / (sp + sn)
-    {
-        notes.push(format!(
-            "the swing's speeds differ by direction ({sp:.4} / {sn:.4} rad/s; the file's one key holds their mean)"
-        ));
-    }
-    let mut exc = base.excavator.clone();
-    for &j in &js {
-        exc.set_speed_limits(j, (finals[j].v_pos, finals[j].v_neg));
-    }
+    let mut keys = keys(log, &data, linear, &errors, &mut notes);
+    let last_delay = shared + 1 == profiles[js[0]].len();
+    let speeds = speeds(file, log, &data, &mut keys, (base, shared, last_delay), &errors, &mut notes)?;
     let loop_delay_s = shared as f64 * h;
-    if sensor_delay_s > loop_delay_s + 0.5 * h {
-        return Err(Error::Input(format!(
-            "{file}: the fitted delay from command to reading is {loop_delay_s:.3} s, shorter than the sensor delay \
-             given, {sensor_delay_s} s"
-        )));
-    }
-    let dead_time_s = (loop_delay_s - sensor_delay_s).max(0.0);
-    let b = &base.actuator;
-    let of_log = |j: usize, x: f64, of_base: f64| if on(j) { x } else { of_base };
-    let mut act = ActuatorParams {
-        dead_time_s: PerJoint::from_four(std::array::from_fn(|j| of_log(j, dead_time_s, b.dead_time(j)))),
-        lag_s: if lags[1] == lags[2] && lags[2] == lags[3] { lags[1].into() } else { PerJoint::Four(lags) },
-        // read only beside one lag for the others (else the file would carry an unread key)
-        swing_lag_s: if lags[1] == lags[2] && lags[2] == lags[3] { swing_lag_s } else { b.swing_lag_s },
-        deadband: PerJoint::from_four(std::array::from_fn(|j| of_log(j, deadband, b.valve(j, true).deadband()))),
-        valve_exponent,
-        ..b.first_order()
+    let (mut first_order, dead_time_s) =
+        first_order_machine(file, log, &keys, &speeds, base, (loop_delay_s, sensor_delay_s, h))?;
+    let joints = joint_reports(&js, &profiles, &best, &data, &keys, &speeds, h);
+    let joint_cost = |d: usize| -> f64 {
+        js.iter().map(|&j| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr / best[j].ssr.max(1e-300))).sum()
     };
-    for j in (0..N_JOINTS).filter(|&j| !on(j)) {
-        // the base's curve where the written exponent would change it
-        if b.valve_table.joint(j).is_some() || b.valve_exponent != valve_exponent {
-            *act.valve_table.joint_mut(j) = Some(base_valve(b, j));
-        }
-    }
-    let sensor = SensorParams { delay_s: sensor_delay_s, ..base.sensor.clone() };
-
-    let joints = js
-        .iter()
-        .map(|&j| {
-            let own = best[j].shape.delay;
-            let cost = |d: usize| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr);
-            let (one, free) = holdout_rmse(&data[j], &finals[j]);
-            JointReport {
-                joint: JOINT_NAMES[j],
-                dead_time_s: own as f64 * h,
-                dead_time_interval_s: interval(&cost, best[j].ssr, best[j].n),
-                lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][Param::Lag] },
-                deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][Param::Deadband] },
-                valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][Param::ValveExponent] },
-                speed_pos_rad_s: Estimate { value: finals[j].v_pos, se: f_se[j][Param::SpeedPos] },
-                speed_neg_rad_s: Estimate { value: finals[j].v_neg, se: f_se[j][Param::SpeedNeg] },
-                one_step_rmse_rad: one,
-                free_run_rmse_rad: free,
-            }
-        })
-        .collect();
     let n_min = js.iter().map(|&j| best[j].n).min().unwrap_or(1);
-    let shared_interval = interval(&joint_cost, joint_cost(shared), n_min);
-
-    let links = if log.has_tip() { Some(fit_links(file, log, holdout_from, &mut exc)?) } else { None };
-    let first_order = Machine { excavator: exc, actuator: act, sensor };
-    let fo_ssr: Vec<(f64, usize, usize)> = js.iter().map(|&j| (finals[j].ssr, finals[j].n, 5)).collect();
-    let channels: Vec<Option<hydraulic::ChannelFit>> = std::thread::scope(|s| {
-        let hs: Vec<_> = data
-            .iter()
-            .enumerate()
-            .map(|(j, d)| s.spawn(move || if on(j) { d.fit_channel(None, None, usize::MAX) } else { Some(absent()) }))
-            .collect();
-        hs.into_iter().map(|h| h.join().expect("a channel fit does not panic")).collect()
-    });
-    let coupled = channels
-        .iter()
-        .cloned()
-        .collect::<Option<Vec<_>>>()
-        .map(|ch| hydraulic::fit_coupling(&data, &js, log, &ch, &first_order.excavator, &base_draws(base)));
+    let loop_delay_interval_s = delay_interval(&joint_cost, joint_cost(shared), n_min, profiles[js[0]].len(), h);
+    let links = match log.has_tip() {
+        true => Some(fit_links(file, log, holdout_from, &mut first_order.excavator)?),
+        false => None,
+    };
+    let fo_ssr: Vec<(f64, usize, usize)> = js.iter().map(|&j| (speeds.fits[j].ssr, speeds.fits[j].n, 5)).collect();
+    let coupled = hydraulic_fit(&data, &js, log, &first_order.excavator, base);
     let fitted = FirstOrder { machine: first_order, ssr: fo_ssr };
     let (class, classes, channels, machine) =
         choose_class(fitted, coupled, (h, sensor_delay_s), (log, holdout_from), base, &mut notes);
@@ -194,10 +93,10 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
         rows,
         segments: log.segments.len(),
         duration_s,
-        control_dt_s: dt,
+        control_dt_s: log.dt_s,
         holdout_rows: rows - holdout_from.min(rows),
         loop_delay_s,
-        loop_delay_interval_s: shared_interval,
+        loop_delay_interval_s,
         sensor_delay_s,
         dead_time_s,
         joints,
@@ -210,6 +109,70 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
         actuator: machine.actuator,
         sensor: machine.sensor,
     })
+}
+
+/// The dead times on the grid (`grid` sub-steps of `h`) whose `cost` is within the 95 %
+/// likelihood-ratio bound of its minimum `min` over `n` rows (χ²₁ = 3.84), s.
+fn delay_interval(cost: &dyn Fn(usize) -> f64, min: f64, n: usize, grid: usize, h: f64) -> [f64; 2] {
+    let bound = min * (1.0 + 3.84 / n.max(1) as f64);
+    let inside: Vec<usize> = (0..grid).filter(|&d| cost(d) <= bound).collect();
+    [inside.first().copied().unwrap_or(0) as f64 * h, inside.last().copied().unwrap_or(0) as f64 * h]
+}
+
+/// Each joint of the log: its own dead time and interval, the shared shape's lag and
+/// deadband, its free valve exponent and the file's speeds, with their standard errors and
+/// the held-out rmse.
+fn joint_reports(
+    js: &[usize],
+    profiles: &[Vec<Option<Fit>>],
+    best: &[Fit],
+    data: &[JointData],
+    keys: &Keys,
+    speeds: &Speeds,
+    h: f64,
+) -> Vec<JointReport> {
+    let (at_shared, curved, se, k_se) = (&keys.at_shared, &keys.curved, &keys.se, &keys.k_se);
+    js.iter()
+        .map(|&j| {
+            let cost = |d: usize| profiles[j][d].map_or(f64::INFINITY, |f| f.ssr);
+            let (fit, f_se) = (&speeds.fits[j], &speeds.se[j]);
+            let (one, free) = holdout_rmse(&data[j], fit);
+            JointReport {
+                joint: JOINT_NAMES[j],
+                dead_time_s: best[j].shape.delay as f64 * h,
+                dead_time_interval_s: delay_interval(&cost, best[j].ssr, best[j].n, profiles[j].len(), h),
+                lag_s: Estimate { value: at_shared[j].shape.lag_s, se: se[j][Param::Lag] },
+                deadband: Estimate { value: at_shared[j].shape.deadband, se: se[j][Param::Deadband] },
+                valve_exponent: Estimate { value: curved[j].shape.valve_exponent, se: k_se[j][Param::ValveExponent] },
+                speed_pos_rad_s: Estimate { value: fit.v_pos, se: f_se[Param::SpeedPos] },
+                speed_neg_rad_s: Estimate { value: fit.v_neg, se: f_se[Param::SpeedNeg] },
+                one_step_rmse_rad: one,
+                free_run_rmse_rad: free,
+            }
+        })
+        .collect()
+}
+
+/// The hydraulic class's channels, one joint per thread, and the pump and load factors
+/// fitted around them; none when a joint's channel does not fit.
+fn hydraulic_fit(
+    data: &[JointData],
+    js: &[usize],
+    log: &Log,
+    excavator: &ExcavatorParams,
+    base: &Machine,
+) -> Option<(hydraulic::Coupling, Vec<hydraulic::ChannelFit>)> {
+    let channels: Vec<Option<hydraulic::ChannelFit>> = std::thread::scope(|s| {
+        let on = |j: usize| log.joints[j];
+        let hs: Vec<_> = data
+            .iter()
+            .enumerate()
+            .map(|(j, d)| s.spawn(move || if on(j) { d.fit_channel(None, None, usize::MAX) } else { Some(absent()) }))
+            .collect();
+        hs.into_iter().map(|h| h.join().expect("a channel fit does not panic")).collect()
+    });
+    let channels = channels.into_iter().collect::<Option<Vec<_>>>()?;
+    Some(hydraulic::fit_coupling(data, js, log, &channels, excavator, &base_draws(base)))
 }
 
 /// The values of `fit` (at the shared dead time) and `curved` (its valve exponent) that stopped
