@@ -45,6 +45,25 @@ struct Residual {
     action: [f64; N_JOINTS],
 }
 
+/// What an episode moves besides the machine and its sensors (saved as it is).
+#[derive(Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Episode {
+    target: Target,
+    /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
+    /// target, and the states between (the target's next ones, oldest first); the target
+    /// takes them one per step. Empty without the feature.
+    ahead: Option<Ahead>,
+    /// P̂(t + preview_s): the generator's position in training, the path's in evaluation.
+    preview: Vector3<f64>,
+    rng: ChaCha8Rng,
+    steps: usize,
+    /// The current action U, actor units.
+    action: [f64; N_JOINTS],
+    /// The actions before U, newest first (`obs.past_commands` of them).
+    past: Vec<[f64; N_JOINTS]>,
+}
+
 /// The point-chasing environment on one machine.
 #[derive(Clone)]
 pub struct ExcavatorEnv {
@@ -60,19 +79,8 @@ pub struct ExcavatorEnv {
     /// never a randomised episode's variant): the geometry of the IK view, the valve curve the
     /// action map inverts, and all of it for the residual's reference.
     assumed: Machine,
-    target: Target,
-    /// With the `target_preview` feature: the generator, run `obs.preview_s` ahead of the
-    /// target, and the states between (the target's next ones, oldest first); the target
-    /// takes them one per step. Empty without the feature.
-    ahead: Option<Ahead>,
-    /// P̂(t + preview_s): the generator's position in training, the path's in evaluation.
-    preview: Vector3<f64>,
-    rng: ChaCha8Rng,
-    steps: usize,
-    /// The current action U, actor units.
-    action: [f64; N_JOINTS],
-    /// The actions before U, newest first (`obs.past_commands` of them).
-    past: Vec<[f64; N_JOINTS]>,
+    /// The target, the commands and the episode's RNG.
+    ep: Episode,
     /// The term errors of the true pose (the reward's) and of the read one (the observation's).
     errors: TermErrors,
     seen_errors: TermErrors,
@@ -104,13 +112,15 @@ impl ExcavatorEnv {
             assumed: plant.clone(),
             nominal: plant,
             randomize: RandomizeParams::default(),
-            ahead: None,
-            preview: target.pos,
-            target,
-            action: [0.0; N_JOINTS],
-            past: vec![[0.0; N_JOINTS]; n_past],
-            rng: ChaCha8Rng::seed_from_u64(0),
-            steps: 0,
+            ep: Episode {
+                ahead: None,
+                preview: target.pos,
+                target,
+                action: [0.0; N_JOINTS],
+                past: vec![[0.0; N_JOINTS]; n_past],
+                rng: ChaCha8Rng::seed_from_u64(0),
+                steps: 0,
+            },
             errors: TermErrors::default(),
             seen_errors: TermErrors::default(),
             parts: RewardTerms::default().split(&reward),
@@ -160,7 +170,7 @@ impl ExcavatorEnv {
     }
 
     pub fn target(&self) -> &Vector3<f64> {
-        &self.target.pos
+        &self.ep.target.pos
     }
 
     pub fn terms(&self) -> &RewardTerms {
@@ -176,9 +186,9 @@ impl ExcavatorEnv {
         self.machine.reset(q);
         self.sensors.reset(&self.machine, 0);
         self.clear_past();
-        self.target = Target::at(target);
-        self.preview = target;
-        self.steps = 0;
+        self.ep.target = Target::at(target);
+        self.ep.preview = target;
+        self.ep.steps = 0;
         self.update_terms();
         if let Some(r) = &mut self.residual {
             r.reference.reset();
@@ -213,7 +223,7 @@ impl ExcavatorEnv {
     /// The path ahead of the target for the next `step_driven` (evaluation): `path(s)` is
     /// P̂ at s seconds after the target's time.
     pub fn set_ahead(&mut self, path: &dyn Fn(f64) -> Vector3<f64>) {
-        self.preview = path(self.preview_steps() as f64 * self.params.control_dt_s);
+        self.ep.preview = path(self.preview_steps() as f64 * self.params.control_dt_s);
         if let Some(r) = &mut self.residual {
             r.plan = reference::plan_times(&r.model, self.params.control_dt_s).map(|t| t.map(path));
         }
@@ -222,17 +232,18 @@ impl ExcavatorEnv {
     /// Run the target generator `ahead_steps` ahead of a fresh target (training episodes);
     /// the buffer of states between is reused from episode to episode.
     fn start_preview(&mut self) {
-        self.preview = self.target.pos;
+        self.ep.preview = self.ep.target.pos;
         let n = self.ahead_steps();
         if n == 0 {
             return;
         }
-        let (generator, queue) = self.ahead.get_or_insert_with(|| (self.target.clone(), VecDeque::with_capacity(n)));
-        *generator = self.target.clone();
+        let (generator, queue) =
+            self.ep.ahead.get_or_insert_with(|| (self.ep.target.clone(), VecDeque::with_capacity(n)));
+        *generator = self.ep.target.clone();
         queue.clear();
         let p = &self.params;
         for _ in 0..n {
-            generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+            generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.ep.rng);
             queue.push_back((generator.pos, generator.vel));
         }
         self.read_ahead();
@@ -240,15 +251,15 @@ impl ExcavatorEnv {
 
     /// The preview and the reference's plan from the states ahead (training).
     fn read_ahead(&mut self) {
-        let Some((_, queue)) = &self.ahead else { return };
+        let Some((_, queue)) = &self.ep.ahead else { return };
         let k = self.preview_steps();
         if k > 0 {
-            self.preview = queue[k - 1].0;
+            self.ep.preview = queue[k - 1].0;
         }
         if let Some(r) = &mut self.residual {
             let dt = self.params.control_dt_s;
             // P̂ at i steps ahead: the target (i = 0), then the queue; linear between steps
-            let at = |i: usize| if i == 0 { self.target.pos } else { queue[(i - 1).min(queue.len() - 1)].0 };
+            let at = |i: usize| if i == 0 { self.ep.target.pos } else { queue[(i - 1).min(queue.len() - 1)].0 };
             r.plan = reference::plan_times(&r.model, dt).map(|t| {
                 t.map(|s| {
                     let k = s / dt;
@@ -268,28 +279,28 @@ impl ExcavatorEnv {
         obs: &mut [f32],
     ) -> Step {
         self.apply(action);
-        self.target.pos = target;
-        self.target.vel = target_vel;
+        self.ep.target.pos = target;
+        self.ep.target.vel = target_vel;
         self.finish(obs)
     }
 
     fn apply(&mut self, action: &[f32]) {
-        if !self.past.is_empty() {
-            self.past.rotate_right(1);
-            self.past[0] = self.action;
+        if !self.ep.past.is_empty() {
+            self.ep.past.rotate_right(1);
+            self.ep.past[0] = self.ep.action;
         }
-        self.action = match &self.residual {
+        self.ep.action = match &self.residual {
             Some(r) => std::array::from_fn(|j| {
                 params::residual_action(r.action[j], self.params.residual_scale, action[j] as f64)
             }),
             None => std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0)),
         };
-        let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.action[j]));
+        let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.ep.action[j]));
         if let Some(r) = &mut self.residual {
             r.reference.push(&r.model, self.params.control_dt_s, &u, &self.sensors.read().q);
         }
         self.machine.step(&u);
-        self.steps += 1;
+        self.ep.steps += 1;
     }
 
     /// a_ref of the next step, from the reading and the plan (`env.residual`).
@@ -303,7 +314,7 @@ impl ExcavatorEnv {
 
     /// The action U of the last step, actor units (with `env.residual`: a_ref + ρ·π).
     pub fn action(&self) -> &[f64; N_JOINTS] {
-        &self.action
+        &self.ep.action
     }
 
     /// The reference's action for the next step, actor units (zeros without `env.residual`).
@@ -323,12 +334,12 @@ impl ExcavatorEnv {
             // no early end on leaving the region: the shaped reward is negative far from the
             // target, so an early end would reward failing; a non-finite state always ends
             terminated: !finite,
-            truncated: self.steps >= self.params.episode_steps,
+            truncated: self.ep.steps >= self.params.episode_steps,
         }
     }
 
     fn update_terms(&mut self) {
-        let (m, target) = (&self.machine, &self.target.pos);
+        let (m, target) = (&self.machine, &self.ep.target.pos);
         self.errors = TermErrors::new(m.q()[0], m.pose(), target, m.params.bucket_m);
         let (d_tip, reach_m) = ((target - m.pose().tip).norm(), target.x.hypot(target.y));
         self.terms = reward::evaluate(&self.reward, &self.errors, d_tip, reach_m, &m.u);
@@ -345,8 +356,8 @@ impl ExcavatorEnv {
 
     /// Clear the command history (a fresh start at rest).
     fn clear_past(&mut self) {
-        self.action = [0.0; N_JOINTS];
-        self.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
+        self.ep.action = [0.0; N_JOINTS];
+        self.ep.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
 
     /// The valve curve the action map inverts for joint `j` in the direction of `positive`
@@ -377,13 +388,13 @@ impl ExcavatorEnv {
         let view = View {
             reading: self.sensors.read(),
             control_dt_s: self.params.control_dt_s,
-            target: &self.target.pos,
-            target_vel: &self.target.vel,
-            preview: &self.preview,
+            target: &self.ep.target.pos,
+            target_vel: &self.ep.target.vel,
+            preview: &self.ep.preview,
             errors: &self.seen_errors,
-            action: &self.action,
+            action: &self.ep.action,
             reference: &self.reference_action(),
-            past: &self.past,
+            past: &self.ep.past,
             model: &self.assumed.excavator,
             ik: &self.ik,
         };
@@ -401,9 +412,9 @@ impl Env for ExcavatorEnv {
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.ep.rng = ChaCha8Rng::seed_from_u64(seed);
         if !self.randomize.is_off() {
-            let (e, a) = self.randomize.sample(&self.nominal.excavator, &self.nominal.actuator, &mut self.rng);
+            let (e, a) = self.randomize.sample(&self.nominal.excavator, &self.nominal.actuator, &mut self.ep.rng);
             self.machine = Excavator::new(e, a, self.params.control_dt_s);
             if let Some(m) = self.episode_model() {
                 self.residual.as_mut().expect("an episode model").model = m;
@@ -413,13 +424,13 @@ impl Env for ExcavatorEnv {
         // variant that still misses a point gets another start point
         let region = &self.params.region;
         let (start, q) = loop {
-            let p = region.sample(&mut self.rng);
+            let p = region.sample(&mut self.ep.rng);
             if let Ok(q) = self.machine.params.inverse_vertical(&p) {
                 break (p, q);
             }
         };
-        let other = region.sample(&mut self.rng);
-        self.target = Target::at(if self.params.targets.start_on_tip { start } else { other });
+        let other = region.sample(&mut self.ep.rng);
+        self.ep.target = Target::at(if self.params.targets.start_on_tip { start } else { other });
         self.start_preview();
         self.machine.reset(q);
         // its own stream, so the targets' draws are the same with and without sensor noise
@@ -428,7 +439,7 @@ impl Env for ExcavatorEnv {
         if let Some(r) = &mut self.residual {
             r.reference.reset();
         }
-        self.steps = 0;
+        self.ep.steps = 0;
         self.update_terms();
         self.update_reference();
         self.observe(obs);
@@ -437,12 +448,12 @@ impl Env for ExcavatorEnv {
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         self.apply(action);
         let p = &self.params;
-        match &mut self.ahead {
-            None => self.target.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng),
+        match &mut self.ep.ahead {
+            None => self.ep.target.advance(&p.targets, &p.region, p.control_dt_s, &mut self.ep.rng),
             // the target takes the oldest state ahead; the generator draws one more
             Some((generator, queue)) => {
-                (self.target.pos, self.target.vel) = queue.pop_front().expect("preview_steps >= 1 states ahead");
-                generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.rng);
+                (self.ep.target.pos, self.ep.target.vel) = queue.pop_front().expect("preview_steps >= 1 states ahead");
+                generator.advance(&p.targets, &p.region, p.control_dt_s, &mut self.ep.rng);
                 queue.push_back((generator.pos, generator.vel));
                 self.read_ahead();
             }
@@ -464,9 +475,8 @@ impl Env for ExcavatorEnv {
 }
 
 /// What the env holds beyond its config, saved as JSON metadata `{prefix}`: the episode's
-/// machine where it was drawn, the motion of the machine and its sensors, the target (and
-/// the generator ahead of it), the RNG, the commands, and the residual reference's commands
-/// in flight and path points. The term errors, the reward and a_ref are recomputed from them.
+/// machine where it was drawn, the motion of the machine and its sensors, the `Episode`,
+/// and the residual reference's commands in flight and path points. The term errors, the reward and a_ref are recomputed from them.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct EnvState {
@@ -474,13 +484,7 @@ struct EnvState {
     drawn: Option<(ExcavatorParams, ActuatorParams)>,
     motion: Motion,
     sensors: SensorState,
-    target: Target,
-    ahead: Option<Ahead>,
-    preview: Vector3<f64>,
-    rng: ChaCha8Rng,
-    steps: usize,
-    action: [f64; N_JOINTS],
-    past: Vec<[f64; N_JOINTS]>,
+    episode: Episode,
     /// The reference's speed commands in flight and the path points it reads next.
     residual: Option<(Vec<[f64; N_JOINTS]>, Plan)>,
 }
@@ -513,7 +517,8 @@ impl ExcavatorEnv {
         };
         self.machine.set_motion(&s.motion)?;
         self.sensors.set_state(&s.sensors, dt)?;
-        if s.past.len() != self.past.len() || s.residual.is_some() != self.residual.is_some() {
+        let ep = s.episode;
+        if ep.past.len() != self.ep.past.len() || s.residual.is_some() != self.residual.is_some() {
             return Err("past commands or a residual reference the config does not have".into());
         }
         if let Some(m) = self.episode_model() {
@@ -521,19 +526,18 @@ impl ExcavatorEnv {
         }
         // an episode's drawn reference may look further ahead than the configured one
         let n_ahead = self.ahead_steps();
-        if s.ahead.as_ref().is_some_and(|(_, q)| q.len() > n_ahead + 1) {
+        if ep.ahead.as_ref().is_some_and(|(_, q)| q.len() > n_ahead + 1) {
             return Err("more previewed targets than the config looks ahead".into());
         }
         let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
-        if !(finite(&s.action) && s.past.iter().all(|p| finite(p)) && finite(s.preview.as_slice())) {
+        if !(finite(&ep.action) && ep.past.iter().all(|p| finite(p)) && finite(ep.preview.as_slice())) {
             return Err("a command or a previewed target that is not finite".into());
         }
         if let (Some(r), Some((in_flight, plan))) = (&mut self.residual, s.residual) {
             r.reference.set_in_flight(&in_flight, &r.model, dt)?;
             r.plan = plan;
         }
-        (self.target, self.ahead, self.preview, self.rng) = (s.target, s.ahead, s.preview, s.rng);
-        (self.steps, self.action, self.past) = (s.steps, s.action, s.past);
+        self.ep = ep;
         self.ik.clear();
         self.update_terms();
         self.update_reference();
@@ -548,13 +552,7 @@ impl State for ExcavatorEnv {
             drawn: (!self.randomize.is_off()).then(|| (m.params.clone(), m.actuator.clone())),
             motion: m.motion(),
             sensors: self.sensors.state(),
-            target: self.target.clone(),
-            ahead: self.ahead.clone(),
-            preview: self.preview,
-            rng: self.rng.clone(),
-            steps: self.steps,
-            action: self.action,
-            past: self.past.clone(),
+            episode: self.ep.clone(),
             residual: self.residual.as_ref().map(|r| (r.reference.in_flight().to_vec(), r.plan)),
         };
         bag.put_json(prefix, &s);

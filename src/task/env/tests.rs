@@ -198,17 +198,17 @@ fn the_preview_is_where_the_target_goes() {
     assert_eq!(n, 9, "0.45 s at 0.05 s");
     let mut obs = vec![0.0f32; e.obs_dim()];
     e.reset(3, &mut obs);
-    let mut seen = vec![e.preview];
+    let mut seen = vec![e.ep.preview];
     let mut moved = 0.0f64;
     for k in 0..300 {
         e.step(&[0.0; 4], &mut obs);
         let shown = Vector3::new(obs[6] as f64, obs[7] as f64, obs[8] as f64) * super::super::obs::ERR_SCALE_M;
-        assert!((shown - (e.preview - e.target.pos)).norm() < 1e-6);
-        seen.push(e.preview);
+        assert!((shown - (e.ep.preview - e.ep.target.pos)).norm() < 1e-6);
+        seen.push(e.ep.preview);
         if k + 1 >= n {
-            assert_eq!(e.target.pos, seen[k + 1 - n], "step {k}");
+            assert_eq!(e.ep.target.pos, seen[k + 1 - n], "step {k}");
         }
-        moved = moved.max((e.preview - e.target.pos).norm());
+        moved = moved.max((e.ep.preview - e.ep.target.pos).norm());
     }
     assert!(moved > 0.01, "the target moved ahead of itself: {moved}");
 }
@@ -227,7 +227,7 @@ fn the_residual_reference_reads_the_targets_ahead_and_adds_to_the_action() {
     assert_eq!((e.preview_steps(), ahead), (9, 11));
     let mut obs = vec![0.0f32; e.obs_dim()];
     e.reset(3, &mut obs);
-    let (mut plans, mut targets, mut previews) = (vec![], vec![], vec![e.preview]);
+    let (mut plans, mut targets, mut previews) = (vec![], vec![], vec![e.ep.preview]);
     for k in 0..200 {
         plans.push(e.residual.as_ref().unwrap().plan);
         let a_ref = e.reference_action();
@@ -235,13 +235,13 @@ fn the_residual_reference_reads_the_targets_ahead_and_adds_to_the_action() {
         e.step(&a, &mut obs);
         for j in 0..N_JOINTS {
             let want = (a_ref[j] + 0.5 * a[j] as f64).clamp(-1.0, 1.0);
-            assert!((e.action[j] - want).abs() < 1e-12, "step {k}, joint {j}");
+            assert!((e.action()[j] - want).abs() < 1e-12, "step {k}, joint {j}");
         }
-        targets.push(e.target.pos);
-        previews.push(e.preview);
+        targets.push(e.ep.target.pos);
+        previews.push(e.ep.preview);
         assert_eq!(&obs[9..13], &e.reference_action().map(|x| x as f32)[..]);
         if k >= 9 {
-            assert_eq!(e.target.pos, previews[k - 8], "the preview is still 9 steps ahead");
+            assert_eq!(e.ep.target.pos, previews[k - 8], "the preview is still 9 steps ahead");
         }
     }
     // targets[i] is the target i + 1 steps after plans[0] was made; plan times 0.45, 0.5 s for
