@@ -233,13 +233,24 @@ pub enum Cmd {
     ///
     /// One observation per line, a JSON array of obs_dim numbers laid out as the model's
     /// obs_layout metadata; one action per line, a JSON array of 4 numbers in [-1, 1] (swing,
-    /// boom, arm, bucket), flushed after each line.
-    #[command(after_help = "Example:
-  python my_robot.py | excavator-rl act --model runs/q3/final.safetensors | python my_valves.py")]
+    /// boom, arm, bucket), flushed after each line. With --traj the machine's readings instead,
+    /// and the valve commands out (the observation built from the readings, the commands and
+    /// the path; a model whose observation holds joint_speeds or reference_action is refused).
+    #[command(after_help = "Examples:
+  python my_robot.py | excavator-rl act --model runs/q3/final.safetensors | python my_valves.py
+  my_logger | excavator-rl act --model td3_independent --traj slope_lv1 --machine machine.toml | my_valves")]
     Act {
         /// Policy file, or a shipped model by name (default td3_independent)
         #[arg(long, default_value = "td3_independent")]
         model: PathBuf,
+        /// Read the machine instead, one reading per control period ([t_s, 4 joint angles in rad,
+        /// optionally the tip in m]), and answer the valve commands along this path (a file or a
+        /// shipped name), in eval's timing: settling on its first point, then the path; ends with it
+        #[arg(long)]
+        traj: Option<String>,
+        /// With --traj: the machine the policy assumes (identify's file; default the model's)
+        #[arg(long, requires = "traj")]
+        machine: Option<PathBuf>,
     },
     /// Replay actions in one training episode of a config's environment, as CSV.
     ///
@@ -411,7 +422,7 @@ impl Cli {
                 threads.into(),
                 config.as_deref().map(|c| (c, loop_steps)),
             ),
-            Cmd::Act { model } => cmd::act::act(&model),
+            Cmd::Act { model, traj, machine } => cmd::act::act(&model, traj.as_deref(), machine.as_deref()),
             Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
             Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
             Cmd::Identify { log, out, sensor_delay_s, base, format } => {

@@ -7,6 +7,7 @@
 //! the binary (`main.rs`, `cli.rs`, `cmd/`).
 
 pub mod config;
+pub mod deploy;
 pub mod error;
 pub mod eval;
 pub mod evaluate;

@@ -332,6 +332,83 @@ fn logged_observations_replay_through_act() {
     }
 }
 
+/// `act --traj` closes the loop from readings alone: fed the joint angles `eval` logged (the
+/// rest pose first, then each step's), it answers the valve commands eval sent, bit for bit,
+/// for the whole path and no more; with the tip read too, also on a machine file; a model
+/// that observes the lag state is refused.
+#[test]
+fn act_from_readings_closes_the_loop_as_eval_does() {
+    use std::io::Write;
+    let d = tmp("actread");
+    // on a machine with a dead time, the first step's angles are the rest pose's
+    let m = "machines/nominal";
+    for (model, tip) in [("td3_independent_17", false), ("td3_independent_17", true)] {
+        let eval = ["eval", "--model", model, "--traj", "slope_lv1", "--config", m, "--controller-machine", m];
+        let dir = format!("ev_tip_{tip}");
+        let o = run_in(&d, &[&eval[..], &["--out", &dir]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = std::fs::read_to_string(d.join(format!("{dir}/slope_lv1.csv"))).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let rows: Vec<Vec<f64>> =
+            lines.map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
+        let reading = |r: &[f64], t: f64| {
+            let mut v = vec![t];
+            v.extend(["q_swing_rad", "q_boom_rad", "q_arm_rad", "q_bucket_rad"].map(|c| r[col(c)]));
+            if tip {
+                v.extend(["tip_x_m", "tip_y_m", "tip_z_m"].map(|c| r[col(c)]));
+            }
+            serde_json::to_string(&v).unwrap()
+        };
+        // the rest before the first command: the first row's angles (the dead time holds them)
+        let dt = rows[1][col("t_s")] - rows[0][col("t_s")];
+        let mut input = vec![reading(&rows[0], rows[0][col("t_s")] - dt)];
+        input.extend(rows.iter().map(|r| reading(r, r[col("t_s")])));
+        input.push(input.last().unwrap().clone()); // one more than the path takes
+        let mut child = bin()
+            .args(["act", "--model", model, "--traj", "slope_lv1", "--machine", m])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        let _ = writeln!(stdin, "{}", input.join("\n"));
+        drop(stdin);
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let u: Vec<[f64; 4]> =
+            String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(u.len(), rows.len(), "{model}: one command per step of the path");
+        for (k, (r, u)) in rows.iter().zip(&u).enumerate() {
+            let sent = ["u_swing", "u_boom", "u_arm", "u_bucket"].map(|c| r[col(c)]);
+            assert_eq!(sent.map(f64::to_bits), u.map(f64::to_bits), "{model}, step {k}");
+        }
+    }
+    let o = bin()
+        .args(["act", "--model", "td3_independent_adaptive", "--traj", "slope_lv1"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("`joint_speeds`"), "{}", stderr(&o));
+    // a reading four periods after the first: a missed period is an error naming its line
+    let mut child = bin()
+        .args(["act", "--model", "td3_independent_17", "--traj", "slope_lv1"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let _ = writeln!(stdin, "[0, 0, 0.3, -1.7, 0.1]\n[0.2, 0, 0.3, -1.7, 0.1]");
+    drop(stdin);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("stdin line 2") && stderr(&o).contains("4.00 control periods"), "{}", stderr(&o));
+}
+
 /// The README runs one binary one way (installed: `excavator-rl`, never
 /// `./target/release/...`), and states the recommended training's time as `train --help`
 /// does.

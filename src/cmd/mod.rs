@@ -50,9 +50,29 @@ pub enum Format {
 /// The longest stdin line of `act` and `rollout`, bytes.
 const MAX_LINE: u64 = 1 << 20;
 
-/// Feed `f` each non-blank stdin line as `width` finite numbers (a JSON array), with its
-/// line number, until the input ends. `what` names a line's content in errors.
-pub fn json_rows(width: usize, what: &str, mut f: impl FnMut(usize, &[f32]) -> Result<(), Error>) -> Result<(), Error> {
+/// A number of a stdin row: f32 (observations, actions) or f64 (readings).
+pub trait Number: serde::de::DeserializeOwned + Copy {
+    fn finite(self) -> bool;
+}
+impl Number for f32 {
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+impl Number for f64 {
+    fn finite(self) -> bool {
+        self.is_finite()
+    }
+}
+
+/// Feed `f` each non-blank stdin line as finite numbers (a JSON array) of one of `widths`,
+/// with its line number, until the input ends or `f` says stop (`Ok(false)`). `what` names a
+/// line's content in errors.
+pub fn json_rows<T: Number>(
+    widths: &[usize],
+    what: &str,
+    mut f: impl FnMut(usize, &[T]) -> Result<bool, Error>,
+) -> Result<(), Error> {
     use std::io::{BufRead, Read};
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
@@ -71,19 +91,22 @@ pub fn json_rows(width: usize, what: &str, mut f: impl FnMut(usize, &[f32]) -> R
         if text.trim().is_empty() {
             continue;
         }
-        let row: Vec<f32> = serde_json::from_str(text.trim()).map_err(|e| {
+        let width = widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join(" or ");
+        let row: Vec<T> = serde_json::from_str(text.trim()).map_err(|e| {
             Error::Input(format!(
                 "stdin line {n}: expected a JSON array of {width} numbers ({e}): {}",
                 excavator_rl::limits::quote(&text)
             ))
         })?;
-        if row.len() != width || !row.iter().all(|x| x.is_finite()) {
+        if !widths.contains(&row.len()) || !row.iter().all(|x| x.finite()) {
             return Err(Error::Input(format!(
                 "stdin line {n}: expected {width} finite numbers ({what}), got {}",
                 row.len()
             )));
         }
-        f(n, &row)?;
+        if !f(n, &row)? {
+            return Ok(());
+        }
     }
     Ok(())
 }

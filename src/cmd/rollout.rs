@@ -34,7 +34,7 @@ pub fn rollout(config: &Path, sets: &[String], seed: u64) -> Result<(), Error> {
     write(row(0, 0.0, false, false, &obs))?;
     let mut step = 0;
     let mut ended = false;
-    super::json_rows(env.act_dim(), "swing, boom, arm, bucket actions", |n, action| {
+    super::json_rows(&[env.act_dim()], "swing, boom, arm, bucket actions", |n, action: &[f32]| {
         if ended {
             return Err(Error::Input(format!(
                 "stdin line {n}: the episode ended at step {step}; give at most {step} actions"
@@ -44,6 +44,6 @@ pub fn rollout(config: &Path, sets: &[String], seed: u64) -> Result<(), Error> {
         step += 1;
         write(row(step, s.reward, s.terminated, s.truncated, &obs))?;
         ended = s.terminated || s.truncated;
-        Ok(())
+        Ok(true)
     })
 }

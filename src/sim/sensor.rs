@@ -147,6 +147,12 @@ impl Sensors {
         Ok(())
     }
 
+    /// `r` as the one reading in flight: what is read now (a machine read from outside).
+    pub fn hold(&mut self, r: Reading) {
+        self.line.clear();
+        self.line.push_back(r);
+    }
+
     /// No reading yet (never reset).
     pub fn is_empty(&self) -> bool {
         self.line.is_empty()

@@ -62,6 +62,8 @@ struct Episode {
     action: [f64; N_JOINTS],
     /// The actions before U, newest first (`obs.past_commands` of them).
     past: Vec<[f64; N_JOINTS]>,
+    /// The joint angles read one control period ago (`joint_speeds_read`).
+    read_before: [f64; N_JOINTS],
 }
 
 /// The point-chasing environment on one machine.
@@ -91,6 +93,8 @@ pub struct ExcavatorEnv {
     parts: ([f64; 4], usize),
     /// A cache of the observation's IK, not state: a resumed run rebuilds it.
     ik: IkMemo,
+    /// Read from outside (`reset_read`): the readings' pose is the observation's.
+    outside: bool,
 }
 
 impl ExcavatorEnv {
@@ -120,11 +124,13 @@ impl ExcavatorEnv {
                 past: vec![[0.0; N_JOINTS]; n_past],
                 rng: ChaCha8Rng::seed_from_u64(0),
                 steps: 0,
+                read_before: [0.0; N_JOINTS],
             },
             errors: TermErrors::default(),
             seen_errors: TermErrors::default(),
             parts: RewardTerms::default().split(&reward),
             ik: IkMemo::default(),
+            outside: false,
             terms: RewardTerms::default(),
             residual,
             comps: [0.0; 5],
@@ -284,23 +290,74 @@ impl ExcavatorEnv {
         self.finish(obs)
     }
 
-    fn apply(&mut self, action: &[f32]) {
-        if !self.ep.past.is_empty() {
-            self.ep.past.rotate_right(1);
-            self.ep.past[0] = self.ep.action;
-        }
-        self.ep.action = match &self.residual {
+    /// The action U (actor units: with `env.residual` a_ref + ρ·π) and the valve commands u
+    /// the policy's `action` makes at this step.
+    pub fn commands_for(&self, action: &[f32]) -> ([f64; N_JOINTS], [f64; N_JOINTS]) {
+        let a: [f64; N_JOINTS] = match &self.residual {
             Some(r) => std::array::from_fn(|j| {
                 params::residual_action(r.action[j], self.params.residual_scale, action[j] as f64)
             }),
             None => std::array::from_fn(|j| (action[j] as f64).clamp(-1.0, 1.0)),
         };
-        let u: [f64; N_JOINTS] = std::array::from_fn(|j| self.command_for_action(j, self.ep.action[j]));
+        (a, std::array::from_fn(|j| self.command_for_action(j, a[j])))
+    }
+
+    /// Send `action`: the command history and the reference's pipeline take it; returns u.
+    fn send(&mut self, action: &[f32]) -> [f64; N_JOINTS] {
+        if !self.ep.past.is_empty() {
+            self.ep.past.rotate_right(1);
+            self.ep.past[0] = self.ep.action;
+        }
+        let u;
+        (self.ep.action, u) = self.commands_for(action);
         if let Some(r) = &mut self.residual {
             r.reference.push(&r.model, self.params.control_dt_s, &u, &self.sensors.read().q);
         }
-        self.machine.step(&u);
         self.ep.steps += 1;
+        u
+    }
+
+    fn apply(&mut self, action: &[f32]) {
+        let u = self.send(action);
+        self.machine.step(&u);
+    }
+
+    /// The first reading of a machine read from outside (`step_read`): at rest at `q` (its
+    /// tip where read, else the assumed geometry's), the target at `target`.
+    pub fn reset_read(&mut self, q: [f64; N_JOINTS], tip: Option<Vector3<f64>>, target: Vector3<f64>, obs: &mut [f32]) {
+        self.outside = true;
+        self.reset_to(q, target, obs);
+        self.take_reading(tip);
+        self.observe_step(obs);
+    }
+
+    /// `step_driven` on a machine read from outside (`act --traj`): `action` was sent, then
+    /// the machine read at `q` (and `tip`, where read). The observation comes from the
+    /// readings as they are (no noise or delay added), the commands sent and the path; the
+    /// env's own machine only stands at the reading, for the pose where the tip is not read.
+    pub fn step_read(
+        &mut self,
+        action: &[f32],
+        (q, tip): ([f64; N_JOINTS], Option<Vector3<f64>>),
+        (target, target_vel): (Vector3<f64>, Vector3<f64>),
+        obs: &mut [f32],
+    ) -> Step {
+        let u = self.send(action);
+        self.machine.place(q);
+        self.machine.u = u;
+        (self.ep.target.pos, self.ep.target.vel) = (target, target_vel);
+        self.ep.read_before = self.sensors.read().q;
+        self.take_reading(tip);
+        self.observe_step(obs)
+    }
+
+    /// The machine as read now: its state, the read tip in place of its own where given.
+    fn take_reading(&mut self, tip: Option<Vector3<f64>>) {
+        let mut r = Reading::of(&self.machine);
+        if let Some(t) = tip {
+            r.pose.tip = t;
+        }
+        self.sensors.hold(r);
     }
 
     /// a_ref of the next step, from the reading and the plan (`env.residual`).
@@ -323,7 +380,13 @@ impl ExcavatorEnv {
     }
 
     fn finish(&mut self, obs: &mut [f32]) -> Step {
+        self.ep.read_before = self.sensors.read().q;
         self.sensors.record(&self.machine);
+        self.observe_step(obs)
+    }
+
+    /// The step's terms, a_ref and observation from the reading now.
+    fn observe_step(&mut self, obs: &mut [f32]) -> Step {
         self.update_terms();
         self.update_reference();
         self.observe(obs);
@@ -346,7 +409,7 @@ impl ExcavatorEnv {
         let t = &self.terms;
         self.comps = [t.r_swg, t.r_bmarm, t.r_bkt, t.r_act, t.d_tip];
         self.parts = t.split(&self.reward);
-        self.seen_errors = if self.sensors.params.is_ideal() {
+        self.seen_errors = if self.sensors.params.is_ideal() && !self.outside {
             self.errors
         } else {
             let r = self.sensors.read();
@@ -356,6 +419,7 @@ impl ExcavatorEnv {
 
     /// Clear the command history (a fresh start at rest).
     fn clear_past(&mut self) {
+        self.ep.read_before = self.sensors.read().q;
         self.ep.action = [0.0; N_JOINTS];
         self.ep.past.iter_mut().for_each(|p| *p = [0.0; N_JOINTS]);
     }
@@ -387,6 +451,7 @@ impl ExcavatorEnv {
     pub fn observe(&self, obs: &mut [f32]) {
         let view = View {
             reading: self.sensors.read(),
+            read_before: &self.ep.read_before,
             control_dt_s: self.params.control_dt_s,
             target: &self.ep.target.pos,
             target_vel: &self.ep.target.vel,

@@ -119,6 +119,8 @@ impl ObsParams {
 pub struct View<'a> {
     /// The machine as the sensors read it (`[sensor]`: possibly noisy and late).
     pub reading: &'a Reading,
+    /// The joint angles read one control period before `reading` (its own at a reset).
+    pub read_before: &'a [f64; N_JOINTS],
     /// Control period, s.
     pub control_dt_s: f64,
     pub target: &'a Vector3<f64>,
@@ -188,7 +190,7 @@ fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
 }
 
 /// Every feature there is, in the order of the recommended preset's observation.
-pub const FEATURES: [Feature; 14] = [
+pub const FEATURES: [Feature; 15] = [
     Feature {
         name: "tip",
         doc: "bucket tip position P (x, y, z) / scale",
@@ -307,6 +309,19 @@ pub const FEATURES: [Feature; 14] = [
         write: |v, _, o| put(o, (0..N_JOINTS).map(|j| v.reading.qdot[j] / v.model.speed_limits(j).0)),
     },
     Feature {
+        name: "joint_speeds_read",
+        doc: "joint speeds as the readings give them, (q̂(t) - q̂(t - dt))/dt, each / its raising \
+              speed limit: on a machine as in simulation (`act --traj`), in place of `joint_speeds`",
+        unit: "",
+        width: |_| N_JOINTS,
+        scale: |_| None,
+        write: |v, _, o| {
+            let (q, before, dt) = (&v.reading.q, v.read_before, v.control_dt_s);
+            let d = |j: usize| if j == 0 { wrap_angle(q[0] - before[0]) } else { q[j] - before[j] };
+            put(o, (0..N_JOINTS).map(|j| d(j) / dt / v.model.speed_limits(j).0))
+        },
+    },
+    Feature {
         name: "past_commands",
         doc: "the last N commands before U (N = `env.obs.past_commands`), newest first, \
               actor units: with the dead time, the commands still in flight",
@@ -355,6 +370,8 @@ impl FeatureId {
     pub const PAST_COMMANDS: Self = Self::declared("past_commands");
     pub const TARGET_PREVIEW: Self = Self::declared("target_preview");
     pub const REFERENCE_ACTION: Self = Self::declared("reference_action");
+    /// The one feature that reads the actuators' lag state (no machine's reading gives it).
+    pub const JOINT_SPEEDS: Self = Self::declared("joint_speeds");
 
     /// The feature of that name; a name not in `FEATURES` does not compile.
     const fn declared(name: &str) -> Self {
@@ -436,7 +453,7 @@ mod tests {
         let p = e.params.obs.clone();
         let layout = p.layout();
         assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
-        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3 + 4);
+        assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 4 + 12 + 3 + 4);
         let mut obs = vec![f32::NAN; p.obs_dim()];
         let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
         e.reset_to(q, tgt, &mut obs);
@@ -455,6 +472,33 @@ mod tests {
             assert_eq!(&obs[k..k + entry.width], &part[..], "{}", entry.name);
             assert!(part.iter().any(|&v| v != 0.0), "{} is all zeros here", entry.name);
             k += entry.width;
+        }
+    }
+
+    /// `joint_speeds_read` is the change of the read angles over the last control period (noisy,
+    /// late readings: not the lag state), zero at a reset.
+    #[test]
+    fn read_speeds_are_the_readings_difference() {
+        let mut p = with_features(&["joint_speeds_read"]);
+        p.control_dt_s = 0.05;
+        let sensor = crate::sim::SensorParams { joint_noise_rad: 0.001, tip_noise_m: 0.0, delay_s: 0.1 };
+        let mut e = ExcavatorEnv::new(Machine { sensor, ..Default::default() }, p, RewardParams::default());
+        let mut obs = vec![f32::NAN; 4];
+        e.reset_to([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5), &mut obs);
+        assert_eq!(obs, [0.0; 4]);
+        let limits: [f64; N_JOINTS] = std::array::from_fn(|j| e.assumed().excavator.speed_limits(j).0);
+        for k in 0..20 {
+            let before = e.reading().q;
+            e.step_driven(
+                &[0.6, -0.5, 0.4, (k as f32 * 0.4).sin()],
+                Vector3::new(6.0, 1.0, -0.5),
+                Vector3::zeros(),
+                &mut obs,
+            );
+            let (now, lag) = (e.reading().q, e.reading().qdot);
+            let want: [f32; N_JOINTS] = std::array::from_fn(|j| ((now[j] - before[j]) / 0.05 / limits[j]) as f32);
+            assert_eq!(obs, want, "step {k}");
+            assert_ne!(obs[1], (lag[1] / limits[1]) as f32, "not the lag state");
         }
     }
 
