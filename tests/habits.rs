@@ -334,17 +334,20 @@ fn logged_observations_replay_through_act() {
 
 /// `act --traj` closes the loop from readings alone: fed the joint angles `eval` logged (the
 /// rest pose first, then each step's), it answers the valve commands eval sent, bit for bit,
-/// for the whole path and no more; with the tip read too, also on a machine file; a model
-/// that observes the lag state is refused.
+/// for the whole path and no more; with the tip read too; with the speeds from the readings
+/// (`joint_speeds_read`, one computation in both); a model that observes the lag state is
+/// refused.
 #[test]
 fn act_from_readings_closes_the_loop_as_eval_does() {
     use std::io::Write;
     let d = tmp("actread");
     // on a machine with a dead time, the first step's angles are the rest pose's
     let m = "machines/nominal";
-    for (model, tip) in [("td3_independent_17", false), ("td3_independent_17", true)] {
+    for (model, tip) in
+        [("td3_independent_17", false), ("td3_independent_17", true), ("td3_independent_readings", false)]
+    {
         let eval = ["eval", "--model", model, "--traj", "slope_lv1", "--config", m, "--controller-machine", m];
-        let dir = format!("ev_tip_{tip}");
+        let dir = format!("ev_{model}_{tip}");
         let o = run_in(&d, &[&eval[..], &["--out", &dir]].concat());
         assert!(o.status.success(), "{}", stderr(&o));
         let text = std::fs::read_to_string(d.join(format!("{dir}/slope_lv1.csv"))).unwrap();

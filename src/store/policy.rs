@@ -107,13 +107,14 @@ pub fn file_config(f: &Loaded, formats: &[&str]) -> Result<Config, Error> {
 
 /// The shipped models of `models/`, compiled in: `--model NAME` finds them when no such file
 /// exists, so the binary works outside the repository. The first is the recommended policy.
-pub const SHIPPED_MODELS: [(&str, &[u8]); 6] = [
+pub const SHIPPED_MODELS: [(&str, &[u8]); 7] = [
     ("td3_independent", include_bytes!("../../models/td3_independent.safetensors")),
     ("td3_euclidean", include_bytes!("../../models/td3_euclidean.safetensors")),
     ("ddpg_independent", include_bytes!("../../models/ddpg_independent.safetensors")),
     ("td3_independent_randomized", include_bytes!("../../models/td3_independent_randomized.safetensors")),
     ("td3_independent_17", include_bytes!("../../models/td3_independent_17.safetensors")),
     ("td3_independent_adaptive", include_bytes!("../../models/td3_independent_adaptive.safetensors")),
+    ("td3_independent_readings", include_bytes!("../../models/td3_independent_readings.safetensors")),
 ];
 
 /// The embedded model a `--model` argument names: `NAME`, `NAME.safetensors` or
