@@ -332,6 +332,23 @@ fn logged_observations_replay_through_act() {
     }
 }
 
+/// The binary run with `input` (and a newline) on its stdin, its output collected.
+fn with_stdin(args: &[&str], input: &str) -> Output {
+    use std::io::Write;
+    let mut child = bin()
+        .args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    // the child may stop reading first (the path ended): a closed pipe is not a failure here
+    let _ = writeln!(stdin, "{input}");
+    drop(stdin);
+    child.wait_with_output().unwrap()
+}
+
 /// `act --traj` closes the loop from readings alone: fed the joint angles `eval` logged (the
 /// rest pose first, then each step's), it answers the valve commands eval sent, bit for bit,
 /// for the whole path and no more; with the tip read too; with the speeds from the readings
@@ -339,7 +356,6 @@ fn logged_observations_replay_through_act() {
 /// refused.
 #[test]
 fn act_from_readings_closes_the_loop_as_eval_does() {
-    use std::io::Write;
     let d = tmp("actread");
     // on a machine with a dead time, the first step's angles are the rest pose's
     let m = "machines/nominal";
@@ -369,17 +385,7 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
         let mut input = vec![reading(&rows[0], rows[0][col("t_s")] - dt)];
         input.extend(rows.iter().map(|r| reading(r, r[col("t_s")])));
         input.push(input.last().unwrap().clone()); // one more than the path takes
-        let mut child = bin()
-            .args(["act", "--model", model, "--traj", "slope_lv1", "--machine", m])
-            .stdin(std::process::Stdio::piped())
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut stdin = child.stdin.take().unwrap();
-        let _ = writeln!(stdin, "{}", input.join("\n"));
-        drop(stdin);
-        let out = child.wait_with_output().unwrap();
+        let out = with_stdin(&["act", "--model", model, "--traj", "slope_lv1", "--machine", m], &input.join("\n"));
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let u: Vec<[f64; 4]> =
             String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
@@ -397,17 +403,10 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("`joint_speeds`"), "{}", stderr(&o));
     // a reading four periods after the first: a missed period is an error naming its line
-    let mut child = bin()
-        .args(["act", "--model", "td3_independent_17", "--traj", "slope_lv1"])
-        .stdin(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdin = child.stdin.take().unwrap();
-    let _ = writeln!(stdin, "[0, 0, 0.3, -1.7, 0.1]\n[0.2, 0, 0.3, -1.7, 0.1]");
-    drop(stdin);
-    let o = child.wait_with_output().unwrap();
+    let o = with_stdin(
+        &["act", "--model", "td3_independent_17", "--traj", "slope_lv1"],
+        "[0, 0, 0.3, -1.7, 0.1]\n[0.2, 0, 0.3, -1.7, 0.1]",
+    );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("stdin line 2") && stderr(&o).contains("4.00 control periods"), "{}", stderr(&o));
 }
