@@ -6,16 +6,13 @@
 
 use crate::config::Config;
 use crate::error::Error;
+use crate::ident::log::MAX_JITTER;
 use crate::nn::{Mlp, Workspace};
-use crate::sim::{Machine, N_JOINTS, SensorParams};
+use crate::sim::{Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
 use crate::task::env::ExcavatorEnv;
 use crate::task::obs::FeatureId;
 use crate::task::traj::Trajectory;
 use nalgebra::Vector3;
-
-/// Largest departure of a reading's time from the control period's grid, in periods (a
-/// logger's jitter; a later reading is a missed period).
-pub const MAX_JITTER: f64 = 0.25;
 
 /// One reading: time, s; joint angles, rad; the tip, m, where the machine reads it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,7 +44,13 @@ pub struct Deployment {
     /// The first reading's time and the control period, s.
     t0_s: f64,
     dt_s: f64,
+    /// The assumed machine's joint ranges, rad: a reading beyond them by more than
+    /// `RANGE_SLACK_RAD` is not one of this machine (or not in radians).
+    ranges: [Option<(f64, f64)>; N_JOINTS],
 }
+
+/// How far past its assumed range a read joint may be, rad (an identified range is approximate).
+const RANGE_SLACK_RAD: f64 = 0.2;
 
 impl Deployment {
     /// `actor` trained with `cfg`, assuming `assumed` (its geometry also gives the tip where the
@@ -70,14 +73,27 @@ impl Deployment {
         let obs = vec![0.0; cfg.env.obs.obs_dim()];
         let (n_settle, n_track) = ((cfg.eval.settle_s / dt_s).round() as i64, (traj.duration_s() / dt_s).ceil() as i64);
         let ws = actor.workspace(1);
-        Ok(Self { env, actor, ws, traj, obs, k: -n_settle, n_settle, n_track, last: None, t0_s: 0.0, dt_s })
+        let ranges = std::array::from_fn(|j| env.assumed().excavator.joint_range(j));
+        Ok(Self { env, actor, ws, traj, obs, k: -n_settle, n_settle, n_track, last: None, t0_s: 0.0, dt_s, ranges })
     }
 
     /// The valve commands in [-1, 1] (swing, boom, arm, bucket) to hold from reading `r` until
-    /// the next; none once the path has ended. Refused: a reading off the control period's grid.
-    pub fn commands(&mut self, r: &MachineReading) -> Result<Option<[f64; N_JOINTS]>, String> {
+    /// the next; none once the path has ended. Refused: a reading off the control period's grid
+    /// by more than a logger's jitter (`Error::Input`), an action that is not finite
+    /// (`Error::NonFinite`).
+    pub fn commands(&mut self, r: &MachineReading) -> Result<Option<[f64; N_JOINTS]>, Error> {
         if self.k >= self.n_track {
             return Ok(None);
+        }
+        for (j, range) in self.ranges.iter().enumerate() {
+            if let Some((lo, hi)) =
+                range.filter(|(lo, hi)| !(lo - RANGE_SLACK_RAD..=hi + RANGE_SLACK_RAD).contains(&r.q[j]))
+            {
+                return Err(Error::Input(format!(
+                    "{} at {} rad, outside its range {lo:.3}..{hi:.3} rad (in degrees?)",
+                    JOINT_NAMES[j], r.q[j]
+                )));
+            }
         }
         let dt = self.dt_s;
         match self.last {
@@ -89,11 +105,11 @@ impl Deployment {
                 let periods = (r.t_s - self.t0_s) / dt;
                 let want = (self.k + self.n_settle) as f64;
                 if (periods - want).abs() > MAX_JITTER {
-                    return Err(format!(
+                    return Err(Error::Input(format!(
                         "a reading at t_s {} is {periods:.2} control periods after the first, expected {want} \
                          (one reading per period of {dt} s)",
                         r.t_s
-                    ));
+                    )));
                 }
                 // as `eval::rollout`: the target at the step's end, its velocity, the path ahead
                 let (traj, t) = (&self.traj, self.k as f64 * dt);
@@ -104,7 +120,9 @@ impl Deployment {
         }
         let a = self.actor.forward_row(&mut self.ws, &self.obs);
         if !a.iter().all(|a| a.is_finite()) {
-            return Err("the policy's action is not finite (a reading far outside the observation's scale)".into());
+            return Err(Error::NonFinite(
+                "the policy's action is not finite (a reading far outside the observation's scale)".into(),
+            ));
         }
         let action = std::array::from_fn(|j| a[j]);
         self.last = Some(action);

@@ -409,6 +409,14 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("stdin line 2") && stderr(&o).contains("4.00 control periods"), "{}", stderr(&o));
+    // angles in degrees are no reading of this machine
+    let o = with_stdin(&["act", "--model", "td3_independent_17", "--traj", "slope_lv1"], "[0, 0, 17.2, -97.4, 5.7]");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("stdin line 1: boom at 17.2 rad") && stderr(&o).contains("in degrees?"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// The README runs one binary one way (installed: `excavator-rl`, never

@@ -57,7 +57,12 @@ pub fn act(model: &Path, traj: Option<&str>, machine: Option<&Path>) -> Result<(
         let q = [row[1], row[2], row[3], row[4]];
         let tip = (row.len() == 8).then(|| Vector3::new(row[5], row[6], row[7]));
         let r = MachineReading { t_s: row[0], q, tip };
-        match d.commands(&r).map_err(|why| Error::Input(format!("stdin line {n}: {why}")))? {
+        let on_line = |e| match e {
+            Error::NonFinite(why) => Error::NonFinite(format!("stdin line {n}: {why}")),
+            Error::Input(why) => Error::Input(format!("stdin line {n}: {why}")),
+            other => other,
+        };
+        match d.commands(&r).map_err(on_line)? {
             Some(u) => answer(serde_json::to_string(&u).expect("numbers serialise")).map(|()| true),
             None => Ok(false),
         }
