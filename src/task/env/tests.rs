@@ -3,6 +3,7 @@
 use super::*;
 use crate::sim::{ActuatorParams, ExcavatorParams, SensorParams};
 use crate::task::region::WorkRegion;
+use crate::tensors::{Loaded, State, TensorBag};
 
 const TABLE_I: [&str; 5] = ["tip", "target", "commands", "joint_angles", "arm_tip"];
 
