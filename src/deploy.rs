@@ -6,6 +6,7 @@
 
 use crate::config::Config;
 use crate::error::Error;
+use crate::eval;
 use crate::ident::log::MAX_JITTER;
 use crate::nn::{Mlp, Workspace};
 use crate::sim::{Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
@@ -13,6 +14,7 @@ use crate::task::env::ExcavatorEnv;
 use crate::task::obs::FeatureId;
 use crate::task::traj::Trajectory;
 use nalgebra::Vector3;
+use std::ops::Range;
 
 /// One reading: time, s; joint angles, rad; the tip, m, where the machine reads it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -35,21 +37,17 @@ pub struct Deployment {
     ws: Workspace,
     traj: Trajectory,
     obs: Vec<f32>,
-    /// The step of the next command (from -n_settle while settling to n_track) and the last
-    /// one's action.
+    /// The rollout's steps (`eval::rollout_steps`), the step of the next command and the
+    /// last one's action.
+    steps: Range<i64>,
     k: i64,
-    n_settle: i64,
-    n_track: i64,
     last: Option<[f32; N_JOINTS]>,
-    /// The first reading's time and the control period, s.
+    /// The first reading's time, s.
     t0_s: f64,
-    dt_s: f64,
-    /// The assumed machine's joint ranges, rad: a reading beyond them by more than
-    /// `RANGE_SLACK_RAD` is not one of this machine (or not in radians).
-    ranges: [Option<(f64, f64)>; N_JOINTS],
 }
 
-/// How far past its assumed range a read joint may be, rad (an identified range is approximate).
+/// How far past the assumed machine's range a read joint may be, rad (an identified range is
+/// approximate): beyond it a reading is not one of this machine (or not in radians).
 const RANGE_SLACK_RAD: f64 = 0.2;
 
 impl Deployment {
@@ -69,12 +67,10 @@ impl Deployment {
         cfg.set_machine(Machine { sensor: SensorParams::default(), ..assumed.clone() });
         let mut env = crate::setup::env(&cfg);
         env.assume(Machine { sensor: SensorParams::default(), ..assumed });
-        let dt_s = cfg.env.control_dt_s;
         let obs = vec![0.0; cfg.env.obs.obs_dim()];
-        let (n_settle, n_track) = ((cfg.eval.settle_s / dt_s).round() as i64, (traj.duration_s() / dt_s).ceil() as i64);
+        let steps = eval::rollout_steps(&traj, &cfg.eval, cfg.env.control_dt_s);
         let ws = actor.workspace(1);
-        let ranges = std::array::from_fn(|j| env.assumed().excavator.joint_range(j));
-        Ok(Self { env, actor, ws, traj, obs, k: -n_settle, n_settle, n_track, last: None, t0_s: 0.0, dt_s, ranges })
+        Ok(Self { env, actor, ws, traj, obs, k: steps.start, steps, last: None, t0_s: 0.0 })
     }
 
     /// The valve commands in [-1, 1] (swing, boom, arm, bucket) to hold from reading `r` until
@@ -82,20 +78,21 @@ impl Deployment {
     /// by more than a logger's jitter (`Error::Input`), an action that is not finite
     /// (`Error::NonFinite`).
     pub fn commands(&mut self, r: &MachineReading) -> Result<Option<[f64; N_JOINTS]>, Error> {
-        if self.k >= self.n_track {
+        if self.k >= self.steps.end {
             return Ok(None);
         }
-        for (j, range) in self.ranges.iter().enumerate() {
-            if let Some((lo, hi)) =
-                range.filter(|(lo, hi)| !(lo - RANGE_SLACK_RAD..=hi + RANGE_SLACK_RAD).contains(&r.q[j]))
-            {
-                return Err(Error::Input(format!(
-                    "{} at {} rad, outside its range {lo:.3}..{hi:.3} rad (in degrees?)",
-                    JOINT_NAMES[j], r.q[j]
-                )));
-            }
+        let exc = &self.env.assumed().excavator;
+        let outside = |(j, &q): (usize, &f64)| {
+            let (lo, hi) = exc.joint_range(j)?;
+            (!(lo - RANGE_SLACK_RAD..=hi + RANGE_SLACK_RAD).contains(&q)).then_some((j, q, lo, hi))
+        };
+        if let Some((j, q, lo, hi)) = r.q.iter().enumerate().find_map(outside) {
+            return Err(Error::Input(format!(
+                "{} at {q} rad, outside its range {lo:.3}..{hi:.3} rad (in degrees?)",
+                JOINT_NAMES[j]
+            )));
         }
-        let dt = self.dt_s;
+        let dt = self.env.params.control_dt_s;
         match self.last {
             None => {
                 self.t0_s = r.t_s;
@@ -103,7 +100,7 @@ impl Deployment {
             }
             Some(action) => {
                 let periods = (r.t_s - self.t0_s) / dt;
-                let want = (self.k + self.n_settle) as f64;
+                let want = (self.k - self.steps.start) as f64;
                 if (periods - want).abs() > MAX_JITTER {
                     return Err(Error::Input(format!(
                         "a reading at t_s {} is {periods:.2} control periods after the first, expected {want} \
@@ -111,11 +108,11 @@ impl Deployment {
                         r.t_s
                     )));
                 }
-                // as `eval::rollout`: the target at the step's end, its velocity, the path ahead
-                let (traj, t) = (&self.traj, self.k as f64 * dt);
-                let vel = if t < 0.0 { Vector3::zeros() } else { (traj.at(t + 0.5 * dt) - traj.at(t - 0.5 * dt)) / dt };
-                self.env.set_ahead(&|s| traj.at(t + s));
-                self.env.step_read(&action, (r.q, r.tip), (traj.at(t), vel), &mut self.obs);
+                // as `eval::rollout`: the target at the end of the step just sent, the path ahead
+                let traj = &self.traj;
+                let (t_next, target, vel) = eval::step_end(traj, self.k - 1, dt);
+                self.env.set_ahead(&|s| traj.at(t_next + s));
+                self.env.step_read(&action, (r.q, r.tip), (target, vel), &mut self.obs);
             }
         }
         let a = self.actor.forward_row(&mut self.ws, &self.obs);

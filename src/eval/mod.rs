@@ -187,6 +187,21 @@ pub fn summarize(ms: &[Metrics]) -> (f64, f64) {
     (ms.iter().map(|m| m.rmse_cm).sum::<f64>() / n, ms.iter().map(|m| m.max_err_cm).fold(0.0, f64::max))
 }
 
+/// The control steps of a rollout along `traj` at period `dt`: step k starts at t = k·dt,
+/// from the settle phase (negative k, holding the path's first point, unscored) to the path's end.
+pub fn rollout_steps(traj: &Trajectory, p: &EvalParams, dt: f64) -> std::ops::Range<i64> {
+    -((p.settle_s / dt).round() as i64)..(traj.duration_s() / dt).ceil() as i64
+}
+
+/// Where step `k` ends: t_next, the target there and the path's velocity there (zero while
+/// holding the first point).
+pub fn step_end(traj: &Trajectory, k: i64, dt: f64) -> (f64, Vector3<f64>, Vector3<f64>) {
+    let t_next = k as f64 * dt + dt;
+    let vel =
+        if t_next < 0.0 { Vector3::zeros() } else { (traj.at(t_next + 0.5 * dt) - traj.at(t_next - 0.5 * dt)) / dt };
+    (t_next, traj.at(t_next), vel)
+}
+
 /// Roll out `ctl` along `traj` and return every step; the env's own machine is used.
 pub fn rollout(env: &mut ExcavatorEnv, ctl: &mut dyn Controller, traj: &Trajectory, p: &EvalParams) -> Vec<StepRecord> {
     rollout_observed(env, ctl, traj, p, |_| {})
@@ -205,22 +220,13 @@ pub fn rollout_observed(
     let q0 = env.machine().params.inverse_vertical(&home).expect("home pose is reachable (validated)");
     let mut obs = vec![0.0f32; env.params.obs.obs_dim()];
     env.reset_to(q0, traj.at(0.0), &mut obs);
-    let n_settle = (p.settle_s / dt).round() as i64;
-    let n_track = (traj.duration_s() / dt).ceil() as i64;
-    let mut out = Vec::with_capacity((n_settle + n_track) as usize);
+    let steps = rollout_steps(traj, p, dt);
+    let mut out = Vec::with_capacity((steps.end - steps.start) as usize);
     ctl.reset();
-    for k in -n_settle..n_track {
-        let t = k as f64 * dt;
+    for k in steps {
         seen(&obs);
-        let u = ctl.act(env, &obs, traj, t);
-        let t_next = t + dt;
-        let target = traj.at(t_next);
-        // velocity of the path at t_next (zero while holding the first point)
-        let vel = if t_next < 0.0 {
-            Vector3::zeros()
-        } else {
-            (traj.at(t_next + 0.5 * dt) - traj.at(t_next - 0.5 * dt)) / dt
-        };
+        let u = ctl.act(env, &obs, traj, k as f64 * dt);
+        let (t_next, target, vel) = step_end(traj, k, dt);
         env.set_ahead(&|s| traj.at(t_next + s));
         env.step_driven(&u, target, vel, &mut obs);
         let m = env.machine();
