@@ -138,13 +138,14 @@ pub fn rows_to_columns(dst: &mut [f32], ld: usize, r0: usize, rows: &[Option<&[f
     let Some(w) = rows.iter().flatten().map(|r| r.len()).next() else { return };
     assert!(rows.len() <= BLOCK_ROWS && r0 + rows.len() <= ld && w * ld <= dst.len());
     assert!(rows.iter().flatten().all(|r| r.len() == w), "rows of different widths");
-    // SAFETY (both): the CPU has the features; the asserts keep every store inside `dst`,
-    // every load inside its row.
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F; the asserts keep every store inside `dst`, every load
+        // inside its row.
         unsafe { avx512::rows_to_columns(dst, ld, r0, rows, w) };
         return;
     } else if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2; the same asserts bound the stores and loads.
         unsafe { avx2::rows_to_columns(dst, ld, r0, rows, w) };
         return;
     }
@@ -202,14 +203,14 @@ mod avx512 {
         for j0 in (0..w).step_by(16) {
             let cols = (w - j0).min(16);
             let lanes = (u32::MAX >> (32 - cols)) as __mmask16;
-            // SAFETY (here and below): a row's loads stay inside its w elements (lanes), the
-            // stores inside dst's columns j0..j0 + cols at the given rows only (mask).
             let mut r: [__m512; 16] = std::array::from_fn(|t| {
                 let mask = if given >> t & 1 == 1 { lanes } else { 0 };
+                // SAFETY: a row's loads stay inside its w elements (lanes); absent rows load nothing
                 unsafe { _mm512_maskz_loadu_ps(mask, ptrs[t].wrapping_add(j0)) }
             });
             transpose16(&mut r);
             for (q, &col) in r.iter().enumerate().take(cols) {
+                // SAFETY: the stores stay inside dst's column j0 + q at the given rows only (mask)
                 unsafe { _mm512_mask_storeu_ps(dst.as_mut_ptr().add((j0 + q) * ld + r0), given, col) };
             }
         }

@@ -225,6 +225,8 @@ unsafe fn private_gemm<T: Element>(isa: private_gemm_x86::InstrSet, dst: &mut [T
     let (m, k, n) = (a.rows, a.cols, b.cols);
     let alpha = T::one();
     let null = std::ptr::null();
+    // SAFETY: the three matrices lie inside their slices (this fn's contract) and `isa` is one
+    // the CPU has (the caller detected it)
     unsafe {
         private_gemm_x86::gemm(
             T::DTYPE,
