@@ -235,7 +235,8 @@ pub enum Cmd {
     /// obs_layout metadata; one action per line, a JSON array of 4 numbers in [-1, 1] (swing,
     /// boom, arm, bucket), flushed after each line. With --traj the machine's readings instead,
     /// and the valve commands out (the observation built from the readings, the commands and
-    /// the path; a model whose observation holds joint_speeds or reference_action is refused).
+    /// the path; a model trained on the actuators' lag state, env.speeds = "state", is refused
+    /// where it reads it: joint_speeds or a residual's reference).
     #[command(after_help = "Examples:
   python my_robot.py | excavator-rl act --model runs/q3/final.safetensors | python my_valves.py
   my_logger | excavator-rl act --model td3_independent --traj slope_lv1 --machine machine.toml | my_valves")]

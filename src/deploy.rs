@@ -10,7 +10,7 @@ use crate::eval;
 use crate::ident::log::MAX_JITTER;
 use crate::nn::{Mlp, Workspace};
 use crate::sim::{Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
-use crate::task::env::ExcavatorEnv;
+use crate::task::env::{ExcavatorEnv, Speeds};
 use crate::task::obs::FeatureId;
 use crate::task::traj::Trajectory;
 use nalgebra::Vector3;
@@ -23,13 +23,6 @@ pub struct MachineReading {
     pub q: [f64; N_JOINTS],
     pub tip: Option<Vector3<f64>>,
 }
-
-/// The features a machine's readings cannot give: the actuators' lag state (speeds) and the
-/// reference's action, which reads it.
-const NOT_READ: [(FeatureId, &str); 2] = [
-    (FeatureId::JOINT_SPEEDS, "the actuators' lag state, which no reading gives"),
-    (FeatureId::REFERENCE_ACTION, "the reference's action, computed from the lag state"),
-];
 
 pub struct Deployment {
     env: ExcavatorEnv,
@@ -55,12 +48,14 @@ impl Deployment {
     /// readings do not), along `traj`; refused when the observation reads what a machine does
     /// not give.
     pub fn new(cfg: &Config, actor: Mlp, assumed: Machine, traj: Trajectory) -> Result<Self, Error> {
-        if let Some((f, why)) = NOT_READ.iter().find(|(f, _)| cfg.env.obs.has(*f)) {
-            return Err(Error::Input(format!(
-                "the model's observation holds `{}`: {why}; a model for a machine from its readings observes \
-                 without it",
-                f.feature().name
-            )));
+        // the lag state no reading gives: what `joint_speeds` shows and the reference predicts with
+        let reads_speeds = cfg.env.obs.has(FeatureId::JOINT_SPEEDS) || cfg.env.residual;
+        if reads_speeds && cfg.env.speeds == Speeds::State {
+            return Err(Error::Input(
+                "the model was trained on the actuators' lag state (env.speeds = \"state\"), which no reading \
+                 gives; a model for a machine from its readings is trained with env.speeds = \"readings\""
+                    .into(),
+            ));
         }
         let mut cfg = cfg.clone();
         // the readings come as the machine gives them: no simulated noise or delay on top

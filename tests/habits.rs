@@ -352,16 +352,19 @@ fn with_stdin(args: &[&str], input: &str) -> Output {
 /// `act --traj` closes the loop from readings alone: fed the joint angles `eval` logged (the
 /// rest pose first, then each step's), it answers the valve commands eval sent, bit for bit,
 /// for the whole path and no more; with the tip read too; with the speeds from the readings
-/// (`joint_speeds_read`, one computation in both); a model that observes the lag state is
-/// refused.
+/// (`env.speeds = "readings"`, one computation in both), the adaptive residual's reference
+/// included; a model trained on the lag state is refused.
 #[test]
 fn act_from_readings_closes_the_loop_as_eval_does() {
     let d = tmp("actread");
     // on a machine with a dead time, the first step's angles are the rest pose's
     let m = "machines/nominal";
-    for (model, tip) in
-        [("td3_independent_17", false), ("td3_independent_17", true), ("td3_independent_readings", false)]
-    {
+    for (model, tip) in [
+        ("td3_independent_17", false),
+        ("td3_independent_17", true),
+        ("td3_independent_readings", false),
+        ("td3_independent_adaptive", false),
+    ] {
         let eval = ["eval", "--model", model, "--traj", "slope_lv1", "--config", m, "--controller-machine", m];
         let dir = format!("ev_{model}_{tip}");
         let o = run_in(&d, &[&eval[..], &["--out", &dir]].concat());
@@ -396,12 +399,12 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
         }
     }
     let o = bin()
-        .args(["act", "--model", "td3_independent_adaptive", "--traj", "slope_lv1"])
+        .args(["act", "--model", "td3_independent", "--traj", "slope_lv1"])
         .stdin(std::process::Stdio::null())
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("`joint_speeds`"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("env.speeds = \"state\""), "{}", stderr(&o));
     // a reading four periods after the first: a missed period is an error naming its line
     let o = with_stdin(
         &["act", "--model", "td3_independent_17", "--traj", "slope_lv1"],

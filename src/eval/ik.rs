@@ -12,7 +12,7 @@ use crate::task::traj::Trajectory;
 ///
 /// It is designed on the machine the env's controller side assumes (`ExcavatorEnv::assumed`:
 /// the plant itself unless told otherwise) and reads the joint angles and speeds through the
-/// plant's sensors (`[sensor]`: noise, delay), as a policy does.
+/// plant's sensors (`[sensor]`: noise, delay; `env.speeds`), as a policy does.
 pub struct IkController {
     reference: Reference,
 }
@@ -36,7 +36,7 @@ impl Controller for IkController {
             [traj.at(at), traj.at(at + dt)]
         });
         let reading = env.reading();
-        let u = self.reference.commands(m, dt, reading, &plan);
+        let u = self.reference.commands(m, dt, &reading, env.params.speeds, &plan);
         // in actor units, like a policy's output (saturating at the env's action scale)
         let a: [f64; N_JOINTS] = std::array::from_fn(|j| env.action_for_command(j, u[j]));
         let sent = std::array::from_fn(|j| env.command_for_action(j, a[j]));

@@ -9,6 +9,7 @@ use super::targets::Target;
 use super::terms::TermErrors;
 use crate::rl::env::{Env, Step};
 use crate::sim::actuator::Valve;
+use crate::sim::kinematics::wrap_angle;
 use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, Sensors};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -18,7 +19,7 @@ use std::collections::VecDeque;
 
 mod params;
 mod state;
-pub use params::{EnvParams, ResidualModel};
+pub use params::{EnvParams, ResidualModel, Speeds};
 
 /// Names of the logged reward components (columns of progress.csv).
 pub const COMPONENTS: [&str; 5] = ["r_swg", "r_bmarm", "r_bkt", "r_act", "d_tip_m"];
@@ -57,7 +58,7 @@ struct Episode {
     action: [f64; N_JOINTS],
     /// The actions before U, newest first (`obs.past_commands` of them).
     past: Vec<[f64; N_JOINTS]>,
-    /// The joint angles read one control period ago (`joint_speeds_read`).
+    /// The joint angles read one control period ago (`Speeds::Readings`).
     read_before: [f64; N_JOINTS],
 }
 
@@ -166,8 +167,14 @@ impl ExcavatorEnv {
     }
 
     /// The machine as the sensors read it now (what a controller may use).
-    pub fn reading(&self) -> &Reading {
-        self.sensors.read()
+    /// The reading the controller side sees: the sensors', its speeds as `params.speeds` says.
+    pub fn reading(&self) -> Reading {
+        let mut r = *self.sensors.read();
+        if self.params.speeds == Speeds::Readings {
+            let (q, before, dt) = (&r.q, &self.ep.read_before, self.params.control_dt_s);
+            r.qdot = std::array::from_fn(|j| if j == 0 { wrap_angle(q[0] - before[0]) } else { q[j] - before[j] } / dt);
+        }
+        r
     }
 
     pub fn target(&self) -> &Vector3<f64> {
@@ -358,7 +365,7 @@ impl ExcavatorEnv {
     /// a_ref of the next step, from the reading and the plan (`env.residual`).
     fn update_reference(&mut self) {
         let Some(r) = &self.residual else { return };
-        let u = r.reference.commands(&r.model, self.params.control_dt_s, self.sensors.read(), &r.plan);
+        let u = r.reference.commands(&r.model, self.params.control_dt_s, &self.reading(), self.params.speeds, &r.plan);
         // as f32, as the observation shows it: `act` adds the same a_ref
         let a = std::array::from_fn(|j| self.action_for_command(j, u[j]) as f32 as f64);
         self.residual.as_mut().expect("checked above").action = a;
@@ -445,8 +452,7 @@ impl ExcavatorEnv {
     /// Write the observation (`params.obs`: its features in order).
     pub fn observe(&self, obs: &mut [f32]) {
         let view = View {
-            reading: self.sensors.read(),
-            read_before: &self.ep.read_before,
+            reading: &self.reading(),
             control_dt_s: self.params.control_dt_s,
             target: &self.ep.target.pos,
             target_vel: &self.ep.target.vel,

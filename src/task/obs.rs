@@ -119,8 +119,6 @@ impl ObsParams {
 pub struct View<'a> {
     /// The machine as the sensors read it (`[sensor]`: possibly noisy and late).
     pub reading: &'a Reading,
-    /// The joint angles read one control period before `reading` (its own at a reset).
-    pub read_before: &'a [f64; N_JOINTS],
     /// Control period, s.
     pub control_dt_s: f64,
     pub target: &'a Vector3<f64>,
@@ -190,7 +188,7 @@ fn put(o: &mut [f32], vals: impl IntoIterator<Item = f64>) {
 }
 
 /// Every feature there is, in the order of the recommended preset's observation.
-pub const FEATURES: [Feature; 15] = [
+pub const FEATURES: [Feature; 14] = [
     Feature {
         name: "tip",
         doc: "bucket tip position P (x, y, z) / scale",
@@ -302,24 +300,12 @@ pub const FEATURES: [Feature; 15] = [
     },
     Feature {
         name: "joint_speeds",
-        doc: "joint speeds q̇, the state of the actuator lag, each / its raising speed limit",
+        doc: "joint speeds q̇ (`env.speeds`: the actuators' lag state, or the read angles' change over a \
+              period), each / its raising speed limit",
         unit: "",
         width: |_| N_JOINTS,
         scale: |_| None,
         write: |v, _, o| put(o, (0..N_JOINTS).map(|j| v.reading.qdot[j] / v.model.speed_limits(j).0)),
-    },
-    Feature {
-        name: "joint_speeds_read",
-        doc: "joint speeds as the readings give them, (q̂(t) - q̂(t - dt))/dt, each / its raising \
-              speed limit: on a machine as in simulation (`act --traj`), in place of `joint_speeds`",
-        unit: "",
-        width: |_| N_JOINTS,
-        scale: |_| None,
-        write: |v, _, o| {
-            let (q, before, dt) = (&v.reading.q, v.read_before, v.control_dt_s);
-            let d = |j: usize| if j == 0 { wrap_angle(q[0] - before[0]) } else { q[j] - before[j] };
-            put(o, (0..N_JOINTS).map(|j| d(j) / dt / v.model.speed_limits(j).0))
-        },
     },
     Feature {
         name: "past_commands",
@@ -370,7 +356,7 @@ impl FeatureId {
     pub const PAST_COMMANDS: Self = Self::declared("past_commands");
     pub const TARGET_PREVIEW: Self = Self::declared("target_preview");
     pub const REFERENCE_ACTION: Self = Self::declared("reference_action");
-    /// The one feature that reads the actuators' lag state (no machine's reading gives it).
+    /// The feature of the joint speeds (`env.speeds`: the lag state, which no reading gives).
     pub const JOINT_SPEEDS: Self = Self::declared("joint_speeds");
 
     /// The feature of that name; a name not in `FEATURES` does not compile.

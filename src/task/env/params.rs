@@ -32,6 +32,9 @@ pub struct EnvParams {
     pub residual_scale: f64,
     /// The machine the reference is designed on in randomised training episodes.
     pub residual_model: ResidualModel,
+    /// The joint speeds the controller side uses: the `joint_speeds` feature and the
+    /// reference's prediction q + q̇·τ.
+    pub speeds: Speeds,
     /// Where targets and episode starts live.
     pub region: WorkRegion,
     pub targets: TargetParams,
@@ -87,6 +90,18 @@ pub enum ResidualModel {
     Episode,
 }
 
+/// `EnvParams::speeds`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Speeds {
+    /// The actuators' lag state, read as the angles are (delayed, not noised): only a
+    /// simulator has it.
+    State,
+    /// The read angles' change over the last control period, (q̂(t) - q̂(t - dt))/dt, as a
+    /// machine gives them (`act --traj`).
+    Readings,
+}
+
 impl EnvParams {
     /// Where `reference_action` starts in the observation, for a residual policy.
     pub fn reference_offset(&self) -> Option<usize> {
@@ -120,6 +135,7 @@ impl Default for EnvParams {
             residual: false,
             residual_scale: 1.0,
             residual_model: ResidualModel::Configured,
+            speeds: Speeds::State,
             region: WorkRegion::default(),
             targets: TargetParams::default(),
             obs: ObsParams::default(),

@@ -23,7 +23,7 @@ fn each_feature_fills_its_slice_of_the_layout() {
     let p = e.params.obs.clone();
     let layout = p.layout();
     assert_eq!(layout.iter().map(|l| l.width).sum::<usize>(), p.obs_dim());
-    assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 4 + 12 + 3 + 4);
+    assert_eq!(p.obs_dim(), 17 + 3 + 3 + 3 + 5 + 8 + 4 + 12 + 3 + 4);
     let mut obs = vec![f32::NAN; p.obs_dim()];
     let (q, tgt) = ([0.2, 0.3, -1.7, 0.1], Vector3::new(6.0, 1.0, -0.5));
     e.reset_to(q, tgt, &mut obs);
@@ -45,12 +45,12 @@ fn each_feature_fills_its_slice_of_the_layout() {
     }
 }
 
-/// `joint_speeds_read` is the change of the read angles over the last control period (noisy,
-/// late readings: not the lag state), zero at a reset.
+/// With `env.speeds = "readings"`, `joint_speeds` is the change of the read angles over the
+/// last control period (noisy, late readings: not the lag state), zero at a reset.
 #[test]
 fn read_speeds_are_the_readings_difference() {
-    let mut p = with_features(&["joint_speeds_read"]);
-    p.control_dt_s = 0.05;
+    let mut p = with_features(&["joint_speeds"]);
+    (p.control_dt_s, p.speeds) = (0.05, crate::task::env::Speeds::Readings);
     let sensor = crate::sim::SensorParams { joint_noise_rad: 0.001, tip_noise_m: 0.0, delay_s: 0.1 };
     let mut e = ExcavatorEnv::new(Machine { sensor, ..Default::default() }, p, RewardParams::default());
     let mut obs = vec![f32::NAN; 4];
@@ -65,7 +65,7 @@ fn read_speeds_are_the_readings_difference() {
             Vector3::zeros(),
             &mut obs,
         );
-        let (now, lag) = (e.reading().q, e.reading().qdot);
+        let (now, lag) = (e.reading().q, *e.machine().qdot());
         let want: [f32; N_JOINTS] = std::array::from_fn(|j| ((now[j] - before[j]) / 0.05 / limits[j]) as f32);
         assert_eq!(obs, want, "step {k}");
         assert_ne!(obs[1], (lag[1] / limits[1]) as f32, "not the lag state");
