@@ -236,14 +236,20 @@ pub enum Cmd {
     /// boom, arm, bucket), flushed after each line. With --traj the machine's readings instead,
     /// and the valve commands out (the observation built from the readings, the commands and
     /// the path; a model trained on the actuators' lag state, env.speeds = "state", is refused
-    /// where it reads it: joint_speeds or a residual's reference).
+    /// where it reads it: joint_speeds or a residual's reference). --controller ik drives the
+    /// IK reference so, designed on --machine.
     #[command(after_help = "Examples:
   python my_robot.py | excavator-rl act --model runs/q3/final.safetensors | python my_valves.py
-  my_logger | excavator-rl act --model td3_independent --traj slope_lv1 --machine machine.toml | my_valves")]
+  my_logger | excavator-rl act --model td3_independent_adaptive --traj slope_lv1 --machine machine.toml | my_valves
+  my_logger | excavator-rl act --controller ik --traj slope_lv1 --machine machine.toml | my_valves")]
     Act {
         /// Policy file, or a shipped model by name (default td3_independent)
-        #[arg(long, default_value = "td3_independent")]
-        model: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// policy: the trained actor of --model; ik (with --traj): the model-based reference,
+        /// designed on --machine, its speeds from the readings
+        #[arg(long, value_enum, default_value = "policy")]
+        controller: ControllerArg,
         /// Read the machine instead, one reading per control period ([t_s, 4 joint angles in rad,
         /// optionally the tip in m]), and answer the valve commands along this path (a file or a
         /// shipped name), in eval's timing: settling on its first point, then the path; ends with it
@@ -423,7 +429,10 @@ impl Cli {
                 threads.into(),
                 config.as_deref().map(|c| (c, loop_steps)),
             ),
-            Cmd::Act { model, traj, machine } => cmd::act::act(&model, traj.as_deref(), machine.as_deref()),
+            Cmd::Act { model, controller, traj, machine } => {
+                let ik = controller == ControllerArg::Ik;
+                cmd::act::act(model.as_deref(), ik, traj.as_deref(), machine.as_deref())
+            }
             Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
             Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
             Cmd::Identify { log, out, sensor_delay_s, base, format } => {

@@ -1,14 +1,14 @@
-//! A policy driving a machine from its readings (`act --traj`): one reading in per control
-//! period (time, joint angles, optionally the tip), the valve commands out. The observation
+//! A controller (a policy or the IK reference) driving a machine from its readings (`act
+//! --traj`): one reading in per control period (time, joint angles, optionally the tip), the
+//! valve commands out. The observation
 //! is built here as `eval` builds it, from the readings, the commands sent and the path, in
 //! `eval`'s timing: the first reading at rest starts the settle phase holding the path's
 //! first point, and the path ends after its last command.
 
 use crate::config::Config;
 use crate::error::Error;
-use crate::eval;
+use crate::eval::{self, Controller};
 use crate::ident::log::MAX_JITTER;
-use crate::nn::{Mlp, Workspace};
 use crate::sim::{Machine, N_JOINTS, SensorParams, kinematics::JOINT_NAMES};
 use crate::task::env::{ExcavatorEnv, Speeds};
 use crate::task::obs::FeatureId;
@@ -26,8 +26,7 @@ pub struct MachineReading {
 
 pub struct Deployment {
     env: ExcavatorEnv,
-    actor: Mlp,
-    ws: Workspace,
+    controller: Box<dyn Controller>,
     traj: Trajectory,
     obs: Vec<f32>,
     /// The rollout's steps (`eval::rollout_steps`), the step of the next command and the
@@ -44,10 +43,10 @@ pub struct Deployment {
 const RANGE_SLACK_RAD: f64 = 0.2;
 
 impl Deployment {
-    /// `actor` trained with `cfg`, assuming `assumed` (its geometry also gives the tip where the
-    /// readings do not), along `traj`; refused when the observation reads what a machine does
-    /// not give.
-    pub fn new(cfg: &Config, actor: Mlp, assumed: Machine, traj: Trajectory) -> Result<Self, Error> {
+    /// `controller` with `cfg`'s settings (a policy's: those it was trained with), assuming
+    /// `assumed` (its geometry also gives the tip where the readings do not), along `traj`;
+    /// refused when it reads what a machine does not give.
+    pub fn new(cfg: &Config, controller: Box<dyn Controller>, assumed: Machine, traj: Trajectory) -> Result<Self, Error> {
         // the lag state no reading gives: what `joint_speeds` shows and the reference predicts with
         let reads_speeds = cfg.env.obs.has(FeatureId::JOINT_SPEEDS) || cfg.env.residual;
         if reads_speeds && cfg.env.speeds == Speeds::State {
@@ -64,8 +63,9 @@ impl Deployment {
         env.assume(Machine { sensor: SensorParams::default(), ..assumed });
         let obs = vec![0.0; cfg.env.obs.obs_dim()];
         let steps = eval::rollout_steps(&traj, &cfg.eval, cfg.env.control_dt_s);
-        let ws = actor.workspace(1);
-        Ok(Self { env, actor, ws, traj, obs, k: steps.start, steps, last: None, t0_s: 0.0 })
+        let mut controller = controller;
+        controller.reset();
+        Ok(Self { env, controller, traj, obs, k: steps.start, steps, last: None, t0_s: 0.0 })
     }
 
     /// The valve commands in [-1, 1] (swing, boom, arm, bucket) to hold from reading `r` until
@@ -110,15 +110,14 @@ impl Deployment {
                 self.env.step_read(&action, (r.q, r.tip), (target, vel), &mut self.obs);
             }
         }
-        let a = self.actor.forward_row(&mut self.ws, &self.obs);
+        let a = self.controller.act(&self.env, &self.obs, &self.traj, self.k as f64 * dt);
         if !a.iter().all(|a| a.is_finite()) {
             return Err(Error::NonFinite(
                 "the policy's action is not finite (a reading far outside the observation's scale)".into(),
             ));
         }
-        let action = std::array::from_fn(|j| a[j]);
-        self.last = Some(action);
+        self.last = Some(a);
         self.k += 1;
-        Ok(Some(self.env.commands_for(&action).1))
+        Ok(Some(self.env.commands_for(&a).1))
     }
 }

@@ -353,20 +353,30 @@ fn with_stdin(args: &[&str], input: &str) -> Output {
 /// rest pose first, then each step's), it answers the valve commands eval sent, bit for bit,
 /// for the whole path and no more; with the tip read too; with the speeds from the readings
 /// (`env.speeds = "readings"`, one computation in both), the adaptive residual's reference
-/// included; a model trained on the lag state is refused.
+/// included, and the IK reference alone; a model trained on the lag state is refused.
 #[test]
 fn act_from_readings_closes_the_loop_as_eval_does() {
     let d = tmp("actread");
     // on a machine with a dead time, the first step's angles are the rest pose's
     let m = "machines/nominal";
-    for (model, tip) in [
-        ("td3_independent_17", false),
-        ("td3_independent_17", true),
-        ("td3_independent_readings", false),
-        ("td3_independent_adaptive", false),
+    let nominal = format!("{}/configs/machines/nominal.toml", env!("CARGO_MANIFEST_DIR"));
+    std::fs::write(d.join("ik_read.toml"), format!("base = {nominal:?}\n[env]\nspeeds = \"readings\"\n")).unwrap();
+    let policy = |model: &'static str| (vec!["--model", model], vec!["--model", model]);
+    let ik = (vec!["--controller", "ik", "--config", "ik_read.toml"], vec!["--controller", "ik"]);
+    for ((who, act), tip) in [
+        (policy("td3_independent_17"), false),
+        (policy("td3_independent_17"), true),
+        (policy("td3_independent_readings"), false),
+        (policy("td3_independent_adaptive"), false),
+        (ik, false),
     ] {
-        let eval = ["eval", "--model", model, "--traj", "slope_lv1", "--config", m, "--controller-machine", m];
-        let dir = format!("ev_{model}_{tip}");
+        let name = act.join("_").replace("--", "");
+        let mut eval = vec!["eval", "--traj", "slope_lv1", "--controller-machine", m];
+        eval.extend(&who);
+        if !who.contains(&"--config") {
+            eval.extend(["--config", m]);
+        }
+        let dir = format!("ev_{name}_{tip}");
         let o = run_in(&d, &[&eval[..], &["--out", &dir]].concat());
         assert!(o.status.success(), "{}", stderr(&o));
         let text = std::fs::read_to_string(d.join(format!("{dir}/slope_lv1.csv"))).unwrap();
@@ -388,14 +398,15 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
         let mut input = vec![reading(&rows[0], rows[0][col("t_s")] - dt)];
         input.extend(rows.iter().map(|r| reading(r, r[col("t_s")])));
         input.push(input.last().unwrap().clone()); // one more than the path takes
-        let out = with_stdin(&["act", "--model", model, "--traj", "slope_lv1", "--machine", m], &input.join("\n"));
+        let args = [&["act", "--traj", "slope_lv1", "--machine", m][..], &act].concat();
+        let out = with_stdin(&args, &input.join("\n"));
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let u: Vec<[f64; 4]> =
             String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-        assert_eq!(u.len(), rows.len(), "{model}: one command per step of the path");
+        assert_eq!(u.len(), rows.len(), "{name}: one command per step of the path");
         for (k, (r, u)) in rows.iter().zip(&u).enumerate() {
             let sent = ["u_swing", "u_boom", "u_arm", "u_bucket"].map(|c| r[col(c)]);
-            assert_eq!(sent.map(f64::to_bits), u.map(f64::to_bits), "{model}, step {k}");
+            assert_eq!(sent.map(f64::to_bits), u.map(f64::to_bits), "{name}, step {k}");
         }
     }
     let o = bin()
@@ -405,6 +416,11 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("env.speeds = \"state\""), "{}", stderr(&o));
+    // the IK reference reads the machine: no observations in, no model beside it
+    for args in [&["act", "--controller", "ik"][..], &["act", "--controller", "ik", "--model", "x", "--traj", "slope_lv1"]] {
+        let o = bin().args(args).stdin(std::process::Stdio::null()).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    }
     // a reading four periods after the first: a missed period is an error naming its line
     let o = with_stdin(
         &["act", "--model", "td3_independent_17", "--traj", "slope_lv1"],

@@ -7,11 +7,15 @@
 //! With `--traj`, the machine's readings instead: one per control period, `[t_s, q_swing_rad,
 //! q_boom_rad, q_arm_rad, q_bucket_rad]` (and `tip_x_m, tip_y_m, tip_z_m` where read); the
 //! observation is built from them, the commands sent and the path (`deploy::Deployment`), and
-//! each answer is the valve commands to hold until the next reading.
+//! each answer is the valve commands to hold until the next reading; `--controller ik` drives
+//! the IK reference so.
 
 use excavator_rl::config::Config;
 use excavator_rl::deploy::{Deployment, MachineReading};
 use excavator_rl::error::Error;
+use excavator_rl::eval::ik::IkController;
+use excavator_rl::eval::{Controller, PolicyController};
+use excavator_rl::task::env::Speeds;
 use excavator_rl::nn::Workspace;
 use excavator_rl::store::policy;
 use excavator_rl::task::traj::Trajectory;
@@ -19,16 +23,25 @@ use nalgebra::Vector3;
 use std::io::Write;
 use std::path::Path;
 
-pub fn act(model: &Path, traj: Option<&str>, machine: Option<&Path>) -> Result<(), Error> {
+/// `model` (default the recommended one), or with `ik` the IK reference (readings only).
+pub fn act(model: Option<&Path>, ik: bool, traj: Option<&str>, machine: Option<&Path>) -> Result<(), Error> {
+    if ik {
+        if model.is_some() {
+            return Err(Error::Input("give either --model FILE or --controller ik, not both".into()));
+        }
+        let Some(spec) = traj else {
+            return Err(Error::Input("--controller ik reads the machine: it needs --traj PATH".into()));
+        };
+        // the reference alone, its speeds from the readings as a machine gives them
+        let mut cfg = Config::default();
+        cfg.env.speeds = Speeds::Readings;
+        let ik = IkController::new(cfg.eval.ik_gain_per_s);
+        return drive(&cfg, Box::new(ik), spec, machine);
+    }
+    let model = model.unwrap_or(Path::new(policy::SHIPPED_MODELS[0].0));
     let p = policy::load_policy(model)?;
-    let stdout = std::io::stdout();
-    let mut output = stdout.lock();
-    let mut answer = |row: String| {
-        writeln!(output, "{row}")
-            .and_then(|()| output.flush())
-            .map_err(|e| Error::Io(format!("stdout: cannot write: {e}")))
-    };
     let Some(spec) = traj else {
+        let mut output = std::io::stdout().lock();
         let obs_dim = p.actor.sizes[0];
         let mut ws: Workspace = p.actor.workspace(1);
         return super::json_rows(&[obs_dim], "the model's obs_layout", |n, obs: &[f32]| {
@@ -38,20 +51,27 @@ pub fn act(model: &Path, traj: Option<&str>, machine: Option<&Path>) -> Result<(
                      overflows the network); nothing written for it"
                 )));
             };
-            answer(serde_json::to_string(&action).expect("numbers serialise")).map(|()| true)
+            answer(&mut output, &action).map(|()| true)
         });
     };
+    drive(&p.config, Box::new(PolicyController::new(p.actor)), spec, machine)
+}
+
+/// `controller` with `cfg`'s settings driving a machine read on stdin along `spec`, assuming
+/// `machine` (default `cfg`'s), its valve commands on stdout.
+fn drive(cfg: &Config, controller: Box<dyn Controller>, spec: &str, machine: Option<&Path>) -> Result<(), Error> {
     let assumed = match machine {
         Some(file) => Config::load_machine(file)?,
-        None => p.config.assumed_machine(),
+        None => cfg.assumed_machine(),
     };
     let mut paths = Trajectory::resolve(spec, &assumed.excavator)?;
     if paths.len() != 1 {
         return Err(Error::Input(format!("--traj {spec}: {} paths; act drives one", paths.len())));
     }
     let path = paths.remove(0);
-    excavator_rl::eval::check_budget(std::slice::from_ref(&path), p.config.env.control_dt_s, &p.config.eval)?;
-    let mut d = Deployment::new(&p.config, p.actor, assumed, path)?;
+    excavator_rl::eval::check_budget(std::slice::from_ref(&path), cfg.env.control_dt_s, &cfg.eval)?;
+    let mut d = Deployment::new(cfg, controller, assumed, path)?;
+    let mut output = std::io::stdout().lock();
     let what = "t_s, the four joint angles in rad, then optionally the tip x, y, z in m";
     super::json_rows(&[5, 8], what, |n, row: &[f64]| {
         let q = [row[1], row[2], row[3], row[4]];
@@ -63,8 +83,15 @@ pub fn act(model: &Path, traj: Option<&str>, machine: Option<&Path>) -> Result<(
             other => other,
         };
         match d.commands(&r).map_err(on_line)? {
-            Some(u) => answer(serde_json::to_string(&u).expect("numbers serialise")).map(|()| true),
+            Some(u) => answer(&mut output, &u).map(|()| true),
             None => Ok(false),
         }
     })
+}
+
+/// One answer line, flushed at once (the peer waits on it).
+fn answer(out: &mut impl Write, row: &impl serde::Serialize) -> Result<(), Error> {
+    writeln!(out, "{}", serde_json::to_string(row).expect("numbers serialise"))
+        .and_then(|()| out.flush())
+        .map_err(|e| Error::Io(format!("stdout: cannot write: {e}")))
 }
