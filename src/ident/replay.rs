@@ -58,8 +58,9 @@ pub fn replay_from(m: &Machine, log: &Log, from: usize) -> Replay {
             let mut plant = m.plant(log.dt_s);
             plant.reset(std::array::from_fn(|j| if on(j) { s.q[0][j] } else { rest_angle(m, j) }));
             let mut states = vec![*plant.q()];
-            // the reading at `start` shows the machine `delay` rows before
-            let at = (start > 0).then(|| start.saturating_sub(delay).max(1));
+            // the reading at `start` shows the machine `delay` rows before (none to restart
+            // from in a segment wholly before `from`)
+            let at = (start > 0 && start < s.len()).then(|| start.saturating_sub(delay).max(1));
             for (r, u) in s.u.iter().enumerate().skip(1) {
                 plant.step(&std::array::from_fn(|j| if on(j) { u[j] } else { 0.0 }));
                 if Some(r) == at {
@@ -138,7 +139,7 @@ mod tests {
             sensor: SensorParams { delay_s: 0.05, ..Default::default() },
             ..Default::default()
         };
-        let u = excite::commands(&m.excavator, &m.actuator, 0.05).unwrap();
+        let u = excite::commands(&m.excavator, &m.actuator, 0.05, 0).unwrap();
         let log = excite::answer(&m.excavator, &m.actuator, &m.sensor, 0.05, [0.0, 0.3, -1.6, -0.5], &u, 0);
         let r = replay(&m, &log);
         assert_eq!(r.joints.len(), 4);
@@ -152,6 +153,12 @@ mod tests {
         no_swing.joints[0] = false;
         let r = replay(&m, &Log::parse("l.csv", &no_swing.to_csv()).unwrap());
         assert_eq!(r.joints.iter().map(|j| j.joint).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
+        assert!(r.joints.iter().all(|j| j.fit_percent.unwrap() > 99.9), "{}", r.table());
+        // two segments, the readings late, scored from within the second: the first only drives
+        let two = Log { segments: vec![log.segments[0].clone(), log.segments[0].clone()], ..log.clone() };
+        let n = log.segments[0].len();
+        let r = replay_from(&m, &two, n + 10);
+        assert_eq!(r.rows, n - 10);
         assert!(r.joints.iter().all(|j| j.fit_percent.unwrap() > 99.9), "{}", r.table());
     }
 }
