@@ -321,7 +321,9 @@ pub enum Cmd {
         /// Override a machine key, repeatable: --set actuator.dead_time_s=0.3
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         sets: Vec<String>,
-        /// Seed of the sensor noise
+        /// Seed of the sensor noise and, other than 0, of the held levels and the chirp's
+        /// peak (0: the designed ones): another seed gives another excitation, a log to
+        /// validate on
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The log file to write (CSV)

@@ -118,9 +118,10 @@ fn fits(json: &[u8]) -> Vec<(String, f64)> {
 }
 
 /// `replay` scores a model on a log: the machine that wrote it explains it (fit 100 %); on a
-/// machine beyond the first-order class identify writes the hydraulic class, which explains a
-/// second log of it where the first-order one does not; a log at 100 Hz is resampled and
-/// gives the same class; a log without the swing columns is scored on its three joints.
+/// machine beyond the first-order class identify writes the hydraulic class from two
+/// excitations (seeds 0 and 2), which explains a third, another excitation (seed 1), where the
+/// first-order one does not; logs at 100 Hz are resampled and give the same class; logs
+/// without the swing columns are scored on their three joints.
 #[test]
 fn replay_scores_the_model_on_a_log() {
     let dir = tmp("replay");
@@ -139,11 +140,16 @@ fn replay_scores_the_model_on_a_log() {
     assert!(truth.iter().all(|(_, f)| *f > 99.99), "{truth:?}");
     let header = std::fs::read_to_string(&free).unwrap().lines().next().unwrap().to_string();
     assert!(header.starts_with("t_s,q_swing_rad,q_swing_model_rad,q_boom_rad"), "{header}");
-    let second = dir.join("log1.csv");
-    let o = run(&["excite", "--config", "machines/logged_like", "--seed", "1", "--out", second.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let identify = |log: &str| {
-        let o = run(&["identify", "--log", log, "--out", mp, "--format", "json"]);
+    let excite = |seed: &str, dt: &str, name: &str| {
+        let out = dir.join(name);
+        let dt = format!("env.control_dt_s={dt}");
+        let o = run(&["excite", "--config", "machines/logged_like", "--seed", seed, "--set", &dt, "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (second, other) = (excite("1", "0.05", "log1.csv"), excite("2", "0.05", "log2.csv"));
+    let identify = |logs: [&str; 2]| {
+        let o = run(&["identify", "--log", logs[0], "--log", logs[1], "--out", mp, "--format", "json"]);
         assert!(o.status.success(), "{}", stderr(&o));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["class"], "hydraulic", "{v}");
@@ -152,29 +158,21 @@ fn replay_scores_the_model_on_a_log() {
         assert!(first_order.iter().any(|f| *f < 50.0), "{first_order:?}");
         (v, replay(mp, second.to_str().unwrap()))
     };
-    let (_, hydraulic) = identify(l);
+    let (_, hydraulic) = identify([l, other.to_str().unwrap()]);
     assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
-    let fast = dir.join("log100.csv");
-    let o = run(&[
-        "excite",
-        "--config",
-        "machines/logged_like",
-        "--set",
-        "env.control_dt_s=0.01",
-        "--out",
-        fast.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let (v, hydraulic) = identify(fast.to_str().unwrap());
+    let fast = [excite("0", "0.01", "fast0.csv"), excite("2", "0.01", "fast2.csv")];
+    let (v, hydraulic) = identify(fast.each_ref().map(|f| f.to_str().unwrap()));
     assert_eq!(v["control_dt_s"], 0.05, "{v}");
     assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
     // the same logs without the swing columns, identified with the swing of a base machine
     let (no_swing, second_no_swing) = (without_swing(&log, &dir), without_swing(&second, &dir));
+    let other_no_swing = without_swing(&other, &dir);
     let three = replay("machines/logged_like", no_swing.to_str().unwrap());
     assert_eq!(three.iter().map(|(j, _)| j.as_str()).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
     let base = dir.join("base.toml");
     std::fs::write(&base, "[excavator]\nswing_speed_rad_s = 0.9\n").unwrap();
-    let o = run(&["identify", "--log", no_swing.to_str().unwrap(), "--out", mp, "--base", base.to_str().unwrap()]);
+    let logs = [no_swing.to_str().unwrap(), other_no_swing.to_str().unwrap()];
+    let o = run(&["identify", "--log", logs[0], "--log", logs[1], "--out", mp, "--base", base.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let report = String::from_utf8_lossy(&o.stdout);
     assert!(report.contains("swing: not in the log") && report.contains("base.toml"), "{report}");

@@ -14,7 +14,7 @@ pub fn excite(config: &Path, sets: &[String], seed: u64, out: &Path) -> Result<(
     let home = nalgebra::Vector3::from(cfg.eval.home_tip_m);
     let q0 = cfg.excavator.inverse_vertical(&home).map_err(|e| Error::Input(format!("eval.home_tip_m: {e}")))?;
     let file = config.display();
-    let u = excite::commands(&cfg.excavator, &cfg.actuator, dt).map_err(|(j, ratio)| {
+    let u = excite::commands(&cfg.excavator, &cfg.actuator, dt, seed).map_err(|(j, ratio)| {
         let (vp, vn) = cfg.excavator.speed_limits(j);
         Error::Input(format!(
             "{file}: {}: speed limits {vp:.4e} / {vn:.4e} rad/s (ratio {ratio:.3e}); excite needs both positive and within \

@@ -5,20 +5,28 @@
 //! at several amplitudes (dead time, lag, speed limits) and a chirp of half-waves from 0.5 to
 //! 2 Hz (the lag again). Each piece is sized on the given machine to move its joint at most
 //! `STROKE_RAD` away and back: the half towards smaller angles lasts v+/v- of the other, so
-//! on that machine each pair returns to where it started (v± its speed limits).
+//! on that machine each pair returns to where it started (v± its speed limits). Seed 0 holds
+//! the designed levels; any other seed draws them (and the chirp's peak), so that a second log
+//! is a different excitation, not the first one's commands again: a validation log.
 
 use super::log::{Log, Segment};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, SensorParams, Sensors};
 
 /// Largest excursion a piece is sized for on the design machine, rad (17°).
 pub const STROKE_RAD: f64 = 0.3;
 /// Program cycles; `identify` holds out the last quarter of a log, about the last cycle.
 const CYCLES: usize = 4;
-/// Amplitudes of the held commands; cycle k uses three of them, rotated.
+/// Amplitudes of the held commands; cycle k uses three of them, rotated (seed 0).
 const LEVELS: [f64; 5] = [0.12, 0.25, 0.45, 0.7, 1.0];
-/// Peak command of the ramps and the chirp.
+/// Where the other seeds draw a cycle's three held levels from, uniformly, one from each: low,
+/// through a valve's rise, near its top (rotated over the cycles).
+const DRAWN_LEVELS: [(f64, f64); 3] = [(0.1, 0.4), (0.4, 0.7), (0.7, 1.0)];
+/// Peak command of the ramps and the chirp (seed 0; the others draw the chirp's from `DRAWN_CHIRP`).
 const RAMP_PEAK: f64 = 0.3;
 const CHIRP_PEAK: f64 = 0.45;
+const DRAWN_CHIRP: (f64, f64) = (0.3, 0.6);
 const REST_S: f64 = 0.5;
 /// Largest ratio of a joint's two speed limits: a piece's return lasts v+/v- as long as it.
 pub const MAX_SPEED_RATIO: f64 = 10.0;
@@ -80,16 +88,26 @@ fn opening(a: f64, deadband: f64) -> f64 {
     ((a - deadband) / (1.0 - deadband)).max(0.0)
 }
 
-/// The excitation commands for `exc`/`act` at `dt_s`, one row per control step; the name of
-/// the joint whose speed limits differ more than `MAX_SPEED_RATIO` (its return pieces would
-/// not end) or are not positive, with the ratio, if one does.
-pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Result<Vec<[f64; N_JOINTS]>, (usize, f64)> {
+/// The excitation commands for `exc`/`act` at `dt_s`, one row per control step, its levels
+/// the designed ones (`seed` 0) or drawn from `seed`; the name of the joint whose speed limits
+/// differ more than `MAX_SPEED_RATIO` (its return pieces would not end) or are not positive,
+/// with the ratio, if one does.
+pub fn commands(
+    exc: &ExcavatorParams,
+    act: &ActuatorParams,
+    dt_s: f64,
+    seed: u64,
+) -> Result<Vec<[f64; N_JOINTS]>, (usize, f64)> {
     for j in 0..N_JOINTS {
         let (vp, vn) = exc.speed_limits(j);
         if !(vp > 0.0 && vn > 0.0 && vp / vn <= MAX_SPEED_RATIO && vn / vp <= MAX_SPEED_RATIO) {
             return Err((j, vp / vn));
         }
     }
+    // a stream of its own: the sensors' noise draws from the same seed
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(1);
+    let mut draw = |(lo, hi): (f64, f64), designed: f64| if seed == 0 { designed } else { rng.random_range(lo..hi) };
     let programs: Vec<Vec<f64>> = (0..N_JOINTS)
         .map(|j| {
             let db = act.deadband.of(j);
@@ -104,12 +122,13 @@ pub fn commands(exc: &ExcavatorParams, act: &ActuatorParams, dt_s: f64) -> Resul
                 let ramp_open = opening(RAMP_PEAK, db) / 2.0 * (1.0 - db / RAMP_PEAK);
                 p.there_and_back(triangle, RAMP_PEAK, (STROKE_RAD / (vp * ramp_open)).min(4.0), REST_S);
                 for i in 0..3 {
-                    let a = LEVELS[(k + 2 * i) % LEVELS.len()];
+                    let a = draw(DRAWN_LEVELS[(k + i) % 3], LEVELS[(k + 2 * i) % LEVELS.len()]);
                     p.there_and_back(hold, a, (STROKE_RAD / (vp * opening(a, db))).clamp(0.3, 1.5), REST_S);
                 }
+                let chirp = draw(DRAWN_CHIRP, CHIRP_PEAK);
                 for w in 0..6 {
                     let f_hz = 0.5 * 4f64.powf(w as f64 / 5.0); // 0.5 .. 2 Hz
-                    p.there_and_back(half_sine, CHIRP_PEAK, 0.5 / f_hz, 0.0);
+                    p.there_and_back(half_sine, chirp, 0.5 / f_hz, 0.0);
                 }
                 p.rest(REST_S);
             }
@@ -154,16 +173,25 @@ mod tests {
     use super::*;
 
     /// On the machine it is designed for, the excitation lasts 60-120 s, keeps every joint
-    /// within its stroke of the start and inside its range, and uses both directions.
+    /// within its stroke of the start and inside its range, and uses both directions, at the
+    /// designed levels and at drawn ones; a drawn one is another excitation.
     #[test]
     fn excitation_is_bounded_and_returns_on_its_design_machine() {
         let exc = ExcavatorParams::default();
         let act = ActuatorParams::default();
+        assert_ne!(commands(&exc, &act, 0.05, 0).unwrap(), commands(&exc, &act, 0.05, 1).unwrap());
+        assert_eq!(commands(&exc, &act, 0.05, 3).unwrap(), commands(&exc, &act, 0.05, 3).unwrap());
+        for seed in [0, 1, 2] {
+            bounded_and_returns(&exc, &act, seed);
+        }
+    }
+
+    fn bounded_and_returns(exc: &ExcavatorParams, act: &ActuatorParams, seed: u64) {
         let q0 = exc.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
-        let u = commands(&exc, &act, 0.05).unwrap();
+        let u = commands(exc, act, 0.05, seed).unwrap();
         let secs = u.len() as f64 * 0.05;
         assert!((60.0..=120.0).contains(&secs), "{secs} s");
-        let log = answer(&exc, &act, &SensorParams::default(), 0.05, q0, &u, 0);
+        let log = answer(exc, act, &SensorParams::default(), 0.05, q0, &u, 0);
         let seg = &log.segments[0];
         for j in 0..N_JOINTS {
             let dev = seg.q.iter().map(|q| (q[j] - q0[j]).abs()).fold(0.0, f64::max);
@@ -173,7 +201,7 @@ mod tests {
             }
             let end = (seg.q.last().unwrap()[j] - q0[j]).abs();
             assert!(end < 0.05, "joint {j} ends {end} rad from its start");
-            assert!(u.iter().any(|r| r[j] > 0.9) && u.iter().any(|r| r[j] < -0.9));
+            assert!(u.iter().any(|r| r[j] > 0.7) && u.iter().any(|r| r[j] < -0.7), "joint {j}, seed {seed}");
         }
     }
 }

@@ -10,7 +10,7 @@ const DT: f64 = 0.05;
 
 fn log_of(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorParams) -> Log {
     // designed on the nominal machine, as a user would before knowing theirs
-    let u = excite::commands(&ExcavatorParams::default(), &ActuatorParams::default(), DT).unwrap();
+    let u = excite::commands(&ExcavatorParams::default(), &ActuatorParams::default(), DT, 0).unwrap();
     let q0 = exc.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
     excite::answer(exc, act, sensor, DT, q0, &u, 7)
 }
