@@ -46,7 +46,12 @@ impl Deployment {
     /// `controller` with `cfg`'s settings (a policy's: those it was trained with), assuming
     /// `assumed` (its geometry also gives the tip where the readings do not), along `traj`;
     /// refused when it reads what a machine does not give.
-    pub fn new(cfg: &Config, controller: Box<dyn Controller>, assumed: Machine, traj: Trajectory) -> Result<Self, Error> {
+    pub fn new(
+        cfg: &Config,
+        controller: Box<dyn Controller>,
+        assumed: Machine,
+        traj: Trajectory,
+    ) -> Result<Self, Error> {
         // the lag state no reading gives: what `joint_speeds` shows and the reference predicts with
         let reads_speeds = cfg.env.obs.has(FeatureId::JOINT_SPEEDS) || cfg.env.residual;
         if reads_speeds && cfg.env.speeds == Speeds::State {

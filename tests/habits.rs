@@ -417,7 +417,9 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("env.speeds = \"state\""), "{}", stderr(&o));
     // the IK reference reads the machine: no observations in, no model beside it
-    for args in [&["act", "--controller", "ik"][..], &["act", "--controller", "ik", "--model", "x", "--traj", "slope_lv1"]] {
+    for args in
+        [&["act", "--controller", "ik"][..], &["act", "--controller", "ik", "--model", "x", "--traj", "slope_lv1"]]
+    {
         let o = bin().args(args).stdin(std::process::Stdio::null()).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
     }

@@ -10,9 +10,9 @@
 //! is a different excitation, not the first one's commands again: a validation log.
 
 use super::log::{Log, Segment};
+use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, SensorParams, Sensors};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use crate::sim::{ActuatorParams, Excavator, ExcavatorParams, N_JOINTS, SensorParams, Sensors};
 
 /// Largest excursion a piece is sized for on the design machine, rad (17°).
 pub const STROKE_RAD: f64 = 0.3;

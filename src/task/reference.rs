@@ -184,7 +184,13 @@ mod tests {
             let q = m.params.inverse_vertical(&p).unwrap();
             m.reset(q);
             let next = p + Vector3::new(-0.01, 0.01, 0.005);
-            let u = Reference::new(GAIN_PER_S).commands(&model, 0.05, &Reading::of(&m), Speeds::State, &[[p, next]; N_JOINTS]);
+            let u = Reference::new(GAIN_PER_S).commands(
+                &model,
+                0.05,
+                &Reading::of(&m),
+                Speeds::State,
+                &[[p, next]; N_JOINTS],
+            );
             let q_next = m.params.inverse_vertical(&next).unwrap();
             for j in 0..N_JOINTS {
                 let want = wrap_angle(q_next[j] - q[j]) / m.control_dt_s;
