@@ -121,7 +121,8 @@ fn fits(json: &[u8]) -> Vec<(String, f64)> {
 /// machine beyond the first-order class identify writes the hydraulic class from two
 /// excitations (seeds 0 and 2), which explains a third, another excitation (seed 1), where the
 /// first-order one does not; logs at 100 Hz are resampled and give the same class; logs
-/// without the swing columns are scored on their three joints.
+/// without the swing columns (four excitations: the swing's unseen draw on the pump costs two
+/// of them the boom and arm's fit, 79 %) are scored on their three joints.
 #[test]
 fn replay_scores_the_model_on_a_log() {
     let dir = tmp("replay");
@@ -143,7 +144,17 @@ fn replay_scores_the_model_on_a_log() {
     let excite = |seed: &str, dt: &str, name: &str| {
         let out = dir.join(name);
         let dt = format!("env.control_dt_s={dt}");
-        let o = run(&["excite", "--config", "machines/logged_like", "--seed", seed, "--set", &dt, "--out", out.to_str().unwrap()]);
+        let o = run(&[
+            "excite",
+            "--config",
+            "machines/logged_like",
+            "--seed",
+            seed,
+            "--set",
+            &dt,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         out
     };
@@ -160,19 +171,32 @@ fn replay_scores_the_model_on_a_log() {
     };
     let (_, hydraulic) = identify([l, other.to_str().unwrap()]);
     assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
+    // where each valve's motion starts, between two knots of the grid, within 0.015 of |u|
+    let table = |text: &str| -> toml::Table { toml::from_str(text).unwrap() };
+    let (file, truth) =
+        (table(&std::fs::read_to_string(&m).unwrap()), table(include_str!("../configs/machines/logged_like.toml")));
+    for j in ["boom", "arm", "bucket"] {
+        for dir in ["pos", "neg"] {
+            let start = |t: &toml::Table| t["actuator"]["valve_table"][j][dir][0][0].as_float().unwrap();
+            let (got, want) = (start(&file), start(&truth));
+            assert!((got - want).abs() <= 0.015, "{j} {dir}: motion from {got} against {want}");
+        }
+    }
     let fast = [excite("0", "0.01", "fast0.csv"), excite("2", "0.01", "fast2.csv")];
     let (v, hydraulic) = identify(fast.each_ref().map(|f| f.to_str().unwrap()));
     assert_eq!(v["control_dt_s"], 0.05, "{v}");
     assert!(hydraulic.iter().all(|(_, f)| *f > 80.0), "{hydraulic:?}");
     // the same logs without the swing columns, identified with the swing of a base machine
     let (no_swing, second_no_swing) = (without_swing(&log, &dir), without_swing(&second, &dir));
-    let other_no_swing = without_swing(&other, &dir);
+    let more = [excite("3", "0.05", "log3.csv"), excite("4", "0.05", "log4.csv")];
+    let fit_no_swing = [&log, &other, &more[0], &more[1]].map(|l| without_swing(l, &dir));
     let three = replay("machines/logged_like", no_swing.to_str().unwrap());
     assert_eq!(three.iter().map(|(j, _)| j.as_str()).collect::<Vec<_>>(), ["boom", "arm", "bucket"]);
     let base = dir.join("base.toml");
     std::fs::write(&base, "[excavator]\nswing_speed_rad_s = 0.9\n").unwrap();
-    let logs = [no_swing.to_str().unwrap(), other_no_swing.to_str().unwrap()];
-    let o = run(&["identify", "--log", logs[0], "--log", logs[1], "--out", mp, "--base", base.to_str().unwrap()]);
+    let mut args = vec!["identify", "--out", mp, "--base", base.to_str().unwrap()];
+    args.extend(fit_no_swing.iter().flat_map(|l| ["--log", l.to_str().unwrap()]));
+    let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let report = String::from_utf8_lossy(&o.stdout);
     assert!(report.contains("swing: not in the log") && report.contains("base.toml"), "{report}");

@@ -392,6 +392,26 @@ pub fn links(q: &[[f64; N_JOINTS]], tip: &[[f64; 3]]) -> Option<([f64; 5], [f64;
     Some((x.into(), se, (ssr / rows.len().max(1) as f64).sqrt()))
 }
 
+/// Golden-section search for the minimum of `f` over [lo, hi], `iters` steps: (f, x) there.
+pub fn golden(f: impl Fn(f64) -> f64, lo: f64, hi: f64, iters: usize) -> (f64, f64) {
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (lo, hi);
+    let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut f1, mut f2) = (f(x1), f(x2));
+    for _ in 0..iters {
+        if f1 <= f2 {
+            (b, x2, f2) = (x2, x1, f1);
+            x1 = b - phi * (b - a);
+            f1 = f(x1);
+        } else {
+            (a, x1, f1) = (x1, x2, f2);
+            x2 = a + phi * (b - a);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 { (f1, x1) } else { (f2, x2) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,13 +6,15 @@
 //! in the c_k: one least-squares solve gives the whole curve (variable projection), and only
 //! (d, τ) are searched: d on the sub-step grid (coarse, then around the best), τ by golden
 //! section. The curve is then projected onto the non-decreasing ones (isotonic regression).
+//! Where motion starts falls between two knots of the grid: each direction's start is
+//! searched there (golden section) at the found (d, τ), the curve 0 up to it.
 //!
 //! Two effects couple the joints, both factors on the speed target known row by row once
 //! their parameters are: one pump's flow shared, s = min(1, 1/Σ_i θ_i f_i(u_i)) with θ_i = Q_i/P
 //! and f_i the valve fraction, and the boom's load, 1 ∓ βρ (ρ its reach, sim/actuator.rs).
 //! Their five parameters are searched by Nelder-Mead around the joints' linear solves.
 
-use super::fit::{JointData, LAG_RANGE_S, MAX_DEAD_TIME_S, Role};
+use super::fit::{JointData, LAG_RANGE_S, MAX_DEAD_TIME_S, Role, golden};
 use super::log::Log;
 use crate::sim::{ExcavatorParams, N_JOINTS};
 use argmin::core::{CostFunction, Executor};
@@ -24,14 +26,21 @@ const KNOT_STEP: f64 = 0.05;
 /// A knot is kept when the commands near it add up to this long at it, s (a hat function's
 /// weight summed over the fit rows, times the period); the curve is linear across the others.
 const MIN_SUPPORT_S: f64 = 0.5;
-/// Golden-section iterations over ln τ.
+/// Golden-section iterations over ln τ, and over a start of motion (within 0.1: to 3e-4).
 const GOLDEN_ITERS: usize = 24;
+const START_ITERS: usize = 12;
+/// A start is searched below the first knot beyond this fraction of the limit, and knots
+/// closer than `START_GAP` above it are dropped (the file's 4 digits keep them apart).
+const START_FRACTION: f64 = 0.005;
+const START_GAP: f64 = 1e-3;
 /// Fit rows the (d, τ) search uses at most (the first ones); the final solve uses all.
 pub const SEARCH_ROWS: usize = 8_000;
 
-/// One direction's curve: knots |u| and the speed there, rad/s (non-decreasing).
+/// One direction's curve: 0 up to |u| = `start`, then linear to the knots |u| (all beyond
+/// it) and the speed there, rad/s (non-decreasing).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Curve {
+    pub start: f64,
     pub u: Vec<f64>,
     pub speed: Vec<f64>,
 }
@@ -43,7 +52,7 @@ impl Curve {
         if top.is_nan() || top <= 0.0 {
             return 0.0;
         }
-        hats(&self.u, a.min(1.0)).into_iter().flatten().map(|(k, w)| w * self.speed[k]).sum::<f64>() / top
+        hats(self.start, &self.u, a.min(1.0)).into_iter().flatten().map(|(k, w)| w * self.speed[k]).sum::<f64>() / top
     }
 
     /// The speed limit: the speed at the last knot (the curve is flat beyond it), rad/s.
@@ -58,8 +67,9 @@ impl Curve {
         if top.is_nan() || top <= 0.0 {
             return None;
         }
-        let pts: Vec<[f64; 2]> =
-            std::iter::once([0.0, 0.0]).chain(self.u.iter().zip(&self.speed).map(|(&u, &v)| [u, v / top])).collect();
+        let pts: Vec<[f64; 2]> = std::iter::once([self.start, 0.0])
+            .chain(self.u.iter().zip(&self.speed).map(|(&u, &v)| [u, v / top]))
+            .collect();
         // from the last point at 0 to the first at 1
         let start = pts.iter().rposition(|p| p[1] == 0.0).unwrap_or(0);
         let end = pts.iter().position(|p| p[1] >= 1.0).unwrap_or(pts.len() - 1);
@@ -92,7 +102,7 @@ fn knots(data: &JointData, sign: f64) -> Vec<f64> {
     let mut support = vec![0.0; grid.len()];
     for (u, _, roles) in &data.segments {
         for (u, _) in u.iter().zip(roles).filter(|(_, r)| **r == Role::Fit) {
-            for (k, w) in hats(&grid, (sign * u).clamp(0.0, 1.0)).into_iter().flatten() {
+            for (k, w) in hats(0.0, &grid, (sign * u).clamp(0.0, 1.0)).into_iter().flatten() {
                 support[k] += w;
             }
         }
@@ -102,14 +112,14 @@ fn knots(data: &JointData, sign: f64) -> Vec<f64> {
 }
 
 /// The (at most two) knots whose hat functions are non-zero at `a` and their weights; below
-/// the first knot the curve falls linearly to 0 at a = 0, beyond the last it is flat.
-fn hats(knots: &[f64], a: f64) -> Row {
-    if a <= 0.0 || knots.is_empty() {
+/// the first knot the curve falls linearly to 0 at a = `start`, beyond the last it is flat.
+fn hats(start: f64, knots: &[f64], a: f64) -> Row {
+    if a <= start || knots.is_empty() {
         return [None, None];
     }
     let i = knots.partition_point(|&k| k <= a);
     if i == 0 {
-        [Some((0, a / knots[0])), None]
+        [Some((0, (a - start) / (knots[0] - start))), None]
     } else if i == knots.len() {
         [Some((i - 1, 1.0)), None]
     } else {
@@ -120,6 +130,12 @@ fn hats(knots: &[f64], a: f64) -> Row {
 
 /// A row's command as at most two (column, weight) pairs: the hat functions it falls between.
 type Row = [Option<(usize, f64)>; 2];
+
+/// One direction's basis: where motion starts and the knots beyond it.
+type Basis<'a> = (f64, &'a [f64]);
+
+/// A channel's timing and starts held fixed: dead time (sub-steps), lag, start each way.
+pub type Held = (usize, f64, [f64; 2]);
 
 /// Per segment, per row: the factor on the speed target toward larger and smaller angles (the
 /// pump's share and the load; 1 when neutral).
@@ -145,8 +161,8 @@ pub fn rows_read(data: &JointData, max_rows: usize) -> Vec<usize> {
 
 /// The columns' inputs per segment, its first `rows[i]` rows: per row, the (column, weight)
 /// pairs of its command, the positive direction's knots first, then the negative's (input
-/// -φ_k(-u)), times the gains.
-fn inputs(data: &JointData, pos: &[f64], neg: &[f64], gains: Option<&Gains>, rows: &[usize]) -> Vec<Vec<Row>> {
+/// -φ_k(-u)), times the gains; each direction (its start, its knots).
+fn inputs(data: &JointData, pos: Basis, neg: Basis, gains: Option<&Gains>, rows: &[usize]) -> Vec<Vec<Row>> {
     data.segments
         .iter()
         .enumerate()
@@ -157,9 +173,9 @@ fn inputs(data: &JointData, pos: &[f64], neg: &[f64], gains: Option<&Gains>, row
                 .map(|(r, &u)| {
                     let g = gains.map_or([1.0; 2], |g| g[i][r]);
                     if u > 0.0 {
-                        hats(pos, u.min(1.0)).map(|h| h.map(|(k, w)| (k, w * g[0])))
+                        hats(pos.0, pos.1, u.min(1.0)).map(|h| h.map(|(k, w)| (k, w * g[0])))
                     } else {
-                        hats(neg, (-u).min(1.0)).map(|h| h.map(|(k, w)| (pos.len() + k, -w * g[1])))
+                        hats(neg.0, neg.1, (-u).min(1.0)).map(|h| h.map(|(k, w)| (pos.1.len() + k, -w * g[1])))
                     }
                 })
                 .collect()
@@ -286,35 +302,53 @@ fn isotonic(x: &mut [f64], w: &[f64]) {
 
 impl JointData {
     /// The hydraulic class's best fit of this joint with the target's `gains` (None: neutral),
-    /// its dead time (sub-steps) and lag searched, or held at `at`, its curve solved on the
-    /// first `max_rows` fit rows; None when the fit rows hold no command that moves it in one
-    /// of the directions.
-    pub fn fit_channel(&self, gains: Option<&Gains>, at: Option<(usize, f64)>, max_rows: usize) -> Option<ChannelFit> {
-        let (pos, neg) = (knots(self, 1.0), knots(self, -1.0));
-        if pos.is_empty() || neg.is_empty() {
+    /// its dead time (sub-steps), lag and starts searched, or held at `at`, its curve solved on
+    /// the first `max_rows` fit rows; None when the fit rows hold no command that moves it in
+    /// one of the directions.
+    pub fn fit_channel(&self, gains: Option<&Gains>, at: Option<Held>, max_rows: usize) -> Option<ChannelFit> {
+        let grid = [knots(self, 1.0), knots(self, -1.0)];
+        if grid.iter().any(Vec::is_empty) {
             return None;
         }
-        let cols = pos.len() + neg.len();
         // a long log's rows beyond those the search and the solve read are never built
         let read = rows_read(self, if at.is_none() { max_rows.max(SEARCH_ROWS) } else { max_rows });
-        let input = inputs(self, &pos, &neg, gains, &read);
-        let (delay, lag_s) = match at {
+        // the curves at (d, τ) with motion from `starts`, on the first `rows` fit rows
+        let fit = |(delay, lag_s, starts): Held, rows: usize| -> Option<ChannelFit> {
+            let [pos, neg] =
+                [0, 1].map(|i| grid[i].iter().copied().filter(|&k| k > starts[i] + START_GAP).collect::<Vec<f64>>());
+            let input = inputs(self, (starts[0], &pos), (starts[1], &neg), gains, &read);
+            let (ata, aty, yy, n) = normal(self, &input, pos.len() + neg.len(), delay, lag_s, rows);
+            let (c, ssr) = solve(&ata, &aty, yy, pos.len())?;
+            let curve = |i: usize, u: &[f64], c: &[f64]| Curve { start: starts[i], u: u.to_vec(), speed: c.to_vec() };
+            let (cp, cn) = c.as_slice().split_at(pos.len());
+            let (pos, neg, params) = (curve(0, &pos, cp), curve(1, &neg, cn), pos.len() + neg.len() + 4);
+            Some(ChannelFit { delay, lag_s, pos, neg, ssr, n, params })
+        };
+        let at = match at {
             Some(at) => at,
-            None => self.search(&input, cols, pos.len())?,
+            None => {
+                let input = inputs(self, (0.0, &grid[0]), (0.0, &grid[1]), gains, &read);
+                let (delay, lag_s) = self.search(&input, grid[0].len() + grid[1].len(), grid[0].len())?;
+                let mut at = (delay, lag_s, [0.0; 2]);
+                for i in 0..2 {
+                    // below the first knot that moves beyond 0.5 % of the limit (a ridge's crumbs
+                    // and a slow start below it), within two knots
+                    let f = fit(at, SEARCH_ROWS)?;
+                    let c = if i == 0 { &f.pos } else { &f.neg };
+                    let first = c.speed.iter().position(|&v| v > START_FRACTION * c.limit())?;
+                    let lo = if first < 2 { 0.0 } else { c.u[first - 2] };
+                    let cost = |s: f64| {
+                        let mut starts = at.2;
+                        starts[i] = s;
+                        fit((at.0, at.1, starts), SEARCH_ROWS).map_or(f64::INFINITY, |f| f.ssr)
+                    };
+                    at.2[i] = golden(cost, lo, c.u[first] - START_GAP, START_ITERS).1;
+                }
+                at
+            }
         };
-        let (ata, aty, yy, n) = normal(self, &input, cols, delay, lag_s, max_rows);
-        let (c, ssr) = solve(&ata, &aty, yy, pos.len())?;
-        let curve = |u: &[f64], c: &[f64]| Curve { u: u.to_vec(), speed: c.to_vec() };
-        let fit = ChannelFit {
-            delay,
-            lag_s,
-            pos: curve(&pos, &c.as_slice()[..pos.len()]),
-            neg: curve(&neg, &c.as_slice()[pos.len()..]),
-            ssr,
-            n,
-            params: cols + 2,
-        };
-        (fit.pos.limit() > 0.0 && fit.neg.limit() > 0.0).then_some(fit)
+        let f = fit(at, max_rows)?;
+        (f.pos.limit() > 0.0 && f.neg.limit() > 0.0).then_some(f)
     }
 
     /// The best (dead time in sub-steps, lag): the dead time a control period at a time, then
@@ -325,23 +359,9 @@ impl JointData {
             solve(&ata, &aty, yy, n_pos).map_or(f64::INFINITY, |(_, ssr)| ssr)
         };
         // golden section over ln τ in [lo, hi] at one dead time: (cost, τ)
-        let golden = |delay: usize, lo: f64, hi: f64| -> (f64, f64) {
-            let phi = 0.5 * (5f64.sqrt() - 1.0);
-            let (mut a, mut b) = (lo, hi);
-            let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
-            let (mut f1, mut f2) = (cost(delay, x1.exp()), cost(delay, x2.exp()));
-            for _ in 0..GOLDEN_ITERS {
-                if f1 <= f2 {
-                    (b, x2, f2) = (x2, x1, f1);
-                    x1 = b - phi * (b - a);
-                    f1 = cost(delay, x1.exp());
-                } else {
-                    (a, x1, f1) = (x1, x2, f2);
-                    x2 = a + phi * (b - a);
-                    f2 = cost(delay, x2.exp());
-                }
-            }
-            if f1 <= f2 { (f1, x1.exp()) } else { (f2, x2.exp()) }
+        let golden = |delay: usize, lo: f64, hi: f64| {
+            let (c, x) = golden(|x: f64| cost(delay, x.exp()), lo, hi, GOLDEN_ITERS);
+            (c, x.exp())
         };
         let (lo, hi) = (LAG_RANGE_S.0.ln(), LAG_RANGE_S.1.ln());
         let max = (MAX_DEAD_TIME_S / self.h).round() as usize;
@@ -449,7 +469,8 @@ impl CouplingCost<'_> {
                     let (at, rows) = if search {
                         (None, usize::MAX)
                     } else {
-                        (Some((self.fits[j].delay, self.fits[j].lag_s)), SEARCH_ROWS)
+                        let f = &self.fits[j];
+                        (Some((f.delay, f.lag_s, [f.pos.start, f.neg.start])), SEARCH_ROWS)
                     };
                     s.spawn(move || (j, self.data[j].fit_channel(Some(g), at, rows)))
                 })
@@ -547,11 +568,14 @@ mod tests {
     #[test]
     fn hats_interpolate_between_knots() {
         let k = [0.4, 0.5, 1.0];
-        assert_eq!(hats(&k, 0.0), [None, None]);
-        assert_eq!(hats(&k, 0.2), [Some((0, 0.5)), None]);
-        let h = hats(&k, 0.75);
+        assert_eq!(hats(0.0, &k, 0.0), [None, None]);
+        assert_eq!(hats(0.0, &k, 0.2), [Some((0, 0.5)), None]);
+        let h = hats(0.0, &k, 0.75);
         assert_eq!(h[0].unwrap().0, 1);
         assert!((h[0].unwrap().1 - 0.5).abs() < 1e-12 && (h[1].unwrap().1 - 0.5).abs() < 1e-12);
-        assert_eq!(hats(&k, 1.0), [Some((2, 1.0)), None]);
+        assert_eq!(hats(0.0, &k, 1.0), [Some((2, 1.0)), None]);
+        // motion from 0.3: 0 up to it, then linear to the first knot
+        assert_eq!(hats(0.3, &k, 0.3), [None, None]);
+        assert_eq!(hats(0.3, &k, 0.35).map(|h| h.map(|(i, w)| (i, (w * 1e9).round() / 1e9))), [Some((0, 0.5)), None]);
     }
 }

@@ -230,7 +230,7 @@ const CHI2_95: [f64; N_JOINTS] = [3.84, 5.99, 7.81, 9.49];
 /// The channel of a joint the log does not record: never read but where `hydraulic_machine`
 /// takes the base's values.
 fn absent() -> hydraulic::ChannelFit {
-    let none = hydraulic::Curve { u: Vec::new(), speed: Vec::new() };
+    let none = hydraulic::Curve { start: 0.0, u: Vec::new(), speed: Vec::new() };
     hydraulic::ChannelFit { delay: 0, lag_s: 0.0, pos: none.clone(), neg: none, ssr: 0.0, n: 0, params: 0 }
 }
 
