@@ -35,6 +35,8 @@ pub struct JointData {
     /// Sub-step, s, and sub-steps per control period.
     pub h: f64,
     pub substeps: usize,
+    /// The hydraulic class's knots each way, from the fit rows' commands (computed once).
+    pub knots: std::sync::OnceLock<[Vec<f64>; 2]>,
 }
 
 /// What a row's increment is used for.
@@ -93,7 +95,7 @@ impl JointData {
                 (u, y, roles)
             })
             .collect();
-        Self { segments, h: log.dt_s / substeps as f64, substeps }
+        Self { segments, h: log.dt_s / substeps as f64, substeps, knots: Default::default() }
     }
 
     /// Leave out of the fit the rows where joint `j` of `log` sits at an end stop: arrived at

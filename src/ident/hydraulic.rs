@@ -306,7 +306,7 @@ impl JointData {
     /// the first `max_rows` fit rows; None when the fit rows hold no command that moves it in
     /// one of the directions.
     pub fn fit_channel(&self, gains: Option<&Gains>, at: Option<Held>, max_rows: usize) -> Option<ChannelFit> {
-        let grid = [knots(self, 1.0), knots(self, -1.0)];
+        let grid = self.knots.get_or_init(|| [knots(self, 1.0), knots(self, -1.0)]);
         if grid.iter().any(Vec::is_empty) {
             return None;
         }
