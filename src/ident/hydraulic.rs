@@ -359,18 +359,18 @@ impl JointData {
             solve(&ata, &aty, yy, n_pos).map_or(f64::INFINITY, |(_, ssr)| ssr)
         };
         // golden section over ln τ in [lo, hi] at one dead time: (cost, τ)
-        let golden = |delay: usize, lo: f64, hi: f64| {
+        let best_lag = |delay: usize, lo: f64, hi: f64| {
             let (c, x) = golden(|x: f64| cost(delay, x.exp()), lo, hi, GOLDEN_ITERS);
             (c, x.exp())
         };
         let (lo, hi) = (LAG_RANGE_S.0.ln(), LAG_RANGE_S.1.ln());
         let max = (MAX_DEAD_TIME_S / self.h).round() as usize;
         let s = self.substeps;
-        let coarse = (0..=max).step_by(s).map(|d| (d, golden(d, lo, hi))).min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
+        let coarse = (0..=max).step_by(s).map(|d| (d, best_lag(d, lo, hi))).min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
         let around = coarse.0.saturating_sub(s)..=(coarse.0 + s).min(max);
         let l0 = coarse.1.1.ln();
         let (delay, (_, lag_s)) = around
-            .map(|d| (d, golden(d, (l0 - 1.0).max(lo), (l0 + 1.0).min(hi))))
+            .map(|d| (d, best_lag(d, (l0 - 1.0).max(lo), (l0 + 1.0).min(hi))))
             .chain(std::iter::once(coarse))
             .min_by(|a, b| a.1.0.total_cmp(&b.1.0))?;
         Some((delay, lag_s))

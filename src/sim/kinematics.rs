@@ -100,6 +100,11 @@ pub struct Pose {
     pub tip: Vector3<f64>,
 }
 
+/// Joint `j`'s angle `a` less `b`, rad: the swing's on the circle (wrapped), the others' as is.
+pub fn joint_delta(j: usize, a: f64, b: f64) -> f64 {
+    if j == 0 { wrap_angle(a - b) } else { a - b }
+}
+
 /// Wrap an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
     // a.rem_euclid(2π), [0, 2π), without the fmod call in the usual case: fmod is exact and

@@ -9,7 +9,7 @@ use super::targets::Target;
 use super::terms::TermErrors;
 use crate::rl::env::{Env, Step};
 use crate::sim::actuator::Valve;
-use crate::sim::kinematics::wrap_angle;
+use crate::sim::kinematics::joint_delta;
 use crate::sim::{Excavator, Machine, N_JOINTS, RandomizeParams, Reading, Sensors};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -166,13 +166,13 @@ impl ExcavatorEnv {
         &self.machine
     }
 
-    /// The machine as the sensors read it now (what a controller may use).
-    /// The reading the controller side sees: the sensors', its speeds as `params.speeds` says.
+    /// The machine as the controller side reads it now: the sensors' reading, its speeds as
+    /// `params.speeds` says.
     pub fn reading(&self) -> Reading {
         let mut r = *self.sensors.read();
         if self.params.speeds == Speeds::Readings {
             let (q, before, dt) = (&r.q, &self.ep.read_before, self.params.control_dt_s);
-            r.qdot = std::array::from_fn(|j| if j == 0 { wrap_angle(q[0] - before[0]) } else { q[j] - before[j] } / dt);
+            r.qdot = std::array::from_fn(|j| joint_delta(j, q[j], before[j]) / dt);
         }
         r
     }

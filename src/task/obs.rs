@@ -7,7 +7,7 @@
 
 use super::terms::TermErrors;
 use crate::limits::Bad;
-use crate::sim::kinematics::wrap_angle;
+use crate::sim::kinematics::joint_delta;
 use crate::sim::{ExcavatorParams, N_JOINTS, Reading};
 use nalgebra::Vector3;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -287,9 +287,9 @@ pub const FEATURES: [Feature; 14] = [
             let ahead = v.target + v.target_vel * dt;
             let (err, vel) = match (v.ik.vertical_angles(exc, v.target), v.ik.vertical_angles(exc, &ahead)) {
                 (Some(qt), Some(qa)) => {
-                    let d = |a: f64, b: f64, j: usize| if j == 0 { wrap_angle(a - b) } else { a - b };
-                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| d(qt[j], q[j], j));
-                    let vel: [f64; N_JOINTS] = std::array::from_fn(|j| d(qa[j], qt[j], j) / dt / exc.speed_limits(j).0);
+                    let err: [f64; N_JOINTS] = std::array::from_fn(|j| joint_delta(j, qt[j], q[j]));
+                    let vel: [f64; N_JOINTS] =
+                        std::array::from_fn(|j| joint_delta(j, qa[j], qt[j]) / dt / exc.speed_limits(j).0);
                     (err, vel)
                 }
                 _ => ([0.0; N_JOINTS], [0.0; N_JOINTS]),

@@ -15,10 +15,23 @@
 //! is what `eval --controller ik` drives with and what a residual policy (`env.residual`)
 //! corrects.
 
-use super::env::Speeds;
 use crate::sim::kinematics::wrap_angle;
 use crate::sim::{Machine, N_JOINTS, Reading};
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Where the controller side's joint speeds come from (`env.speeds`): the observation's
+/// `joint_speeds` and the reference's prediction q + q̇·τ.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Speeds {
+    /// The actuators' lag state, read as the angles are (delayed, not noised): only a
+    /// simulator has it.
+    State,
+    /// The read angles' change over the last control period, (q̂(t) - q̂(t - dt))/dt, as a
+    /// machine gives them (`act --traj`).
+    Readings,
+}
 
 /// Position gain K of the reference, 1/s (`eval.ik_gain_per_s`'s default).
 pub const GAIN_PER_S: f64 = 2.5;

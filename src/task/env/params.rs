@@ -4,6 +4,7 @@
 use crate::limits::{self, Bad, check, non_negative, positive, probability, range};
 use crate::sim::N_JOINTS;
 use crate::task::obs::{FeatureId, ObsParams};
+pub use crate::task::reference::Speeds;
 use crate::task::region::WorkRegion;
 use crate::task::targets::TargetParams;
 use serde::{Deserialize, Serialize};
@@ -88,18 +89,6 @@ pub enum ResidualModel {
     /// residual learns what a right first-order model leaves, as it meets it assuming an
     /// identified machine.
     Episode,
-}
-
-/// `EnvParams::speeds`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Speeds {
-    /// The actuators' lag state, read as the angles are (delayed, not noised): only a
-    /// simulator has it.
-    State,
-    /// The read angles' change over the last control period, (q̂(t) - q̂(t - dt))/dt, as a
-    /// machine gives them (`act --traj`).
-    Readings,
 }
 
 impl EnvParams {
