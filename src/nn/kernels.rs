@@ -264,10 +264,12 @@ mod avx2 {
                 // the stores inside dst's columns j0..j0 + cols at the given rows only.
                 let mut r: [__m256; 8] = std::array::from_fn(|t| {
                     let mask = if ptrs[t].is_null() { _mm256_setzero_si256() } else { lanes };
+                    // SAFETY: masked to the row's lanes, none for a null row
                     unsafe { _mm256_maskload_ps(ptrs[t].wrapping_add(j0), mask) }
                 });
                 transpose8(&mut r);
                 for (q, &col) in r.iter().enumerate().take(cols) {
+                    // SAFETY: column j0 + q < w of dst, masked to the given rows
                     unsafe { _mm256_maskstore_ps(dst.as_mut_ptr().add((j0 + q) * ld + r0 + 8 * h), given, col) };
                 }
             }

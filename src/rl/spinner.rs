@@ -74,6 +74,7 @@ impl Shared {
         // they are rewritten only once all its chunks, this one too, are done; only the
         // helper writes the batch while a generation runs (the owner waits)
         let g = unsafe { (*self.gather.get()).expect("a posted gather") };
+        // SAFETY: as above: the posted pointers outlive the generation, the batch is ours alone
         let (replay, batch) = unsafe { (&*g.replay, &mut *g.batch) };
         let rows = (next as usize * CHUNK_ROWS)..((next as usize + 1) * CHUNK_ROWS).min(batch.idx.len());
         // a panic still counts the chunk done, so the owner's wait ends and reports it
@@ -88,7 +89,9 @@ impl Shared {
     /// SAFETY: the caller claimed the posted job (READY → RUNNING or READY → IDLE), whose
     /// poster is still inside `join`.
     unsafe fn run(&self) {
+        // SAFETY: the claimed job is posted and its poster waits in `join` (the caller's contract)
         let job = unsafe { (*self.job.get()).expect("a posted job") };
+        // SAFETY: as above: the closure lives on the poster's stack until `join` returns
         unsafe { (&mut *job)() }
     }
 }
