@@ -76,7 +76,7 @@ fn invalid(file: &str, limits::Bad(key, reason): limits::Bad) -> Error {
 
 /// The presets of `configs/`, compiled in: `--config NAME` (or `base = "NAME.toml"`) finds
 /// them when no such file exists, so the binary works outside the repository.
-pub const PRESETS: [(&str, &str); 21] = [
+pub const PRESETS: [(&str, &str); 20] = [
     ("td3_independent", include_str!("../configs/td3_independent.toml")),
     ("td3_euclidean", include_str!("../configs/td3_euclidean.toml")),
     ("ddpg_independent", include_str!("../configs/ddpg_independent.toml")),
@@ -84,7 +84,6 @@ pub const PRESETS: [(&str, &str); 21] = [
     ("td3_independent_randomized", include_str!("../configs/td3_independent_randomized.toml")),
     ("td3_independent_finetune", include_str!("../configs/td3_independent_finetune.toml")),
     ("td3_independent_adaptive", include_str!("../configs/td3_independent_adaptive.toml")),
-    ("td3_independent_readings", include_str!("../configs/td3_independent_readings.toml")),
     ("paper", include_str!("../configs/paper.toml")),
     ("paper_protocol", include_str!("../configs/paper_protocol.toml")),
     ("quick", include_str!("../configs/quick.toml")),

@@ -356,13 +356,13 @@ fn quick_preset_learns() {
     let val: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
     assert!(val.len() >= 5, "{val:?}");
     let (first, last) = (val[0], *val.last().unwrap());
-    // measured (seed 0): 329 cm at 10k steps, 4.7 cm at 92k steps
+    // measured (seed 0, Zen 5): 499 cm at 10k steps, 3.3 cm at 92k steps
     assert!(last < 0.7 * first, "validation rmse {first:.0} -> {last:.0} cm");
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
     let linear: Vec<f64> = results(&written).iter().filter(|r| r.0.starts_with("linear")).map(|r| r.1).collect();
     let mean = linear.iter().sum::<f64>() / linear.len() as f64;
-    // measured: 2.7 cm; an actor that does not move scores about 200 cm
+    // measured: 5.3 cm; an actor that does not move scores about 200 cm
     assert!(mean < 80.0, "linear rmse {mean:.1} cm");
 }
 

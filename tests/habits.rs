@@ -366,7 +366,7 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
     for ((who, act), tip) in [
         (policy("td3_independent_17"), false),
         (policy("td3_independent_17"), true),
-        (policy("td3_independent_readings"), false),
+        (policy("td3_independent"), false),
         (policy("td3_independent_adaptive"), false),
         (ik, false),
     ] {
@@ -409,8 +409,28 @@ fn act_from_readings_closes_the_loop_as_eval_does() {
             assert_eq!(sent.map(f64::to_bits), u.map(f64::to_bits), "{name}, step {k}");
         }
     }
+    // a run on the lag state (the shipped ones read their speeds)
+    let o = run_in(
+        &d,
+        &[
+            "train",
+            "--config",
+            "quick",
+            "--set",
+            "env.speeds=\"state\"",
+            "--set",
+            "train.total_steps=600",
+            "--set",
+            "train.learning_starts=500",
+            "--out",
+            "state",
+            "--quiet",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
     let o = bin()
-        .args(["act", "--model", "td3_independent", "--traj", "slope_lv1"])
+        .current_dir(&d)
+        .args(["act", "--model", "state/final.safetensors", "--traj", "slope_lv1"])
         .stdin(std::process::Stdio::null())
         .output()
         .unwrap();

@@ -107,14 +107,13 @@ pub fn file_config(f: &Loaded, formats: &[&str]) -> Result<Config, Error> {
 
 /// The shipped models of `models/`, compiled in: `--model NAME` finds them when no such file
 /// exists, so the binary works outside the repository. The first is the recommended policy.
-pub const SHIPPED_MODELS: [(&str, &[u8]); 7] = [
+pub const SHIPPED_MODELS: [(&str, &[u8]); 6] = [
     ("td3_independent", include_bytes!("../../models/td3_independent.safetensors")),
     ("td3_euclidean", include_bytes!("../../models/td3_euclidean.safetensors")),
     ("ddpg_independent", include_bytes!("../../models/ddpg_independent.safetensors")),
     ("td3_independent_randomized", include_bytes!("../../models/td3_independent_randomized.safetensors")),
     ("td3_independent_17", include_bytes!("../../models/td3_independent_17.safetensors")),
     ("td3_independent_adaptive", include_bytes!("../../models/td3_independent_adaptive.safetensors")),
-    ("td3_independent_readings", include_bytes!("../../models/td3_independent_readings.safetensors")),
 ];
 
 /// The embedded model a `--model` argument names: `NAME`, `NAME.safetensors` or
@@ -304,8 +303,8 @@ mod tests {
 
     /// A file of the first format (observation flags, target keys in [env]) loads with its
     /// 55-input actor and the config of the recommended preset of its time: today's without
-    /// the target preview, with episodes starting on the tip, the swing at 0.15 of its stroke
-    /// and 500k steps.
+    /// the target preview, with episodes starting on the tip, the swing at 0.15 of its stroke,
+    /// the lag state as its speeds and 500k steps.
     #[test]
     fn v1_files_load_through_the_migration() {
         let data = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -315,6 +314,7 @@ mod tests {
         preset.env.obs.features.retain(|f| f.feature().name != "target_preview");
         preset.env.targets.start_on_tip = true;
         preset.env.action_scale[0] = 0.15;
+        preset.env.speeds = crate::task::reference::Speeds::State;
         (preset.train.total_steps, preset.train.buffer_size) = (500_000, 500_000);
         preset.train.seed = old.config.train.seed;
         assert_eq!(old.config, preset);
