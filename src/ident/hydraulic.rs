@@ -199,7 +199,7 @@ fn normal(
     lag_s: f64,
     max_rows: usize,
 ) -> (DMatrix<f64>, DVector<f64>, f64, usize) {
-    let mut ata = DMatrix::zeros(cols, cols);
+    let mut ata = vec![0.0; cols * cols]; // AᵀA's lower triangle, row-major
     let mut aty = DVector::zeros(cols);
     let (mut yy, mut n) = (0.0, 0usize);
     let mut scaled = vec![0.0; cols];
@@ -217,9 +217,10 @@ fn normal(
                 None => a,
             };
             for (k, &ci) in nz.iter().enumerate() {
-                aty[ci] += a[ci] * y;
+                let (ai, row) = (a[ci], &mut ata[ci * cols..(ci + 1) * cols]);
+                aty[ci] += ai * y;
                 for &cj in &nz[..=k] {
-                    ata[(ci, cj)] += a[ci] * a[cj];
+                    row[cj] += ai * a[cj];
                 }
             }
             yy += y * y;
@@ -227,7 +228,7 @@ fn normal(
         }
         true
     });
-    ata.fill_upper_triangle_with_lower_triangle();
+    let ata = DMatrix::from_fn(cols, cols, |i, j| ata[i.max(j) * cols + i.min(j)]);
     (ata, aty, yy, n)
 }
 
@@ -261,21 +262,20 @@ fn respond(
     let mut a = vec![0.0; cols];
     let mut nz: Vec<usize> = Vec::with_capacity(cols);
     let mut live = vec![false; cols];
+    // the inputs x_{r-m-1} and x_{r-m} per column, scattered from the rows' (column, weight) pairs
+    let mut x = [vec![0.0; cols], vec![0.0; cols]];
     for (i, ((_, y, _), inp)) in data.segments.iter().zip(input).enumerate() {
         v.iter_mut().for_each(|x| *x = 0.0);
         live.iter_mut().for_each(|x| *x = false);
-        let x_at = |p: isize, c: usize| -> f64 {
-            if p < 1 {
-                return 0.0;
-            }
-            inp[p as usize].iter().flatten().filter(|(k, _)| *k == c).map(|(_, w)| *w).sum()
-        };
         for (r, &y_r) in y.iter().enumerate().skip(1) {
-            let (p0, p1) = (r as isize - m as isize - 1, r as isize - m as isize);
+            let periods = [r as isize - m as isize - 1, r as isize - m as isize];
             // the columns with input in this period become live; live ones stay so until their state decays
-            for p in [p0, p1] {
+            for (x, p) in x.iter_mut().zip(periods) {
                 if p >= 1 {
-                    inp[p as usize].iter().flatten().for_each(|(k, _)| live[*k] = true);
+                    for &(k, w) in inp[p as usize].iter().flatten() {
+                        x[k] += w;
+                        live[k] = true;
+                    }
                 }
             }
             nz.clear();
@@ -283,7 +283,7 @@ fn respond(
                 if !live[c] {
                     continue;
                 }
-                let (x0, x1) = (x_at(p0, c), x_at(p1, c));
+                let (x0, x1) = (x[0][c], x[1][c]);
                 let sum0 = first as f64 * x0 + (v[c] - x0) * g1;
                 let v0 = x0 + (v[c] - x0) * b1;
                 let sum1 = (s - first) as f64 * x1 + (v0 - x1) * g2;
@@ -295,6 +295,11 @@ fn respond(
                 }
                 if a[c] != 0.0 {
                     nz.push(c);
+                }
+            }
+            for (x, p) in x.iter_mut().zip(periods) {
+                if p >= 1 {
+                    inp[p as usize].iter().flatten().for_each(|&(k, _)| x[k] = 0.0);
                 }
             }
             if !visit(i, r, y_r, &a, &nz) {
