@@ -98,7 +98,7 @@ impl Log {
             return Ok(self.clone());
         }
         let k = ratio.round();
-        if (ratio - k).abs() > 1e-6 * k || k > 1e6 {
+        if (ratio - k).abs() > CLOCK_TOLERANCE * k || k > 1e6 {
             return Err(Error::Input(format!(
                 "{file}: a sample period of {} s, not a whole fraction of the control period {dt_s} s: resample the \
                  log to a divisor of it (0.01, 0.025, 0.05 s, ...)",
@@ -231,7 +231,7 @@ impl Log {
                     cols(first.joints).join(", ")
                 )));
             }
-            if (log.dt_s - first.dt_s).abs() > 1e-9 {
+            if (log.dt_s - first.dt_s).abs() > CLOCK_TOLERANCE * first.dt_s {
                 return Err(Error::Input(format!(
                     "{name}: a sample period of {} s, {first_name}'s is {} s",
                     log.dt_s, first.dt_s
@@ -432,6 +432,10 @@ impl Columns {
 
 /// A log whose every step is within this fraction of its period is on its grid as it is.
 const EXACT_STEP: f64 = 0.01;
+/// Two sample periods this close (a fraction) are one: a logger's clock runs some ppm off its
+/// raster (10 ms rasters logged at 9.99989-9.99994 ms), which no fit can tell from 10 ms.
+pub const CLOCK_TOLERANCE: f64 = 1e-3;
+
 /// The timestamp jitter a log may have, a fraction of its period: a longer or shorter step
 /// is rows missing or doubled, not jitter.
 pub const MAX_JITTER: f64 = 0.25;
@@ -544,6 +548,24 @@ mod tests {
         assert!((r.segments[0].u[1][1] - 0.4).abs() < 1e-12);
         assert_eq!(r.segments[0].q[1], [0.0, 0.14, -1.5, 0.0]);
         assert!(log.resampled("l.csv", 0.035).unwrap_err().to_string().contains("whole fraction"));
+        // a clock 6 ppm slow: resampled as 10 ms, joined with a file 11 ppm slow
+        let slow = |ppm: f64| {
+            let rows: String = (0..6)
+                .map(|i| format!("{},1,{},0,-1.5,0,0\n", i as f64 * 0.01 * (1.0 - ppm * 1e-6), 0.1 * i as f64))
+                .collect();
+            format!("t_s,u_boom,q_boom_rad,u_arm,q_arm_rad,u_bucket,q_bucket_rad\n{rows}")
+        };
+        let dir = std::env::temp_dir().join(format!("exc_clock_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let files = [6.0, 11.0].map(|ppm| dir.join(format!("{ppm}.csv")));
+        for (f, ppm) in files.iter().zip([6.0, 11.0]) {
+            std::fs::write(f, slow(ppm)).unwrap();
+        }
+        let joined = Log::load_all(&files).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(joined.segments.len(), 2);
+        let r = joined.resampled("l.csv", 0.05).unwrap();
+        assert_eq!((r.dt_s, r.segments[1].q[1][1]), (0.05, 0.5));
         let one_sided = "t_s,u_boom,q_arm_rad\n0,0,0\n";
         assert_eq!(log.jitter_percent, 0.0);
         // ±2 ms of jitter at 100 Hz (it was refused as "not one constant rate"): on the grid,
