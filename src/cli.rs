@@ -358,6 +358,11 @@ pub enum Cmd {
         /// nominal machine)
         #[arg(long)]
         base: Option<PathBuf>,
+        /// Also fit a learned actuator model over the class: a network per joint correcting
+        /// its free run, written beside OUT as STEM.learned.safetensors and named in the file
+        /// (`[actuator] learned`); kept for the joints whose held-out fit it betters
+        #[arg(long)]
+        learned: bool,
         /// table: aligned text; json: one JSON document on stdout
         #[arg(long, value_enum, default_value = "table")]
         format: FormatArg,
@@ -437,8 +442,8 @@ impl Cli {
             }
             Cmd::Rollout { config, sets, seed } => cmd::rollout::rollout(&config, &sets, seed),
             Cmd::Excite { config, sets, seed, out } => cmd::excite::excite(&config, &sets, seed, &out),
-            Cmd::Identify { log, out, sensor_delay_s, base, format } => {
-                cmd::identify::identify(&log, &out, sensor_delay_s, base.as_deref(), format.into())
+            Cmd::Identify { log, out, sensor_delay_s, base, learned, format } => {
+                cmd::identify::identify(&log, &out, sensor_delay_s, base.as_deref(), learned, format.into())
             }
             Cmd::Replay { machine, log, out, min_fit_percent, format } => {
                 cmd::replay::replay(&machine, &log, out.as_deref(), min_fit_percent, format.into())

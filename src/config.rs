@@ -131,9 +131,19 @@ impl Config {
     fn load_with(path: &Path, chain: &mut Vec<std::path::PathBuf>) -> Result<Self, Error> {
         let file = path.display().to_string();
         let table = Self::load_table(path, chain)?;
-        let cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err(&file, e))?;
+        let mut cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err(&file, e))?;
         cfg.validate().map_err(|b| invalid(&file, b))?;
+        cfg.load_learned(&file)?;
         Ok(cfg)
+    }
+
+    /// Read the plant's learned actuator file (`actuator.learned`, its path resolved).
+    fn load_learned(&mut self, file: &str) -> Result<(), Error> {
+        let Some(l) = &mut self.actuator.learned else { return Ok(()) };
+        l.load().map_err(|e| match e {
+            Error::Input(why) => Error::Input(format!("{file}: [actuator.learned] {why}")),
+            e => e,
+        })
     }
 
     /// A config file's text, or an embedded preset's; a name that is neither is refused
@@ -215,7 +225,17 @@ impl Config {
                 Err(e) => return Err(e),
             };
             table.remove("controller_machine");
+            // the controller assumes the parametric model, never a learned plant's networks
+            let machine = Machine { actuator: ActuatorParams { learned: None, ..machine.actuator }, ..machine };
             table.insert("controller".into(), toml::Value::try_from(machine).expect("a machine is a table"));
+        }
+        if let Some(l) = &layer.actuator.learned {
+            // the learned actuator file is beside the file that names it
+            // (absolute: a model file's config names it from wherever it is read)
+            let at = path.parent().unwrap_or(Path::new(".")).join(&l.path);
+            let at = std::path::absolute(&at).unwrap_or(at);
+            let act = table.get_mut("actuator").and_then(toml::Value::as_table_mut).expect("parsed above");
+            act.insert("learned".into(), toml::Value::String(at.display().to_string()));
         }
         let Some(base) = layer.base else { return Ok(table) };
         table.remove("base");
@@ -237,12 +257,13 @@ impl Config {
 
     /// Parse and validate a config given as text (a model file's resolved config).
     pub fn parse(file: &str, text: &str) -> Result<Self, Error> {
-        let cfg: Config = toml::from_str(text).map_err(|e| parse_err(file, e))?;
+        let mut cfg: Config = toml::from_str(text).map_err(|e| parse_err(file, e))?;
         check(cfg.base.is_none(), "base", "is resolved by reading a config file, not here")
             .map_err(|b| invalid(file, b))?;
         check(cfg.controller_machine.is_none(), "controller_machine", "is resolved by reading a config file, not here")
             .map_err(|b| invalid(file, b))?;
         cfg.validate().map_err(|b| invalid(file, b))?;
+        cfg.load_learned(file)?;
         Ok(cfg)
     }
 
@@ -286,8 +307,9 @@ impl Config {
                 .map_err(|e| Error::Input(format!("{what}: {}", e.message())))?;
             merge(&mut table, layer);
         }
-        let cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err("--set", e))?;
+        let mut cfg: Config = toml::Value::Table(table).try_into().map_err(|e| parse_err("--set", e))?;
         cfg.validate().map_err(|b| invalid("--set", b))?;
+        cfg.load_learned("--set")?;
         Ok(cfg)
     }
 

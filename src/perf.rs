@@ -61,6 +61,28 @@ pub fn env_steps_per_s(cfg: &Config, reps: usize) -> f64 {
     })
 }
 
+/// Control steps of the config's plant alone (`Excavator::step`: sub-steps, a learned
+/// actuator's networks where the machine has one, kinematics) per second, on one thread.
+pub fn plant_steps_per_s(cfg: &Config, reps: usize) -> f64 {
+    let mut plant = cfg.machine().plant(cfg.env.control_dt_s);
+    let home = plant.params.inverse_vertical(&nalgebra::Vector3::from(cfg.eval.home_tip_m));
+    let q0 = home.unwrap_or([0.0, 0.5, -1.5, -1.0]);
+    plant.reset(q0);
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let u: Vec<[f64; 4]> = (0..1024).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+    let n = 500_000;
+    median_rate(reps, n as f64, || {
+        for i in 0..n {
+            // a new command every 8 periods, as a controller's vary, and back home every 20 s
+            plant.step(&u[(i / 8) % u.len()]);
+            if i % 400 == 399 {
+                plant.reset(q0);
+            }
+        }
+        std::hint::black_box(plant.q());
+    })
+}
+
 /// Independent FMA chains per loop round: with a latency of 4 cycles and two FMA ports, 8
 /// keep both ports busy; 12 leave a margin.
 const CHAINS: usize = 12;

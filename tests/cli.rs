@@ -379,6 +379,7 @@ fn bench_json_for_a_config() {
     assert_eq!(j["obs_dim"], 58);
     assert_eq!(j["batch_size"], 128);
     for key in [
+        "plant_steps_per_s",
         "env_steps_per_s",
         "td3_updates_per_s_b256",
         "td3_updates_per_s_b100",

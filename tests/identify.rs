@@ -309,3 +309,54 @@ fn closed_loop_logs_from_eval_replay() {
     assert!(replay("machines/worn").iter().all(|(_, f)| *f > 99.99), "{:?}", replay("machines/worn"));
     assert!(replay("machines/nominal").iter().any(|(_, f)| *f < 95.0), "the nominal machine is not worn's");
 }
+
+/// `identify --learned` writes the networks beside the machine file and names them in it;
+/// the file works from another directory as a plant (`replay`, `eval`), and a damaged or
+/// missing network file is refused with exit 2 naming it.
+#[test]
+fn learned_actuator_model_beside_the_machine_file() {
+    let dir = tmp("learned");
+    let logs: Vec<String> = ["0", "2", "1"]
+        .iter()
+        .map(|seed| {
+            let out = dir.join(format!("log{seed}.csv"));
+            let o =
+                run(&["excite", "--config", "machines/logged_like", "--seed", seed, "--out", out.to_str().unwrap()]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            out.to_str().unwrap().to_string()
+        })
+        .collect();
+    let m = dir.join("sub/m.toml");
+    std::fs::create_dir_all(m.parent().unwrap()).unwrap();
+    let mp = m.to_str().unwrap();
+    let o = run(&["identify", "--log", &logs[0], "--log", &logs[1], "--out", mp, "--learned", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["class"], "learned", "{v}");
+    let classes: Vec<&str> = v["classes"].as_array().unwrap().iter().map(|c| c["class"].as_str().unwrap()).collect();
+    assert_eq!(classes, ["first-order", "hydraulic", "learned"]);
+    let text = std::fs::read_to_string(&m).unwrap();
+    assert!(text.contains("learned = \"m.learned.safetensors\""), "{text}");
+    let nets = dir.join("sub/m.learned.safetensors");
+    assert!(nets.exists());
+    // from another directory: the networks are found beside the file that names them
+    let o = run_in(&dir, &["replay", "--machine", "sub/m.toml", "--log", &logs[2], "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let held = fits(&o.stdout);
+    assert!(held.iter().all(|(_, f)| *f > 85.0), "{held:?}");
+    let o = run(&["eval", "--controller", "ik", "--config", mp, "--traj", "linear", "--format", "json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(rmse_mean(&o.stdout) < 2.0, "{}", String::from_utf8_lossy(&o.stdout));
+    // damaged, then missing
+    let mut bytes = std::fs::read(&nets).unwrap();
+    let at = bytes.len() - 5;
+    bytes[at] ^= 0x10;
+    std::fs::write(&nets, &bytes).unwrap();
+    for _ in 0..2 {
+        let o = run(&["replay", "--machine", mp, "--log", &logs[2]]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains("m.toml") && e.contains("actuator.learned") && e.contains("m.learned.safetensors"), "{e}");
+        std::fs::remove_file(&nets).unwrap_or(());
+    }
+}

@@ -10,7 +10,9 @@
 use super::line;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
-use excavator_rl::perf::{env_steps_per_s, fma_peak_gflops, real_loop, update_and_step_per_s, updates_per_s};
+use excavator_rl::perf::{
+    env_steps_per_s, fma_peak_gflops, plant_steps_per_s, real_loop, update_and_step_per_s, updates_per_s,
+};
 use excavator_rl::run::Phases;
 use std::path::Path;
 
@@ -21,6 +23,8 @@ struct Figures {
     nets: String,
     obs_dim: usize,
     batch: usize,
+    /// The plant alone, and the whole env step, control steps/s on one thread.
+    plant: f64,
     env: f64,
     /// Updates/s and FLOP per update at batch 256, updates/s at 100, at the config's batch.
     u256: f64,
@@ -49,6 +53,7 @@ fn measure(reps: usize, threads: usize, config: Option<(&Path, u64)>) -> Result<
     let (config, loop_steps) = (config.map(|c| c.0), config.map_or(0, |c| c.1));
     let cfg = config.map(Config::load).transpose()?.unwrap_or_default();
     let batch = cfg.agent.batch_size;
+    let plant = plant_steps_per_s(&cfg, reps);
     let env = env_steps_per_s(&cfg, reps);
     let ((u256, flops256), (u100, _), (u_cfg, flops_cfg), train, peak) =
         excavator_rl::rl::with_threads(threads, || {
@@ -87,6 +92,7 @@ fn measure(reps: usize, threads: usize, config: Option<(&Path, u64)>) -> Result<
         nets,
         obs_dim,
         batch,
+        plant,
         env,
         u256,
         flops256,
@@ -114,6 +120,7 @@ fn to_json(f: &Figures) -> String {
         "config": f.name,
         "obs_dim": f.obs_dim,
         "batch_size": f.batch,
+        "plant_steps_per_s": f.plant,
         "env_steps_per_s": f.env,
         "td3_updates_per_s_b256": f.u256,
         "td3_updates_per_s_b100": f.u100,
@@ -142,6 +149,7 @@ fn table(f: &Figures) -> String {
     let (batch, threads) = (f.batch, f.threads);
     let mut s = String::new();
     line!(s, "{}: {}; median of {} repetitions; env on one thread, updates on {threads}", f.name, f.nets, f.reps);
+    line!(s, "{:<40} {:>14.0}", "plant control steps/s (the machine alone)", f.plant);
     line!(s, "{:<40} {:>14.0}", "env control steps/s", f.env);
     line!(s, "{:<40} {:>14.1}", "updates/s, batch 256", f.u256);
     line!(s, "{:<40} {:>14.1}", "updates/s, batch 100", f.u100);

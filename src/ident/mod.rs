@@ -1,6 +1,7 @@
 //! System identification: a machine file (`[excavator]` speeds and links, `[actuator]` dead
 //! time, lags, deadband) from a log of commands and joint angles, and the excitation that makes
-//! such a log. Uses the simulator's model class (sim/actuator.rs) and nothing of learning.
+//! such a log. Fits the simulator's model classes (sim/actuator.rs) and, with `--learned`, the
+//! networks of its learned actuator model (sim/learned.rs) with the learner's MLP and Adam.
 
 mod angle;
 mod coupling;
@@ -8,6 +9,7 @@ pub mod excite;
 mod first_order;
 pub mod fit;
 pub mod hydraulic;
+pub mod learned;
 pub mod log;
 pub mod replay;
 mod report;
@@ -16,18 +18,21 @@ pub use report::{ChannelReport, ClassReport, Estimate, JointReport, LinksReport,
 
 use crate::error::Error;
 use crate::sim::angle_gain::AngleGains;
+use crate::sim::learned::{Learned, LearnedActuator};
 use crate::sim::valve::{self, PerJoint, ValveTables};
 use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, kinematics::JOINT_NAMES};
 use first_order::{Keys, Prepared, Profile, Speeds, first_order_machine, keys, no_fit, prepare, profile, speeds};
 use fit::{Fit, JointData, Param, Role, StdErrors};
 use log::Log;
+use std::sync::Arc;
 
 /// Σ_i Q_i of the nominal machine, L/min: the scale an identified pump is written at.
 fn nominal_flow_l_min() -> f64 {
     ActuatorParams::default().joint_flow_l_min.iter().sum()
 }
 /// Points of mean held-out NRMSE fit the hydraulic class must gain over the first-order one
-/// to be written: a machine the simpler class explains keeps its simpler file.
+/// to be written, and a joint's learned network over the class: a machine the simpler model
+/// explains keeps its simpler file.
 const MIN_CLASS_GAIN: f64 = 1.0;
 /// Rows the first-order class's dead-time profile uses at most (the first ones).
 const FIRST_ORDER_SEARCH_ROWS: usize = 4_000;
@@ -56,7 +61,16 @@ fn base_fit(base: &Machine, j: usize, delay: usize) -> Fit {
 /// the readings if known (the rest of the fitted delay is the actuator's dead time). What the
 /// log does not show is `base`'s: the joints it does not record (each named in a note, `base`
 /// called `base_name` there), the links when it has no tip, the sensor's noise.
-pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base_name: &str) -> Result<Report, Error> {
+/// With `learned`, a learned actuator model is fitted over the chosen class (`learned`) and
+/// kept for the joints whose held-out free run it betters.
+pub fn identify(
+    file: &str,
+    log: &Log,
+    sensor_delay_s: f64,
+    base: &Machine,
+    base_name: &str,
+    learned: bool,
+) -> Result<Report, Error> {
     let rows = log.rows();
     // many short files, each one motion (a step test per joint and direction): the search's
     // head, the fit and the held-out quarter each read segments spread over the log
@@ -103,8 +117,16 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
     let fo_ssr: Vec<(f64, usize, usize)> = js.iter().map(|&j| (speeds.fits[j].ssr, speeds.fits[j].n, 5)).collect();
     let coupled = hydraulic_fit(&data, &js, log, &first_order.excavator, base);
     let fitted = FirstOrder { machine: first_order, ssr: fo_ssr };
-    let (class, classes, channels, machine) =
+    let (mut class, mut classes, channels, machine) =
         choose_class(fitted, coupled, (h, sensor_delay_s), (log, holdout_from), base, &mut notes);
+    let learned = learned.then(|| {
+        let (model, report) = learn(&machine, class, &classes, (log, holdout_from), &mut notes);
+        classes.push(report);
+        if model.nets.iter().any(Option::is_some) {
+            class = "learned";
+        }
+        model
+    });
     Ok(Report {
         rows,
         segments: log.segments.len(),
@@ -121,6 +143,7 @@ pub fn identify(file: &str, log: &Log, sensor_delay_s: f64, base: &Machine, base
         classes,
         channels,
         notes,
+        learned,
         excavator: machine.excavator,
         actuator: machine.actuator,
         sensor: machine.sensor,
@@ -356,7 +379,7 @@ fn choose_class(
         |fits: &mut dyn Iterator<Item = (f64, usize, usize)>| -> f64 { fits.map(|(s, n, p)| bic(s, n, p)).sum() };
     let score = |class: &'static str, m: &Machine, bic: f64| {
         let r = replay::replay_from(m, log, holdout_from);
-        ClassReport { class, bic, held_out: r.joints }
+        ClassReport { class, bic: Some(bic), held_out: r.joints }
     };
     let FirstOrder { machine: first_order, ssr } = first_order;
     let mut classes = vec![score("first-order", &first_order, summed(&mut ssr.iter().copied()))];
@@ -411,6 +434,38 @@ fn choose_class(
     } else {
         ("first-order", classes, Some(reports), first_order)
     }
+}
+
+/// The learned actuator model over `machine` (of class `class`, scored in `classes`) with the
+/// networks of the joints whose held-out fit it betters by `MIN_CLASS_GAIN`, and that run (each joint's correction reads only the class's state, so one
+/// joint's network leaves the others' runs as they are).
+fn learn(
+    machine: &Machine,
+    class: &str,
+    classes: &[ClassReport],
+    (log, holdout_from): (&Log, usize),
+    notes: &mut Vec<String>,
+) -> (LearnedActuator, ClassReport) {
+    let mut model = learned::fit(machine, log, holdout_from, 0);
+    let mut with = machine.clone();
+    with.actuator.learned = Some(Learned { path: String::new(), model: Some(Arc::new(model.clone())) });
+    let mut r = replay::replay_from(&with, log, holdout_from);
+    let chosen = classes.iter().find(|c| c.class == class).expect("the chosen class is scored");
+    for (jf, base) in r.joints.iter_mut().zip(&chosen.held_out) {
+        let j = JOINT_NAMES.iter().position(|n| *n == jf.joint).expect("a joint's name");
+        // a joint that does not move (no fit) keeps the class
+        let gain = jf.fit_percent.zip(base.fit_percent).map_or(f64::NEG_INFINITY, |(l, c)| l - c);
+        if model.nets[j].is_some() && gain < MIN_CLASS_GAIN {
+            model.nets[j] = None;
+            notes.push(format!(
+                "{}: the learned model is not {MIN_CLASS_GAIN} point better than the {class} class on the held-out rows: \
+                 the file keeps the class alone",
+                jf.joint
+            ));
+            *jf = base.clone();
+        }
+    }
+    (model, ClassReport { class: "learned", bic: None, held_out: r.joints })
 }
 
 /// The inverse-variance weighted mean of `value` over the fits of joints `js`, parameter `k`'s

@@ -30,7 +30,7 @@ pub struct Replay {
 }
 
 /// The angle a joint the log does not record rests at: mid-range (the swing at 0).
-fn rest_angle(m: &Machine, j: usize) -> f64 {
+pub(crate) fn rest_angle(m: &Machine, j: usize) -> f64 {
     m.excavator.joint_range(j).map_or(0.0, |(lo, hi)| 0.5 * (lo + hi))
 }
 

@@ -2,6 +2,7 @@
 //! machine file it writes (`machine_toml`).
 
 use super::{HOLDOUT, replay};
+use crate::sim::learned::LearnedActuator;
 use crate::sim::{ActuatorParams, ExcavatorParams, Machine, N_JOINTS, PerJoint, SensorParams};
 use serde::Serialize;
 
@@ -53,8 +54,9 @@ pub struct LinksReport {
 #[derive(Clone, Debug, Serialize)]
 pub struct ClassReport {
     pub class: &'static str,
-    /// Σ_j n ln(SSR/n) + p ln n over the fit rows' increments: lower is better.
-    pub bic: f64,
+    /// Σ_j n ln(SSR/n) + p ln n over the fit rows' increments: lower is better (none for
+    /// the learned model, fitted on the free run).
+    pub bic: Option<f64>,
     /// The free run from the first held-out reading (the rows before driving the channels'
     /// state), per joint.
     pub held_out: Vec<replay::JointFit>,
@@ -99,6 +101,10 @@ pub struct Report {
     /// Where the machine file cannot say what the fit found (a joint that differs from the
     /// others where the file has one key for them).
     pub notes: Vec<String>,
+    /// The learned actuator model (`--learned`), the joints whose network does not beat the
+    /// class on the held-out rows left out.
+    #[serde(skip)]
+    pub learned: Option<LearnedActuator>,
     #[serde(skip)]
     pub excavator: ExcavatorParams,
     #[serde(skip)]
@@ -324,7 +330,8 @@ impl Report {
                 .map(|j| format!("{} {}", j.joint, j.fit_percent.map_or("-".into(), |f| format!("{f:.1}"))))
                 .collect();
             let chosen = if c.class == self.class { " <- written" } else { "" };
-            s += &format!("  {:<12} {}  (BIC {:.0}){chosen}\n", c.class, fits.join(", "), c.bic);
+            let bic = c.bic.map_or(String::new(), |b| format!("  (BIC {b:.0})"));
+            s += &format!("  {:<12} {}{bic}{chosen}\n", c.class, fits.join(", "));
         }
         self.notes.iter().for_each(|n| s += &format!("note: {n}\n"));
         s

@@ -4,8 +4,10 @@
 
 use super::*;
 use crate::sim::angle_gain::AngleGains;
+use crate::sim::learned::Learned;
 use crate::sim::{Excavator, Machine, SensorParams};
 use log::Segment;
+use std::sync::Arc;
 
 const DT: f64 = 0.05;
 
@@ -17,7 +19,8 @@ fn log_of(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorParams) ->
 }
 
 fn assert_recovers(exc: &ExcavatorParams, act: &ActuatorParams, sensor: &SensorParams) -> Report {
-    let rep = identify("test.csv", &log_of(exc, act, sensor), sensor.delay_s, &Machine::default(), "nominal").unwrap();
+    let rep =
+        identify("test.csv", &log_of(exc, act, sensor), sensor.delay_s, &Machine::default(), "nominal", false).unwrap();
     let (e, a) = (&rep.excavator, &rep.actuator);
     let rel = |got: f64, want: f64, tol: f64, what: &str| {
         assert!((got / want - 1.0).abs() <= tol, "{what}: got {got}, want {want}\n{}", rep.table());
@@ -131,7 +134,7 @@ fn progressive_valve_is_recovered() {
 #[test]
 fn short_or_motionless_logs_are_refused_naming_the_joint() {
     let mut log = log_of(&ExcavatorParams::default(), &ActuatorParams::default(), &SensorParams::default());
-    let err = |log: &Log| identify("l.csv", log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
+    let err = |log: &Log| identify("l.csv", log, 0.0, &Machine::default(), "nominal", false).unwrap_err().to_string();
     let mut short = log.clone();
     let s = &log.segments[0];
     short.segments[0] =
@@ -198,7 +201,7 @@ fn hydraulic_machine_is_recovered() {
     let mut m: Machine = toml::from_str(text).unwrap();
     m.sensor = SensorParams { joint_noise_rad: 0.0005, tip_noise_m: 0.005, delay_s: 0.0 };
     let lg = staircase_log(&m, 3, [true; N_JOINTS]);
-    let rep = identify("test.csv", &lg, 0.0, &Machine::default(), "nominal").unwrap();
+    let rep = identify("test.csv", &lg, 0.0, &Machine::default(), "nominal", false).unwrap();
     assert_eq!(rep.class, "hydraulic", "{}", rep.table());
     let a = &rep.actuator;
     for j in 0..N_JOINTS {
@@ -239,7 +242,7 @@ fn end_stops_are_detected_and_left_out() {
     // the arm in for 6 s (it reaches its stop after about 3), then out
     let u: Vec<[f64; N_JOINTS]> = (0..200).map(|i| [0.0, 0.0, if i < 120 { -1.0 } else { 0.6 }, 0.0]).collect();
     log.segments.insert(0, excite::answer(&exc, &act, &sensor, DT, q0, &u, 1).segments.remove(0));
-    let rep = identify("stops.csv", &log, 0.0, &Machine::default(), "nominal").unwrap();
+    let rep = identify("stops.csv", &log, 0.0, &Machine::default(), "nominal", false).unwrap();
     let note = rep.notes.iter().find(|n| n.contains("end stop")).expect("a note on the stop");
     assert!(note.starts_with("arm: ") && note.contains("-2.705 rad"), "{note}");
     let (got, want) = (rep.excavator.speed_limits(2), exc.speed_limits(2));
@@ -280,7 +283,7 @@ fn step_tests_into_stops_are_read_spread_and_set_the_range() {
     let act = ActuatorParams { dead_time_s: 0.2.into(), lag_s: 0.15.into(), ..ActuatorParams::default() };
     let log = step_tests(&exc, &act, &[0.5, 0.6, 0.7, 0.8, 0.9, 1.0]);
     assert!(!log.head(FIRST_ORDER_SEARCH_ROWS).moves_both_ways(1, MIN_TRAVEL_RAD));
-    let rep = identify("steps", &log, 0.0, &Machine::default(), "nominal").unwrap();
+    let rep = identify("steps", &log, 0.0, &Machine::default(), "nominal", false).unwrap();
     assert!(rep.notes.iter().any(|n| n.contains("spread over the log")), "{:?}", rep.notes);
     for j in 1..N_JOINTS {
         let (got, want) = (rep.excavator.joint_range(j).unwrap(), exc.joint_range(j).unwrap());
@@ -314,7 +317,7 @@ fn angle_gains_are_recovered_from_step_tests() {
     };
     // each duty twice (two loads on a test stand): the held-out quarter leaves every one fitted
     let duties = [0.4, 0.5, 0.6, 0.8, 1.0, 0.4, 0.5, 0.6, 0.8, 1.0];
-    let rep = identify("steps", &step_tests(&exc, &act, &duties), 0.0, &Machine::default(), "nominal").unwrap();
+    let rep = identify("steps", &step_tests(&exc, &act, &duties), 0.0, &Machine::default(), "nominal", false).unwrap();
     assert_eq!(rep.class, "hydraulic", "{}", rep.table());
     let file: Machine = toml::from_str(&rep.machine_toml("steps")).unwrap();
     let truth = Machine { excavator: exc.clone(), actuator: act.clone(), ..Machine::default() };
@@ -356,7 +359,7 @@ fn a_log_without_swing_takes_it_from_the_base() {
         actuator: ActuatorParams { swing_lag_s: 0.45, ..ActuatorParams::default() },
         ..Machine::default()
     };
-    let rep = identify("no_swing.csv", &log, 0.0, &base, "base.toml").unwrap();
+    let rep = identify("no_swing.csv", &log, 0.0, &base, "base.toml", false).unwrap();
     assert!(
         rep.notes[0].starts_with("swing: not in the log") && rep.notes[0].ends_with("base.toml"),
         "{:?}",
@@ -381,7 +384,7 @@ fn hydraulic_class_without_swing() {
     let m: Machine = toml::from_str(text).unwrap();
     let on = [false, true, true, true];
     let base = Machine { actuator: ActuatorParams { swing_lag_s: 0.45, ..ActuatorParams::default() }, ..m.clone() };
-    let rep = identify("test.csv", &staircase_log(&m, 3, on), 0.0, &base, "base").unwrap();
+    let rep = identify("test.csv", &staircase_log(&m, 3, on), 0.0, &base, "base", false).unwrap();
     assert_eq!(rep.class, "hydraulic", "{}", rep.table());
     let text = rep.machine_toml("test.csv");
     // four lags, the swing's first: no swing_lag_s beside them (a config refuses both)
@@ -400,7 +403,7 @@ fn hydraulic_class_without_swing() {
 fn values_at_a_search_bound_get_a_note_and_no_confident_error() {
     let act = ActuatorParams { lag_s: 5.0.into(), ..ActuatorParams::default() };
     let log = log_of(&ExcavatorParams::default(), &act, &SensorParams::default());
-    let rep = identify("slow.csv", &log, 0.0, &Machine::default(), "nominal").unwrap();
+    let rep = identify("slow.csv", &log, 0.0, &Machine::default(), "nominal", false).unwrap();
     assert!(
         rep.notes.iter().any(|n| n.starts_with("boom: the lag 3.000 s is at the search's bound")),
         "{:?}",
@@ -414,7 +417,7 @@ fn values_at_a_search_bound_get_a_note_and_no_confident_error() {
 fn a_negated_command_is_refused() {
     let mut log = log_of(&ExcavatorParams::default(), &ActuatorParams::default(), &SensorParams::default());
     log.segments[0].u.iter_mut().for_each(|u| u[1] = -u[1]);
-    let err = identify("neg.csv", &log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
+    let err = identify("neg.csv", &log, 0.0, &Machine::default(), "nominal", false).unwrap_err().to_string();
     assert!(err.contains("neg.csv: boom: the log does not identify the joint"), "{err}");
 }
 
@@ -428,7 +431,7 @@ fn repeated_rows_are_named() {
     let mut twice = format!("{}\n", lines.next().unwrap());
     lines.for_each(|l| twice += &format!("{l}\n{l}\n"));
     let log = Log::parse("twice.csv", &twice).unwrap();
-    let err = identify("twice.csv", &log, 0.0, &Machine::default(), "nominal").unwrap_err().to_string();
+    let err = identify("twice.csv", &log, 0.0, &Machine::default(), "nominal", false).unwrap_err().to_string();
     assert!(err.contains("beyond the first 1 s of each") && err.contains("are rows repeated?"), "{err}");
 }
 
@@ -445,4 +448,35 @@ fn the_limits_table_states_the_log_and_excite_bounds() {
     assert_eq!(log::MAX_ANGLE_RAD, std::f64::consts::TAU, "the row states 2π");
     let step = row("| log: a step of `t_s` |");
     assert!(step.contains(&format!("within {:.0} % of the sample period", 100.0 * log::MAX_JITTER)), "{step}");
+}
+
+/// The learned actuator model over a class that cannot hold the machine (the first-order one
+/// on `machines/logged_like`'s S-shaped valves and shared pump) takes up much of what the
+/// class misses, on an excitation it was not fitted on.
+#[test]
+fn learned_model_corrects_a_class_that_misses() {
+    let m: Machine = toml::from_str(include_str!("../../configs/machines/logged_like.toml")).unwrap();
+    let q0 = m.excavator.inverse_vertical(&nalgebra::Vector3::new(6.0, 0.0, 1.0)).unwrap();
+    let log_of = |seeds: &[u64]| {
+        let segs = seeds.iter().flat_map(|&s| {
+            let u = excite::commands(&m.excavator, &m.actuator, DT, s).unwrap();
+            excite::answer(&m.excavator, &m.actuator, &m.sensor, DT, q0, &u, s).segments
+        });
+        Log { segments: segs.collect(), dt_s: DT, joints: [true; N_JOINTS], jitter_percent: 0.0 }
+    };
+    let (fit_log, check) = (log_of(&[0, 2]), log_of(&[1]));
+    let rep = identify("l.csv", &fit_log, 0.0, &Machine::default(), "nominal", false).unwrap();
+    let class =
+        Machine { excavator: rep.excavator.clone(), actuator: rep.actuator.first_order(), sensor: rep.sensor.clone() };
+    let model = learned::fit(&class, &fit_log, fit_log.rows(), 0);
+    let mut with = class.clone();
+    with.actuator.learned = Some(Learned { path: String::new(), model: Some(Arc::new(model)) });
+    let (a, b) = (replay::replay(&class, &check), replay::replay(&with, &check));
+    // measured: boom -84.0 -> 33.3, arm -43.8 -> 25.6, bucket -108.6 -> 85.1, swing 89.1 -> 88.0
+    for (ja, jb) in a.joints.iter().zip(&b.joints) {
+        let (a, b) = (ja.fit_percent.unwrap(), jb.fit_percent.unwrap());
+        // the joints the class misses gain 50 points or more; the one it holds loses at most 5
+        let ok = if a < 80.0 { b >= a + 50.0 } else { b >= a - 5.0 };
+        assert!(ok, "{}: class {a:.1} %, learned {b:.1} %", ja.joint);
+    }
 }

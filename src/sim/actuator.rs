@@ -15,6 +15,7 @@
 
 use super::angle_gain::AngleGains;
 use super::kinematics::{ExcavatorParams, N_JOINTS, wrap_angle};
+use super::learned::Learned;
 pub use super::valve::{PerJoint, Valve, ValveTables, valve_curve, valve_opening};
 use crate::limits::{Bad, check, count, non_negative};
 use serde::{Deserialize, Serialize};
@@ -65,6 +66,11 @@ pub struct ActuatorParams {
     /// along the arm's stroke and 3x along the bucket's.
     #[serde(skip_serializing_if = "AngleGains::is_empty")]
     pub angle_gain: AngleGains,
+    /// Opt-in learned actuator model (`identify --learned`): a safetensors file beside the
+    /// machine file whose networks correct the channels' motion in the plant (sim/learned.rs);
+    /// the model IK and the residual assume stays the parametric one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub learned: Option<Learned>,
 }
 
 /// The range of `actuator.valve_exponent` k: the config's bound and `identify`'s search.
@@ -198,6 +204,7 @@ impl ActuatorParams {
             boom_load_factor: 0.0,
             valve_table: ValveTables::default(),
             angle_gain: AngleGains::default(),
+            learned: None,
             ..self.clone()
         }
     }
@@ -217,6 +224,7 @@ impl Default for ActuatorParams {
             boom_load_factor: 0.0,
             valve_table: ValveTables::default(),
             angle_gain: AngleGains::default(),
+            learned: None,
         }
     }
 }

@@ -29,7 +29,9 @@ impl ExcavatorEnv {
         let dt = self.params.control_dt_s;
         self.machine = match s.drawn {
             None if self.randomize.is_off() => self.nominal.plant(dt),
-            Some((e, a)) if !self.randomize.is_off() => {
+            Some((e, mut a)) if !self.randomize.is_off() => {
+                // a drawn machine's learned actuator is the config's (saved by its path)
+                a.learned.clone_from(&self.nominal.actuator.learned);
                 e.check()
                     .and_then(|()| a.check())
                     .map_err(|Bad(key, why)| format!("the drawn machine's {key} {why}"))?;
