@@ -226,7 +226,7 @@ impl Config {
             };
             table.remove("controller_machine");
             // the controller assumes the parametric model, never a learned plant's networks
-            let machine = Machine { actuator: ActuatorParams { learned: None, ..machine.actuator }, ..machine };
+            let machine = machine.parametric();
             table.insert("controller".into(), toml::Value::try_from(machine).expect("a machine is a table"));
         }
         if let Some(l) = &layer.actuator.learned {

@@ -57,7 +57,7 @@ pub fn evaluate(a: &EvalOptions, between: &mut dyn FnMut() -> Result<(), Error>)
     let cfg = on_plant(&trained, over.as_ref(), &a.sets)?;
     let assumed = match (a.controller_machine.as_deref(), a.controller) {
         // an identified machine, say
-        (Some(file), _) => Config::load_machine(file)?,
+        (Some(file), _) => Config::load_machine(file)?.parametric(),
         // a policy keeps the machine it was trained to assume (its plant or its `controller`)
         (None, ControllerKind::Policy) => trained.assumed_machine(),
         // the reference is designed on the config's `controller`, else on the plant itself

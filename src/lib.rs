@@ -20,6 +20,7 @@ pub mod rl;
 pub mod run;
 pub mod setup;
 pub mod sim;
+pub mod simd;
 pub mod store;
 pub mod task;
 pub mod tensors;

@@ -61,7 +61,7 @@ pub fn act(model: Option<&Path>, ik: bool, traj: Option<&str>, machine: Option<&
 /// `machine` (default `cfg`'s), its valve commands on stdout.
 fn drive(cfg: &Config, controller: Box<dyn Controller>, spec: &str, machine: Option<&Path>) -> Result<(), Error> {
     let assumed = match machine {
-        Some(file) => Config::load_machine(file)?,
+        Some(file) => Config::load_machine(file)?.parametric(),
         None => cfg.assumed_machine(),
     };
     let mut paths = Trajectory::resolve(spec, &assumed.excavator)?;

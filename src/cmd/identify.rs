@@ -5,8 +5,8 @@ use super::Format;
 use excavator_rl::config::Config;
 use excavator_rl::error::Error;
 use excavator_rl::ident::{self, log::Log};
+use excavator_rl::sim::Machine;
 use excavator_rl::sim::learned::Learned;
-use excavator_rl::sim::{ActuatorParams, Machine};
 use std::path::{Path, PathBuf};
 
 pub fn identify(
@@ -35,7 +35,7 @@ pub fn identify(
         None => ("the nominal machine".to_string(), Machine::default()),
     };
     // a base's learned networks are fitted to its own class, not to this one
-    let base = Machine { actuator: ActuatorParams { learned: None, ..base.actuator }, ..base };
+    let base = base.parametric();
     let raw = Log::load_all(logs)?;
     // the machine file serves controllers at the default control period: fit at that period
     let dt = excavator_rl::task::env::EnvParams::default().control_dt_s;

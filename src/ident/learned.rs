@@ -6,7 +6,9 @@
 //! not depend on the network. On a window of W steps from reading θ(t0) the model predicts
 //! θ̂(t) = θ(t0) + θ^c(t) - θ^c(t0) + h Σ_{t0 ≤ s < t} r_j(s) (multiple shooting), and the
 //! loss is the mean of (θ̂ - θ)² over the window, whose gradient on r_j(s) is the reverse
-//! cumulative sum 2h/N Σ_{t > s} (θ̂(t) - θ(t)): exact, as nothing feeds back.
+//! cumulative sum 2h/N Σ_{t > s} (θ̂(t) - θ(t)): exact, as nothing feeds back. Every
+//! `CHECK_EVERY` updates the same loss is taken on the held-out rows' windows, and the weights
+//! where it was lowest are the fit (early stopping).
 
 use super::log::Log;
 use crate::nn::{Adam, AdamParams, Mlp, OutAct, par::Par};
@@ -24,6 +26,8 @@ const UPDATES: usize = 2000;
 const ADAM: AdamParams = AdamParams { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8 };
 /// Shortest segment a window is drawn from, steps.
 const MIN_STEPS: usize = 20;
+/// Updates between two scores on the held-out rows.
+const CHECK_EVERY: usize = 100;
 
 /// One segment's free run of the class: per step the inputs, per state the class's angle and
 /// the reading it is compared with (a sensor delay of d rows apart).
@@ -39,6 +43,24 @@ impl Run {
     fn steps(&self) -> usize {
         self.qc.len() - 1
     }
+}
+
+/// The rows of `log` from `from` on (a row count over the whole log), each segment's part a
+/// segment of its own.
+fn tail(log: &Log, from: usize) -> Log {
+    let mut first = 0;
+    let mut segments = Vec::new();
+    for s in &log.segments {
+        let a = from.saturating_sub(first).min(s.len());
+        first += s.len();
+        let mut t = s.clone();
+        t.t_s.drain(..a);
+        t.u.drain(..a);
+        t.q.drain(..a);
+        t.tip.drain(..a.min(t.tip.len()));
+        segments.push(t);
+    }
+    Log { segments, ..log.clone() }
 }
 
 /// The class `m` free-run over each segment's rows before `holdout_from`, joint `j`'s inputs
@@ -86,17 +108,37 @@ pub fn fit(m: &Machine, log: &Log, holdout_from: usize, seed: u64) -> LearnedAct
     let nets: Vec<Option<JointNet>> = (0..N_JOINTS)
         .into_par_iter()
         .map(|j| {
-            let runs = runs(m, log, holdout_from, j);
-            (log.joints[j] && !runs.is_empty()).then(|| {
+            let (fit, held) = (runs(m, log, holdout_from, j), runs(m, &tail(log, holdout_from), usize::MAX, j));
+            (log.joints[j] && !fit.is_empty()).then(|| {
                 let (pos, neg) = m.excavator.speed_limits(j);
-                fit_joint(&runs, learned::n_inputs(&log.joints), log.dt_s, pos.max(neg) as f32, seed + j as u64)
+                let scale = pos.max(neg) as f32;
+                fit_joint((&fit, &held), learned::n_inputs(&log.joints), log.dt_s, scale, seed + j as u64)
             })
         })
         .collect();
     LearnedActuator { inputs: log.joints, nets: std::array::from_fn(|j| nets[j].clone()) }
 }
 
-fn fit_joint(runs: &[Run], n_in: usize, h: f64, out_scale: f32, seed: u64) -> JointNet {
+/// The mean squared angle error of `net` over `runs` tiled in windows from a reading, rad².
+fn window_loss(net: &JointNet, runs: &[Run], n_in: usize, h: f64) -> f64 {
+    let mut buf = vec![0.0; 2 * n_in];
+    let (mut sse, mut n) = (0.0, 0usize);
+    for r in runs {
+        for t0 in (0..r.steps()).step_by(WINDOW) {
+            let mut c = 0.0;
+            for s in 0..WINDOW.min(r.steps() - t0) {
+                c += h * net.correction(&r.x[(t0 + s) * n_in..(t0 + s + 1) * n_in], &mut buf);
+                let t = t0 + s + 1;
+                sse += (r.qr[t0] + r.qc[t] - r.qc[t0] + c - r.qr[t]).powi(2);
+                n += 1;
+            }
+        }
+    }
+    sse / n.max(1) as f64
+}
+
+/// Joint `j`'s network fitted on the `fit` runs, stopped where the `held` runs score best.
+fn fit_joint((runs, held): (&[Run], &[Run]), n_in: usize, h: f64, out_scale: f32, seed: u64) -> JointNet {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     // inputs standardised over every step of the fit
     let n: usize = runs.iter().map(Run::steps).sum();
@@ -121,7 +163,18 @@ fn fit_joint(runs: &[Run], n_in: usize, h: f64, out_scale: f32, seed: u64) -> Jo
     let weights: Vec<usize> = runs.iter().map(|r| r.steps().saturating_sub(WINDOW) + 1).collect();
     let total: usize = weights.iter().sum();
     let mut windows = Vec::with_capacity(BATCH);
-    for _ in 0..UPDATES {
+    let as_net = |p: &[f32]| JointNet::new(p.to_vec(), in_mean.clone(), in_std.clone(), out_scale);
+    let mut best = (f64::INFINITY, net.params.clone());
+    for update in 0..=UPDATES {
+        if update % CHECK_EVERY == 0 && !held.is_empty() {
+            let loss = window_loss(&as_net(&net.params), held, n_in, h);
+            if loss < best.0 {
+                best = (loss, net.params.clone());
+            }
+        }
+        if update == UPDATES {
+            break;
+        }
         windows.clear();
         for _ in 0..BATCH {
             let mut pick = rng.random_range(0..total);
@@ -179,7 +232,8 @@ fn fit_joint(runs: &[Run], n_in: usize, h: f64, out_scale: f32, seed: u64) -> Jo
         net.backward(&mut ws, &d_out, Some(&mut grads), None, Par::InOrder);
         adam.step(&mut net.params, &grads);
     }
-    JointNet::new(net.params, in_mean, in_std, out_scale)
+    let params = if held.is_empty() { net.params } else { best.1 };
+    JointNet::new(params, in_mean, in_std, out_scale)
 }
 
 #[cfg(test)]

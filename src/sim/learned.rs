@@ -16,6 +16,7 @@
 
 use super::kinematics::{JOINT_NAMES, N_JOINTS};
 use crate::error::Error;
+use crate::simd::multiversion;
 use crate::tensors::{Loaded, TensorBag};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -74,12 +75,14 @@ pub struct JointNet {
     pub out_scale: f32,
     /// Each W row-major (input by input), the layout the plant's pass reads contiguously.
     by_input: Vec<f32>,
+    /// b_1 + Σ_i W_1[i]·z_i at rest over the inputs but the angle (commands and speed 0).
+    rest_b1: Vec<f32>,
 }
 
 /// y = b + Σ_i x_i·W_i,: for two inputs at once, W row-major (n_in, N): the two accumulators
 /// stay in registers over the inputs.
 #[inline(always)]
-fn layer2<const N: usize>(x: [&[f32]; 2], w: &[f32], b: &[f32], relu: bool) -> [[f32; N]; 2] {
+fn layer2<const N: usize>(x: [&[f32]; 2], w: &[f32], b: &[f32]) -> [[f32; N]; 2] {
     let b: [f32; N] = b.try_into().expect("N biases");
     let (mut y0, mut y1) = (b, b);
     for (i, row) in w.chunks_exact(N).take(x[0].len()).enumerate() {
@@ -89,24 +92,34 @@ fn layer2<const N: usize>(x: [&[f32]; 2], w: &[f32], b: &[f32], relu: bool) -> [
             *q += c * r;
         }
     }
-    if relu {
-        y0.iter_mut().chain(y1.iter_mut()).for_each(|v| *v = v.max(0.0));
-    }
+    y0.iter_mut().chain(y1.iter_mut()).for_each(|v| *v = v.max(0.0));
     [y0, y1]
 }
 
-/// f(z) and f(z0) of standardised inputs into `out` (the plant's hot loop).
-fn two_passes(by_input: &[f32], z: &[f32], z0: &[f32], out: &mut [f32; 2]) {
-    let n_in = z.len();
-    let (w1, rest) = by_input.split_at(n_in * HIDDEN);
-    let (b1, rest) = rest.split_at(HIDDEN);
-    let (w2, rest) = rest.split_at(HIDDEN * HIDDEN);
-    let (b2, rest) = rest.split_at(HIDDEN);
-    let (w3, b3) = rest.split_at(HIDDEN);
-    let h1 = layer2::<HIDDEN>([z, z0], w1, b1, true);
-    let h2 = layer2::<HIDDEN>([&h1[0], &h1[1]], w2, b2, true);
-    for (o, h) in out.iter_mut().zip(&h2) {
-        *o = b3[0] + h.iter().zip(w3).map(|(h, w)| h * w).sum::<f32>();
+multiversion! {
+    /// f(z) and f(z at rest) into `out` (the plant's hot loop). At rest only the angle's input
+    /// (z[n - 2]) is not a constant, so the rest's first layer is `rest_b1` + that row.
+    fn two_passes(by_input: &[f32], rest_b1: &[f32], z: &[f32], out: &mut [f32; 2]) {
+        let n_in = z.len();
+        let (w1, rest) = by_input.split_at(n_in * HIDDEN);
+        let (b1, rest) = rest.split_at(HIDDEN);
+        let (w2, rest) = rest.split_at(HIDDEN * HIDDEN);
+        let (b2, rest) = rest.split_at(HIDDEN);
+        let (w3, b3) = rest.split_at(HIDDEN);
+        let mut h1 = [[0.0f32; HIDDEN]; 2];
+        h1[0].copy_from_slice(b1);
+        for (i, row) in w1.chunks_exact(HIDDEN).enumerate() {
+            h1[0].iter_mut().zip(row).for_each(|(y, w)| *y += z[i] * w);
+        }
+        let q_row = &w1[(n_in - 2) * HIDDEN..(n_in - 1) * HIDDEN];
+        for o in 0..HIDDEN {
+            h1[0][o] = h1[0][o].max(0.0);
+            h1[1][o] = (rest_b1[o] + z[n_in - 2] * q_row[o]).max(0.0);
+        }
+        let h2 = layer2::<HIDDEN>([&h1[0], &h1[1]], w2, b2);
+        for (o, h) in out.iter_mut().zip(&h2) {
+            *o = b3[0] + h.iter().zip(w3).map(|(h, w)| h * w).sum::<f32>();
+        }
     }
 }
 
@@ -123,21 +136,30 @@ impl JointNet {
             }
             off += (n_in + 1) * n_out;
         }
-        Self { params, in_mean, in_std, out_scale, by_input }
+        let n = in_mean.len();
+        let rest_b1 = (0..HIDDEN)
+            .map(|o| {
+                let at_rest = (0..n).filter(|&i| i != n - 2).map(|i| -in_mean[i] / in_std[i] * params[o * n + i]);
+                params[n * HIDDEN + o] + at_rest.sum::<f32>()
+            })
+            .collect();
+        Self { params, in_mean, in_std, out_scale, by_input, rest_b1 }
     }
 
     /// r_j = s_j·(f(x) - f(x at no command and no speed)), rad/s: `x` as `features` lays it
-    /// out; `buf` holds two standardised inputs.
+    /// out; `buf` holds its standardised copy.
     pub fn correction(&self, x: &[f32], buf: &mut [f32]) -> f64 {
+        // at rest exactly: the two passes would differ in their rounding only
         let n = x.len();
-        let (z, z0) = buf[..2 * n].split_at_mut(n);
-        for i in 0..n {
-            z[i] = (x[i] - self.in_mean[i]) / self.in_std[i];
-            // only the angle stays at rest
-            z0[i] = if i == n - 2 { z[i] } else { -self.in_mean[i] / self.in_std[i] };
+        if x[..n - 2].iter().chain(&x[n - 1..]).all(|&v| v == 0.0) {
+            return 0.0;
+        }
+        let z = &mut buf[..n];
+        for (i, z) in z.iter_mut().enumerate() {
+            *z = (x[i] - self.in_mean[i]) / self.in_std[i];
         }
         let mut out = [0.0; 2];
-        two_passes(&self.by_input, z, z0, &mut out);
+        two_passes(&self.by_input, &self.rest_b1, z, &mut out);
         (self.out_scale * (out[0] - out[1])) as f64
     }
 }
@@ -207,10 +229,10 @@ impl LearnedActuator {
         Ok(Self { inputs, nets })
     }
 
-    /// The scratch one `correction` needs: an input row and two standardised ones.
+    /// The scratch one `correction` needs: an input row and its standardised copy.
     pub fn scratch(&self) -> (Vec<f32>, Vec<f32>) {
         let n = n_inputs(&self.inputs);
-        (vec![0.0; n], vec![0.0; 2 * n])
+        (vec![0.0; n], vec![0.0; n])
     }
 }
 

@@ -27,6 +27,12 @@ impl Machine {
         self.sensor.check()
     }
 
+    /// The same machine without a learned actuator model: what a controller assumes (IK, the
+    /// residual's reference, the action map) and a base for `identify`.
+    pub fn parametric(self) -> Self {
+        Self { actuator: ActuatorParams { learned: None, ..self.actuator }, ..self }
+    }
+
     /// The simulated plant at rest at zero angles, stepped every `control_dt_s`.
     pub fn plant(&self, control_dt_s: f64) -> Excavator {
         Excavator::new(self.excavator.clone(), self.actuator.clone(), control_dt_s)
