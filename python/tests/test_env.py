@@ -182,3 +182,35 @@ def test_vector_env_memory_is_bounded_before_building():
     # 65,536 envs with a 499 s dead time would hold about 200 GiB of dead-time lines
     with pytest.raises(ValueError, match=r"VectorEnv: 65536 env\(s\) of this config need about"):
         excavator_rl.VectorEnv(65536, overrides=["actuator.dead_time_s=499"])
+
+
+def test_a_learned_plant_runs_as_in_the_cli(tmp_path):
+    # identify --learned on two excitations of logged_like; a config over its file, and one
+    # over the same file without its networks
+    logs = []
+    for seed in ("0", "2"):
+        logs += ["--log", str(tmp_path / f"log{seed}.csv")]
+        cli("excite", "--config", "machines/logged_like", "--seed", seed, "--out", logs[-1])
+    cli("identify", *logs, "--out", str(tmp_path / "m.toml"), "--learned")
+    machine = (tmp_path / "m.toml").read_text()
+    line = 'learned = "m.learned.safetensors"'
+    assert line in machine
+    for name, text in (("learned.toml", machine), ("class.toml", machine.replace(line, ""))):
+        (tmp_path / name).write_text('base = "td3_independent.toml"\n' + text)
+    actions = np.random.default_rng(1).uniform(-1, 1, (30, 4)).astype(np.float32)
+    stdin = "".join(json.dumps([float(a) for a in row]) + "\n" for row in actions)
+    sets = ["env.episode_steps=30"]
+
+    def rollout(name):
+        text = cli("rollout", "--config", str(tmp_path / name), "--set", sets[0], "--seed", "3", stdin=stdin)
+        return list(csv.DictReader(io.StringIO(text)))
+
+    rows = rollout("learned.toml")
+    n_obs = sum(c.startswith("obs_") for c in rows[0])
+    env = excavator_rl.ExcavatorEnv(config=str(tmp_path / "learned.toml"), overrides=sets)
+    env.reset(seed=3)
+    for k, a in enumerate(actions, start=1):
+        obs, *_ = env.step(a)
+        assert np.array_equal(obs, np.array([float(rows[k][f"obs_{j}"]) for j in range(n_obs)], np.float32)), k
+    # the networks move the plant: the class alone rolls out otherwise
+    assert rollout("class.toml") != rows
