@@ -21,6 +21,8 @@ pub const MAX_TRAJECTORY_ROWS: usize = 4_000_000;
 pub const MAX_EVAL_STEPS: f64 = 2e6;
 /// A model file or checkpoint, bytes.
 pub const MAX_MODEL_BYTES: u64 = 64 << 30;
+/// A learned actuator file (`[actuator] learned`), bytes: four networks of 2,000 weights.
+pub const MAX_LEARNED_BYTES: u64 = 16 << 20;
 /// `paths --n`.
 pub const MAX_PATHS: usize = 10_000;
 /// `paths` speeds, m/s.
@@ -256,6 +258,7 @@ mod tests {
             ("trajectory folder (`--traj DIR`)", format!("{} `.csv` files", grouped(MAX_TRAJECTORY_FILES as u64))),
             ("one evaluation rollout", format!("{} control steps", grouped(MAX_EVAL_STEPS as u64))),
             ("model file or checkpoint", format!("{} GiB", MAX_MODEL_BYTES >> 30)),
+            ("learned actuator file (`actuator.learned`)", format!("{} MiB", MAX_LEARNED_BYTES >> 20)),
             ("`env.control_dt_s`", format!("{lo}-{hi} s")),
             ("`actuator.substeps`", format!("1-{MAX_SUBSTEPS}")),
             (

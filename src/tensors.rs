@@ -98,7 +98,12 @@ pub struct Loaded {
 
 impl Loaded {
     pub fn read(path: &Path) -> Result<Self, Error> {
-        let bytes = crate::limits::read_bounded(path, crate::limits::MAX_MODEL_BYTES, "model file")?;
+        Self::read_bounded(path, crate::limits::MAX_MODEL_BYTES, "model file")
+    }
+
+    /// `read` of a file of at most `max` bytes, called `what` in the error.
+    pub fn read_bounded(path: &Path, max: u64, what: &str) -> Result<Self, Error> {
+        let bytes = crate::limits::read_bounded(path, max, what)?;
         Self::from_bytes(path.display().to_string(), bytes)
     }
 

@@ -194,7 +194,7 @@ impl LearnedActuator {
 
     /// Read and check a file `write` wrote; errors name the file and what is wrong.
     pub fn read(path: &Path) -> Result<Self, Error> {
-        let f = Loaded::read(path)?;
+        let f = Loaded::read_bounded(path, crate::limits::MAX_LEARNED_BYTES, "learned actuator file")?;
         if f.meta("format")? != FORMAT {
             return Err(f.content_err(format!("not a learned actuator file (format is not {FORMAT:?})")));
         }
