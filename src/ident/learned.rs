@@ -43,6 +43,11 @@ impl Run {
     fn steps(&self) -> usize {
         self.qc.len() - 1
     }
+
+    /// θ̂(t) - θ(t) on the window from reading t0, `c` the correction integrated since, rad.
+    fn error(&self, t0: usize, t: usize, c: f64) -> f64 {
+        self.qr[t0] + self.qc[t] - self.qc[t0] + c - self.qr[t]
+    }
 }
 
 /// The rows of `log` from `from` on (a row count over the whole log), each segment's part a
@@ -105,11 +110,13 @@ fn runs(m: &Machine, log: &Log, holdout_from: usize, j: usize) -> Vec<Run> {
 /// The networks of the joints of `log` fitted over the class `m`'s free run on the rows
 /// before `holdout_from`; a joint without enough rows gets none. Deterministic in `seed`.
 pub fn fit(m: &Machine, log: &Log, holdout_from: usize, seed: u64) -> LearnedActuator {
+    let held_out = tail(log, holdout_from);
     let nets: Vec<Option<JointNet>> = (0..N_JOINTS)
         .into_par_iter()
         .map(|j| {
-            let (fit, held) = (runs(m, log, holdout_from, j), runs(m, &tail(log, holdout_from), usize::MAX, j));
-            (log.joints[j] && !fit.is_empty()).then(|| {
+            let fit = if log.joints[j] { runs(m, log, holdout_from, j) } else { Vec::new() };
+            (!fit.is_empty()).then(|| {
+                let held = runs(m, &held_out, usize::MAX, j);
                 let (pos, neg) = m.excavator.speed_limits(j);
                 let scale = pos.max(neg) as f32;
                 fit_joint((&fit, &held), learned::n_inputs(&log.joints), log.dt_s, scale, seed + j as u64)
@@ -121,15 +128,14 @@ pub fn fit(m: &Machine, log: &Log, holdout_from: usize, seed: u64) -> LearnedAct
 
 /// The mean squared angle error of `net` over `runs` tiled in windows from a reading, rad².
 fn window_loss(net: &JointNet, runs: &[Run], n_in: usize, h: f64) -> f64 {
-    let mut buf = vec![0.0; 2 * n_in];
+    let mut buf = vec![0.0; n_in];
     let (mut sse, mut n) = (0.0, 0usize);
     for r in runs {
         for t0 in (0..r.steps()).step_by(WINDOW) {
             let mut c = 0.0;
             for s in 0..WINDOW.min(r.steps() - t0) {
                 c += h * net.correction(&r.x[(t0 + s) * n_in..(t0 + s + 1) * n_in], &mut buf);
-                let t = t0 + s + 1;
-                sse += (r.qr[t0] + r.qc[t] - r.qc[t0] + c - r.qr[t]).powi(2);
+                sse += r.error(t0, t0 + s + 1, c).powi(2);
                 n += 1;
             }
         }
@@ -163,6 +169,7 @@ fn fit_joint((runs, held): (&[Run], &[Run]), n_in: usize, h: f64, out_scale: f32
     let weights: Vec<usize> = runs.iter().map(|r| r.steps().saturating_sub(WINDOW) + 1).collect();
     let total: usize = weights.iter().sum();
     let mut windows = Vec::with_capacity(BATCH);
+    let mut e = vec![0.0; WINDOW];
     let as_net = |p: &[f32]| JointNet::new(p.to_vec(), in_mean.clone(), in_std.clone(), out_scale);
     let mut best = (f64::INFINITY, net.params.clone());
     for update in 0..=UPDATES {
@@ -199,7 +206,7 @@ fn fit_joint((runs, held): (&[Run], &[Run]), n_in: usize, h: f64, out_scale: f32
                     let z = (v - in_mean[i]) / in_std[i];
                     x[(row + s, i)] = z;
                     // commands and speed at zero: only the angle stays
-                    let rest = if i == n_in - 2 { z } else { (0.0 - in_mean[i]) / in_std[i] };
+                    let rest = if i == learned::angle_input(n_in) { z } else { -in_mean[i] / in_std[i] };
                     x[(rows + row + s, i)] = rest;
                 }
             }
@@ -214,11 +221,9 @@ fn fit_joint((runs, held): (&[Run], &[Run]), n_in: usize, h: f64, out_scale: f32
             let r = &runs[k];
             // e(s) = θ̂(t0+s+1) - θ(t0+s+1), then its reverse cumulative sum
             let mut c = 0.0;
-            let mut e = vec![0.0; w];
             for s in 0..w {
                 c += h * out_scale as f64 * (y[(row + s, 0)] - y[(rows + row + s, 0)]) as f64;
-                let t = t0 + s + 1;
-                e[s] = r.qr[t0] + r.qc[t] - r.qc[t0] + c - r.qr[t];
+                e[s] = r.error(t0, t0 + s + 1, c);
             }
             let mut tail = 0.0;
             for s in (0..w).rev() {

@@ -437,8 +437,9 @@ fn choose_class(
 }
 
 /// The learned actuator model over `machine` (of class `class`, scored in `classes`) with the
-/// networks of the joints whose held-out fit it betters by `MIN_CLASS_GAIN`, and that run (each joint's correction reads only the class's state, so one
-/// joint's network leaves the others' runs as they are).
+/// networks of the joints whose held-out fit it betters by `MIN_CLASS_GAIN`, and that run
+/// (each joint's correction reads only the class's state, so one joint's network leaves the
+/// others' runs as they are).
 fn learn(
     machine: &Machine,
     class: &str,

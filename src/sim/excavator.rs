@@ -88,7 +88,7 @@ impl Excavator {
                     ));
                 }
                 for (k, u) in lm.hist.iter().enumerate() {
-                    l.hist[(l.head + HISTORY - k) % HISTORY] = *u;
+                    l.hist[slot(l.head, k)] = *u;
                 }
                 l.offset = lm.offset;
                 l.settle(&self.hyd.q, &self.hyd.v, &self.params, &[0.0; N_JOINTS]);
@@ -176,17 +176,22 @@ impl Excavator {
     }
 }
 
+/// The slot of the command `k` periods back in a history whose newest is at `head`.
+fn slot(head: usize, k: usize) -> usize {
+    (head + HISTORY - k) % HISTORY
+}
+
 impl LearnedState {
     /// The command `k` periods back.
     fn hist_at(&self, k: usize) -> [f64; N_JOINTS] {
-        self.hist[(self.head + HISTORY - k) % HISTORY]
+        self.hist[slot(self.head, k)]
     }
 
     /// r_j of each joint with a network at the channel's angles `q` and speeds `v`, rad/s.
     fn corrections(&mut self, q: &[f64; N_JOINTS], v: &[f64; N_JOINTS]) -> [f64; N_JOINTS] {
         let mut r = [0.0; N_JOINTS];
         let (hist, head) = (self.hist, self.head);
-        let at = |k: usize| hist[(head + HISTORY - k) % HISTORY];
+        let at = |k: usize| hist[slot(head, k)];
         for (j, net) in self.model.nets.iter().enumerate() {
             let Some(net) = net else { continue };
             super::learned::features(&self.model.inputs, at, q[j], v[j], &mut self.x);

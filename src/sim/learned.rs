@@ -35,6 +35,12 @@ pub fn n_inputs(inputs: &[bool; N_JOINTS]) -> usize {
     inputs.iter().filter(|&&on| on).count() * COMMAND_LAGS.len() + 2
 }
 
+/// Where `features` puts the angle in an input of `n_in`: the one input a machine at rest
+/// keeps (the speed after it and the commands before it are zero).
+pub fn angle_input(n_in: usize) -> usize {
+    n_in - 2
+}
+
 /// Joint `j`'s raw input: the commands of `inputs` at `COMMAND_LAGS` (`hist(l)` the command
 /// `l` periods back), then the channel's angle and speed. One definition for the plant and the fit.
 pub fn features(inputs: &[bool; N_JOINTS], hist: impl Fn(usize) -> [f64; N_JOINTS], q: f64, v: f64, out: &mut [f32]) {
@@ -98,7 +104,7 @@ fn layer2<const N: usize>(x: [&[f32]; 2], w: &[f32], b: &[f32]) -> [[f32; N]; 2]
 
 multiversion! {
     /// f(z) and f(z at rest) into `out` (the plant's hot loop). At rest only the angle's input
-    /// (z[n - 2]) is not a constant, so the rest's first layer is `rest_b1` + that row.
+    /// is not a constant, so the rest's first layer is `rest_b1` + that row.
     fn two_passes(by_input: &[f32], rest_b1: &[f32], z: &[f32], out: &mut [f32; 2]) {
         let n_in = z.len();
         let (w1, rest) = by_input.split_at(n_in * HIDDEN);
@@ -111,10 +117,11 @@ multiversion! {
         for (i, row) in w1.chunks_exact(HIDDEN).enumerate() {
             h1[0].iter_mut().zip(row).for_each(|(y, w)| *y += z[i] * w);
         }
-        let q_row = &w1[(n_in - 2) * HIDDEN..(n_in - 1) * HIDDEN];
+        let a = angle_input(n_in);
+        let q_row = &w1[a * HIDDEN..(a + 1) * HIDDEN];
         for o in 0..HIDDEN {
             h1[0][o] = h1[0][o].max(0.0);
-            h1[1][o] = (rest_b1[o] + z[n_in - 2] * q_row[o]).max(0.0);
+            h1[1][o] = (rest_b1[o] + z[a] * q_row[o]).max(0.0);
         }
         let h2 = layer2::<HIDDEN>([&h1[0], &h1[1]], w2, b2);
         for (o, h) in out.iter_mut().zip(&h2) {
@@ -139,7 +146,8 @@ impl JointNet {
         let n = in_mean.len();
         let rest_b1 = (0..HIDDEN)
             .map(|o| {
-                let at_rest = (0..n).filter(|&i| i != n - 2).map(|i| -in_mean[i] / in_std[i] * params[o * n + i]);
+                let at_rest =
+                    (0..n).filter(|&i| i != angle_input(n)).map(|i| -in_mean[i] / in_std[i] * params[o * n + i]);
                 params[n * HIDDEN + o] + at_rest.sum::<f32>()
             })
             .collect();
@@ -151,7 +159,7 @@ impl JointNet {
     pub fn correction(&self, x: &[f32], buf: &mut [f32]) -> f64 {
         // at rest exactly: the two passes would differ in their rounding only
         let n = x.len();
-        if x[..n - 2].iter().chain(&x[n - 1..]).all(|&v| v == 0.0) {
+        if x.iter().enumerate().all(|(i, &v)| i == angle_input(n) || v == 0.0) {
             return 0.0;
         }
         let z = &mut buf[..n];
